@@ -1,0 +1,34 @@
+//! The model on the paper's frame size: `cargo bench -p harrier-sim --bench model`.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use harrier_sim::{model, reference, Config};
+
+fn frame() -> (u32, u32, Vec<u8>) {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/data/images/wide_sail_1241x376.png"
+    );
+    let img = image::open(path)
+        .expect("wide_sail_1241x376.png")
+        .to_luma8();
+    let (w, h) = img.dimensions();
+    (w, h, img.into_raw())
+}
+
+fn bench(c: &mut Criterion) {
+    let (w, h, pixels) = frame();
+    let cfg = Config::new(w, h);
+    let mut g = c.benchmark_group("1241x376");
+    g.throughput(Throughput::Elements(u64::from(w * h)));
+    g.sample_size(20);
+    g.bench_function("model (bit-exact)", |b| {
+        b.iter(|| model::run_frame(&pixels, &cfg, 0))
+    });
+    g.bench_function("float reference", |b| {
+        b.iter(|| reference::detect(&pixels, w as usize, h as usize, cfg.threshold as f64, 0.04))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

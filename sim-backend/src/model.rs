@@ -1,0 +1,377 @@
+//! The bit-exact fixed-point pipeline (SPEC.md §3–§5): a pure function of the frame and
+//! the registers. Every stage is kept so that co-simulation compares stage by stage.
+
+use crate::config::Config;
+use crate::record::{encode_frame, flags, CornerRecord, EndOfFrame};
+use crate::spec::{self, rsym};
+
+/// Every intermediate value of one frame, row-major, `width * height` entries each.
+/// Entries outside a stage's valid region (SPEC.md §3) are zero.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Stages {
+    /// Frame width.
+    pub width: usize,
+    /// Frame height.
+    pub height: usize,
+    /// x moment (Sobel-7, exact), valid for 3 <= x < W-3, 3 <= y < H-3.
+    pub ix: Vec<i32>,
+    /// y moment (Sobel-7, exact), same region as `ix`.
+    pub iy: Vec<i32>,
+    /// Smoothed Gx², valid for 5 <= x < W-5, 5 <= y < H-5.
+    pub sxx: Vec<i32>,
+    /// Smoothed Gy², same region.
+    pub syy: Vec<i32>,
+    /// Smoothed Gx·Gy, same region.
+    pub sxy: Vec<i32>,
+    /// Harris score (signed: edges score below zero), same region; zero elsewhere.
+    pub score: Vec<i32>,
+    /// Local maxima above the threshold (before the MAX_CORNERS cap),
+    /// valid for 6 <= x < W-6, 6 <= y < H-6.
+    pub maxima: Vec<bool>,
+}
+
+/// What the core emits for one frame.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameOutput {
+    /// Corner records, raster order, at most MAX_CORNERS.
+    pub corners: Vec<CornerRecord>,
+    /// The closing record.
+    pub end: EndOfFrame,
+    /// Corners found before the cap (the DETECTED register).
+    pub detected: u32,
+}
+
+impl FrameOutput {
+    /// The bytes on the output stream, exactly as the hardware writes them.
+    pub fn bytes(&self) -> Vec<u8> {
+        encode_frame(&self.corners, &self.end)
+    }
+}
+
+/// Cycles the core needs for a frame with no stalls and no output backlog, from the first
+/// pixel accepted to the end-of-frame record: one cycle per input beat (at least W·H),
+/// plus the pipeline tail. The RTL measures the real count; this is the ideal one
+/// (SPEC.md §6: the cycle field is the one field a bit-exact comparison leaves out).
+pub fn ideal_cycles(width: u32, height: u32, beats_in: usize) -> u32 {
+    let beats = beats_in.max(width as usize * height as usize) as u64;
+    (beats + spec::tail_cycles(width) as u64).min(u32::MAX as u64) as u32
+}
+
+/// Runs one frame as the core sees it: `stream` is what came on the input stream up to
+/// and including TLAST, `frame` the FRAMES counter. A short stream is padded with zeros,
+/// a long one truncated, and the end-of-frame record says so.
+pub fn run_stream(stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
+    let cycles = ideal_cycles(cfg.width, cfg.height, stream.len());
+    if cfg.validate().is_err() {
+        return FrameOutput {
+            corners: Vec::new(),
+            end: EndOfFrame {
+                frame,
+                corners: 0,
+                cycles: stream.len().min(u32::MAX as usize) as u32,
+                status: flags::BAD_CONFIG,
+            },
+            detected: 0,
+        };
+    }
+    let n = cfg.pixels();
+    let mut status = 0;
+    let padded;
+    let pixels = match stream.len().cmp(&n) {
+        std::cmp::Ordering::Equal => stream,
+        std::cmp::Ordering::Greater => {
+            status |= flags::LONG_FRAME;
+            &stream[..n]
+        }
+        std::cmp::Ordering::Less => {
+            status |= flags::SHORT_FRAME;
+            let mut p = stream.to_vec();
+            p.resize(n, 0);
+            padded = p;
+            &padded
+        }
+    };
+    let st = stages(pixels, cfg);
+    let all = corners_of(&st);
+    let detected = all.len().min(u32::MAX as usize) as u32;
+    let keep = all.len().min(cfg.max_corners as usize);
+    if keep < all.len() {
+        status |= flags::OVERFLOW;
+    }
+    let mut corners = all;
+    corners.truncate(keep);
+    FrameOutput {
+        end: EndOfFrame {
+            frame,
+            corners: keep as u32,
+            cycles,
+            status,
+        },
+        corners,
+        detected,
+    }
+}
+
+/// Runs a frame of exactly `cfg.width * cfg.height` pixels.
+///
+/// # Panics
+/// If the config is illegal or the pixel count is wrong; use [`run_stream`] for hardware semantics.
+pub fn run_frame(pixels: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
+    cfg.validate().expect("illegal config");
+    assert_eq!(pixels.len(), cfg.pixels(), "pixel count");
+    run_stream(pixels, cfg, frame)
+}
+
+/// Computes every stage of the pipeline for a frame of `cfg.width * cfg.height` pixels.
+pub fn stages(pixels: &[u8], cfg: &Config) -> Stages {
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    assert_eq!(pixels.len(), w * h, "pixel count");
+    let (ix, iy) = moments(pixels, w, h);
+    let (sxx, syy, sxy) = smoothed_products(&ix, &iy, w, h);
+    let score = harris_score(&sxx, &syy, &sxy, w, h, cfg.k);
+    let maxima = non_max_suppression(&score, w, h, cfg.threshold);
+    Stages {
+        width: w,
+        height: h,
+        ix,
+        iy,
+        sxx,
+        syy,
+        sxy,
+        score,
+        maxima,
+    }
+}
+
+/// Stage 1: Ix, Iy as exact integers, |I| <= 255·64·20 = 326,400 (20-bit signed).
+/// Vertical pass first, so one set of line buffers of 8-bit pixels serves both.
+fn moments(p: &[u8], w: usize, h: usize) -> (Vec<i32>, Vec<i32>) {
+    let r = spec::DERIV_RADIUS;
+    let (s, d) = (spec::DERIV_SMOOTH, spec::DERIV_DIFF);
+    let mut vs = vec![0i32; w * h];
+    let mut vd = vec![0i32; w * h];
+    for y in r..h - r {
+        for (j, (&sj, &dj)) in s.iter().zip(d.iter()).enumerate() {
+            let src = &p[(y + j - r) * w..][..w];
+            let (os, od) = (&mut vs[y * w..][..w], &mut vd[y * w..][..w]);
+            for x in 0..w {
+                let v = src[x] as i32;
+                os[x] += sj * v;
+                od[x] += dj * v;
+            }
+        }
+    }
+    let mut ix = vec![0i32; w * h];
+    let mut iy = vec![0i32; w * h];
+    for y in r..h - r {
+        let (rs, rd) = (&vs[y * w..][..w], &vd[y * w..][..w]);
+        for x in r..w - r {
+            let (mut ax, mut ay) = (0, 0);
+            for i in 0..2 * r + 1 {
+                ax += d[i] * rs[x + i - r];
+                ay += s[i] * rd[x + i - r];
+            }
+            ix[y * w + x] = ax;
+            iy[y * w + x] = ay;
+        }
+    }
+    (ix, iy)
+}
+
+/// Stages 2–3: G = rsym(I, 3) (|G| <= 40,800, 17-bit signed), products (|P| < 2^31),
+/// 5x5 binomial sums (< 2^39), rounded by 15 bits (|S| <= 13,004,500 < 2^24).
+fn smoothed_products(ix: &[i32], iy: &[i32], w: usize, h: usize) -> (Vec<i32>, Vec<i32>, Vec<i32>) {
+    let r0 = spec::DERIV_RADIUS;
+    let r = spec::SMOOTH_RADIUS;
+    let wk = spec::SMOOTH;
+    // Products on the moments' valid region.
+    let mut pxx = vec![0i64; w * h];
+    let mut pyy = vec![0i64; w * h];
+    let mut pxy = vec![0i64; w * h];
+    for y in r0..h - r0 {
+        for x in r0..w - r0 {
+            let i = y * w + x;
+            let gx = rsym(ix[i] as i64, spec::G_SHIFT);
+            let gy = rsym(iy[i] as i64, spec::G_SHIFT);
+            pxx[i] = gx * gx;
+            pyy[i] = gy * gy;
+            pxy[i] = gx * gy;
+        }
+    }
+    // Vertical then horizontal binomial pass.
+    let m = r0 + r;
+    let mut vxx = vec![0i64; w * h];
+    let mut vyy = vec![0i64; w * h];
+    let mut vxy = vec![0i64; w * h];
+    for y in m..h - m {
+        for (j, &wj) in wk.iter().enumerate() {
+            let row = (y + j - r) * w;
+            for x in r0..w - r0 {
+                vxx[y * w + x] += wj * pxx[row + x];
+                vyy[y * w + x] += wj * pyy[row + x];
+                vxy[y * w + x] += wj * pxy[row + x];
+            }
+        }
+    }
+    let mut sxx = vec![0i32; w * h];
+    let mut syy = vec![0i32; w * h];
+    let mut sxy = vec![0i32; w * h];
+    for y in m..h - m {
+        for x in m..w - m {
+            let (mut axx, mut ayy, mut axy) = (0i64, 0i64, 0i64);
+            for (i, &wi) in wk.iter().enumerate() {
+                let q = y * w + x + i - r;
+                axx += wi * vxx[q];
+                ayy += wi * vyy[q];
+                axy += wi * vxy[q];
+            }
+            let o = y * w + x;
+            sxx[o] = rsym(axx, spec::S_SHIFT) as i32;
+            syy[o] = rsym(ayy, spec::S_SHIFT) as i32;
+            sxy[o] = rsym(axy, spec::S_SHIFT) as i32;
+        }
+    }
+    (sxx, syy, sxy)
+}
+
+/// Stage 4: R = Sxx·Syy − Sxy² − ⌊k·(Sxx+Syy)² / 2^16⌋, score = ⌊R / 2^17⌋.
+/// |R| < 1.7·10^14, so the score fits 31 bits and a sign (SPEC.md §3): the clamp never acts.
+pub fn score_of(sxx: i32, syy: i32, sxy: i32, k: u32) -> i32 {
+    let (a, c, b) = (sxx as i64, syy as i64, sxy as i64);
+    let tr = (a + c) as u64; // a, c >= 0: rounded sums of squares
+    let ktr2 = ((k as u64 * (tr * tr)) >> spec::K_FRAC_BITS) as i64;
+    let r = a * c - b * b - ktr2;
+    (r >> spec::R_SHIFT).clamp(i32::MIN as i64, i32::MAX as i64) as i32
+}
+
+fn harris_score(sxx: &[i32], syy: &[i32], sxy: &[i32], w: usize, h: usize, k: u32) -> Vec<i32> {
+    let m = spec::SCORE_MARGIN;
+    let mut score = vec![0i32; w * h];
+    for y in m..h - m {
+        for x in m..w - m {
+            let i = y * w + x;
+            score[i] = score_of(sxx[i], syy[i], sxy[i], k);
+        }
+    }
+    score
+}
+
+/// Stage 5: a pixel is a corner if its score is above the threshold, strictly greater
+/// than the 12 window neighbours that precede it in raster order and at least as great
+/// as the 12 that follow it (so of equal neighbours the first in raster order wins).
+fn non_max_suppression(score: &[i32], w: usize, h: usize, threshold: u32) -> Vec<bool> {
+    let m = spec::CORNER_MARGIN;
+    let r = spec::NMS_RADIUS as isize;
+    let mut maxima = vec![false; w * h];
+    for y in m..h - m {
+        for x in m..w - m {
+            let s = score[y * w + x];
+            if s as i64 <= threshold as i64 {
+                continue;
+            }
+            let mut is_max = true;
+            'window: for dy in -r..=r {
+                for dx in -r..=r {
+                    let q = score[(y as isize + dy) as usize * w + (x as isize + dx) as usize];
+                    let precedes = dy < 0 || (dy == 0 && dx < 0);
+                    if (precedes && q >= s) || (!precedes && q > s) {
+                        is_max = false;
+                        break 'window;
+                    }
+                }
+            }
+            maxima[y * w + x] = is_max;
+        }
+    }
+    maxima
+}
+
+/// Stage 6: the sub-pixel offset along one axis from the 3x3 score neighbourhood, as the
+/// least-squares paraboloid fit gives it: N = Σ(f₊ − f₋), D = Σ(2f₀ − f₊ − f₋) over the
+/// three lines across the axis; offset = N / (2D) px, in 1/256 px rounded half away from
+/// zero, clamped to ±128 (half a pixel), and 0 when D <= 0.
+pub fn subpixel_offset(n: i64, d: i64) -> i16 {
+    if d <= 0 {
+        return 0;
+    }
+    let clamp = spec::SUBPIXEL_CLAMP as i64;
+    // round(128·|N|/D) = ⌊(256·|N| + D) / 2D⌋
+    let q = ((256 * n.abs() + d) / (2 * d)).min(clamp);
+    (if n < 0 { -q } else { q }) as i16
+}
+
+/// The (N, D) pair of [`subpixel_offset`] for both axes at pixel `i` of a `w`-wide score map.
+pub fn fit_terms(score: &[i32], w: usize, i: usize) -> ((i64, i64), (i64, i64)) {
+    let f = |dx: isize, dy: isize| score[(i as isize + dy * w as isize + dx) as usize] as i64;
+    let (mut nx, mut dxx, mut ny, mut dyy) = (0, 0, 0, 0);
+    for t in -1..=1 {
+        nx += f(1, t) - f(-1, t);
+        dxx += 2 * f(0, t) - f(1, t) - f(-1, t);
+        ny += f(t, 1) - f(t, -1);
+        dyy += 2 * f(t, 0) - f(t, 1) - f(t, -1);
+    }
+    ((nx, dxx), (ny, dyy))
+}
+
+/// All corners of a frame in raster order (before the MAX_CORNERS cap).
+pub fn corners_of(st: &Stages) -> Vec<CornerRecord> {
+    let w = st.width;
+    st.maxima
+        .iter()
+        .enumerate()
+        .filter(|(_, &m)| m)
+        .map(|(i, _)| {
+            let ((nx, dx), (ny, dy)) = fit_terms(&st.score, w, i);
+            CornerRecord {
+                x: (i % w) as u16,
+                y: (i / w) as u16,
+                dx: subpixel_offset(nx, dx),
+                dy: subpixel_offset(ny, dy),
+                score: st.score[i] as u32, // > THRESHOLD >= 0
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn subpixel_rounding_and_clamp() {
+        assert_eq!(subpixel_offset(0, 10), 0);
+        assert_eq!(subpixel_offset(5, 0), 0);
+        assert_eq!(subpixel_offset(5, -3), 0);
+        // 128·1/4 = 32
+        assert_eq!(subpixel_offset(1, 4), 32);
+        assert_eq!(subpixel_offset(-1, 4), -32);
+        // 128·1/3 = 42.67 -> 43
+        assert_eq!(subpixel_offset(1, 3), 43);
+        // 128·1/256 = 0.5 -> 1 (half away from zero)
+        assert_eq!(subpixel_offset(1, 256), 1);
+        assert_eq!(subpixel_offset(-1, 256), -1);
+        // |N| > D clamps to half a pixel
+        assert_eq!(subpixel_offset(10, 3), 128);
+        assert_eq!(subpixel_offset(-10, 3), -128);
+    }
+
+    #[test]
+    fn score_by_hand() {
+        // R = 100·100 − 0 − ⌊2621·200²/65536⌋ = 10000 − 1599 = 8401, >> 17 = 0
+        assert_eq!(score_of(100, 100, 0, 2621), 0);
+        // Sxx = Syy = 2^20: R = 2^40 − ⌊2621·2^42/2^16⌋ = 2^40 − 2621·2^26
+        let r = (1i64 << 40) - 2621 * (1i64 << 26);
+        assert_eq!(score_of(1 << 20, 1 << 20, 0, 2621), (r >> 17) as i32);
+        // An edge (Syy = 0) scores negative: −⌊2621·2^40/2^16⌋ >> 17 = −2621·2^7.
+        assert_eq!(score_of(1 << 20, 0, 0, 2621), -2621 * 128);
+        // Floor, not truncation, for negative R.
+        assert_eq!(score_of(0, 0, 1, 0), -1);
+        // The extremes of the moments stay inside 32 bits without the clamp acting.
+        let s = 13_004_500;
+        assert_eq!(score_of(s, s, 0, 0) as i64, (s as i64 * s as i64) >> 17);
+        // Sxy = Sxx = Syy: det = 0 and R = −⌊k·T²/2^16⌋ is the most negative score.
+        let worst = -(((16383 * (2 * s as u64).pow(2)) >> 16) as i64);
+        assert_eq!(score_of(s, s, s, 16383) as i64, worst >> 17);
+        assert!(worst >> 17 > i32::MIN as i64);
+    }
+}

@@ -1,0 +1,96 @@
+//! The numbers of `hw/SPEC.md`, in one place. The RTL takes the same values as
+//! parameters; changing one here is a change of the spec, and of the RTL.
+
+/// 7-tap smoothing half of the Sobel-7 pair, `[1 6 15 20 15 6 1]` (sum 64).
+pub const DERIV_SMOOTH: [i32; 7] = [1, 6, 15, 20, 15, 6, 1];
+/// 7-tap derivative half of the Sobel-7 pair, `[-1 -4 -5 0 5 4 1]` (sum of |taps| 20).
+pub const DERIV_DIFF: [i32; 7] = [-1, -4, -5, 0, 5, 4, 1];
+/// Radius of the derivative kernels.
+pub const DERIV_RADIUS: usize = 3;
+
+/// 5-tap binomial used twice (rows, columns) for the second-moment smoothing (sum 16, 2-D sum 256).
+pub const SMOOTH: [i64; 5] = [1, 4, 6, 4, 1];
+/// Radius of the smoothing kernel.
+pub const SMOOTH_RADIUS: usize = 2;
+
+/// Non-max suppression window radius (5x5 window).
+pub const NMS_RADIUS: usize = 2;
+
+/// Ix, Iy are rounded by this many bits before squaring: G = rsym(I, G_SHIFT).
+pub const G_SHIFT: u32 = 3;
+/// Smoothed moments are rounded by this many bits: S = rsym(sum, S_SHIFT).
+pub const S_SHIFT: u32 = 15;
+/// The Harris response is shifted right (floor) by this many bits to make the score.
+pub const R_SHIFT: u32 = 17;
+/// k is Q0.16; the k·trace² product is shifted right (floor) by this many bits.
+pub const K_FRAC_BITS: u32 = 16;
+/// Largest legal k register value (k < 0.25).
+pub const K_MAX: u32 = (1 << 14) - 1;
+
+/// Sub-pixel offsets are in units of 1/SUBPIXEL_ONE px.
+pub const SUBPIXEL_ONE: i32 = 256;
+/// Sub-pixel offsets are clamped to ±SUBPIXEL_CLAMP (half a pixel).
+pub const SUBPIXEL_CLAMP: i32 = 128;
+
+/// Distance from the frame edge of the first pixel with a defined score (3 + 2).
+pub const SCORE_MARGIN: usize = DERIV_RADIUS + SMOOTH_RADIUS;
+/// Distance from the frame edge of the first pixel that can be a corner (its
+/// 3x3 fit neighbourhood lies inside the scored region).
+pub const CORNER_MARGIN: usize = SCORE_MARGIN + 1;
+
+/// Smallest legal frame side.
+pub const MIN_SIDE: u32 = 16;
+/// Largest legal frame side (the RTL's MAX_WIDTH and MAX_HEIGHT defaults).
+pub const MAX_SIDE: u32 = 2048;
+
+/// Default k, 0.04 in Q0.16 (Vitis Vision maps 0.04 to the same 2621).
+pub const DEFAULT_K: u32 = 2621;
+/// Default score threshold (score units, see SPEC.md §4).
+pub const DEFAULT_THRESHOLD: u32 = 5_000;
+/// Default cap on corner records per frame.
+pub const DEFAULT_MAX_CORNERS: u32 = 8192;
+
+/// Symmetric rounding right shift: round half away from zero. Keeps `rsym(-v) == -rsym(v)`,
+/// so that mirrored and rotated frames give mirrored and rotated results bit for bit.
+#[inline]
+pub fn rsym(v: i64, shift: u32) -> i64 {
+    let half = 1i64 << (shift - 1);
+    if v >= 0 {
+        (v + half) >> shift
+    } else {
+        -((-v + half) >> shift)
+    }
+}
+
+/// Register stages and column latency of the RTL pipeline, in cycles (SPEC.md §6).
+pub const PIPE_LATENCY: u32 = 64;
+
+/// Cycles between the last input pixel and the end-of-frame record when nothing stalls:
+/// one row of flush (the NMS window's last score row lies one row below the last row
+/// the input can give) plus the pipeline latency.
+pub fn tail_cycles(width: u32) -> u32 {
+    width + PIPE_LATENCY
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rsym_rounds_half_away_from_zero() {
+        assert_eq!(rsym(4, 3), 1);
+        assert_eq!(rsym(3, 3), 0);
+        assert_eq!(rsym(-4, 3), -1);
+        assert_eq!(rsym(-3, 3), 0);
+        assert_eq!(rsym(12, 3), 2);
+        assert_eq!(rsym(-12, 3), -2);
+        assert_eq!(rsym(11, 3), 1);
+    }
+
+    #[test]
+    fn kernels_have_the_documented_sums() {
+        assert_eq!(DERIV_SMOOTH.iter().sum::<i32>(), 64);
+        assert_eq!(DERIV_DIFF.iter().map(|t| t.abs()).sum::<i32>(), 20);
+        assert_eq!(SMOOTH.iter().sum::<i64>(), 16);
+    }
+}
