@@ -1,1 +1,25 @@
 //! # harrier-runtime
+//!
+//! The runtime around the harrier Harris cores: frames, backends, and the results a
+//! visual-odometry consumer reads.
+//!
+//! ```
+//! use harrier_runtime::{backend, frame::Frame};
+//! use harrier_sim::Config;
+//!
+//! let mut pixels = vec![0u8; 64 * 64];
+//! for y in 16..48 {
+//!     for x in 16..48 {
+//!         pixels[y * 64 + x] = 255;
+//!     }
+//! }
+//! let frame = Frame::new(64, 64, pixels).unwrap();
+//! let det = backend::detect(backend::BackendKind::Sim, &frame, &Config::new(64, 64), 0);
+//! assert_eq!(det.corners.len(), 4);
+//! assert!((det.corners[0].x - 16.0).abs() < 1.0);
+//! ```
+
+pub mod backend;
+pub mod detection;
+pub mod frame;
+pub mod overlay;

@@ -1,1 +1,131 @@
-fn main() {}
+//! `harrier`: the command line of the harrier runtime.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+
+use harrier_runtime::backend::{self, BackendKind};
+use harrier_runtime::frame::Frame;
+use harrier_runtime::overlay;
+use harrier_sim::{spec, Config};
+
+/// Exit code for bad input or a failed run.
+const EXIT_FAILURE: u8 = 1;
+/// Exit code for a command line that does not parse.
+const EXIT_USAGE: u8 = 2;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "harrier",
+    version,
+    about = "Harris corners on the harrier pipeline (FPGA, bit-exact model or CPU)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Detect the corners of one image and print them.
+    Detect(DetectArgs),
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Format {
+    Json,
+    Csv,
+}
+
+#[derive(clap::Args, Debug)]
+struct DetectArgs {
+    /// The image: PNG, JPEG or PGM/PPM (colour is converted to luma).
+    image: PathBuf,
+    /// The pipeline that computes the corners.
+    #[arg(long, value_enum, default_value = "sim")]
+    backend: BackendKind,
+    /// Output format on stdout.
+    #[arg(long, value_enum, default_value = "json")]
+    format: Format,
+    /// Score threshold in score units (hw/SPEC.md §4): an integer 0..=4294967295.
+    #[arg(long, allow_hyphen_values = true, default_value_t = spec::DEFAULT_THRESHOLD.to_string())]
+    threshold: String,
+    /// Harris k, a real number in [0, 0.25).
+    #[arg(long, default_value_t = 0.04)]
+    k: f64,
+    /// At most this many corners (the rest set `overflow`).
+    #[arg(long, default_value_t = spec::DEFAULT_MAX_CORNERS)]
+    max_corners: u32,
+    /// Also write the image with the corners drawn on it to this PNG.
+    #[arg(long)]
+    overlay: Option<PathBuf>,
+}
+
+fn parse_threshold(s: &str) -> Result<u32> {
+    match s.trim().parse::<u32>() {
+        Ok(t) => Ok(t),
+        Err(_) => bail!(
+            "invalid threshold '{s}': expected an integer from 0 to {}",
+            u32::MAX
+        ),
+    }
+}
+
+fn detect(args: &DetectArgs) -> Result<()> {
+    let threshold = parse_threshold(&args.threshold)?;
+    let Some(k) = Config::k_from_f64(args.k) else {
+        bail!("invalid k {}: expected a real number in [0, 0.25)", args.k);
+    };
+    let frame = Frame::load(&args.image)?;
+    let cfg = Config::new(frame.width, frame.height)
+        .with_threshold(threshold)
+        .with_k(k)
+        .with_max_corners(args.max_corners);
+    let det = backend::detect(args.backend, &frame, &cfg, 0);
+    let text = match args.format {
+        Format::Json => serde_json::to_string(&det)? + "\n",
+        Format::Csv => det.to_csv(),
+    };
+    if let Some(path) = &args.overlay {
+        overlay::render(&frame, &det)
+            .save_with_format(path, image::ImageFormat::Png)
+            .with_context(|| format!("cannot write overlay {}", path.display()))?;
+    }
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .context("cannot write to stdout")?;
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            // --help, --version
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            let msg = e.to_string();
+            let first = msg.lines().next().unwrap_or("invalid command line");
+            eprintln!(
+                "harrier: {} (see 'harrier --help')",
+                first.trim_start_matches("error: ")
+            );
+            return ExitCode::from(EXIT_USAGE);
+        }
+    };
+    let result = match &cli.command {
+        Command::Detect(args) => detect(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("harrier: error: {e:#}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}

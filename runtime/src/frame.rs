@@ -1,0 +1,115 @@
+//! Frames as the pipeline takes them: 8-bit luma, row-major, with their size.
+
+use std::path::Path;
+
+use harrier_sim::spec;
+
+/// One 8-bit grayscale frame.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Frame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width * height` luma bytes, row-major.
+    pub pixels: Vec<u8>,
+}
+
+/// Why a frame cannot be had or used.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// The file could not be read.
+    #[error("cannot read {path}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not an image this build decodes (PNG, JPEG, PGM/PPM).
+    #[error("{path} is not a readable image: {reason}")]
+    Decode {
+        /// The file.
+        path: String,
+        /// What the decoder said.
+        reason: String,
+    },
+    /// The frame size is outside what the pipeline takes.
+    #[error("frame is {width}x{height}; the pipeline takes {min}x{min} up to {max}x{max}")]
+    Size {
+        /// Width.
+        width: u32,
+        /// Height.
+        height: u32,
+        /// Smallest side.
+        min: u32,
+        /// Largest side.
+        max: u32,
+    },
+    /// The pixel buffer does not match the size.
+    #[error("{got} bytes for a {width}x{height} frame (expected {expected})")]
+    Length {
+        /// Width.
+        width: u32,
+        /// Height.
+        height: u32,
+        /// Expected byte count.
+        expected: usize,
+        /// Bytes given.
+        got: usize,
+    },
+}
+
+impl Frame {
+    /// A frame from raw luma bytes, checked against the pipeline's size limits.
+    pub fn new(width: u32, height: u32, pixels: Vec<u8>) -> Result<Self, FrameError> {
+        let expected = width as usize * height as usize;
+        if pixels.len() != expected {
+            return Err(FrameError::Length {
+                width,
+                height,
+                expected,
+                got: pixels.len(),
+            });
+        }
+        let f = Frame {
+            width,
+            height,
+            pixels,
+        };
+        f.check_size()?;
+        Ok(f)
+    }
+
+    /// Checks the size against the spec's limits.
+    pub fn check_size(&self) -> Result<(), FrameError> {
+        let legal = spec::MIN_SIDE..=spec::MAX_SIDE;
+        if legal.contains(&self.width) && legal.contains(&self.height) {
+            Ok(())
+        } else {
+            Err(FrameError::Size {
+                width: self.width,
+                height: self.height,
+                min: spec::MIN_SIDE,
+                max: spec::MAX_SIDE,
+            })
+        }
+    }
+
+    /// Reads a PNG, JPEG or PGM/PPM file; colour is converted to luma
+    /// (ITU-R 601-2: L = (299 R + 587 G + 114 B) / 1000, as the `image` crate does).
+    pub fn load(path: &Path) -> Result<Self, FrameError> {
+        let name = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|source| FrameError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        let img = image::load_from_memory(&bytes).map_err(|e| FrameError::Decode {
+            path: name,
+            reason: e.to_string(),
+        })?;
+        let luma = img.to_luma8();
+        let (width, height) = luma.dimensions();
+        Frame::new(width, height, luma.into_raw())
+    }
+}
