@@ -286,31 +286,68 @@ fn non_max_suppression(score: &[i32], w: usize, h: usize, threshold: u32) -> Vec
     maxima
 }
 
-/// Stage 6: the sub-pixel offset along one axis from the 3x3 score neighbourhood, as the
-/// least-squares paraboloid fit gives it: N = Σ(f₊ − f₋), D = Σ(2f₀ − f₊ − f₋) over the
-/// three lines across the axis; offset = N / (2D) px, in 1/256 px rounded half away from
-/// zero, clamped to ±128 (half a pixel), and 0 when D <= 0.
-pub fn subpixel_offset(n: i64, d: i64) -> i16 {
-    if d <= 0 {
-        return 0;
-    }
-    let clamp = spec::SUBPIXEL_CLAMP as i64;
-    // round(128·|N|/D) = ⌊(256·|N| + D) / 2D⌋
-    let q = ((256 * n.abs() + d) / (2 * d)).min(clamp);
-    (if n < 0 { -q } else { q }) as i16
+/// The five sums of the 3x3 paraboloid fit around a corner (SPEC.md §5): the kernels
+/// Kn (x and y), Kd (x and y) and the cross kernel Kq applied to the clamped scores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FitTerms {
+    /// Σ(h₊ − h₋) across columns (6b of the fit).
+    pub nx: i64,
+    /// Σ(h₊ − h₋) across rows.
+    pub ny: i64,
+    /// Σ(2h₀ − h₊ − h₋) along x (−6 times the fit's u² coefficient).
+    pub dx: i64,
+    /// Σ(2h₀ − h₊ − h₋) along y.
+    pub dy: i64,
+    /// h(1,1) + h(−1,−1) − h(1,−1) − h(−1,1) (4 times the fit's xy coefficient).
+    pub q: i64,
 }
 
-/// The (N, D) pair of [`subpixel_offset`] for both axes at pixel `i` of a `w`-wide score map.
-pub fn fit_terms(score: &[i32], w: usize, i: usize) -> ((i64, i64), (i64, i64)) {
-    let f = |dx: isize, dy: isize| score[(i as isize + dy * w as isize + dx) as usize] as i64;
-    let (mut nx, mut dxx, mut ny, mut dyy) = (0, 0, 0, 0);
+/// The fit sums at pixel `i` of a `w`-wide score map. Neighbours are clamped from below at
+/// −f₀ (the corner's own score), so a deep edge valley next to a corner cannot dominate.
+pub fn fit_terms(score: &[i32], w: usize, i: usize) -> FitTerms {
+    let f0 = score[i] as i64;
+    let h = |dx: isize, dy: isize| {
+        (score[(i as isize + dy * w as isize + dx) as usize] as i64).max(-f0)
+    };
+    let (mut nx, mut dx, mut ny, mut dy) = (0, 0, 0, 0);
     for t in -1..=1 {
-        nx += f(1, t) - f(-1, t);
-        dxx += 2 * f(0, t) - f(1, t) - f(-1, t);
-        ny += f(t, 1) - f(t, -1);
-        dyy += 2 * f(t, 0) - f(t, 1) - f(t, -1);
+        nx += h(1, t) - h(-1, t);
+        dx += 2 * h(0, t) - h(1, t) - h(-1, t);
+        ny += h(t, 1) - h(t, -1);
+        dy += 2 * h(t, 0) - h(t, 1) - h(t, -1);
     }
-    ((nx, dxx), (ny, dyy))
+    let q = h(1, 1) + h(-1, -1) - h(1, -1) - h(-1, 1);
+    FitTerms { nx, ny, dx, dy, q }
+}
+
+/// Fraction bits the fit sums keep: they are shifted so that the corner's score fits 14 bits.
+pub const FIT_BITS: u32 = 14;
+
+/// Stage 6: the sub-pixel offset (dx, dy) in 1/256 px of the least-squares paraboloid
+/// a + bu + cv + du² + ev² + guv over the 3x3 clamped scores:
+/// u* = (8·Dy·Nx + 6·Q·Ny) / (16·Dx·Dy − 9·Q²), v* = (8·Dx·Ny + 6·Q·Nx) / (same), computed on
+/// the sums rounded by s = max(0, bitlen(f₀) − 14) bits (rsym); rounded half up in magnitude,
+/// clamped to ±128 (half a pixel), and (0, 0) where the paraboloid has no maximum.
+pub fn subpixel_offsets(f0: i32, t: &FitTerms) -> (i16, i16) {
+    let bitlen = 32 - (f0.max(0) as u32).leading_zeros();
+    let s = bitlen.saturating_sub(FIT_BITS);
+    // rsym keeps the fit odd under mirroring and rotation, as everywhere else.
+    let r = |v: i64| if s == 0 { v } else { rsym(v, s) };
+    let (nx, ny, dx, dy, q) = (r(t.nx), r(t.ny), r(t.dx), r(t.dy), r(t.q));
+    let den = 16 * dx * dy - 9 * q * q;
+    if dx <= 0 || den <= 0 {
+        return (0, 0);
+    }
+    let num_x = 8 * dy * nx + 6 * q * ny;
+    let num_y = 8 * dx * ny + 6 * q * nx;
+    (quantise_offset(num_x, den), quantise_offset(num_y, den))
+}
+
+/// sign(num) · min(128, round(256·|num| / den)), den > 0: ⌊(512·|num| + den) / 2den⌋.
+pub fn quantise_offset(num: i64, den: i64) -> i16 {
+    let clamp = spec::SUBPIXEL_CLAMP as i64;
+    let q = ((512 * num.abs() + den) / (2 * den)).min(clamp);
+    (if num < 0 { -q } else { q }) as i16
 }
 
 /// All corners of a frame in raster order (before the MAX_CORNERS cap).
@@ -321,12 +358,12 @@ pub fn corners_of(st: &Stages) -> Vec<CornerRecord> {
         .enumerate()
         .filter(|(_, &m)| m)
         .map(|(i, _)| {
-            let ((nx, dx), (ny, dy)) = fit_terms(&st.score, w, i);
+            let (dx, dy) = subpixel_offsets(st.score[i], &fit_terms(&st.score, w, i));
             CornerRecord {
                 x: (i % w) as u16,
                 y: (i / w) as u16,
-                dx: subpixel_offset(nx, dx),
-                dy: subpixel_offset(ny, dy),
+                dx,
+                dy,
                 score: st.score[i] as u32, // > THRESHOLD >= 0
             }
         })
@@ -339,20 +376,53 @@ mod tests {
 
     #[test]
     fn subpixel_rounding_and_clamp() {
-        assert_eq!(subpixel_offset(0, 10), 0);
-        assert_eq!(subpixel_offset(5, 0), 0);
-        assert_eq!(subpixel_offset(5, -3), 0);
-        // 128·1/4 = 32
-        assert_eq!(subpixel_offset(1, 4), 32);
-        assert_eq!(subpixel_offset(-1, 4), -32);
-        // 128·1/3 = 42.67 -> 43
-        assert_eq!(subpixel_offset(1, 3), 43);
-        // 128·1/256 = 0.5 -> 1 (half away from zero)
-        assert_eq!(subpixel_offset(1, 256), 1);
-        assert_eq!(subpixel_offset(-1, 256), -1);
-        // |N| > D clamps to half a pixel
-        assert_eq!(subpixel_offset(10, 3), 128);
-        assert_eq!(subpixel_offset(-10, 3), -128);
+        assert_eq!(quantise_offset(0, 10), 0);
+        // 256·1/4 = 64
+        assert_eq!(quantise_offset(1, 4), 64);
+        assert_eq!(quantise_offset(-1, 4), -64);
+        // 256·1/3 = 85.33 -> 85; 256·1/6 = 42.67 -> 43
+        assert_eq!(quantise_offset(1, 3), 85);
+        assert_eq!(quantise_offset(1, 6), 43);
+        // 256·1/512 = 0.5 -> 1 (half away from zero)
+        assert_eq!(quantise_offset(1, 512), 1);
+        assert_eq!(quantise_offset(-1, 512), -1);
+        // beyond half a pixel: clamped
+        assert_eq!(quantise_offset(10, 3), 128);
+        assert_eq!(quantise_offset(-10, 3), -128);
+    }
+
+    #[test]
+    fn paraboloid_fit_by_hand() {
+        // f = 1000 − 10(u − 0.25)² − 10v² sampled on the 3x3 grid: the fit is exact, u* = 0.25.
+        let f = |u: f64, v: f64| (1000.0 - 10.0 * (u - 0.25).powi(2) - 10.0 * v * v).round() as i32;
+        let w = 3;
+        let score: Vec<i32> = (0..9)
+            .map(|i| f((i % 3) as f64 - 1.0, (i / 3) as f64 - 1.0))
+            .collect();
+        let t = fit_terms(&score, w, 4);
+        assert_eq!(t.q, 0);
+        assert_eq!(subpixel_offsets(score[4], &t), (64, 0));
+        // A tilted paraboloid: the cross term moves the maximum off the axes.
+        let g = |u: f64, v: f64| {
+            (50_000.0 - 400.0 * u * u - 400.0 * v * v + 300.0 * u * v + 120.0 * u) as i32
+        };
+        let score: Vec<i32> = (0..9)
+            .map(|i| g((i % 3) as f64 - 1.0, (i / 3) as f64 - 1.0))
+            .collect();
+        let t = fit_terms(&score, w, 4);
+        // Hessian [−800 300; 300 −800], gradient (120, 0): u* = 0.1745, v* = 0.0654.
+        assert_eq!(subpixel_offsets(score[4], &t), (45, 17));
+        // No maximum (a saddle): no offset.
+        let saddle: Vec<i32> = (0..9)
+            .map(|i| {
+                let (u, v) = ((i % 3) as i32 - 1, (i / 3) as i32 - 1);
+                100 + 10 * u * u - 10 * v * v
+            })
+            .collect();
+        assert_eq!(
+            subpixel_offsets(saddle[4], &fit_terms(&saddle, w, 4)),
+            (0, 0)
+        );
     }
 
     #[test]

@@ -97,25 +97,30 @@ pub fn detect(p: &[u8], w: usize, h: usize, threshold: f64, k: f64) -> Vec<Float
             if !is_max {
                 continue;
             }
-            let (mut nx, mut dxx, mut ny, mut dyy) = (0f64, 0f64, 0f64, 0f64);
+            // The same paraboloid fit as the model (neighbours clamped at −f₀), unshifted.
+            let h = |dx: isize, dy: isize| at(dx, dy).max(-s);
+            let (mut nx, mut dx, mut ny, mut dy) = (0f64, 0f64, 0f64, 0f64);
             for t in -1..=1 {
-                nx += at(1, t) - at(-1, t);
-                dxx += 2.0 * at(0, t) - at(1, t) - at(-1, t);
-                ny += at(t, 1) - at(t, -1);
-                dyy += 2.0 * at(t, 0) - at(t, 1) - at(t, -1);
+                nx += h(1, t) - h(-1, t);
+                dx += 2.0 * h(0, t) - h(1, t) - h(-1, t);
+                ny += h(t, 1) - h(t, -1);
+                dy += 2.0 * h(t, 0) - h(t, 1) - h(t, -1);
             }
-            let off = |n: f64, d: f64| {
-                if d > 0.0 {
-                    (n / (2.0 * d)).clamp(-0.5, 0.5)
-                } else {
-                    0.0
-                }
+            let q = h(1, 1) + h(-1, -1) - h(1, -1) - h(-1, 1);
+            let den = 16.0 * dx * dy - 9.0 * q * q;
+            let (ox, oy) = if dx > 0.0 && den > 0.0 {
+                (
+                    ((8.0 * dy * nx + 6.0 * q * ny) / den).clamp(-0.5, 0.5),
+                    ((8.0 * dx * ny + 6.0 * q * nx) / den).clamp(-0.5, 0.5),
+                )
+            } else {
+                (0.0, 0.0)
             };
             out.push(FloatCorner {
                 xi: x,
                 yi: y,
-                x: x as f64 + off(nx, dxx),
-                y: y as f64 + off(ny, dyy),
+                x: x as f64 + ox,
+                y: y as f64 + oy,
                 score: s,
             });
         }

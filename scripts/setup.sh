@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Installs what the build and the tests need, when it is missing: the RTL tools (Verilator,
+# Icarus Verilog, Yosys), the device-tree compiler, the ARM cross toolchain and qemu-user
+# (Debian packages), and the Rust pieces (rustfmt, clippy, the Zynq's armv7 target).
+set -euo pipefail
+
+pkgs=()
+need() { command -v "$1" >/dev/null 2>&1 || pkgs+=("$2"); }
+need verilator verilator
+need iverilog iverilog
+need yosys yosys
+need dtc device-tree-compiler
+need arm-linux-gnueabihf-gcc gcc-arm-linux-gnueabihf
+need qemu-arm qemu-user
+need python3 python3
+[ -e /usr/arm-linux-gnueabihf/lib/libc.so.6 ] || pkgs+=(libc6-dev-armhf-cross)
+if [ ${#pkgs[@]} -gt 0 ]; then
+  echo "setup: installing ${pkgs[*]}"
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO=sudo
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${pkgs[@]}" >/dev/null
+fi
+
+if command -v rustup >/dev/null 2>&1; then
+  for c in rustfmt clippy; do
+    rustup component list --installed 2>/dev/null | grep -q "^$c" || rustup component add "$c"
+  done
+  rustup target list --installed | grep -q '^armv7-unknown-linux-gnueabihf$' \
+    || rustup target add armv7-unknown-linux-gnueabihf
+fi
