@@ -1,0 +1,172 @@
+//! `harrier detect` end to end, through the binary: every shared image on both backends,
+//! the JSON and CSV contracts, the overlay, and one-line errors for bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn harrier(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_harrier"))
+        .args(args)
+        .output()
+        .expect("run harrier")
+}
+
+fn shared_images() -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/images");
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .expect("shared images")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .collect();
+    v.sort();
+    v
+}
+
+fn shared_image(name: &str) -> PathBuf {
+    shared_images()
+        .into_iter()
+        .find(|p| p.ends_with(name))
+        .unwrap()
+}
+
+fn one_error_line(out: &Output) -> String {
+    assert!(!out.status.success(), "expected failure");
+    let err = String::from_utf8(out.stderr.clone()).unwrap();
+    assert_eq!(err.lines().count(), 1, "one line on stderr: {err:?}");
+    assert!(out.stdout.is_empty());
+    err
+}
+
+#[test]
+fn every_shared_image_on_both_backends() {
+    let images = shared_images();
+    assert!(images.len() >= 20);
+    for img in &images {
+        let path = img.to_str().unwrap();
+        let (w, h) = image::image_dimensions(img).unwrap();
+        let mut counts = Vec::new();
+        for backend in ["sim", "cpu"] {
+            let out = harrier(&["detect", path, "--backend", backend]);
+            assert!(
+                out.status.success(),
+                "{path} {backend}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            assert_eq!(v["backend"], backend);
+            assert_eq!(v["width"].as_u64(), Some(w as u64));
+            assert_eq!(v["height"].as_u64(), Some(h as u64));
+            let corners = v["corners"].as_array().unwrap();
+            assert!(!corners.is_empty(), "{path} {backend}: no corners");
+            for c in corners {
+                let (x, y) = (c["x"].as_f64().unwrap(), c["y"].as_f64().unwrap());
+                // Corners stand 6 px inside the frame, up to half a pixel of sub-pixel offset.
+                assert!(x >= 5.5 && x <= w as f64 - 6.5, "{path}: x = {x}");
+                assert!(y >= 5.5 && y <= h as f64 - 6.5, "{path}: y = {y}");
+                assert!(c["score"].as_f64().unwrap() > 5000.0);
+            }
+            assert_eq!(v["overflow"], false);
+            assert_eq!(
+                v["frame"]["corners"].as_u64(),
+                Some(corners.len() as u64)
+            );
+            counts.push(corners.len() as f64);
+        }
+        // The model keeps >= 99% of the float corners (hw/SPEC.md §7).
+        let (s, c) = (counts[0], counts[1]);
+        assert!((s - c).abs() <= 0.01 * c.max(s), "{path}: sim {s} vs cpu {c}");
+    }
+}
+
+#[test]
+fn json_matches_the_model_and_csv_matches_json() {
+    let img = shared_image("wide_sail_1241x376.png");
+    let path = img.to_str().unwrap();
+    let args = ["detect", path, "--threshold", "20000", "--max-corners", "100"];
+    let out = harrier(&args);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let luma = image::open(&img).unwrap().to_luma8();
+    let cfg = harrier_sim::Config::new(1241, 376)
+        .with_threshold(20000)
+        .with_max_corners(100);
+    let model = harrier_sim::model::run_frame(luma.as_raw(), &cfg, 0);
+    let corners = v["corners"].as_array().unwrap();
+    assert_eq!(corners.len(), 100);
+    assert_eq!(v["overflow"], true);
+    assert_eq!(v["frame"]["overflow"], true);
+    assert_eq!(v["frame"]["detected"].as_u64(), Some(model.detected as u64));
+    for (c, m) in corners.iter().zip(&model.corners) {
+        assert_eq!(c["x"].as_f64().unwrap(), m.x_subpixel());
+        assert_eq!(c["y"].as_f64().unwrap(), m.y_subpixel());
+        assert_eq!(c["score"].as_f64().unwrap(), m.score as f64);
+    }
+    let mut csv_args = args.to_vec();
+    csv_args.extend(["--format", "csv"]);
+    let text = String::from_utf8(harrier(&csv_args).stdout).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("x,y,score"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|t| t.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), corners.len());
+    for (row, c) in rows.iter().zip(corners) {
+        let want = ["x", "y", "score"].map(|k| c[k].as_f64().unwrap());
+        assert_eq!(row[..], want[..]);
+    }
+}
+
+#[test]
+fn overlay_is_a_png_of_the_frame_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("overlay.png");
+    let img = shared_image("skimage_checkerboard.png");
+    let out = harrier(&[
+        "detect",
+        img.to_str().unwrap(),
+        "--overlay",
+        png.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let ov = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(ov.dimensions(), (200, 200));
+    // A red ring around each of the 196 corners.
+    let red = ov.pixels().filter(|p| p.0 == [255, 32, 32]).count();
+    assert!(red > 196 * 10, "{red} red pixels");
+}
+
+#[test]
+fn bad_input_gets_one_line_and_a_nonzero_exit() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = one_error_line(&harrier(&["detect", "/no/such/image.png"]));
+    assert!(e.contains("cannot read /no/such/image.png"), "{e}");
+
+    let not_image = dir.path().join("notes.png");
+    std::fs::write(&not_image, b"this is not a picture").unwrap();
+    let e = one_error_line(&harrier(&["detect", not_image.to_str().unwrap()]));
+    assert!(e.contains("not a readable image"), "{e}");
+
+    let small = dir.path().join("small.png");
+    image::GrayImage::new(8, 40).save(&small).unwrap();
+    let e = one_error_line(&harrier(&["detect", small.to_str().unwrap()]));
+    assert!(e.contains("8x40") && e.contains("16x16"), "{e}");
+
+    let large = dir.path().join("large.png");
+    image::GrayImage::new(2049, 16).save(&large).unwrap();
+    let e = one_error_line(&harrier(&["detect", large.to_str().unwrap()]));
+    assert!(e.contains("2049x16"), "{e}");
+
+    let ok = shared_image("skimage_coins.png");
+    let ok = ok.to_str().unwrap();
+    for t in ["-5", "1.5", "abc", "4294967296"] {
+        let out = harrier(&["detect", ok, "--threshold", t]);
+        let e = one_error_line(&out);
+        assert!(e.contains("invalid threshold"), "{t}: {e}");
+        assert_eq!(out.status.code(), Some(1));
+    }
+    let e = one_error_line(&harrier(&["detect", ok, "--k", "0.3"]));
+    assert!(e.contains("invalid k"), "{e}");
+    let out = harrier(&["detect", ok, "--backend", "gpu"]);
+    one_error_line(&out);
+    assert_eq!(out.status.code(), Some(2));
+}

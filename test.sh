@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The project's tests, all of them: `./test.sh` on a fresh machine (it installs what is
+# missing first). One build directory is shared by every step so nothing is built twice.
+set -euo pipefail
+cd "$(dirname "$0")"
+export CARGO_TERM_COLOR=never
+
+scripts/setup.sh
+
+step() { printf '\n=== %s\n' "$*"; }
+
+step "Rust workspace (harrier-sim, harrier-driver, harrier-runtime)"
+cargo test --workspace
+
+for s in hw/run-tests.sh driver/run-arm-tests.sh bitstreams/check.sh; do
+  step "$s"
+  bash "$s"
+done
