@@ -1,0 +1,531 @@
+//! A [`Core`]: one AXI DMA, one Harris core, their interrupts and their two DMA buffers.
+//! It runs a frame end to end and recovers from faults by a soft reset of both.
+
+use std::time::{Duration, Instant};
+
+use harrier_sim::record::RECORD_BYTES;
+use harrier_sim::{decode_frame, Config, FrameRecords};
+
+use crate::axi_dma::{AxiDma, Channel};
+use crate::dmabuf::DmaBuffer;
+use crate::error::{DriverError, Result};
+use crate::hal::{Interrupt, Platform};
+use crate::harris::{Counters, HarrisCore};
+use crate::manifest::CoreEntry;
+
+/// How the driver waits for a transfer to finish.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitMode {
+    /// Sleep on the UIO interrupts (the DMA's, then the core's), re-enabling before each wait.
+    Interrupt,
+    /// Poll the status registers.
+    Poll,
+}
+
+/// Tunables of a [`Core`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CoreOptions {
+    /// Longest time a frame may take, from arming the DMA to the end-of-frame record.
+    pub timeout: Duration,
+    /// Longest time a DMA soft reset or start may take.
+    pub reset_timeout: Duration,
+    /// Interrupts or polling.
+    pub wait: WaitMode,
+}
+
+impl Default for CoreOptions {
+    fn default() -> Self {
+        CoreOptions {
+            timeout: Duration::from_millis(500),
+            reset_timeout: Duration::from_millis(50),
+            wait: WaitMode::Interrupt,
+        }
+    }
+}
+
+/// What a [`Core`] has seen since it was opened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CoreStats {
+    /// Frames that returned records.
+    pub frames_ok: u64,
+    /// Frames that returned an error.
+    pub frames_failed: u64,
+    /// Soft resets of the DMA and the core after a fault.
+    pub recoveries: u64,
+    /// Interrupts that came with nothing to do.
+    pub spurious_interrupts: u64,
+    /// Completions found by the final status check after an interrupt never came.
+    pub missed_interrupts: u64,
+}
+
+/// One frame's result with the details.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameReport {
+    /// The decoded records.
+    pub records: FrameRecords,
+    /// The core's counters after the frame.
+    pub counters: Counters,
+    /// Bytes the S2MM channel wrote (S2MM_LENGTH).
+    pub s2mm_bytes: usize,
+    /// Wall time from arming the DMA to the records.
+    pub elapsed: Duration,
+}
+
+/// One Harris core with its DMA: owned once (a second opener of its devices gets
+/// [`DriverError::Busy`]). `Core` is `Send`: move it to the thread that drives it.
+#[derive(Debug)]
+pub struct Core {
+    name: String,
+    hw: Hw,
+    input: DmaBuffer,
+    output: DmaBuffer,
+    config: Option<Config>,
+    needs_recovery: bool,
+}
+
+/// The registers and interrupts of a core, apart from its buffers (so that a buffer can
+/// be lent to the device while the driver works the registers).
+#[derive(Debug)]
+struct Hw {
+    dma: AxiDma,
+    harris: HarrisCore,
+    dma_irq: Box<dyn Interrupt>,
+    core_irq: Box<dyn Interrupt>,
+    options: CoreOptions,
+    stats: CoreStats,
+}
+
+/// The result of one status check while waiting.
+enum Progress {
+    Done,
+    Moved,
+    Nothing,
+}
+
+impl Core {
+    /// Opens a core's devices from its manifest entry, checks its identity, resets the
+    /// DMA and the core and starts the DMA.
+    pub fn open(entry: &CoreEntry, platform: &dyn Platform, options: CoreOptions) -> Result<Core> {
+        let dma_dev = platform.open_uio(&entry.dma_uio)?;
+        let core_dev = platform.open_uio(&entry.core_uio)?;
+        let input = DmaBuffer::new(platform.open_buffer(&entry.input_buffer)?);
+        let output = DmaBuffer::new(platform.open_buffer(&entry.output_buffer)?);
+        let harris = HarrisCore::new(
+            entry.name.clone(),
+            core_dev.regs,
+            entry.id,
+            entry.version,
+            entry.caps,
+        )?;
+        let dma = AxiDma::new(entry.name.clone(), dma_dev.regs, entry.dma_length_bits)?;
+        let mut core = Core {
+            name: entry.name.clone(),
+            hw: Hw {
+                dma,
+                harris,
+                dma_irq: dma_dev.irq,
+                core_irq: core_dev.irq,
+                options,
+                stats: CoreStats::default(),
+            },
+            input,
+            output,
+            config: None,
+            needs_recovery: false,
+        };
+        core.reset()?;
+        Ok(core)
+    }
+
+    /// The core's name (from the manifest).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The Harris core's registers and identity.
+    pub fn harris(&self) -> &HarrisCore {
+        &self.hw.harris
+    }
+
+    /// The DMA.
+    pub fn dma(&self) -> &AxiDma {
+        &self.hw.dma
+    }
+
+    /// The options.
+    pub fn options(&self) -> CoreOptions {
+        self.hw.options
+    }
+
+    /// Changes the options (takes effect at the next frame; a change of wait mode at the
+    /// next reset).
+    pub fn set_options(&mut self, options: CoreOptions) -> Result<()> {
+        let mode_changed = options.wait != self.hw.options.wait;
+        self.hw.options = options;
+        if mode_changed {
+            self.recover()?;
+        }
+        Ok(())
+    }
+
+    /// What the core has seen.
+    pub fn stats(&self) -> CoreStats {
+        self.hw.stats
+    }
+
+    /// The configuration of the frames to come.
+    pub fn config(&self) -> Option<&Config> {
+        self.config.as_ref()
+    }
+
+    /// The largest frame (bytes) the input buffer and the DMA's LENGTH allow.
+    pub fn max_frame_bytes(&self) -> usize {
+        self.input.size().min(self.hw.dma.max_transfer())
+    }
+
+    /// Sets WIDTH, HEIGHT, THRESHOLD, K and MAX_CORNERS for the frames to come, after
+    /// checking them against the spec, MAX_SIZE and the buffers.
+    pub fn configure(&mut self, cfg: &Config) -> Result<()> {
+        self.hw.harris.check_config(cfg)?;
+        let pixels = cfg.pixels();
+        if pixels > self.max_frame_bytes() {
+            return Err(if pixels > self.input.size() {
+                DriverError::BufferTooSmall {
+                    buffer: self.input.name().to_string(),
+                    needed: pixels,
+                    size: self.input.size(),
+                }
+            } else {
+                DriverError::TransferLength {
+                    core: self.name.clone(),
+                    bytes: pixels,
+                    bits: 0,
+                }
+            });
+        }
+        let out = Self::output_bytes(cfg);
+        let cap = self.output.size().min(self.hw.dma.max_transfer());
+        if out > cap {
+            return Err(DriverError::BufferTooSmall {
+                buffer: self.output.name().to_string(),
+                needed: out,
+                size: cap,
+            });
+        }
+        self.hw.harris.configure(cfg)?;
+        self.config = Some(*cfg);
+        Ok(())
+    }
+
+    /// Bytes of records a frame can produce at most: MAX_CORNERS records and the end.
+    fn output_bytes(cfg: &Config) -> usize {
+        (cfg.max_corners as usize)
+            .saturating_add(1)
+            .saturating_mul(RECORD_BYTES)
+    }
+
+    /// The core's counters now.
+    pub fn counters(&self) -> Counters {
+        self.hw.harris.counters()
+    }
+
+    /// Resets the DMA and the core, zeroes the counters and restores the configuration.
+    pub fn reset(&mut self) -> Result<()> {
+        self.quiesce()?;
+        self.hw.harris.clear_counters();
+        self.restart()
+    }
+
+    /// Recovers after a fault: soft reset of the DMA and the core, then the DMA restarted,
+    /// the core re-enabled and the configuration written again. The counters are kept.
+    pub fn recover(&mut self) -> Result<()> {
+        self.hw.stats.recoveries += 1;
+        self.quiesce()?;
+        self.restart()
+    }
+
+    fn quiesce(&mut self) -> Result<()> {
+        self.needs_recovery = true;
+        self.hw.quiesce()
+    }
+
+    fn restart(&mut self) -> Result<()> {
+        let irq = self.hw.options.wait == WaitMode::Interrupt;
+        self.hw.dma.start(irq, self.hw.options.reset_timeout)?;
+        if let Some(cfg) = self.config {
+            self.hw.harris.configure(&cfg)?;
+        }
+        self.hw.harris.clear_done();
+        self.hw.harris.enable(irq);
+        self.hw.drain_interrupts()?;
+        self.needs_recovery = false;
+        Ok(())
+    }
+
+    /// Runs one frame: the pixels go out through MM2S, the records come back through
+    /// S2MM and are decoded by `harrier_sim::decode_frame`. A frame of another length than
+    /// WIDTH x HEIGHT is allowed: the core flags it (SHORT_FRAME / LONG_FRAME).
+    ///
+    /// On a DMA error, a timeout or bad records the DMA and the core are reset before
+    /// the error returns, so the next frame starts clean.
+    pub fn run_frame(&mut self, pixels: &[u8]) -> Result<FrameRecords> {
+        self.run_frame_report(pixels).map(|r| r.records)
+    }
+
+    /// [`Core::run_frame`] with the counters, the byte count and the time.
+    pub fn run_frame_report(&mut self, pixels: &[u8]) -> Result<FrameReport> {
+        let cfg = self.config.ok_or_else(|| DriverError::NotConfigured {
+            core: self.name.clone(),
+        })?;
+        if self.needs_recovery {
+            self.recover()?;
+        }
+        match self.try_frame(pixels, &cfg) {
+            Ok(r) => {
+                self.hw.stats.frames_ok += 1;
+                Ok(r)
+            }
+            Err(e) => {
+                self.hw.stats.frames_failed += 1;
+                if e.is_frame_fault() {
+                    log::warn!("{}: {e}; recovering", self.name);
+                    if let Err(re) = self.recover() {
+                        log::error!("{}: recovery failed: {re}", self.name);
+                        self.needs_recovery = true;
+                    }
+                }
+                Err(e)
+            }
+        }
+    }
+
+    fn try_frame(&mut self, pixels: &[u8], cfg: &Config) -> Result<FrameReport> {
+        let n = pixels.len();
+        if n == 0 || n > self.hw.dma.max_transfer() {
+            return Err(DriverError::TransferLength {
+                core: self.name.clone(),
+                bytes: n,
+                bits: 0,
+            });
+        }
+        let out_len = Self::output_bytes(cfg);
+        self.input.write(0, pixels)?;
+        self.hw.drain_interrupts()?;
+        self.hw.harris.clear_done();
+        let frame_no = self.hw.harris.counters().frames;
+        let t0 = Instant::now();
+        let deadline = t0 + self.hw.options.timeout;
+
+        let in_lease = self.input.lend(0, n)?;
+        let out_lease = self.output.lend(0, out_len)?;
+        // S2MM first, so that the records have somewhere to go; LENGTH last on each.
+        let mut waited = self.hw.dma.arm_s2mm(out_lease.phys_addr(), out_len);
+        if waited.is_ok() {
+            waited = self.hw.dma.start_mm2s(in_lease.phys_addr(), n);
+        }
+        if waited.is_ok() {
+            waited = self.hw.wait_dma(deadline);
+        }
+        if waited.is_ok() {
+            waited = self.hw.wait_core(deadline);
+        }
+        if waited.is_err() {
+            // Stop the DMA before the CPU takes the buffers back.
+            self.needs_recovery = true;
+            self.hw.quiesce()?;
+        }
+        let bytes = self.hw.dma.s2mm_bytes();
+        out_lease.reclaim(bytes)?;
+        in_lease.reclaim(0)?;
+        waited?;
+
+        if bytes > out_len {
+            return Err(DriverError::Mismatch {
+                core: self.name.clone(),
+                what: "S2MM bytes above the armed length",
+                expected: out_len as u64,
+                found: bytes as u64,
+            });
+        }
+        let mut raw = vec![0u8; bytes];
+        self.output.read(0, &mut raw)?;
+        let records = decode_frame(&raw).map_err(|source| DriverError::Records {
+            core: self.name.clone(),
+            bytes,
+            source,
+        })?;
+        let counters = self.hw.harris.counters();
+        let status = self.hw.harris.status();
+        self.hw.harris.clear_done();
+        self.hw.dma.ack(Channel::Mm2s);
+        self.hw.dma.ack(Channel::S2mm);
+        let mismatch = |what, expected: u64, found: u64| {
+            (expected != found).then(|| DriverError::Mismatch {
+                core: self.name.clone(),
+                what,
+                expected,
+                found,
+            })
+        };
+        let checks = [
+            mismatch(
+                "end-of-frame frame number vs FRAMES at start",
+                frame_no as u64,
+                records.end.frame as u64,
+            ),
+            mismatch(
+                "FRAMES after the frame",
+                frame_no.wrapping_add(1) as u64,
+                counters.frames as u64,
+            ),
+            mismatch(
+                "CORNERS vs corner records",
+                records.corners.len() as u64,
+                counters.corners as u64,
+            ),
+            mismatch(
+                "STATUS flags vs end-of-frame status",
+                records.end.status as u64,
+                status.flags() as u64,
+            ),
+        ];
+        if let Some(e) = checks.into_iter().flatten().next() {
+            return Err(e);
+        }
+        Ok(FrameReport {
+            records,
+            counters,
+            s2mm_bytes: bytes,
+            elapsed: t0.elapsed(),
+        })
+    }
+}
+
+impl Hw {
+    fn quiesce(&mut self) -> Result<()> {
+        self.harris.soft_reset();
+        self.dma.reset(self.options.reset_timeout)
+    }
+
+    /// Collects interrupt events already pending, so that they do not count for the next frame.
+    fn drain_interrupts(&mut self) -> Result<()> {
+        for irq in [&mut self.dma_irq, &mut self.core_irq] {
+            for _ in 0..8 {
+                if irq.wait(Duration::ZERO)?.is_none() {
+                    break;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Waits until S2MM has written the frame (and MM2S has sent it), or an error.
+    fn wait_dma(&mut self, deadline: Instant) -> Result<()> {
+        let mut mm2s_done = false;
+        let dma = &mut self.dma;
+        let check = |dma: &mut AxiDma| -> Result<Progress> {
+            dma.check_errors()?;
+            let mut moved = false;
+            if !mm2s_done && dma.status(Channel::Mm2s).done() {
+                mm2s_done = true;
+                moved = true;
+                dma.ack(Channel::Mm2s);
+            }
+            if mm2s_done && dma.status(Channel::S2mm).done() {
+                return Ok(Progress::Done);
+            }
+            Ok(if moved {
+                Progress::Moved
+            } else {
+                Progress::Nothing
+            })
+        };
+        let irq = (self.options.wait == WaitMode::Interrupt).then_some(&mut self.dma_irq);
+        let done = wait_until(irq, deadline, &mut self.stats, dma, check)?;
+        if done {
+            Ok(())
+        } else {
+            let st = self.harris.status().0;
+            Err(self.dma.timeout(
+                "the DMA to finish (S2MM completion)",
+                self.options.timeout,
+                st,
+            ))
+        }
+    }
+
+    /// Waits for the core's DONE (its end-of-frame record went out).
+    fn wait_core(&mut self, deadline: Instant) -> Result<()> {
+        let check = |h: &mut HarrisCore| -> Result<Progress> {
+            Ok(if h.status().done() {
+                Progress::Done
+            } else {
+                Progress::Nothing
+            })
+        };
+        let irq = (self.options.wait == WaitMode::Interrupt).then_some(&mut self.core_irq);
+        let done = wait_until(irq, deadline, &mut self.stats, &mut self.harris, check)?;
+        if done {
+            Ok(())
+        } else {
+            let st = self.harris.status().0;
+            Err(self
+                .dma
+                .timeout("the core's DONE", self.options.timeout, st))
+        }
+    }
+}
+
+/// Waits until `check` says done, on the interrupt if there is one (re-enabled before
+/// each wait; an event with nothing to show for it is spurious; a completion found only
+/// at the deadline is a missed interrupt), else by polling. `Ok(false)` is a timeout.
+fn wait_until<T: ?Sized>(
+    irq: Option<&mut Box<dyn Interrupt>>,
+    deadline: Instant,
+    stats: &mut CoreStats,
+    dev: &mut T,
+    mut check: impl FnMut(&mut T) -> Result<Progress>,
+) -> Result<bool> {
+    match irq {
+        None => loop {
+            if let Progress::Done = check(dev)? {
+                return Ok(true);
+            }
+            if Instant::now() >= deadline {
+                return Ok(false);
+            }
+            std::thread::sleep(Duration::from_micros(20));
+        },
+        Some(irq) => loop {
+            if let Progress::Done = check(dev)? {
+                return Ok(true);
+            }
+            irq.enable()?;
+            if let Progress::Done = check(dev)? {
+                return Ok(true);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(false);
+            }
+            match irq.wait(deadline - now)? {
+                Some(_) => match check(dev)? {
+                    Progress::Done => return Ok(true),
+                    Progress::Moved => {}
+                    Progress::Nothing => {
+                        stats.spurious_interrupts += 1;
+                        log::debug!("spurious interrupt");
+                    }
+                },
+                None => {
+                    if let Progress::Done = check(dev)? {
+                        stats.missed_interrupts += 1;
+                        log::warn!("completion without an interrupt (missed interrupt)");
+                        return Ok(true);
+                    }
+                    return Ok(false);
+                }
+            }
+        },
+    }
+}

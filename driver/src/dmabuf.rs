@@ -1,0 +1,127 @@
+//! DMA buffers with ownership: the CPU reads and writes a [`DmaBuffer`]; lending it to
+//! the device ([`DmaBuffer::lend`]) flushes the range and hands out a [`DeviceLease`]
+//! that borrows the buffer mutably, so the CPU cannot touch it until the lease is
+//! [reclaimed](DeviceLease::reclaim) (which invalidates the range the device wrote).
+
+use std::fmt;
+
+use crate::error::{DriverError, Result};
+use crate::hal::DmaMemory;
+
+/// A DMA buffer that the CPU owns.
+pub struct DmaBuffer {
+    mem: Box<dyn DmaMemory>,
+}
+
+impl fmt::Debug for DmaBuffer {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("DmaBuffer")
+            .field("name", &self.mem.name())
+            .field("phys_addr", &format_args!("{:#x}", self.mem.phys_addr()))
+            .field("size", &self.mem.size())
+            .finish()
+    }
+}
+
+impl DmaBuffer {
+    /// Wraps memory from a [`crate::Platform`].
+    pub fn new(mem: Box<dyn DmaMemory>) -> Self {
+        DmaBuffer { mem }
+    }
+
+    /// The buffer's name.
+    pub fn name(&self) -> &str {
+        self.mem.name()
+    }
+
+    /// Size in bytes.
+    pub fn size(&self) -> usize {
+        self.mem.size()
+    }
+
+    /// Bus address (for messages; a transfer takes it from the lease).
+    pub fn phys_addr(&self) -> u64 {
+        self.mem.phys_addr()
+    }
+
+    fn check(&self, offset: usize, len: usize) -> Result<()> {
+        match offset.checked_add(len) {
+            Some(end) if end <= self.mem.size() => Ok(()),
+            _ => Err(DriverError::BufferTooSmall {
+                buffer: self.mem.name().to_string(),
+                needed: offset.saturating_add(len),
+                size: self.mem.size(),
+            }),
+        }
+    }
+
+    /// Copies bytes out of the buffer.
+    pub fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
+        self.check(offset, out.len())?;
+        self.mem.read(offset, out)
+    }
+
+    /// Copies bytes into the buffer.
+    pub fn write(&mut self, offset: usize, data: &[u8]) -> Result<()> {
+        self.check(offset, data.len())?;
+        self.mem.write(offset, data)
+    }
+
+    /// Hands `offset..offset+len` to the device: flushes it and returns the lease, which
+    /// keeps the CPU off the whole buffer until it is reclaimed.
+    pub fn lend(&mut self, offset: usize, len: usize) -> Result<DeviceLease<'_>> {
+        self.check(offset, len)?;
+        self.mem.sync_for_device(offset, len)?;
+        Ok(DeviceLease {
+            buf: self,
+            offset,
+            reclaimed: false,
+        })
+    }
+}
+
+/// A buffer the device owns. The CPU gets it back with [`DeviceLease::reclaim`]; dropping
+/// the lease (an error path, after the DMA was reset) invalidates the whole buffer.
+pub struct DeviceLease<'a> {
+    buf: &'a mut DmaBuffer,
+    offset: usize,
+    reclaimed: bool,
+}
+
+impl fmt::Debug for DeviceLease<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("DeviceLease")
+            .field("buffer", &self.buf.name())
+            .field("offset", &self.offset)
+            .finish()
+    }
+}
+
+impl DeviceLease<'_> {
+    /// The bus address of the lent range, for the DMA's address register.
+    pub fn phys_addr(&self) -> u64 {
+        self.buf.mem.phys_addr() + self.offset as u64
+    }
+
+    /// Ends the lease once the device is done: invalidates `len` bytes from the lent
+    /// offset (what the device wrote) and gives the CPU the buffer back.
+    pub fn reclaim(mut self, len: usize) -> Result<()> {
+        self.reclaimed = true;
+        let len = len.min(self.buf.size() - self.offset);
+        self.buf.mem.sync_for_cpu(self.offset, len)
+    }
+}
+
+impl Drop for DeviceLease<'_> {
+    fn drop(&mut self) {
+        if !self.reclaimed {
+            let size = self.buf.size();
+            if let Err(e) = self.buf.mem.sync_for_cpu(0, size) {
+                log::warn!(
+                    "{}: sync for CPU after an aborted transfer: {e}",
+                    self.buf.name()
+                );
+            }
+        }
+    }
+}

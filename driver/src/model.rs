@@ -1,0 +1,1030 @@
+//! The device model: a public fake of the board, like probe-rs's fake probe. It emulates
+//! the AXI DMA (PG021 direct register mode) and the Harris core's registers
+//! (`harrier_sim::regs`: reset values, RO/RW/W1C masks, unmapped offsets read 0, latched
+//! configuration, FRAMES as the end-of-frame frame number), moves frames from emulated
+//! DDR through a pluggable [`FrameEngine`] (by default `harrier_sim::model::run_stream`),
+//! writes the records back, and raises UIO-style interrupts. Faults are injected with
+//! [`DeviceModel::inject`].
+//!
+//! It implements [`Platform`], so everything above the OS layer runs on it unchanged:
+//!
+//! ```
+//! use harrier_driver::{Board, Fault};
+//! use harrier_sim::Config;
+//!
+//! let (mut board, model) = Board::open_model(1).unwrap();
+//! let mut core = board.take_core(0).unwrap();
+//! core.configure(&Config::new(64, 64)).unwrap();
+//! let mut frame = vec![10u8; 64 * 64];
+//! for y in 20..44 { for x in 20..44 { frame[y * 64 + x] = 200; } }
+//! assert_eq!(core.run_frame(&frame).unwrap().corners.len(), 4);
+//!
+//! model.inject(0, Fault::CoreHang);
+//! let mut opts = core.options();
+//! opts.timeout = std::time::Duration::from_millis(20);
+//! core.set_options(opts).unwrap();
+//! assert!(core.run_frame(&frame).is_err()); // a timeout, and the core is reset
+//! assert_eq!(core.run_frame(&frame).unwrap().corners.len(), 4);
+//! ```
+
+use std::collections::{HashSet, VecDeque};
+use std::fmt;
+use std::path::PathBuf;
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use harrier_sim::model::FrameOutput;
+use harrier_sim::record::flags;
+use harrier_sim::regs::{self, bits as hbits, offset as hoff};
+use harrier_sim::Config;
+
+use crate::axi_dma::{bits as dbits, reg as dreg, Channel, DmaFault};
+use crate::error::{DriverError, Result};
+use crate::hal::{DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
+use crate::manifest::Manifest;
+
+/// Computes one frame's records from what came on the input stream (SPEC.md §9: a
+/// function of the stream up to TLAST, the latched registers and FRAMES).
+pub trait FrameEngine: Send {
+    /// Runs one frame.
+    fn run(&mut self, stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput;
+}
+
+/// The bit-exact software model, `harrier_sim::model::run_stream`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SimEngine;
+
+impl FrameEngine for SimEngine {
+    fn run(&mut self, stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
+        harrier_sim::model::run_stream(stream, cfg, frame)
+    }
+}
+
+/// A fault that a core emulation may support.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CoreFault {
+    /// The next frame is accepted but never finishes (BUSY stays 1 until SOFT_RESET).
+    Hang,
+    /// The next frame ignores MAX_CORNERS.
+    IgnoreMaxCorners,
+}
+
+/// The Harris core behind the model's register window: its registers and its streams.
+/// [`SimCore`] is the register file of `harrier_sim::regs` around a [`FrameEngine`]; a
+/// Verilated core can take its place.
+pub trait CoreEmulator: Send {
+    /// Reads a register (unmapped offsets read 0).
+    fn read32(&mut self, offset: u32) -> u32;
+    /// Writes a register (unmapped offsets and RO bits ignore writes).
+    fn write32(&mut self, offset: u32, value: u32);
+    /// True if the core accepts a frame now (CONTROL.ENABLE and not busy).
+    fn ready(&self) -> bool;
+    /// One whole input transfer (TLAST on its last byte). Returns the output stream up
+    /// to its TLAST, or `None` if the core never finishes the frame.
+    fn stream(&mut self, data: &[u8]) -> Option<Vec<u8>>;
+    /// The level of the core's interrupt output.
+    fn irq(&self) -> bool;
+    /// Arms a fault for the next frame; false if this emulation cannot do it.
+    fn inject(&mut self, fault: CoreFault) -> bool {
+        let _ = fault;
+        false
+    }
+}
+
+/// The Harris core's register file as `harrier_sim::regs` defines it, around an engine.
+#[derive(Debug, Clone)]
+pub struct SimCore<E = SimEngine> {
+    engine: E,
+    regs: [u32; 16],
+    hang_next: bool,
+    overflow_next: bool,
+}
+
+impl Default for SimCore<SimEngine> {
+    fn default() -> Self {
+        SimCore::new(SimEngine)
+    }
+}
+
+impl<E: FrameEngine> SimCore<E> {
+    /// A core in its reset state.
+    pub fn new(engine: E) -> Self {
+        let mut regs = [0u32; 16];
+        for r in regs::REGISTERS {
+            regs[(r.offset / 4) as usize] = r.reset;
+        }
+        SimCore {
+            engine,
+            regs,
+            hang_next: false,
+            overflow_next: false,
+        }
+    }
+
+    fn get(&self, off: u32) -> u32 {
+        self.regs[(off / 4) as usize]
+    }
+
+    fn set(&mut self, off: u32, v: u32) {
+        self.regs[(off / 4) as usize] = v;
+    }
+
+    /// The configuration a frame starting now latches.
+    pub fn latched_config(&self) -> Config {
+        Config {
+            width: self.get(hoff::WIDTH),
+            height: self.get(hoff::HEIGHT),
+            threshold: self.get(hoff::THRESHOLD),
+            k: self.get(hoff::K),
+            max_corners: self.get(hoff::MAX_CORNERS),
+        }
+    }
+}
+
+impl<E: FrameEngine> CoreEmulator for SimCore<E> {
+    fn read32(&mut self, offset: u32) -> u32 {
+        match regs::by_offset(offset) {
+            Some(r) => self.get(r.offset),
+            None => 0,
+        }
+    }
+
+    fn write32(&mut self, offset: u32, value: u32) {
+        let Some(r) = regs::by_offset(offset) else {
+            return;
+        };
+        if r.offset == hoff::CONTROL {
+            if value & hbits::CONTROL_SOFT_RESET != 0 {
+                let st = self.get(hoff::STATUS) & !hbits::STATUS_BUSY;
+                self.set(hoff::STATUS, st);
+                self.hang_next = false;
+                self.overflow_next = false;
+            }
+            if value & hbits::CONTROL_CLEAR_COUNTERS != 0 {
+                self.set(hoff::FRAMES, 0);
+                self.set(hoff::SIZE_ERRORS, 0);
+            }
+            // SOFT_RESET and CLEAR_COUNTERS self-clear: they read 0.
+            self.set(
+                hoff::CONTROL,
+                value & (hbits::CONTROL_ENABLE | hbits::CONTROL_IRQ_EN),
+            );
+            return;
+        }
+        let (wm, cm) = (r.write_mask(), r.clear_mask());
+        let v = (self.get(r.offset) & !wm) | (value & wm);
+        self.set(r.offset, v & !(value & cm));
+    }
+
+    fn ready(&self) -> bool {
+        self.get(hoff::CONTROL) & hbits::CONTROL_ENABLE != 0
+            && self.get(hoff::STATUS) & hbits::STATUS_BUSY == 0
+    }
+
+    fn stream(&mut self, data: &[u8]) -> Option<Vec<u8>> {
+        let mut cfg = self.latched_config();
+        let frame = self.get(hoff::FRAMES);
+        if std::mem::take(&mut self.hang_next) {
+            let st = self.get(hoff::STATUS) | hbits::STATUS_BUSY;
+            self.set(hoff::STATUS, st);
+            return None;
+        }
+        if std::mem::take(&mut self.overflow_next) {
+            cfg.max_corners = u32::MAX;
+        }
+        let out = self.engine.run(data, &cfg, frame);
+        let status = out.end.status;
+        self.set(hoff::FRAMES, frame.wrapping_add(1));
+        self.set(hoff::CORNERS, out.end.corners);
+        self.set(hoff::DETECTED, out.detected);
+        self.set(hoff::CYCLES, out.end.cycles);
+        if status & (flags::SHORT_FRAME | flags::LONG_FRAME) != 0 {
+            let e = self.get(hoff::SIZE_ERRORS).wrapping_add(1);
+            self.set(hoff::SIZE_ERRORS, e);
+        }
+        self.set(
+            hoff::STATUS,
+            hbits::STATUS_DONE | ((status as u32) << hbits::STATUS_FLAGS_SHIFT),
+        );
+        Some(out.bytes())
+    }
+
+    fn irq(&self) -> bool {
+        self.get(hoff::STATUS) & hbits::STATUS_DONE != 0
+            && self.get(hoff::CONTROL) & hbits::CONTROL_IRQ_EN != 0
+    }
+
+    fn inject(&mut self, fault: CoreFault) -> bool {
+        match fault {
+            CoreFault::Hang => self.hang_next = true,
+            CoreFault::IgnoreMaxCorners => self.overflow_next = true,
+        }
+        true
+    }
+}
+
+/// A fault to inject into one core of the model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// The next transfer on `channel` ends with this DMASR error.
+    DmaError {
+        /// The channel that fails.
+        channel: Channel,
+        /// Which error bit.
+        fault: DmaFault,
+    },
+    /// The core accepts the next frame and never finishes it.
+    CoreHang,
+    /// The next S2MM transfer ends `missing_bytes` early (S2MM_LENGTH says so).
+    ShortS2mm {
+        /// Bytes cut off the end of the record stream.
+        missing_bytes: usize,
+    },
+    /// The core ignores MAX_CORNERS for the next frame (more records than the driver armed).
+    CornerOverflow,
+    /// An interrupt with no cause, the next time the DMA's interrupt is enabled.
+    SpuriousInterrupt,
+    /// The next DMA interrupt is lost (the level stays, the edge never reaches the CPU).
+    MissedInterrupt,
+    /// ID and VERSION read these values until [`DeviceModel::clear_faults`].
+    WrongIdentity {
+        /// The ID register's value.
+        id: u32,
+        /// The VERSION register's value.
+        version: u32,
+    },
+}
+
+/// One register access the model saw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Access {
+    /// Which device.
+    pub device: Device,
+    /// True for a write.
+    pub write: bool,
+    /// The offset.
+    pub offset: usize,
+    /// The value read or written.
+    pub value: u32,
+}
+
+/// The two register windows of a model core.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Device {
+    /// The AXI DMA.
+    Dma,
+    /// The Harris core.
+    Core,
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+struct Chan {
+    cr: u32,
+    sr: u32,
+    addr: u32,
+    addr_msb: u32,
+    length: u32,
+}
+
+impl Chan {
+    fn reset() -> Chan {
+        Chan {
+            cr: 0x0001_0000,
+            sr: dbits::SR_HALTED,
+            ..Chan::default()
+        }
+    }
+
+    fn halted(&self) -> bool {
+        self.sr & dbits::SR_HALTED != 0
+    }
+
+    fn error(&mut self, bit: u32) {
+        self.sr |= bit | dbits::SR_ERR_IRQ | dbits::SR_HALTED;
+        self.sr &= !dbits::SR_IDLE;
+        self.cr &= !dbits::CR_RS;
+    }
+
+    fn complete(&mut self) {
+        self.sr |= dbits::SR_IDLE | dbits::SR_IOC_IRQ;
+    }
+
+    fn line(&self) -> bool {
+        self.sr & self.cr & dbits::SR_IRQ_ALL != 0
+    }
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+struct Irq {
+    enabled: bool,
+    count: u32,
+    spurious: bool,
+    suppress: bool,
+    swallowed: bool,
+}
+
+#[derive(Debug)]
+struct Region {
+    name: String,
+    phys: u64,
+    data: Vec<u8>,
+    /// CPU wrote since the last sync for device.
+    cpu_dirty: bool,
+    /// Device wrote since the last sync for CPU.
+    dev_dirty: bool,
+}
+
+#[derive(Debug, Default)]
+struct Ddr {
+    regions: Vec<Region>,
+    violations: Vec<String>,
+}
+
+impl Ddr {
+    fn find(&mut self, addr: u64, len: usize) -> Option<(&mut Region, usize)> {
+        self.regions.iter_mut().find_map(|r| {
+            let off = addr.checked_sub(r.phys)? as usize;
+            (off.checked_add(len)? <= r.data.len()).then_some((r, off))
+        })
+    }
+}
+
+struct CoreState {
+    mm2s: Chan,
+    s2mm: Chan,
+    s2mm_capacity: Option<usize>,
+    pending_out: Option<Vec<u8>>,
+    stalled_in: Option<Vec<u8>>,
+    scheduled: Option<(Instant, Channel)>,
+    core: Box<dyn CoreEmulator>,
+    irq: [Irq; 2],
+    dma_fault: Option<(Channel, DmaFault)>,
+    short: Option<usize>,
+    identity: Option<(u32, u32)>,
+    log: VecDeque<Access>,
+    length_mask: u32,
+    latency: Duration,
+}
+
+impl fmt::Debug for CoreState {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("CoreState")
+            .field("mm2s", &self.mm2s)
+            .field("s2mm", &self.s2mm)
+            .field("irq", &self.irq)
+            .finish_non_exhaustive()
+    }
+}
+
+const LOG_CAP: usize = 4096;
+
+impl CoreState {
+    fn log(&mut self, device: Device, write: bool, offset: usize, value: u32) {
+        if self.log.len() == LOG_CAP {
+            self.log.pop_front();
+        }
+        self.log.push_back(Access {
+            device,
+            write,
+            offset,
+            value,
+        });
+    }
+
+    fn dma_reset(&mut self) {
+        self.mm2s = Chan::reset();
+        self.s2mm = Chan::reset();
+        self.s2mm_capacity = None;
+        self.pending_out = None;
+        self.stalled_in = None;
+        self.scheduled = None;
+    }
+
+    fn chan(&mut self, ch: Channel) -> &mut Chan {
+        match ch {
+            Channel::Mm2s => &mut self.mm2s,
+            Channel::S2mm => &mut self.s2mm,
+        }
+    }
+
+    fn read_dma(&mut self, off: usize) -> u32 {
+        match off {
+            dreg::MM2S_DMACR => self.mm2s.cr,
+            dreg::MM2S_DMASR => self.mm2s.sr,
+            dreg::MM2S_SA => self.mm2s.addr,
+            dreg::MM2S_SA_MSB => self.mm2s.addr_msb,
+            dreg::MM2S_LENGTH => self.mm2s.length,
+            dreg::S2MM_DMACR => self.s2mm.cr,
+            dreg::S2MM_DMASR => self.s2mm.sr,
+            dreg::S2MM_DA => self.s2mm.addr,
+            dreg::S2MM_DA_MSB => self.s2mm.addr_msb,
+            dreg::S2MM_LENGTH => self.s2mm.length,
+            _ => 0,
+        }
+    }
+
+    fn write_dma(&mut self, off: usize, v: u32, ddr: &Mutex<Ddr>) {
+        let ch = if off < dreg::S2MM_DMACR {
+            Channel::Mm2s
+        } else {
+            Channel::S2mm
+        };
+        match off {
+            dreg::MM2S_DMACR | dreg::S2MM_DMACR => {
+                if v & dbits::CR_RESET != 0 {
+                    self.dma_reset();
+                    return;
+                }
+                let c = self.chan(ch);
+                c.cr = v & (dbits::CR_RS | dbits::SR_IRQ_ALL | 0xFFFF_0000);
+                if v & dbits::CR_RS != 0 {
+                    if c.sr & dbits::SR_ERR_ALL == 0 {
+                        c.sr &= !dbits::SR_HALTED;
+                    }
+                } else {
+                    c.sr |= dbits::SR_HALTED;
+                }
+            }
+            dreg::MM2S_DMASR | dreg::S2MM_DMASR => {
+                self.chan(ch).sr &= !(v & dbits::SR_IRQ_ALL);
+            }
+            dreg::MM2S_SA | dreg::S2MM_DA => self.chan(ch).addr = v,
+            dreg::MM2S_SA_MSB | dreg::S2MM_DA_MSB => self.chan(ch).addr_msb = v,
+            dreg::MM2S_LENGTH => {
+                let len = v & self.length_mask;
+                if self.mm2s.halted() || len == 0 {
+                    return;
+                }
+                self.mm2s.length = len;
+                self.mm2s.sr &= !dbits::SR_IDLE;
+                self.scheduled = Some((Instant::now() + self.latency, Channel::Mm2s));
+            }
+            dreg::S2MM_LENGTH => {
+                let len = v & self.length_mask;
+                if self.s2mm.halted() || len == 0 {
+                    return;
+                }
+                self.s2mm.length = len;
+                self.s2mm.sr &= !dbits::SR_IDLE;
+                self.s2mm_capacity = Some(len as usize);
+                self.deliver(ddr);
+            }
+            _ => {}
+        }
+    }
+
+    fn read_core(&mut self, off: usize) -> u32 {
+        if let Some((id, version)) = self.identity {
+            match off as u32 {
+                hoff::ID => return id,
+                hoff::VERSION => return version,
+                _ => {}
+            }
+        }
+        if off % 4 != 0 || off >= regs::WINDOW_BYTES as usize {
+            return 0;
+        }
+        self.core.read32(off as u32)
+    }
+
+    /// Lets model time pass: a scheduled MM2S transfer happens once it is due, a stalled
+    /// one once the core is ready.
+    fn advance(&mut self, ddr: &Mutex<Ddr>) {
+        if let Some((at, _)) = self.scheduled {
+            if Instant::now() >= at {
+                self.scheduled = None;
+                self.run_mm2s(ddr);
+            }
+        }
+        if self.stalled_in.is_some() && self.core.ready() {
+            let data = self.stalled_in.take().expect("checked");
+            self.feed(&data, ddr);
+        }
+    }
+
+    fn run_mm2s(&mut self, ddr: &Mutex<Ddr>) {
+        if let Some((Channel::Mm2s, fault)) = self.dma_fault {
+            self.dma_fault = None;
+            self.mm2s.error(fault.bit());
+            return;
+        }
+        let addr = self.mm2s.addr as u64 | (self.mm2s.addr_msb as u64) << 32;
+        let len = self.mm2s.length as usize;
+        let data = {
+            let mut d = lock(ddr);
+            match d.find(addr, len) {
+                None => None,
+                Some((r, off)) => {
+                    let stale = r.cpu_dirty.then(|| r.name.clone());
+                    let data = r.data[off..off + len].to_vec();
+                    if let Some(name) = stale {
+                        d.violations
+                            .push(format!("MM2S read {name} before sync_for_device"));
+                    }
+                    Some(data)
+                }
+            }
+        };
+        match data {
+            None => self.mm2s.error(dbits::SR_DMA_DEC_ERR),
+            Some(data) if self.core.ready() => self.feed(&data, ddr),
+            Some(data) => self.stalled_in = Some(data),
+        }
+    }
+
+    fn feed(&mut self, data: &[u8], ddr: &Mutex<Ddr>) {
+        self.mm2s.complete();
+        if let Some(out) = self.core.stream(data) {
+            self.pending_out = Some(out);
+            self.deliver(ddr);
+        }
+    }
+
+    fn deliver(&mut self, ddr: &Mutex<Ddr>) {
+        let (Some(cap), Some(mut out)) = (self.s2mm_capacity, self.pending_out.take()) else {
+            return;
+        };
+        self.s2mm_capacity = None;
+        if let Some((Channel::S2mm, fault)) = self.dma_fault {
+            self.dma_fault = None;
+            self.s2mm.error(fault.bit());
+            return;
+        }
+        if let Some(missing) = self.short.take() {
+            out.truncate(out.len().saturating_sub(missing));
+        }
+        let n = out.len().min(cap);
+        let addr = self.s2mm.addr as u64 | (self.s2mm.addr_msb as u64) << 32;
+        {
+            let mut d = lock(ddr);
+            match d.find(addr, n) {
+                None => {
+                    drop(d);
+                    self.s2mm.error(dbits::SR_DMA_DEC_ERR);
+                    return;
+                }
+                Some((r, off)) => {
+                    r.data[off..off + n].copy_from_slice(&out[..n]);
+                    r.dev_dirty = true;
+                }
+            }
+        }
+        self.s2mm.length = n as u32;
+        if out.len() > cap {
+            // A packet longer than S2MM_LENGTH.
+            self.s2mm.error(dbits::SR_DMA_INT_ERR);
+        } else {
+            self.s2mm.complete();
+        }
+    }
+
+    /// Evaluates the interrupt lines as `uio_pdrv_genirq` sees them; true if one fired.
+    fn update_irqs(&mut self) -> bool {
+        let lines = [self.mm2s.line() || self.s2mm.line(), self.core.irq()];
+        let mut fired = false;
+        for (irq, line) in self.irq.iter_mut().zip(lines) {
+            if !line {
+                irq.swallowed = false;
+            }
+            if !irq.enabled {
+                continue;
+            }
+            if irq.spurious {
+                irq.spurious = false;
+            } else if !line || irq.swallowed {
+                continue;
+            } else if irq.suppress {
+                irq.suppress = false;
+                irq.swallowed = true;
+                continue;
+            }
+            irq.count = irq.count.wrapping_add(1);
+            irq.enabled = false;
+            fired = true;
+        }
+        fired
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+#[derive(Debug)]
+struct Slot {
+    state: Mutex<CoreState>,
+    cond: Condvar,
+    ddr: Arc<Mutex<Ddr>>,
+    dma_uio: String,
+    core_uio: String,
+}
+
+impl Slot {
+    fn with<R>(&self, f: impl FnOnce(&mut CoreState, &Mutex<Ddr>) -> R) -> R {
+        let mut st = lock(&self.state);
+        st.advance(&self.ddr);
+        let r = f(&mut st, &self.ddr);
+        st.advance(&self.ddr);
+        if st.update_irqs() {
+            self.cond.notify_all();
+        }
+        r
+    }
+}
+
+#[derive(Debug)]
+struct Shared {
+    slots: Vec<Arc<Slot>>,
+    ddr: Arc<Mutex<Ddr>>,
+    open: Arc<Mutex<HashSet<String>>>,
+}
+
+/// The emulated board. Cheap to clone: clones share the same devices, so a test keeps
+/// one to inject faults while the driver owns the cores.
+#[derive(Debug, Clone)]
+pub struct DeviceModel {
+    shared: Arc<Shared>,
+}
+
+/// Physical address of the model's first DMA buffer.
+pub const DDR_BASE: u64 = 0x1000_0000;
+
+impl DeviceModel {
+    /// A model of the manifest's cores, each a [`SimCore`] (harrier-sim's bit-exact model).
+    pub fn new(manifest: &Manifest) -> DeviceModel {
+        Self::with_cores(manifest, |_| Box::new(SimCore::default()))
+    }
+
+    /// A model whose cores come from `make` (called with the core index), e.g. a
+    /// Verilated core behind the same register window.
+    pub fn with_cores(
+        manifest: &Manifest,
+        mut make: impl FnMut(usize) -> Box<dyn CoreEmulator>,
+    ) -> DeviceModel {
+        let ddr = Arc::new(Mutex::new(Ddr::default()));
+        let mut phys = DDR_BASE;
+        let slots = manifest
+            .cores
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                for (name, size) in [
+                    (&e.input_buffer, e.input_bytes),
+                    (&e.output_buffer, e.output_bytes),
+                ] {
+                    lock(&ddr).regions.push(Region {
+                        name: name.clone(),
+                        phys,
+                        data: vec![0; size],
+                        cpu_dirty: false,
+                        dev_dirty: false,
+                    });
+                    phys += (size as u64).div_ceil(0x1000) * 0x1000;
+                }
+                Arc::new(Slot {
+                    state: Mutex::new(CoreState {
+                        mm2s: Chan::reset(),
+                        s2mm: Chan::reset(),
+                        s2mm_capacity: None,
+                        pending_out: None,
+                        stalled_in: None,
+                        scheduled: None,
+                        core: make(i),
+                        irq: [Irq::default(); 2],
+                        dma_fault: None,
+                        short: None,
+                        identity: None,
+                        log: VecDeque::new(),
+                        length_mask: ((1u64 << e.dma_length_bits) - 1) as u32,
+                        latency: Duration::from_micros(200),
+                    }),
+                    cond: Condvar::new(),
+                    ddr: ddr.clone(),
+                    dma_uio: e.dma_uio.clone(),
+                    core_uio: e.core_uio.clone(),
+                })
+            })
+            .collect();
+        DeviceModel {
+            shared: Arc::new(Shared {
+                slots,
+                ddr,
+                open: Arc::new(Mutex::new(HashSet::new())),
+            }),
+        }
+    }
+
+    fn slot(&self, core: usize) -> &Arc<Slot> {
+        &self.shared.slots[core]
+    }
+
+    /// Injects a fault into core `core` (one-shot, except [`Fault::WrongIdentity`]).
+    ///
+    /// # Panics
+    /// If `core` is out of range.
+    pub fn inject(&self, core: usize, fault: Fault) {
+        self.slot(core).with(|st, _| match fault {
+            Fault::DmaError { channel, fault } => st.dma_fault = Some((channel, fault)),
+            Fault::CoreHang => {
+                st.core.inject(CoreFault::Hang);
+            }
+            Fault::CornerOverflow => {
+                st.core.inject(CoreFault::IgnoreMaxCorners);
+            }
+            Fault::ShortS2mm { missing_bytes } => st.short = Some(missing_bytes),
+            Fault::SpuriousInterrupt => st.irq[0].spurious = true,
+            Fault::MissedInterrupt => st.irq[0].suppress = true,
+            Fault::WrongIdentity { id, version } => st.identity = Some((id, version)),
+        });
+    }
+
+    /// Removes every fault not yet triggered, and a wrong identity.
+    pub fn clear_faults(&self, core: usize) {
+        self.slot(core).with(|st, _| {
+            st.dma_fault = None;
+            st.short = None;
+            st.identity = None;
+            st.irq[0].spurious = false;
+            st.irq[0].suppress = false;
+        });
+    }
+
+    /// How long the DMA takes to move a frame (model time; default 200 µs).
+    pub fn set_latency(&self, core: usize, latency: Duration) {
+        self.slot(core).with(|st, _| st.latency = latency);
+    }
+
+    /// The register accesses of core `core` so far (the last 4096), and clears the log.
+    pub fn take_log(&self, core: usize) -> Vec<Access> {
+        self.slot(core).with(|st, _| st.log.drain(..).collect())
+    }
+
+    /// Reads a register of a model core directly (bypassing the driver, not logged).
+    pub fn peek(&self, core: usize, device: Device, offset: usize) -> u32 {
+        self.slot(core).with(|st, _| match device {
+            Device::Dma => st.read_dma(offset),
+            Device::Core => st.read_core(offset),
+        })
+    }
+
+    /// Cache-maintenance mistakes the model saw (a DMA read of memory the CPU wrote
+    /// without a sync for the device, a CPU read of memory the DMA wrote without a sync
+    /// for the CPU). A correct driver leaves this empty.
+    pub fn violations(&self) -> Vec<String> {
+        lock(&self.shared.ddr).violations.clone()
+    }
+
+    /// The devices and buffers open now (a dropped `Core` leaves nothing open).
+    pub fn open_devices(&self) -> Vec<String> {
+        let mut v: Vec<_> = lock(&self.shared.open).iter().cloned().collect();
+        v.sort();
+        v
+    }
+
+    fn claim(&self, name: &str) -> Result<Arc<Claim>> {
+        let mut open = lock(&self.shared.open);
+        if !open.insert(name.to_string()) {
+            return Err(DriverError::Busy { name: name.into() });
+        }
+        Ok(Arc::new(Claim {
+            open: self.shared.open.clone(),
+            name: name.into(),
+        }))
+    }
+}
+
+/// Ownership of one model device; released on drop.
+#[derive(Debug)]
+struct Claim {
+    open: Arc<Mutex<HashSet<String>>>,
+    name: String,
+}
+
+impl Drop for Claim {
+    fn drop(&mut self) {
+        lock(&self.open).remove(&self.name);
+    }
+}
+
+fn not_found(kind: &'static str, name: &str) -> DriverError {
+    DriverError::NotFound {
+        kind,
+        name: name.into(),
+        root: PathBuf::from("<device model>"),
+    }
+}
+
+impl Platform for DeviceModel {
+    fn open_uio(&self, name: &str) -> Result<UioHandle> {
+        let (slot, device, line) = self
+            .shared
+            .slots
+            .iter()
+            .find_map(|s| {
+                if s.dma_uio == name {
+                    Some((s, Device::Dma, 0))
+                } else if s.core_uio == name {
+                    Some((s, Device::Core, 1))
+                } else {
+                    None
+                }
+            })
+            .ok_or_else(|| not_found("UIO device", name))?;
+        let claim = self.claim(name)?;
+        let seen = slot.with(|st, _| st.irq[line].count);
+        Ok(UioHandle {
+            regs: Box::new(ModelWindow {
+                slot: slot.clone(),
+                device,
+                name: name.into(),
+                _claim: claim.clone(),
+            }),
+            irq: Box::new(ModelIrq {
+                slot: slot.clone(),
+                line,
+                seen,
+                _claim: claim,
+            }),
+        })
+    }
+
+    fn open_buffer(&self, name: &str) -> Result<Box<dyn DmaMemory>> {
+        let (phys, size) = lock(&self.shared.ddr)
+            .regions
+            .iter()
+            .find(|r| r.name == name)
+            .map(|r| (r.phys, r.data.len()))
+            .ok_or_else(|| not_found("u-dma-buf buffer", name))?;
+        let claim = self.claim(name)?;
+        Ok(Box::new(ModelBuffer {
+            ddr: self.shared.ddr.clone(),
+            name: name.into(),
+            phys,
+            size,
+            _claim: claim,
+        }))
+    }
+}
+
+/// A model core's register window.
+#[derive(Debug)]
+struct ModelWindow {
+    slot: Arc<Slot>,
+    device: Device,
+    name: String,
+    _claim: Arc<Claim>,
+}
+
+impl RegisterWindow for ModelWindow {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn size(&self) -> usize {
+        match self.device {
+            Device::Dma => 0x1_0000,
+            Device::Core => regs::WINDOW_BYTES as usize,
+        }
+    }
+
+    fn read32(&self, offset: usize) -> u32 {
+        assert!(
+            offset % 4 == 0 && offset < self.size(),
+            "{}: offset {offset:#x}",
+            self.name
+        );
+        self.slot.with(|st, _| {
+            let v = match self.device {
+                Device::Dma => st.read_dma(offset),
+                Device::Core => st.read_core(offset),
+            };
+            st.log(self.device, false, offset, v);
+            v
+        })
+    }
+
+    fn write32(&self, offset: usize, value: u32) {
+        assert!(
+            offset % 4 == 0 && offset < self.size(),
+            "{}: offset {offset:#x}",
+            self.name
+        );
+        self.slot.with(|st, ddr| {
+            st.log(self.device, true, offset, value);
+            match self.device {
+                Device::Dma => st.write_dma(offset, value, ddr),
+                Device::Core => st.core.write32(offset as u32, value),
+            }
+        })
+    }
+}
+
+/// A model core's interrupt, as `uio_pdrv_genirq` gives it.
+#[derive(Debug)]
+struct ModelIrq {
+    slot: Arc<Slot>,
+    line: usize,
+    seen: u32,
+    _claim: Arc<Claim>,
+}
+
+impl Interrupt for ModelIrq {
+    fn enable(&mut self) -> Result<()> {
+        self.slot.with(|st, _| st.irq[self.line].enabled = true);
+        Ok(())
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<Option<u32>> {
+        let deadline = Instant::now() + timeout;
+        let slot = &*self.slot;
+        let mut st = lock(&slot.state);
+        loop {
+            st.advance(&slot.ddr);
+            if st.update_irqs() {
+                slot.cond.notify_all();
+            }
+            let count = st.irq[self.line].count;
+            if count != self.seen {
+                self.seen = count;
+                return Ok(Some(count));
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            let until = match st.scheduled {
+                Some((at, _)) if at > now => at.min(deadline),
+                Some(_) => now + Duration::from_micros(10),
+                None => deadline,
+            };
+            st = slot
+                .cond
+                .wait_timeout(st, until.saturating_duration_since(now))
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+    }
+}
+
+/// A region of the model's DDR.
+#[derive(Debug)]
+struct ModelBuffer {
+    ddr: Arc<Mutex<Ddr>>,
+    name: String,
+    phys: u64,
+    size: usize,
+    _claim: Arc<Claim>,
+}
+
+impl ModelBuffer {
+    fn region<'a>(&self, d: &'a mut Ddr) -> &'a mut Region {
+        d.regions
+            .iter_mut()
+            .find(|r| r.phys == self.phys)
+            .expect("regions are never removed")
+    }
+}
+
+impl DmaMemory for ModelBuffer {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn phys_addr(&self) -> u64 {
+        self.phys
+    }
+
+    fn size(&self) -> usize {
+        self.size
+    }
+
+    fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
+        let mut d = lock(&self.ddr);
+        let r = self.region(&mut d);
+        let stale = r.dev_dirty;
+        out.copy_from_slice(&r.data[offset..offset + out.len()]);
+        if stale {
+            d.violations
+                .push(format!("CPU read {} before sync_for_cpu", self.name));
+        }
+        Ok(())
+    }
+
+    fn write(&mut self, offset: usize, data: &[u8]) -> Result<()> {
+        let mut d = lock(&self.ddr);
+        let r = self.region(&mut d);
+        r.data[offset..offset + data.len()].copy_from_slice(data);
+        r.cpu_dirty = true;
+        Ok(())
+    }
+
+    fn sync_for_device(&mut self, _offset: usize, _len: usize) -> Result<()> {
+        self.region(&mut lock(&self.ddr)).cpu_dirty = false;
+        Ok(())
+    }
+
+    fn sync_for_cpu(&mut self, _offset: usize, _len: usize) -> Result<()> {
+        self.region(&mut lock(&self.ddr)).dev_dirty = false;
+        Ok(())
+    }
+}

@@ -1,0 +1,58 @@
+//! The OS layer: the only code that touches the kernel (sysfs, `/dev/uio*`, u-dma-buf,
+//! the FPGA manager is in [`crate::fpga`]). Every path is under a configurable root, so
+//! the tests run it against a fake sysfs tree and device files in a temporary folder.
+
+pub mod sysfs;
+pub mod udmabuf;
+pub mod uio;
+
+use std::path::PathBuf;
+
+use crate::error::Result;
+use crate::hal::{DmaMemory, Platform, UioHandle};
+pub use udmabuf::{CacheMode, UdmaBuf, UdmaBufInfo};
+pub use uio::{UioInfo, UioIrq, UioMap, UioWindow};
+
+/// The real kernel, under configurable roots (`/sys` and `/dev` by default).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LinuxPlatform {
+    /// Where sysfs is (`/sys`).
+    pub sysfs_root: PathBuf,
+    /// Where the device files are (`/dev`).
+    pub dev_root: PathBuf,
+    /// How the DMA buffers are mapped.
+    pub cache: CacheMode,
+}
+
+impl Default for LinuxPlatform {
+    fn default() -> Self {
+        LinuxPlatform {
+            sysfs_root: PathBuf::from("/sys"),
+            dev_root: PathBuf::from("/dev"),
+            cache: CacheMode::Cached,
+        }
+    }
+}
+
+impl LinuxPlatform {
+    /// A platform under other roots (tests: a temporary folder).
+    pub fn with_roots(sysfs_root: impl Into<PathBuf>, dev_root: impl Into<PathBuf>) -> Self {
+        LinuxPlatform {
+            sysfs_root: sysfs_root.into(),
+            dev_root: dev_root.into(),
+            cache: CacheMode::Cached,
+        }
+    }
+}
+
+impl Platform for LinuxPlatform {
+    fn open_uio(&self, name: &str) -> Result<UioHandle> {
+        let info = uio::find(&self.sysfs_root, name)?;
+        uio::open(&info, &self.dev_root)
+    }
+
+    fn open_buffer(&self, name: &str) -> Result<Box<dyn DmaMemory>> {
+        let info = udmabuf::find(&self.sysfs_root, name)?;
+        Ok(Box::new(UdmaBuf::open(info, &self.dev_root, self.cache)?))
+    }
+}

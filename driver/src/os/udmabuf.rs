@@ -1,0 +1,227 @@
+//! u-dma-buf buffers: physical address and size from sysfs, the buffer mapped from
+//! `/dev/<name>`, cache maintenance through the sysfs `sync_*` attributes. Cached with
+//! explicit sync is the fast path; `O_SYNC` (uncached) the fallback.
+
+use std::fs::{File, OpenOptions};
+use std::os::unix::fs::OpenOptionsExt;
+use std::path::{Path, PathBuf};
+
+use memmap2::{MmapOptions, MmapRaw};
+use nix::fcntl::{Flock, FlockArg, OFlag};
+
+use super::sysfs::{read_attr, read_hex, read_int, write_attr};
+use crate::error::{DriverError, Result};
+use crate::hal::DmaMemory;
+
+/// How the CPU maps a buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CacheMode {
+    /// Cached mapping, flushed and invalidated around each transfer (fast).
+    #[default]
+    Cached,
+    /// `O_SYNC`: uncached, no sync needed (5-14x slower CPU access on the Zynq).
+    Uncached,
+}
+
+/// A u-dma-buf buffer as sysfs describes it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UdmaBufInfo {
+    /// Its `device-name`.
+    pub name: String,
+    /// Its sysfs directory.
+    pub sysfs: PathBuf,
+    /// `phys_addr`.
+    pub phys_addr: u64,
+    /// `size`.
+    pub size: usize,
+    /// `dma_coherent` (1: no cache maintenance needed).
+    pub coherent: bool,
+}
+
+/// The sysfs class directories u-dma-buf uses (current name first, then the old one).
+pub const CLASS_DIRS: [&str; 2] = ["class/u-dma-buf", "class/udmabuf"];
+
+/// Every u-dma-buf buffer under the sysfs root.
+pub fn list(sysfs_root: &Path) -> Result<Vec<UdmaBufInfo>> {
+    let mut out = Vec::new();
+    for class in CLASS_DIRS {
+        let dir = sysfs_root.join(class);
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for ent in entries {
+            let ent = ent.map_err(|e| DriverError::io(&dir, e))?;
+            let name = ent.file_name().to_string_lossy().into_owned();
+            out.push(describe(&ent.path(), &name)?);
+        }
+    }
+    out.sort_by(|a, b| a.name.cmp(&b.name));
+    Ok(out)
+}
+
+fn describe(dir: &Path, name: &str) -> Result<UdmaBufInfo> {
+    Ok(UdmaBufInfo {
+        name: name.into(),
+        sysfs: dir.to_path_buf(),
+        phys_addr: read_hex(&dir.join("phys_addr"), "a physical address")?,
+        size: read_int(&dir.join("size"), "a buffer size")? as usize,
+        coherent: read_attr(&dir.join("dma_coherent"))
+            .map(|s| s == "1")
+            .unwrap_or(false),
+    })
+}
+
+/// The buffer with this name.
+pub fn find(sysfs_root: &Path, name: &str) -> Result<UdmaBufInfo> {
+    for class in CLASS_DIRS {
+        let dir = sysfs_root.join(class).join(name);
+        if dir.is_dir() {
+            return describe(&dir, name);
+        }
+    }
+    Err(DriverError::NotFound {
+        kind: "u-dma-buf buffer",
+        name: name.into(),
+        root: sysfs_root.join(CLASS_DIRS[0]),
+    })
+}
+
+/// An open, mapped u-dma-buf buffer; unmapped and closed on drop.
+#[derive(Debug)]
+pub struct UdmaBuf {
+    info: UdmaBufInfo,
+    map: MmapRaw,
+    mode: CacheMode,
+    path: PathBuf,
+    _file: Flock<File>,
+}
+
+impl UdmaBuf {
+    /// Opens `<dev_root>/<name>` and maps it whole.
+    pub fn open(info: UdmaBufInfo, dev_root: &Path, mode: CacheMode) -> Result<UdmaBuf> {
+        let path = dev_root.join(&info.name);
+        let mut opts = OpenOptions::new();
+        opts.read(true).write(true);
+        if mode == CacheMode::Uncached {
+            opts.custom_flags(OFlag::O_SYNC.bits());
+        }
+        let file = opts.open(&path).map_err(|e| DriverError::io(&path, e))?;
+        let file = match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
+            Ok(f) => f,
+            Err((_, nix::errno::Errno::EWOULDBLOCK)) => {
+                return Err(DriverError::Busy {
+                    name: format!("{} ({})", info.name, path.display()),
+                })
+            }
+            Err((_, e)) => return Err(DriverError::io(&path, e.into())),
+        };
+        if info.size == 0 {
+            return Err(DriverError::BufferTooSmall {
+                buffer: info.name,
+                needed: 1,
+                size: 0,
+            });
+        }
+        let map = MmapOptions::new()
+            .len(info.size)
+            .map_raw(&*file)
+            .map_err(|e| DriverError::io(&path, e))?;
+        Ok(UdmaBuf {
+            info,
+            map,
+            mode,
+            path,
+            _file: file,
+        })
+    }
+
+    /// What sysfs said about the buffer.
+    pub fn info(&self) -> &UdmaBufInfo {
+        &self.info
+    }
+
+    fn needs_sync(&self) -> bool {
+        self.mode == CacheMode::Cached && !self.info.coherent
+    }
+
+    /// u-dma-buf's manual sync: `sync_offset`, `sync_size`, `sync_direction`, then
+    /// `sync_for_cpu` or `sync_for_device`.
+    fn sync(&self, offset: usize, len: usize, direction: u32, attr: &str) -> Result<()> {
+        if !self.needs_sync() || len == 0 {
+            return Ok(());
+        }
+        let d = &self.info.sysfs;
+        write_attr(&d.join("sync_offset"), &offset.to_string())?;
+        write_attr(&d.join("sync_size"), &len.to_string())?;
+        write_attr(&d.join("sync_direction"), &direction.to_string())?;
+        write_attr(&d.join(attr), "1")
+    }
+
+    fn check(&self, offset: usize, len: usize) -> Result<()> {
+        match offset.checked_add(len) {
+            Some(end) if end <= self.info.size => Ok(()),
+            _ => Err(DriverError::BufferTooSmall {
+                buffer: self.info.name.clone(),
+                needed: offset.saturating_add(len),
+                size: self.info.size,
+            }),
+        }
+    }
+
+    /// The device file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl DmaMemory for UdmaBuf {
+    fn name(&self) -> &str {
+        &self.info.name
+    }
+
+    fn phys_addr(&self) -> u64 {
+        self.info.phys_addr
+    }
+
+    fn size(&self) -> usize {
+        self.info.size
+    }
+
+    fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
+        self.check(offset, out.len())?;
+        // SAFETY: `check` proved `offset + out.len() <= size`, the mapping's length, and
+        // the mapping lives as long as `self`. `out` is a Rust buffer that cannot overlap
+        // the mapping. The DMA does not write the buffer now: the driver reaches it only
+        // through `DmaBuffer`, whose lease keeps the CPU off it while the DMA owns it.
+        unsafe {
+            std::ptr::copy_nonoverlapping(
+                self.map.as_ptr().add(offset),
+                out.as_mut_ptr(),
+                out.len(),
+            )
+        };
+        Ok(())
+    }
+
+    fn write(&mut self, offset: usize, data: &[u8]) -> Result<()> {
+        self.check(offset, data.len())?;
+        // SAFETY: as in `read`: in bounds of the live mapping, no overlap with `data`,
+        // and no DMA transfer in progress on this buffer (the lease rule).
+        unsafe {
+            std::ptr::copy_nonoverlapping(
+                data.as_ptr(),
+                self.map.as_mut_ptr().add(offset),
+                data.len(),
+            )
+        };
+        Ok(())
+    }
+
+    fn sync_for_device(&mut self, offset: usize, len: usize) -> Result<()> {
+        self.sync(offset, len, 1, "sync_for_device")
+    }
+
+    fn sync_for_cpu(&mut self, offset: usize, len: usize) -> Result<()> {
+        self.sync(offset, len, 2, "sync_for_cpu")
+    }
+}
