@@ -1,7 +1,7 @@
 //! # harrier-runtime
 //!
-//! The runtime around the harrier Harris cores: frames, backends, and the results a
-//! visual-odometry consumer reads.
+//! The runtime around the harrier Harris cores: backends, the five-core scheduler, frame
+//! sources, the consumer API, the feature service and its wire protocol.
 //!
 //! ```
 //! use harrier_runtime::{backend, frame::Frame};
@@ -22,4 +22,12 @@
 pub mod backend;
 pub mod detection;
 pub mod frame;
+pub mod output;
 pub mod overlay;
+pub mod pipeline;
+pub mod protocol;
+pub mod queue;
+pub mod result;
+pub mod scheduler;
+pub mod source;
+pub mod vo;

@@ -12,6 +12,8 @@ use harrier_runtime::frame::Frame;
 use harrier_runtime::overlay;
 use harrier_sim::{spec, Config};
 
+mod cmd_run;
+
 /// Exit code for bad input or a failed run.
 const EXIT_FAILURE: u8 = 1;
 /// Exit code for a command line that does not parse.
@@ -32,6 +34,9 @@ struct Cli {
 enum Command {
     /// Detect the corners of one image and print them.
     Detect(DetectArgs),
+    /// Run a dataset offline (folders, globs, raw video, synthetic) and write every
+    /// frame's corners.
+    Run(cmd_run::RunArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -64,7 +69,7 @@ struct DetectArgs {
     overlay: Option<PathBuf>,
 }
 
-fn parse_threshold(s: &str) -> Result<u32> {
+pub(crate) fn parse_threshold(s: &str) -> Result<u32> {
     match s.trim().parse::<u32>() {
         Ok(t) => Ok(t),
         Err(_) => bail!(
@@ -120,6 +125,7 @@ fn main() -> ExitCode {
     };
     let result = match &cli.command {
         Command::Detect(args) => detect(args),
+        Command::Run(args) => cmd_run::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -66,15 +66,15 @@ fn every_shared_image_on_both_backends() {
                 assert!(c["score"].as_f64().unwrap() > 5000.0);
             }
             assert_eq!(v["overflow"], false);
-            assert_eq!(
-                v["frame"]["corners"].as_u64(),
-                Some(corners.len() as u64)
-            );
+            assert_eq!(v["frame"]["corners"].as_u64(), Some(corners.len() as u64));
             counts.push(corners.len() as f64);
         }
         // The model keeps >= 99% of the float corners (hw/SPEC.md §7).
         let (s, c) = (counts[0], counts[1]);
-        assert!((s - c).abs() <= 0.01 * c.max(s), "{path}: sim {s} vs cpu {c}");
+        assert!(
+            (s - c).abs() <= 0.01 * c.max(s),
+            "{path}: sim {s} vs cpu {c}"
+        );
     }
 }
 
@@ -82,7 +82,14 @@ fn every_shared_image_on_both_backends() {
 fn json_matches_the_model_and_csv_matches_json() {
     let img = shared_image("wide_sail_1241x376.png");
     let path = img.to_str().unwrap();
-    let args = ["detect", path, "--threshold", "20000", "--max-corners", "100"];
+    let args = [
+        "detect",
+        path,
+        "--threshold",
+        "20000",
+        "--max-corners",
+        "100",
+    ];
     let out = harrier(&args);
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();

@@ -1,18 +1,42 @@
-//! The backends that turn a frame into a [`Detection`].
+//! The backends that turn a frame into a [`Detection`], behind one trait.
+//!
+//! A [`Backend`] opens a number of [`Core`]s; the [scheduler](crate::scheduler) runs each
+//! core on its own worker thread. The backends:
+//!
+//! | kind | what a core is |
+//! |---|---|
+//! | `sim` | the bit-exact model ([`harrier_sim::model`]) on a CPU thread: N emulated cores |
+//! | `cpu` | the float reference ([`harrier_sim::reference`]) |
+//! | `fpga` | one Harris core and its AXI DMA, through `harrier-driver` (a board or the device model) |
+//! | `null` | answers at once with no corners: measures the runtime's own cost |
+//! | `rtl` | the Verilated RTL (cargo feature `rtl`: one more file in this folder) |
+//!
+//! Adding a backend is one file: implement [`Backend`] and [`Core`], and add a
+//! [`BackendKind`] variant and an arm in [`open`].
 
-use harrier_sim::{model, reference, Config};
+use std::fmt::Debug;
+
+use harrier_sim::{model, record::FrameRecords, reference, Config};
 
 use crate::detection::{Corner, Detection, FrameInfo};
 use crate::frame::Frame;
 
+pub mod fpga;
+
 /// Which pipeline computes the corners.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum BackendKind {
     /// The bit-exact software model of the PL pipeline.
     Sim,
     /// The float CPU reference (same algorithm, no quantisation).
     Cpu,
+    /// The Harris cores on the FPGA, through the driver (`--device-model` for the model).
+    Fpga,
+    /// No pipeline: every frame answered at once with no corners (runtime cost).
+    Null,
 }
 
 impl BackendKind {
@@ -21,19 +45,108 @@ impl BackendKind {
         match self {
             BackendKind::Sim => "sim",
             BackendKind::Cpu => "cpu",
+            BackendKind::Fpga => "fpga",
+            BackendKind::Null => "null",
         }
     }
 }
 
-/// Runs one frame through the bit-exact model.
-pub fn detect_sim(frame: &Frame, cfg: &Config, frame_number: u32) -> Detection {
-    let out = model::run_stream(&frame.pixels, cfg, frame_number);
-    let info = FrameInfo::from_end(&out.end, out.detected);
+/// Why a core could not process a frame. The scheduler resets the core and retries once,
+/// then takes the core out of the pool.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CoreError {
+    /// The core did not finish in time (a hung core, a lost interrupt).
+    #[error("core {core}: timed out after {ms} ms")]
+    Timeout {
+        /// Core index.
+        core: usize,
+        /// How long it was given.
+        ms: u64,
+    },
+    /// The device reported an error (DMA error, bad records, ...).
+    #[error("core {core}: {message}")]
+    Device {
+        /// Core index.
+        core: usize,
+        /// What failed.
+        message: String,
+    },
+}
+
+/// Why a backend could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum BackendError {
+    /// The backend needs something this machine or build lacks.
+    #[error("backend {backend} is not available: {reason}")]
+    Unavailable {
+        /// The backend.
+        backend: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// More cores were asked for than the backend has.
+    #[error("backend {backend} has {available} cores, {requested} asked for")]
+    TooManyCores {
+        /// The backend.
+        backend: &'static str,
+        /// Cores it has.
+        available: usize,
+        /// Cores asked for.
+        requested: usize,
+    },
+    /// Opening the device failed.
+    #[error("backend {backend}: {message}")]
+    Open {
+        /// The backend.
+        backend: &'static str,
+        /// What failed.
+        message: String,
+    },
+}
+
+/// One core: takes a frame, gives its corners. A core processes one frame at a time; the
+/// scheduler owns it on one worker thread.
+pub trait Core: Send + Debug {
+    /// The core's index within its backend (0-based).
+    fn id(&self) -> usize;
+    /// Runs one frame. `frame_number` is the sequence number the runtime gives the frame
+    /// (hardware cores report their own FRAMES counter instead).
+    fn detect(
+        &mut self,
+        frame: &Frame,
+        cfg: &Config,
+        frame_number: u32,
+    ) -> Result<Detection, CoreError>;
+    /// Puts the core back into a known state after an error.
+    fn reset(&mut self) -> Result<(), CoreError> {
+        Ok(())
+    }
+}
+
+/// A source of cores.
+pub trait Backend: Send + Sync + Debug {
+    /// `sim`, `cpu`, `fpga`, ...
+    fn name(&self) -> &'static str;
+    /// How many cores it has, if it has a fixed number (the FPGA has 5).
+    fn max_cores(&self) -> Option<usize>;
+    /// Opens `n` cores.
+    fn open(&self, n: usize) -> Result<Vec<Box<dyn Core>>, BackendError>;
+}
+
+/// Builds a [`Detection`] from a frame's decoded records (the sim and fpga backends).
+pub fn detection_from_records(
+    backend: &str,
+    width: u32,
+    height: u32,
+    records: &FrameRecords,
+    detected: u32,
+) -> Detection {
+    let info = FrameInfo::from_end(&records.end, detected);
     Detection {
-        width: frame.width,
-        height: frame.height,
-        backend: BackendKind::Sim.name().into(),
-        corners: out
+        width,
+        height,
+        backend: backend.into(),
+        corners: records
             .corners
             .iter()
             .map(|c| Corner {
@@ -45,6 +158,22 @@ pub fn detect_sim(frame: &Frame, cfg: &Config, frame_number: u32) -> Detection {
         overflow: info.overflow,
         frame: info,
     }
+}
+
+/// Runs one frame through the bit-exact model.
+pub fn detect_sim(frame: &Frame, cfg: &Config, frame_number: u32) -> Detection {
+    let out = model::run_stream(&frame.pixels, cfg, frame_number);
+    let records = FrameRecords {
+        corners: out.corners,
+        end: out.end,
+    };
+    detection_from_records(
+        BackendKind::Sim.name(),
+        frame.width,
+        frame.height,
+        &records,
+        out.detected,
+    )
 }
 
 /// Runs one frame through the float reference, with the same threshold, k and cap.
@@ -90,10 +219,132 @@ pub fn detect_cpu(frame: &Frame, cfg: &Config, frame_number: u32) -> Detection {
     }
 }
 
-/// Runs one frame on the chosen backend.
+/// A frame answered at once with no corners.
+pub fn detect_null(frame: &Frame, _cfg: &Config, frame_number: u32) -> Detection {
+    Detection {
+        width: frame.width,
+        height: frame.height,
+        backend: BackendKind::Null.name().into(),
+        corners: Vec::new(),
+        overflow: false,
+        frame: FrameInfo {
+            frame: frame_number,
+            corners: 0,
+            detected: 0,
+            cycles: None,
+            status: 0,
+            overflow: false,
+            short_frame: false,
+            long_frame: false,
+            bad_config: false,
+        },
+    }
+}
+
+/// Runs one frame on a software backend (`harrier detect`). The fpga backend needs a
+/// board: open it with [`open`].
 pub fn detect(kind: BackendKind, frame: &Frame, cfg: &Config, frame_number: u32) -> Detection {
     match kind {
         BackendKind::Sim => detect_sim(frame, cfg, frame_number),
         BackendKind::Cpu => detect_cpu(frame, cfg, frame_number),
+        BackendKind::Null | BackendKind::Fpga => detect_null(frame, cfg, frame_number),
+    }
+}
+
+/// A software backend: any number of cores, each a plain function of the frame.
+#[derive(Debug, Clone, Copy)]
+pub struct SoftwareBackend {
+    kind: BackendKind,
+}
+
+impl SoftwareBackend {
+    /// The bit-exact model.
+    pub fn sim() -> Self {
+        SoftwareBackend {
+            kind: BackendKind::Sim,
+        }
+    }
+    /// The float reference.
+    pub fn cpu() -> Self {
+        SoftwareBackend {
+            kind: BackendKind::Cpu,
+        }
+    }
+    /// The instant backend.
+    pub fn null() -> Self {
+        SoftwareBackend {
+            kind: BackendKind::Null,
+        }
+    }
+}
+
+/// One core of a [`SoftwareBackend`].
+#[derive(Debug)]
+pub struct SoftwareCore {
+    kind: BackendKind,
+    id: usize,
+}
+
+impl Core for SoftwareCore {
+    fn id(&self) -> usize {
+        self.id
+    }
+    fn detect(
+        &mut self,
+        frame: &Frame,
+        cfg: &Config,
+        frame_number: u32,
+    ) -> Result<Detection, CoreError> {
+        Ok(detect(self.kind, frame, cfg, frame_number))
+    }
+}
+
+impl Backend for SoftwareBackend {
+    fn name(&self) -> &'static str {
+        self.kind.name()
+    }
+    fn max_cores(&self) -> Option<usize> {
+        None
+    }
+    fn open(&self, n: usize) -> Result<Vec<Box<dyn Core>>, BackendError> {
+        Ok((0..n)
+            .map(|id| {
+                Box::new(SoftwareCore {
+                    kind: self.kind,
+                    id,
+                }) as Box<dyn Core>
+            })
+            .collect())
+    }
+}
+
+/// How to open a backend.
+#[derive(Debug, Clone, Default)]
+pub struct OpenOptions {
+    /// For `fpga`: run on the device model instead of `/dev` (no board needed).
+    pub device_model: bool,
+    /// For `fpga`: the bitstream manifest (default: the driver's search).
+    pub manifest: Option<std::path::PathBuf>,
+}
+
+/// Opens a backend by kind.
+pub fn open(kind: BackendKind, opts: &OpenOptions) -> Result<Box<dyn Backend>, BackendError> {
+    match kind {
+        BackendKind::Sim => Ok(Box::new(SoftwareBackend::sim())),
+        BackendKind::Cpu => Ok(Box::new(SoftwareBackend::cpu())),
+        BackendKind::Null => Ok(Box::new(SoftwareBackend::null())),
+        BackendKind::Fpga => fpga::open(opts),
+    }
+}
+
+/// The number of cores to use when none is asked for: the backend's own count, or else 5
+/// (the FPGA's) for a pipeline, or the machine's threads for an offline run.
+pub fn default_cores(backend: &dyn Backend, offline: bool) -> usize {
+    match backend.max_cores() {
+        Some(n) => n,
+        None if offline => std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+        None => 5,
     }
 }

@@ -1,0 +1,258 @@
+//! `harrier run`: a dataset, offline, at full speed.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use harrier_runtime::backend::{self, BackendKind, OpenOptions};
+use harrier_runtime::output::{OutputFormat, ResultWriter};
+use harrier_runtime::pipeline::{self, Feed};
+use harrier_runtime::queue::Policy;
+use harrier_runtime::result::Outcome;
+use harrier_runtime::scheduler::{Assignment, Scheduler, SchedulerConfig, Settings, Stats};
+use harrier_runtime::source;
+use harrier_runtime::vo::{AdaptiveConfig, Bucket, Selection};
+use harrier_sim::{spec, Config};
+
+/// Options shared by `run`, `serve` and `bench` for the core registers and the VO selection.
+#[derive(clap::Args, Debug, Clone)]
+pub struct TuneArgs {
+    /// Score threshold in score units (hw/SPEC.md §4).
+    #[arg(long, allow_hyphen_values = true, default_value_t = spec::DEFAULT_THRESHOLD.to_string())]
+    pub threshold: String,
+    /// Harris k, a real number in [0, 0.25).
+    #[arg(long, default_value_t = 0.04)]
+    pub k: f64,
+    /// The hardware cap on corners per frame (the rest set `overflow`).
+    #[arg(long, default_value_t = spec::DEFAULT_MAX_CORNERS)]
+    pub max_corners: u32,
+    /// VO: keep at most this many corners per frame (the strongest).
+    #[arg(long)]
+    pub keep: Option<usize>,
+    /// VO: keep at most N corners per WxH bucket, as `WxH:N` (libviso2: 50x50:2).
+    #[arg(long)]
+    pub bucket: Option<String>,
+    /// VO: steer the threshold from frame to frame toward this many corners.
+    #[arg(long)]
+    pub target_corners: Option<u32>,
+}
+
+impl TuneArgs {
+    /// The core registers.
+    pub fn settings(&self) -> Result<Settings> {
+        let threshold = crate::parse_threshold(&self.threshold)?;
+        let Some(k) = Config::k_from_f64(self.k) else {
+            bail!("invalid k {}: expected a real number in [0, 0.25)", self.k);
+        };
+        Ok(Settings {
+            threshold,
+            k,
+            max_corners: self.max_corners,
+        })
+    }
+    /// The VO selection.
+    pub fn selection(&self) -> Result<Selection> {
+        let bucket =
+            match &self.bucket {
+                Some(b) => Some(Bucket::parse(b).with_context(|| {
+                    format!("invalid bucket '{b}': expected WxH:N, e.g. 50x50:2")
+                })?),
+                None => None,
+            };
+        Ok(Selection {
+            max_corners: self.keep,
+            bucket,
+        })
+    }
+    /// The adaptive threshold.
+    pub fn adaptive(&self) -> Option<AdaptiveConfig> {
+        self.target_corners.map(|target| AdaptiveConfig {
+            target,
+            ..Default::default()
+        })
+    }
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// The frames: an image, a folder (KITTI `image_0/` layout or images in name order), a
+    /// glob, a raw video file or `-` (with --raw), or `synthetic:PATTERN:WxH:N`. Repeat for
+    /// several cameras (camera ids 0, 1, ...).
+    #[arg(long, required = true)]
+    pub input: Vec<String>,
+    /// The pipeline.
+    #[arg(long, value_enum, default_value = "sim")]
+    pub backend: BackendKind,
+    /// Where to write the results (`-`: stdout).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "jsonl")]
+    pub format: OutputFormat,
+    /// Cores (worker threads for sim/cpu; default: the machine's threads, or 5 for fpga).
+    #[arg(long, alias = "cores")]
+    pub threads: Option<usize>,
+    /// The inputs are raw 8-bit frames of this size, `WxH`.
+    #[arg(long)]
+    pub raw: Option<String>,
+    /// At most this many frames per camera.
+    #[arg(long)]
+    pub limit: Option<u64>,
+    /// Shared pool of cores, or one core per camera.
+    #[arg(long, value_enum, default_value = "pool")]
+    pub assignment: Assignment,
+    /// fpga backend: use the device model instead of /dev (no board needed).
+    #[arg(long)]
+    pub device_model: bool,
+    /// Never draw a progress bar (it is drawn only on a terminal anyway).
+    #[arg(long)]
+    pub no_progress: bool,
+    #[command(flatten)]
+    pub tune: TuneArgs,
+}
+
+pub fn run(args: &RunArgs) -> Result<()> {
+    let settings = args.tune.settings()?;
+    let selection = args.tune.selection()?;
+    let raw = match &args.raw {
+        Some(s) => Some(
+            source::parse_size(s)
+                .with_context(|| format!("invalid --raw '{s}': expected WxH, e.g. 640x480"))?,
+        ),
+        None => None,
+    };
+    let mut feeds = Vec::new();
+    let mut total = Some(0u64);
+    for (i, spec) in args.input.iter().enumerate() {
+        let src = source::open(spec, raw)?;
+        total = match (total, src.len) {
+            (Some(t), Some(n)) => Some(t + args.limit.map_or(n as u64, |l| l.min(n as u64))),
+            _ => None,
+        };
+        feeds.push(Feed {
+            camera: i as u32,
+            source: src,
+            limit: args.limit,
+            fps: None,
+        });
+    }
+    let backend = backend::open(
+        args.backend,
+        &OpenOptions {
+            device_model: args.device_model,
+            ..Default::default()
+        },
+    )?;
+    let cores = args
+        .threads
+        .unwrap_or_else(|| backend::default_cores(backend.as_ref(), true));
+    if cores == 0 {
+        bail!("invalid --threads 0: at least one core is needed");
+    }
+    let mut cfg = SchedulerConfig::with_cores(cores);
+    cfg.assignment = args.assignment;
+    cfg.policy = Policy::Block;
+    cfg.settings = settings;
+    cfg.selection = selection;
+    cfg.adaptive = args.tune.adaptive();
+    let out: Box<dyn Write> = if args.out.as_os_str() == "-" {
+        Box::new(std::io::stdout().lock())
+    } else {
+        Box::new(
+            std::fs::File::create(&args.out)
+                .with_context(|| format!("cannot create {}", args.out.display()))?,
+        )
+    };
+    let mut writer =
+        ResultWriter::new(std::io::BufWriter::with_capacity(1 << 20, out), args.format)
+            .context("cannot write the output")?;
+
+    let started = Instant::now();
+    let (submit, results, handle) = Scheduler::start(backend.as_ref(), cfg)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let feeders = pipeline::spawn_feeds(feeds, submit, stop.clone());
+
+    let pb = if args.no_progress {
+        ProgressBar::hidden()
+    } else {
+        let pb = match total {
+            Some(n) => ProgressBar::with_draw_target(Some(n), ProgressDrawTarget::stderr()),
+            None => ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr()),
+        };
+        pb.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} frames ({per_sec}, eta {eta})",
+            )
+            .expect("template"),
+        );
+        pb
+    };
+    let mut write_err = None;
+    let mut failed = Vec::new();
+    for r in results {
+        if let Outcome::Error(e) = &r.outcome {
+            if failed.len() < 5 {
+                failed.push(format!("{}: {e}", r.source));
+            }
+        }
+        if write_err.is_none() {
+            if let Err(e) = writer.write(&r) {
+                write_err = Some(e);
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+        pb.inc(1);
+    }
+    for f in feeders {
+        let _ = f.join();
+    }
+    let stats = handle.join();
+    pb.finish_and_clear();
+    if let Some(e) = write_err {
+        return Err(e).with_context(|| format!("cannot write {}", args.out.display()));
+    }
+    writer
+        .finish()
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    summary(&stats, started.elapsed(), backend.name(), cores);
+    if stats.errors > 0 {
+        for f in &failed {
+            eprintln!("  {f}");
+        }
+        bail!(
+            "{} of {} frames failed (their error records are in the output)",
+            stats.errors,
+            stats.submitted
+        );
+    }
+    Ok(())
+}
+
+fn summary(s: &Stats, elapsed: std::time::Duration, backend: &str, cores: usize) {
+    let secs = elapsed.as_secs_f64().max(1e-9);
+    let done = s.completed.max(1);
+    eprintln!(
+        "harrier run: {} frames on {backend} x{cores} in {:.2} s ({:.1} frames/s): {} with corners \
+         ({:.1} corners/frame), {} dropped, {} errors",
+        s.submitted,
+        secs,
+        s.accounted() as f64 / secs,
+        s.completed,
+        s.corners as f64 / done as f64,
+        s.dropped_queue + s.dropped_consumer,
+        s.errors
+    );
+    for c in &s.cores {
+        if let Some(why) = &c.retired {
+            eprintln!(
+                "harrier run: core {} was taken out of the pool after {} frames: {why}",
+                c.id, c.frames
+            );
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! Sources feeding a scheduler: one thread per camera.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use crate::scheduler::{FrameInput, Job, Submitter};
+use crate::source::Source;
+
+/// One camera: a source and how to read it.
+#[derive(Debug)]
+pub struct Feed {
+    /// Camera id.
+    pub camera: u32,
+    /// Its frames.
+    pub source: Source,
+    /// Stop after this many frames.
+    pub limit: Option<u64>,
+    /// Pace the frames at this rate (a live camera); `None`: as fast as the cores take them.
+    pub fps: Option<f64>,
+}
+
+/// Starts a thread per feed; each returns the frames it submitted. The threads stop early
+/// when `stop` is set, and drop their submitter when done (the run ends when all have).
+pub fn spawn_feeds(
+    feeds: Vec<Feed>,
+    submit: Submitter,
+    stop: Arc<AtomicBool>,
+) -> Vec<JoinHandle<u64>> {
+    feeds
+        .into_iter()
+        .map(|feed| {
+            let submit = submit.clone();
+            let stop = stop.clone();
+            std::thread::Builder::new()
+                .name(format!("harrier-feed{}", feed.camera))
+                .spawn(move || run_feed(feed, submit, stop))
+                .expect("spawn feed thread")
+        })
+        .collect()
+}
+
+fn run_feed(feed: Feed, submit: Submitter, stop: Arc<AtomicBool>) -> u64 {
+    let period = feed
+        .fps
+        .filter(|f| *f > 0.0)
+        .map(|f| Duration::from_secs_f64(1.0 / f));
+    let start = Instant::now();
+    let mut seq = 0u64;
+    for item in feed.source.frames {
+        if stop.load(Ordering::Relaxed) || feed.limit.is_some_and(|l| seq >= l) {
+            break;
+        }
+        if let Some(p) = period {
+            let due = start + p * seq as u32;
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+        let job = match item {
+            Ok(f) => Job {
+                camera: feed.camera,
+                seq,
+                source: f.source,
+                capture: f.capture,
+                input: f.input,
+            },
+            Err(e) => Job {
+                camera: feed.camera,
+                seq,
+                source: format!("camera{}#{seq}", feed.camera),
+                capture: std::time::SystemTime::now(),
+                input: FrameInput::Failed(format!("{e:#}")),
+            },
+        };
+        let failed = matches!(job.input, FrameInput::Failed(_));
+        if submit.submit(job).is_err() {
+            break;
+        }
+        seq += 1;
+        if failed {
+            break; // a source that failed does not recover
+        }
+    }
+    seq
+}

@@ -1,0 +1,856 @@
+//! The scheduler: frames from one or more cameras onto N cores.
+//!
+//! ```text
+//!  submit ─▶ [input queue, bounded] ─▶ dispatcher ─▶ core 0 worker ─┐
+//!                                          │      ─▶ core 1 worker ─┤ events
+//!                                          ◀──────────────────────────┘
+//!                                          └─▶ reorder per camera ─▶ [result queue, bounded] ─▶ consumer
+//! ```
+//!
+//! - **Assignment**: a shared pool (any idle core takes the next frame) or per camera
+//!   (camera `c` runs on core `c mod N`, so each stream keeps its own core).
+//! - **Order**: results leave in submission order per camera, whatever core finished first.
+//! - **Accounting**: every submitted frame comes out once: corners, a `dropped` record (the
+//!   drop-oldest policy) or an `error` record.
+//! - **Failures**: a core that fails a frame is reset and the frame retried on it once; if it
+//!   fails again the core is taken out of the pool (reported in [`Stats`] and the log) and
+//!   the frame goes to another core. Only when no core is left do frames get error records.
+//!
+//! ```
+//! use harrier_runtime::backend::SoftwareBackend;
+//! use harrier_runtime::frame::Frame;
+//! use harrier_runtime::scheduler::{Job, Scheduler, SchedulerConfig};
+//!
+//! let (submit, results, handle) =
+//!     Scheduler::start(&SoftwareBackend::sim(), SchedulerConfig::with_cores(2)).unwrap();
+//! let feeder = std::thread::spawn(move || {
+//!     for seq in 0..4 {
+//!         let frame = Frame::new(32, 32, vec![0; 32 * 32]).unwrap();
+//!         submit.submit(Job::new(0, seq, frame)).unwrap();
+//!     }
+//! }); // dropping the submitter ends the run
+//! let seqs: Vec<u64> = results.map(|r| r.seq).collect();
+//! assert_eq!(seqs, [0, 1, 2, 3]);
+//! feeder.join().unwrap();
+//! assert_eq!(handle.join().completed, 4);
+//! ```
+
+use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::panic::AssertUnwindSafe;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant, SystemTime};
+
+use crossbeam_channel::{bounded, never, select, unbounded, Receiver, Sender, TrySendError};
+use harrier_sim::{spec, Config};
+
+use crate::backend::{Backend, BackendError, Core, CoreError};
+use crate::frame::Frame;
+use crate::queue::{Policy, ResultQueue};
+use crate::result::{DropReason, FrameResult, Outcome, Timings};
+use crate::vo::{AdaptiveConfig, AdaptiveThreshold, Selection};
+
+/// A frame, or where to get it: files are decoded on the core's worker thread, so an
+/// offline run decodes in parallel and the pixels go straight to the core that uses them.
+#[derive(Debug)]
+pub enum FrameInput {
+    /// The pixels.
+    Ready(Frame),
+    /// An image file to load.
+    File(PathBuf),
+    /// The source could not give this frame (it comes out as an error record).
+    Failed(String),
+}
+
+impl FrameInput {
+    fn load(self) -> Result<Frame, String> {
+        match self {
+            FrameInput::Ready(f) => Ok(f),
+            FrameInput::File(p) => Frame::load(&p).map_err(|e| format!("{e:#}")),
+            FrameInput::Failed(e) => Err(e),
+        }
+    }
+}
+
+/// One frame to run.
+#[derive(Debug)]
+pub struct Job {
+    /// Camera (stream) id.
+    pub camera: u32,
+    /// Sequence number within the camera (also given to the core as its frame number).
+    pub seq: u64,
+    /// Where it came from.
+    pub source: String,
+    /// When it was captured.
+    pub capture: SystemTime,
+    /// The pixels.
+    pub input: FrameInput,
+}
+
+impl Job {
+    /// A frame captured now.
+    pub fn new(camera: u32, seq: u64, frame: Frame) -> Self {
+        Job {
+            camera,
+            seq,
+            source: format!("camera{camera}"),
+            capture: SystemTime::now(),
+            input: FrameInput::Ready(frame),
+        }
+    }
+}
+
+/// How frames are spread over cores.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    clap::ValueEnum,
+    serde::Deserialize,
+    serde::Serialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum Assignment {
+    /// Any idle core takes the next frame (one fast camera on all cores).
+    #[default]
+    Pool,
+    /// Camera `c` runs on core `c mod N` (one core per camera).
+    PerCamera,
+}
+
+/// The core registers every frame runs with (the size comes from the frame).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Settings {
+    /// Score threshold (hw/SPEC.md §4).
+    pub threshold: u32,
+    /// Harris k, Q0.16.
+    pub k: u32,
+    /// Hardware corner cap (MAX_CORNERS).
+    pub max_corners: u32,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            threshold: spec::DEFAULT_THRESHOLD,
+            k: spec::DEFAULT_K,
+            max_corners: spec::DEFAULT_MAX_CORNERS,
+        }
+    }
+}
+
+/// How the scheduler runs.
+#[derive(Debug, Clone)]
+pub struct SchedulerConfig {
+    /// Cores to open (5 for the FPGA).
+    pub cores: usize,
+    /// Pool or per camera.
+    pub assignment: Assignment,
+    /// Frames waiting for a core, at most.
+    pub queue_depth: usize,
+    /// Results waiting for the consumer, at most.
+    pub output_depth: usize,
+    /// What a full queue does.
+    pub policy: Policy,
+    /// Core registers.
+    pub settings: Settings,
+    /// Corner selection for a VO consumer.
+    pub selection: Selection,
+    /// Adaptive threshold (replaces `settings.threshold` after the first frames).
+    pub adaptive: Option<AdaptiveConfig>,
+}
+
+impl SchedulerConfig {
+    /// Defaults with `cores` cores: a pool, queues of 2 frames per core, blocking.
+    pub fn with_cores(cores: usize) -> Self {
+        SchedulerConfig {
+            cores,
+            assignment: Assignment::Pool,
+            queue_depth: 2 * cores.max(1),
+            output_depth: 2 * cores.max(1),
+            policy: Policy::Block,
+            settings: Settings::default(),
+            selection: Selection::default(),
+            adaptive: None,
+        }
+    }
+}
+
+impl Default for SchedulerConfig {
+    fn default() -> Self {
+        Self::with_cores(5)
+    }
+}
+
+/// One core's record.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct CoreStats {
+    /// Core index.
+    pub id: usize,
+    /// Frames it finished.
+    pub frames: u64,
+    /// Frames it failed (each after a reset and a retry).
+    pub failures: u64,
+    /// Resets it had.
+    pub resets: u64,
+    /// Time on frames.
+    pub busy: Duration,
+    /// Why it was taken out of the pool, if it was.
+    pub retired: Option<String>,
+}
+
+/// Counts for a run; every submitted frame ends in exactly one of
+/// `completed`, `dropped_queue`, `dropped_consumer`, `errors`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Stats {
+    /// Frames submitted.
+    pub submitted: u64,
+    /// Frames with corners handed on.
+    pub completed: u64,
+    /// Frames dropped because the input queue was full (drop-oldest).
+    pub dropped_queue: u64,
+    /// Frames dropped because the consumer was slow (drop-oldest).
+    pub dropped_consumer: u64,
+    /// Frames with an error record.
+    pub errors: u64,
+    /// Corners handed on.
+    pub corners: u64,
+    /// Per core.
+    pub cores: Vec<CoreStats>,
+}
+
+impl Stats {
+    /// Frames accounted for so far.
+    pub fn accounted(&self) -> u64 {
+        self.completed + self.dropped_queue + self.dropped_consumer + self.errors
+    }
+    /// Cores still in the pool.
+    pub fn active_cores(&self) -> usize {
+        self.cores.iter().filter(|c| c.retired.is_none()).count()
+    }
+}
+
+/// The submission has nowhere to go (the scheduler has stopped).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("the scheduler has stopped")]
+pub struct Closed;
+
+#[derive(Debug)]
+struct Meta {
+    camera: u32,
+    seq: u64,
+    ticket: u64,
+    source: String,
+    capture: SystemTime,
+    submitted: Instant,
+    threshold: u32,
+}
+
+impl Meta {
+    fn result(self, outcome: Outcome) -> (u64, Instant, FrameResult) {
+        (
+            self.ticket,
+            self.submitted,
+            FrameResult {
+                camera: self.camera,
+                seq: self.seq,
+                source: self.source,
+                capture: self.capture,
+                width: 0,
+                height: 0,
+                threshold: self.threshold,
+                outcome,
+                timings: Timings::default(),
+                core: None,
+            },
+        )
+    }
+}
+
+#[derive(Debug)]
+struct Ticketed {
+    meta: Meta,
+    input: FrameInput,
+    failed_on: Vec<usize>,
+}
+
+#[derive(Debug)]
+enum Event {
+    Done {
+        core: usize,
+        meta: Meta,
+        started: Instant,
+        on_core: Duration,
+        width: u32,
+        height: u32,
+        outcome: Outcome,
+    },
+    Failed {
+        core: usize,
+        job: Ticketed,
+        error: CoreError,
+        resets: u64,
+    },
+    Dropped {
+        meta: Meta,
+        reason: DropReason,
+    },
+}
+
+/// Puts frames into the scheduler. Clone it for several feeding threads; the run ends
+/// when every clone is dropped. Frames of one camera should come from one thread.
+#[derive(Debug, Clone)]
+pub struct Submitter {
+    tx: Sender<Ticketed>,
+    /// For drop-oldest: the submitter takes the oldest waiting frame out itself.
+    steal: Option<Receiver<Ticketed>>,
+    events: Sender<Event>,
+    tickets: Arc<Mutex<HashMap<u32, u64>>>,
+    stats: Arc<Mutex<Stats>>,
+    settings: Settings,
+    adaptive: Option<Arc<AdaptiveThreshold>>,
+}
+
+impl Submitter {
+    /// Submits a frame. Under [`Policy::Block`] waits while the input queue is full; under
+    /// [`Policy::DropOldest`] drops the oldest waiting frame instead (it comes out as a
+    /// `dropped` record, in order).
+    pub fn submit(&self, job: Job) -> Result<(), Closed> {
+        let ticket = {
+            let mut t = self.tickets.lock().expect("ticket lock");
+            let n = t.entry(job.camera).or_insert(0);
+            *n += 1;
+            *n - 1
+        };
+        let threshold = match &self.adaptive {
+            Some(a) => a.threshold_for(job.camera, ticket),
+            None => self.settings.threshold,
+        };
+        self.stats.lock().expect("stats lock").submitted += 1;
+        let mut t = Ticketed {
+            meta: Meta {
+                camera: job.camera,
+                seq: job.seq,
+                ticket,
+                source: job.source,
+                capture: job.capture,
+                submitted: Instant::now(),
+                threshold,
+            },
+            input: job.input,
+            failed_on: Vec::new(),
+        };
+        match &self.steal {
+            None => self.tx.send(t).map_err(|_| Closed),
+            Some(steal) => loop {
+                match self.tx.try_send(t) {
+                    Ok(()) => return Ok(()),
+                    Err(TrySendError::Disconnected(_)) => return Err(Closed),
+                    Err(TrySendError::Full(back)) => {
+                        t = back;
+                        if let Ok(old) = steal.try_recv() {
+                            self.events
+                                .send(Event::Dropped {
+                                    meta: old.meta,
+                                    reason: DropReason::QueueFull,
+                                })
+                                .map_err(|_| Closed)?;
+                        }
+                    }
+                }
+            },
+        }
+    }
+}
+
+/// The results, in order per camera. Iterate it (blocking) or turn it into an async
+/// [`Stream`](futures::Stream) with [`Results::into_stream`].
+#[derive(Debug)]
+pub struct Results {
+    q: Arc<ResultQueue>,
+}
+
+impl Results {
+    /// The next result, waiting; `None` when the run is over.
+    pub fn recv(&self) -> Option<FrameResult> {
+        self.q.recv()
+    }
+    /// The next result, awaiting; `None` when the run is over.
+    pub async fn recv_async(&self) -> Option<FrameResult> {
+        self.q.recv_async().await
+    }
+    /// An async stream of the results.
+    pub fn into_stream(self) -> impl futures::Stream<Item = FrameResult> + Send + Unpin {
+        Box::pin(futures::stream::unfold(self, |r| async move {
+            let x = r.recv_async().await?;
+            Some((x, r))
+        }))
+    }
+}
+
+impl Iterator for Results {
+    type Item = FrameResult;
+    fn next(&mut self) -> Option<FrameResult> {
+        self.recv()
+    }
+}
+
+impl Drop for Results {
+    fn drop(&mut self) {
+        self.q.disconnect();
+    }
+}
+
+/// The running scheduler: its counters, and the end of the run.
+#[derive(Debug)]
+pub struct Handle {
+    stats: Arc<Mutex<Stats>>,
+    output: Arc<ResultQueue>,
+    dispatcher: Option<JoinHandle<()>>,
+}
+
+impl Handle {
+    /// The counters now.
+    pub fn stats(&self) -> Stats {
+        let mut s = self.stats.lock().expect("stats lock").clone();
+        s.dropped_consumer = self.output.dropped();
+        s.completed -= s.dropped_consumer.min(s.completed);
+        s
+    }
+    /// Waits for the run to end (every submitter dropped, every frame out) and returns the
+    /// final counters.
+    pub fn join(mut self) -> Stats {
+        if let Some(j) = self.dispatcher.take() {
+            let _ = j.join();
+        }
+        self.stats()
+    }
+}
+
+/// Starts a scheduler on a backend.
+#[derive(Debug)]
+pub struct Scheduler;
+
+impl Scheduler {
+    /// Opens `cfg.cores` cores of `backend` and starts the dispatcher and one worker
+    /// thread per core.
+    pub fn start(
+        backend: &dyn Backend,
+        cfg: SchedulerConfig,
+    ) -> Result<(Submitter, Results, Handle), BackendError> {
+        let cores = backend.open(cfg.cores.max(1))?;
+        Ok(Self::start_with(cores, cfg))
+    }
+
+    /// Starts on cores opened already.
+    pub fn start_with(
+        cores: Vec<Box<dyn Core>>,
+        cfg: SchedulerConfig,
+    ) -> (Submitter, Results, Handle) {
+        let (tx, rx) = bounded::<Ticketed>(cfg.queue_depth.max(1));
+        let (ev_tx, ev_rx) = unbounded::<Event>();
+        let output = ResultQueue::new(cfg.output_depth, cfg.policy);
+        let stats = Arc::new(Mutex::new(Stats {
+            cores: (0..cores.len())
+                .map(|id| CoreStats {
+                    id,
+                    ..Default::default()
+                })
+                .collect(),
+            ..Default::default()
+        }));
+        let adaptive = cfg
+            .adaptive
+            .map(|a| Arc::new(AdaptiveThreshold::new(a, cfg.settings.threshold)));
+        let mut slots = Vec::new();
+        for (i, core) in cores.into_iter().enumerate() {
+            let (wtx, wrx) = bounded::<Ticketed>(1);
+            let ev = ev_tx.clone();
+            let settings = cfg.settings;
+            let selection = cfg.selection;
+            let join = std::thread::Builder::new()
+                .name(format!("harrier-core{i}"))
+                .spawn(move || worker(i, core, wrx, ev, settings, selection))
+                .expect("spawn worker thread");
+            slots.push(Slot {
+                tx: Some(wtx),
+                busy: false,
+                join: Some(join),
+            });
+        }
+        let mut d = Dispatcher {
+            slots,
+            held: VecDeque::new(),
+            held_cap: cfg.queue_depth.max(1),
+            assignment: cfg.assignment,
+            camera_core: HashMap::new(),
+            reorder: HashMap::new(),
+            output: output.clone(),
+            adaptive: adaptive.clone(),
+            stats: stats.clone(),
+            inflight: 0,
+        };
+        let steal = (cfg.policy == Policy::DropOldest).then(|| rx.clone());
+        let ev_keep = ev_tx.clone();
+        let dispatcher = std::thread::Builder::new()
+            .name("harrier-dispatch".into())
+            .spawn(move || {
+                d.run(rx, ev_rx);
+                drop(ev_keep);
+            })
+            .expect("spawn dispatcher thread");
+        let submitter = Submitter {
+            tx,
+            steal,
+            events: ev_tx,
+            tickets: Arc::new(Mutex::new(HashMap::new())),
+            stats: stats.clone(),
+            settings: cfg.settings,
+            adaptive,
+        };
+        (
+            submitter,
+            Results { q: output.clone() },
+            Handle {
+                stats,
+                output,
+                dispatcher: Some(dispatcher),
+            },
+        )
+    }
+}
+
+fn worker(
+    id: usize,
+    mut core: Box<dyn Core>,
+    rx: Receiver<Ticketed>,
+    events: Sender<Event>,
+    settings: Settings,
+    selection: Selection,
+) {
+    let mut resets = 0u64;
+    for t in rx {
+        let started = Instant::now();
+        let frame = match t.input.load() {
+            Ok(f) => f,
+            Err(e) => {
+                let _ = events.send(Event::Done {
+                    core: id,
+                    meta: t.meta,
+                    started,
+                    on_core: started.elapsed(),
+                    width: 0,
+                    height: 0,
+                    outcome: Outcome::Error(e),
+                });
+                continue;
+            }
+        };
+        let cfg = Config::new(frame.width, frame.height)
+            .with_threshold(t.meta.threshold)
+            .with_k(settings.k)
+            .with_max_corners(settings.max_corners);
+        let number = t.meta.seq as u32;
+        let run =
+            |core: &mut Box<dyn Core>| match std::panic::catch_unwind(AssertUnwindSafe(|| {
+                core.detect(&frame, &cfg, number)
+            })) {
+                Ok(r) => r,
+                Err(_) => Err(CoreError::Device {
+                    core: id,
+                    message: "the backend panicked".into(),
+                }),
+            };
+        let mut res = run(&mut core);
+        if let Err(e) = &res {
+            log::warn!("core {id}: {e}; resetting and retrying the frame");
+            resets += 1;
+            res = match core.reset() {
+                Ok(()) => run(&mut core),
+                Err(e) => Err(e),
+            };
+        }
+        match res {
+            Ok(mut det) => {
+                selection.apply(&mut det);
+                let _ = events.send(Event::Done {
+                    core: id,
+                    meta: t.meta,
+                    started,
+                    on_core: started.elapsed(),
+                    width: frame.width,
+                    height: frame.height,
+                    outcome: Outcome::Corners(det),
+                });
+            }
+            Err(error) => {
+                let job = Ticketed {
+                    meta: t.meta,
+                    input: FrameInput::Ready(frame),
+                    failed_on: t.failed_on,
+                };
+                let _ = events.send(Event::Failed {
+                    core: id,
+                    job,
+                    error,
+                    resets,
+                });
+                return;
+            }
+        }
+    }
+}
+
+#[derive(Debug)]
+struct Slot {
+    tx: Option<Sender<Ticketed>>,
+    busy: bool,
+    join: Option<JoinHandle<()>>,
+}
+
+#[derive(Debug, Default)]
+struct Reorder {
+    next: u64,
+    waiting: BTreeMap<u64, (Instant, FrameResult)>,
+}
+
+#[derive(Debug)]
+struct Dispatcher {
+    slots: Vec<Slot>,
+    held: VecDeque<Ticketed>,
+    held_cap: usize,
+    assignment: Assignment,
+    camera_core: HashMap<u32, usize>,
+    reorder: HashMap<u32, Reorder>,
+    output: Arc<ResultQueue>,
+    adaptive: Option<Arc<AdaptiveThreshold>>,
+    stats: Arc<Mutex<Stats>>,
+    inflight: usize,
+}
+
+impl Dispatcher {
+    fn alive(&self, i: usize) -> bool {
+        self.slots[i].tx.is_some()
+    }
+
+    fn any_alive(&self) -> bool {
+        (0..self.slots.len()).any(|i| self.alive(i))
+    }
+
+    /// The core for a frame now, if one is free.
+    fn pick(&mut self, camera: u32, failed_on: &[usize]) -> Option<usize> {
+        let n = self.slots.len();
+        match self.assignment {
+            Assignment::Pool => {
+                (0..n).find(|&i| self.alive(i) && !self.slots[i].busy && !failed_on.contains(&i))
+            }
+            Assignment::PerCamera => {
+                let mut c = *self
+                    .camera_core
+                    .entry(camera)
+                    .or_insert(camera as usize % n);
+                if self.slots[c].tx.is_none() {
+                    // Its core is gone: move the camera to the next live one.
+                    c = (1..=n)
+                        .map(|k| (c + k) % n)
+                        .find(|&i| self.slots[i].tx.is_some())?;
+                    self.camera_core.insert(camera, c);
+                }
+                (!self.slots[c].busy).then_some(c)
+            }
+        }
+    }
+
+    /// A frame no live core can take.
+    fn hopeless(&self, t: &Ticketed) -> bool {
+        !(0..self.slots.len()).any(|i| self.alive(i) && !t.failed_on.contains(&i))
+    }
+
+    fn dispatch_held(&mut self) {
+        let mut i = 0;
+        while i < self.held.len() {
+            if self.hopeless(&self.held[i]) {
+                let t = self.held.remove(i).expect("index");
+                let why = if t.failed_on.is_empty() {
+                    "no core left in the pool".to_string()
+                } else {
+                    format!("failed on cores {:?}; no other core left", t.failed_on)
+                };
+                let (ticket, sub, r) = t.meta.result(Outcome::Error(why));
+                self.complete(ticket, sub, r);
+                continue;
+            }
+            let (camera, failed) = (self.held[i].meta.camera, self.held[i].failed_on.clone());
+            let Some(c) = self.pick(camera, &failed) else {
+                if self.assignment == Assignment::Pool {
+                    break; // nothing free: the rest wait too
+                }
+                i += 1;
+                continue;
+            };
+            let t = self.held.remove(i).expect("index");
+            self.slots[c].busy = true;
+            self.inflight += 1;
+            if let Err(e) = self.slots[c].tx.as_ref().expect("live core").send(t) {
+                // The worker is gone (it cannot be: it only exits when told).
+                self.slots[c].busy = false;
+                self.inflight -= 1;
+                self.held.insert(i, e.into_inner());
+                self.slots[c].tx = None;
+            }
+        }
+    }
+
+    fn can_take(&self) -> bool {
+        if self.held.len() >= self.held_cap {
+            return false;
+        }
+        match self.assignment {
+            Assignment::Pool => {
+                !self.any_alive()
+                    || (0..self.slots.len()).any(|i| self.alive(i) && !self.slots[i].busy)
+            }
+            Assignment::PerCamera => true,
+        }
+    }
+
+    fn handle(&mut self, ev: Event) {
+        match ev {
+            Event::Done {
+                core,
+                meta,
+                started,
+                on_core,
+                width,
+                height,
+                outcome,
+            } => {
+                self.slots[core].busy = false;
+                self.inflight -= 1;
+                {
+                    let mut s = self.stats.lock().expect("stats lock");
+                    s.cores[core].frames += 1;
+                    s.cores[core].busy += on_core;
+                }
+                let queued = started.saturating_duration_since(meta.submitted);
+                let (ticket, sub, mut r) = meta.result(outcome);
+                r.width = width;
+                r.height = height;
+                r.core = Some(core);
+                r.timings.queued = queued;
+                r.timings.on_core = on_core;
+                self.complete(ticket, sub, r);
+            }
+            Event::Failed {
+                core,
+                mut job,
+                error,
+                resets,
+            } => {
+                self.slots[core].busy = false;
+                self.inflight -= 1;
+                self.slots[core].tx = None;
+                if let Some(j) = self.slots[core].join.take() {
+                    let _ = j.join();
+                }
+                log::error!(
+                    "core {core} failed twice ({error}); taken out of the pool, {} left",
+                    (0..self.slots.len()).filter(|&i| self.alive(i)).count()
+                );
+                {
+                    let mut s = self.stats.lock().expect("stats lock");
+                    s.cores[core].failures += 1;
+                    s.cores[core].resets = resets;
+                    s.cores[core].retired = Some(error.to_string());
+                }
+                job.failed_on.push(core);
+                self.held.push_front(job);
+            }
+            Event::Dropped { meta, reason } => {
+                let (ticket, sub, r) = meta.result(Outcome::Dropped(reason));
+                self.complete(ticket, sub, r);
+            }
+        }
+    }
+
+    fn complete(&mut self, ticket: u64, submitted: Instant, r: FrameResult) {
+        let camera = r.camera;
+        let ro = self.reorder.entry(camera).or_default();
+        ro.waiting.insert(ticket, (submitted, r));
+        let mut ready = Vec::new();
+        while let Some(x) = ro.waiting.remove(&ro.next) {
+            ro.next += 1;
+            ready.push(x);
+        }
+        for (sub, r) in ready {
+            self.emit(sub, r);
+        }
+    }
+
+    fn emit(&mut self, submitted: Instant, mut r: FrameResult) {
+        if let Some(a) = &self.adaptive {
+            let count = r.detection().map(|d| d.frame.detected);
+            a.observe(r.camera, r.threshold, count);
+        }
+        {
+            let mut s = self.stats.lock().expect("stats lock");
+            match &r.outcome {
+                Outcome::Corners(d) => {
+                    s.completed += 1;
+                    s.corners += d.corners.len() as u64;
+                }
+                Outcome::Dropped(_) => s.dropped_queue += 1,
+                Outcome::Error(_) => s.errors += 1,
+            }
+        }
+        r.timings.total = submitted.elapsed();
+        self.output.push(r);
+    }
+
+    fn run(&mut self, input: Receiver<Ticketed>, events: Receiver<Event>) {
+        let mut input_open = true;
+        let none: Receiver<Ticketed> = never();
+        loop {
+            self.dispatch_held();
+            if !input_open && self.held.is_empty() && self.inflight == 0 {
+                break;
+            }
+            let take = input_open && self.can_take();
+            let inp = if take { &input } else { &none };
+            select! {
+                recv(events) -> ev => if let Ok(ev) = ev { self.handle(ev) },
+                recv(inp) -> t => match t {
+                    Ok(t) => self.held.push_back(t),
+                    Err(_) => input_open = false,
+                },
+            }
+        }
+        // Drops that submitters recorded before they went.
+        while let Ok(ev) = events.try_recv() {
+            self.handle(ev);
+        }
+        // Anything still out of order (cannot happen: every ticket has come back).
+        let rest: Vec<_> = self
+            .reorder
+            .values_mut()
+            .flat_map(|ro| std::mem::take(&mut ro.waiting).into_values())
+            .collect();
+        for (sub, r) in rest {
+            self.emit(sub, r);
+        }
+        for s in &mut self.slots {
+            s.tx = None;
+        }
+        for s in &mut self.slots {
+            if let Some(j) = s.join.take() {
+                let _ = j.join();
+            }
+        }
+        self.output.close();
+    }
+}
