@@ -1,9 +1,11 @@
 //! Small helpers shared by the tests.
 #![allow(dead_code)]
 
+use std::fs;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use harrier_driver::{Board, Core, CoreOptions, DeviceModel};
+use harrier_driver::{Board, Core, CoreOptions, DeviceModel, Manifest};
 use harrier_sim::Config;
 
 /// Bright squares on a dark field, shifted by `seed`: a few corners each.
@@ -36,4 +38,107 @@ pub fn one_core(opts: CoreOptions, cfg: &Config) -> (Core, DeviceModel) {
     let mut core = board.take_core(0).unwrap();
     core.configure(cfg).unwrap();
     (core, model)
+}
+
+/// A fake sysfs tree and `/dev` in a temporary folder, as a Zynq with the harrier
+/// overlay loaded shows them; the device files are plain files.
+pub struct FakeSys {
+    pub dir: tempfile::TempDir,
+}
+
+impl FakeSys {
+    pub fn new() -> FakeSys {
+        let dir = tempfile::tempdir().unwrap();
+        fs::create_dir_all(dir.path().join("sys")).unwrap();
+        fs::create_dir_all(dir.path().join("dev")).unwrap();
+        fs::create_dir_all(dir.path().join("firmware")).unwrap();
+        FakeSys { dir }
+    }
+
+    pub fn sys(&self) -> PathBuf {
+        self.dir.path().join("sys")
+    }
+
+    pub fn dev(&self) -> PathBuf {
+        self.dir.path().join("dev")
+    }
+
+    pub fn firmware(&self) -> PathBuf {
+        self.dir.path().join("firmware")
+    }
+
+    fn write(path: &Path, s: &str) {
+        fs::create_dir_all(path.parent().unwrap()).unwrap();
+        fs::write(path, s).unwrap();
+    }
+
+    /// `uioN` named `name`, one map of `size` bytes at `addr`, and its device file.
+    pub fn add_uio(&self, n: u32, name: &str, addr: u64, size: usize) -> PathBuf {
+        let d = self.sys().join(format!("class/uio/uio{n}"));
+        Self::write(&d.join("name"), &format!("{name}\n"));
+        Self::write(&d.join("maps/map0/addr"), &format!("{addr:#010x}\n"));
+        Self::write(&d.join("maps/map0/size"), &format!("{size:#x}\n"));
+        Self::write(&d.join("maps/map0/offset"), "0x0\n");
+        let dev = self.dev().join(format!("uio{n}"));
+        let f = fs::File::create(&dev).unwrap();
+        f.set_len(size.max(4096) as u64).unwrap();
+        dev
+    }
+
+    /// A u-dma-buf buffer and its device file.
+    pub fn add_udmabuf(&self, name: &str, phys: u64, size: usize, coherent: bool) -> PathBuf {
+        let d = self.sys().join(format!("class/u-dma-buf/{name}"));
+        Self::write(&d.join("phys_addr"), &format!("0x{phys:08x}\n"));
+        Self::write(&d.join("size"), &format!("{size}\n"));
+        Self::write(
+            &d.join("dma_coherent"),
+            if coherent { "1\n" } else { "0\n" },
+        );
+        for a in [
+            "sync_offset",
+            "sync_size",
+            "sync_direction",
+            "sync_for_cpu",
+            "sync_for_device",
+            "sync_mode",
+        ] {
+            Self::write(&d.join(a), "0\n");
+        }
+        let dev = self.dev().join(name);
+        let f = fs::File::create(&dev).unwrap();
+        f.set_len(size as u64).unwrap();
+        d
+    }
+
+    /// An FPGA manager in `state`.
+    pub fn add_fpga_manager(&self, state: &str) -> PathBuf {
+        let d = self.sys().join("class/fpga_manager/fpga0");
+        Self::write(&d.join("flags"), "1\n");
+        Self::write(&d.join("firmware"), "\n");
+        Self::write(&d.join("state"), &format!("{state}\n"));
+        d
+    }
+
+    /// Every device of a manifest, with small buffers of the manifest's sizes.
+    pub fn add_manifest(&self, m: &Manifest) {
+        let mut n = 0;
+        let mut phys = 0x1000_0000u64;
+        for c in &m.cores {
+            self.add_uio(n, &c.core_uio, c.core_base, 0x1000);
+            self.add_uio(n + 1, &c.dma_uio, c.dma_base, 0x1_0000);
+            n += 2;
+            for (b, size) in [
+                (&c.input_buffer, c.input_bytes),
+                (&c.output_buffer, c.output_bytes),
+            ] {
+                self.add_udmabuf(b, phys, size, false);
+                phys += size as u64;
+            }
+        }
+        self.add_fpga_manager("operating");
+    }
+}
+
+pub fn read(path: impl AsRef<Path>) -> String {
+    fs::read_to_string(path).unwrap().trim().to_string()
 }

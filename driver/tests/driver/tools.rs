@@ -1,1 +1,173 @@
-//! placeholder
+//! `harrier probe` and `harrier load` as library functions, against fake sysfs trees and
+//! on this machine (not a Zynq: clear errors, never a panic).
+
+use std::path::Path;
+
+use harrier_driver::fpga::{self, FpgaPaths, SYNC_WORD};
+use harrier_driver::probe::probe;
+use harrier_driver::{DriverError, Manifest};
+
+use crate::helpers::*;
+
+/// A small synthetic `.bit`: the Xilinx header, dummy words, the sync word, more words.
+fn fake_bit(part: &str) -> (Vec<u8>, Vec<u8>) {
+    let mut data = vec![0xFF; 8];
+    data.extend_from_slice(&[0x00, 0x00, 0x00, 0xBB, 0x11, 0x22, 0x00, 0x44]);
+    data.extend_from_slice(&SYNC_WORD);
+    data.extend_from_slice(&[0x20, 0x00, 0x00, 0x00, 0x30, 0x01, 0x20, 0x01]);
+    let mut f = vec![
+        0x00, 0x09, 0x0F, 0xF0, 0x0F, 0xF0, 0x0F, 0xF0, 0x0F, 0xF0, 0x00, 0x00, 0x01,
+    ];
+    for (k, v) in [
+        (b'a', "harrier_top"),
+        (b'b', part),
+        (b'c', "2026/12/12"),
+        (b'd', "05:00:00"),
+    ] {
+        f.push(k);
+        f.extend_from_slice(&((v.len() + 1) as u16).to_be_bytes());
+        f.extend_from_slice(v.as_bytes());
+        f.push(0);
+    }
+    f.push(b'e');
+    f.extend_from_slice(&(data.len() as u32).to_be_bytes());
+    f.extend_from_slice(&data);
+    (f, data)
+}
+
+fn paths(fs: &FakeSys) -> FpgaPaths {
+    FpgaPaths {
+        sysfs_root: fs.sys(),
+        firmware_dir: fs.firmware(),
+        manager: "fpga0".into(),
+    }
+}
+
+#[test]
+fn load_converts_a_bit_file_and_drives_the_fpga_manager() {
+    let fs = FakeSys::new();
+    let mgr = fs.add_fpga_manager("operating");
+    let (bit, data) = fake_bit("7z020clg400");
+    let bit_path = fs.dir.path().join("harrier_z7020.bit");
+    std::fs::write(&bit_path, &bit).unwrap();
+    let r = fpga::load(&paths(&fs), &bit_path).unwrap();
+    assert_eq!(r.state, "operating");
+    assert_eq!(r.bit_header.as_ref().unwrap().part, "7z020clg400");
+    assert_eq!(read(mgr.join("flags")), "0", "flags are always set (full)");
+    assert_eq!(read(mgr.join("firmware")), "harrier_z7020.bin");
+    let bin = std::fs::read(fs.firmware().join("harrier_z7020.bin")).unwrap();
+    assert_eq!(bin.len(), data.len());
+    assert_eq!(
+        &bin[16..20],
+        &[0x66, 0x55, 0x99, 0xAA],
+        "words byte-swapped"
+    );
+    assert!(r.to_string().contains("7z020clg400"));
+
+    // A .bin goes as it is.
+    let bin_path = fs.dir.path().join("other.bin");
+    std::fs::write(&bin_path, &bin).unwrap();
+    let r = fpga::load(&paths(&fs), &bin_path).unwrap();
+    assert!(r.bit_header.is_none());
+    assert_eq!(std::fs::read(fs.firmware().join("other.bin")).unwrap(), bin);
+}
+
+#[test]
+fn load_refuses_bad_files_and_reports_a_failed_load() {
+    let fs = FakeSys::new();
+    let mgr = fs.add_fpga_manager("operating");
+    let p = fs.dir.path();
+    let (bit, data) = fake_bit("7z100ffg900");
+    std::fs::write(p.join("cut.bit"), &bit[..bit.len() - 5]).unwrap();
+    std::fs::write(p.join("raw.bin"), &data).unwrap();
+    std::fs::write(p.join("junk.bin"), [1u8; 64]).unwrap();
+    for (f, needle) in [
+        ("cut.bit", "claims"),
+        ("raw.bin", "byte-swapped"),
+        ("junk.bin", "no sync word"),
+        ("absent.bit", "absent.bit"),
+    ] {
+        let e = fpga::load(&paths(&fs), &p.join(f)).unwrap_err();
+        assert!(e.to_string().contains(needle), "{f}: {e}");
+    }
+    std::fs::write(p.join("good.bit"), &bit).unwrap();
+    std::fs::write(mgr.join("state"), "write error\n").unwrap();
+    match fpga::load(&paths(&fs), &p.join("good.bit")) {
+        Err(DriverError::FpgaState { state, .. }) => assert_eq!(state, "write error"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn load_off_a_zynq_is_a_clear_error() {
+    let fs = FakeSys::new();
+    match fpga::load(&paths(&fs), Path::new("whatever.bit")) {
+        Err(e @ DriverError::NotFound { .. }) => {
+            assert!(e.to_string().contains("FPGA manager"), "{e}")
+        }
+        other => panic!("{other:?}"),
+    }
+    // The real machine (a CI runner is not a Zynq): an error, not a panic.
+    if !Path::new("/sys/class/fpga_manager/fpga0").exists() {
+        assert!(fpga::load(&FpgaPaths::default(), Path::new("harrier.bit")).is_err());
+    }
+}
+
+#[test]
+fn probe_reports_what_is_there_and_what_is_missing() {
+    let m = Manifest::model(5);
+    let fs = FakeSys::new();
+    fs.add_manifest(&m);
+    let r = probe(&fs.sys(), &fs.dev(), Some(&m));
+    assert!(r.is_complete(), "{r}");
+    assert_eq!(r.exit_code(), 0);
+    assert_eq!(r.uio.len(), 10);
+    assert_eq!(r.buffers.len(), 10);
+    assert_eq!(
+        r.fpga_managers,
+        [("fpga0".to_string(), "operating".to_string())]
+    );
+    assert!(r.cores.iter().all(|c| c.complete()));
+    let text = r.to_string();
+    assert!(
+        text.contains("harrier-dma4") && text.contains("present"),
+        "{text}"
+    );
+
+    std::fs::remove_dir_all(fs.sys().join("class/uio/uio5")).unwrap(); // core2's DMA
+    let r = probe(&fs.sys(), &fs.dev(), Some(&m));
+    assert_eq!(r.exit_code(), 2);
+    assert_eq!(r.missing, ["core2: UIO device \"harrier-dma2\""]);
+    assert!(r.to_string().contains("INCOMPLETE"));
+}
+
+#[test]
+fn probe_off_a_zynq_says_so_without_panicking() {
+    let fs = FakeSys::new();
+    let m = Manifest::model(5);
+    let r = probe(&fs.sys(), &fs.dev(), Some(&m));
+    assert!(!r.is_complete());
+    assert_eq!(r.exit_code(), 2);
+    let text = r.to_string();
+    assert!(text.contains("no UIO class"), "{text}");
+    assert!(text.contains("no FPGA manager"), "{text}");
+    // And on this machine's real /sys.
+    let r = probe(Path::new("/sys"), Path::new("/dev"), Some(&m));
+    let _ = r.to_string();
+    if !Path::new("/sys/class/uio").exists() {
+        assert_ne!(r.exit_code(), 0);
+    }
+}
+
+#[test]
+fn the_shipped_manifest_is_probed_by_name() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../bitstreams/manifest.toml");
+    let m = Manifest::load(&path).unwrap();
+    let fs = FakeSys::new();
+    fs.add_manifest(&m);
+    assert!(probe(&fs.sys(), &fs.dev(), Some(&m)).is_complete());
+    assert_eq!(
+        m.bitstream_path(&path),
+        path.parent().unwrap().join("harrier_z7100.bin")
+    );
+}
