@@ -1,0 +1,93 @@
+`resetall
+`timescale 1ns / 1ps
+`default_nettype none
+
+// axil_slave: the AXI4-Lite protocol, kept apart from the register file (STYLE.md). It
+// turns bus transactions into a strobe interface: reg_wr (one cycle, address, data,
+// byte strobes) and reg_rd (one cycle, address; reg_rdata is sampled the next cycle).
+// One transaction of each kind in flight; every response is OKAY (SPEC.md §8: unmapped
+// offsets read 0 and ignore writes).
+module axil_slave #(
+    parameter integer ADDR_WIDTH = 12  // byte address bits of the window (4 KiB)
+) (
+    input  wire                  clk,
+    input  wire                  rst,
+    input  wire [ADDR_WIDTH-1:0] s_axil_awaddr,
+    input  wire [2:0]            s_axil_awprot,
+    input  wire                  s_axil_awvalid,
+    output reg                   s_axil_awready,
+    input  wire [31:0]           s_axil_wdata,
+    input  wire [3:0]            s_axil_wstrb,
+    input  wire                  s_axil_wvalid,
+    output reg                   s_axil_wready,
+    output wire [1:0]            s_axil_bresp,
+    output reg                   s_axil_bvalid,
+    input  wire                  s_axil_bready,
+    input  wire [ADDR_WIDTH-1:0] s_axil_araddr,
+    input  wire [2:0]            s_axil_arprot,
+    input  wire                  s_axil_arvalid,
+    output reg                   s_axil_arready,
+    output reg  [31:0]           s_axil_rdata,
+    output wire [1:0]            s_axil_rresp,
+    output reg                   s_axil_rvalid,
+    input  wire                  s_axil_rready,
+    // strobe interface to the register file
+    output reg                   reg_wr,
+    output reg  [ADDR_WIDTH-1:0] reg_waddr,
+    output reg  [31:0]           reg_wdata,
+    output reg  [3:0]            reg_wstrb,
+    output reg                   reg_rd,
+    output reg  [ADDR_WIDTH-1:0] reg_raddr,
+    input  wire [31:0]           reg_rdata
+);
+    assign s_axil_bresp = 2'b00;
+    assign s_axil_rresp = 2'b00;
+    wire unused_prot = &{1'b0, s_axil_awprot, s_axil_arprot};
+
+    reg rd_pending;
+
+    always @(posedge clk) begin
+        if (rst) begin
+            s_axil_awready <= 1'b0;
+            s_axil_wready  <= 1'b0;
+            s_axil_bvalid  <= 1'b0;
+            s_axil_arready <= 1'b0;
+            s_axil_rvalid  <= 1'b0;
+            reg_wr         <= 1'b0;
+            reg_rd         <= 1'b0;
+            rd_pending     <= 1'b0;
+        end else begin
+            // write: take address and data together, answer once
+            reg_wr         <= 1'b0;
+            s_axil_awready <= 1'b0;
+            s_axil_wready  <= 1'b0;
+            if (s_axil_bvalid && s_axil_bready) s_axil_bvalid <= 1'b0;
+            if (s_axil_awready) s_axil_bvalid <= 1'b1;  // after both handshakes
+            if (s_axil_awvalid && s_axil_wvalid && !s_axil_awready && !s_axil_bvalid) begin
+                s_axil_awready <= 1'b1;
+                s_axil_wready  <= 1'b1;
+                reg_wr         <= 1'b1;
+                reg_waddr      <= s_axil_awaddr;
+                reg_wdata      <= s_axil_wdata;
+                reg_wstrb      <= s_axil_wstrb;
+            end
+            // read: strobe, sample one cycle later, answer
+            reg_rd         <= 1'b0;
+            s_axil_arready <= 1'b0;
+            if (s_axil_rvalid && s_axil_rready) s_axil_rvalid <= 1'b0;
+            if (s_axil_arvalid && !s_axil_arready && !s_axil_rvalid && !rd_pending) begin
+                s_axil_arready <= 1'b1;
+                reg_rd         <= 1'b1;
+                reg_raddr      <= s_axil_araddr;
+                rd_pending     <= 1'b1;
+            end
+            if (reg_rd) begin
+                s_axil_rdata  <= reg_rdata;
+                s_axil_rvalid <= 1'b1;
+                rd_pending    <= 1'b0;
+            end
+        end
+    end
+endmodule
+
+`resetall
