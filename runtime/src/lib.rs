@@ -20,6 +20,8 @@
 //! ```
 
 pub mod backend;
+pub mod client;
+pub mod config;
 pub mod detection;
 pub mod frame;
 pub mod output;
@@ -29,5 +31,6 @@ pub mod protocol;
 pub mod queue;
 pub mod result;
 pub mod scheduler;
+pub mod service;
 pub mod source;
 pub mod vo;

@@ -13,6 +13,7 @@ use harrier_runtime::overlay;
 use harrier_sim::{spec, Config};
 
 mod cmd_run;
+mod cmd_serve;
 
 /// Exit code for bad input or a failed run.
 const EXIT_FAILURE: u8 = 1;
@@ -37,6 +38,8 @@ enum Command {
     /// Run a dataset offline (folders, globs, raw video, synthetic) and write every
     /// frame's corners.
     Run(cmd_run::RunArgs),
+    /// The feature service: cameras to corners, for clients on a Unix socket or loopback TCP.
+    Serve(cmd_serve::ServeArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,6 +109,9 @@ fn detect(args: &DetectArgs) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn"))
+        .format_timestamp_millis()
+        .init();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => {
@@ -126,6 +132,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Detect(args) => detect(args),
         Command::Run(args) => cmd_run::run(args),
+        Command::Serve(args) => cmd_serve::serve(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,264 @@
+//! `harrier.toml`: the configuration of `harrier serve`.
+//!
+//! ```
+//! let cfg = harrier_runtime::config::ServiceConfig::parse(r#"
+//! [service]
+//! socket = "/tmp/harrier-doc.sock"
+//!
+//! [pipeline]
+//! backend = "sim"
+//! cores = 2
+//!
+//! [[camera]]
+//! source = "synthetic:squares:64x48:10"
+//! fps = 30
+//! "#).unwrap();
+//! assert_eq!(cfg.cameras.len(), 1);
+//! assert_eq!(cfg.pipeline.cores, Some(2));
+//! ```
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use harrier_sim::{spec, Config};
+
+use crate::backend::BackendKind;
+use crate::queue::Policy;
+use crate::scheduler::{Assignment, Settings};
+use crate::vo::{AdaptiveConfig, Bucket, Selection};
+
+/// The whole file.
+#[derive(Debug, Clone, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServiceConfig {
+    /// Where clients connect.
+    #[serde(default)]
+    pub service: Listen,
+    /// The backend and the scheduler.
+    #[serde(default)]
+    pub pipeline: PipelineConfig,
+    /// What a VO consumer asks of the corners.
+    #[serde(default)]
+    pub vo: VoConfig,
+    /// The cameras.
+    #[serde(default, rename = "camera")]
+    pub cameras: Vec<CameraConfig>,
+}
+
+/// `[service]`.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Listen {
+    /// The Unix socket (default `/run/harrier/harrier.sock`); `""` for none.
+    pub socket: PathBuf,
+    /// Its permission bits, as an octal string (default `"0660"`).
+    pub socket_mode: String,
+    /// Also listen on TCP at this loopback address, e.g. `127.0.0.1:7878`.
+    pub tcp: Option<SocketAddr>,
+    /// Frames queued per client before that client's frames are dropped (and counted).
+    pub client_queue: usize,
+    /// Seconds to wait at shutdown for clients to read what they were sent.
+    pub shutdown_grace_s: f64,
+}
+
+impl Default for Listen {
+    fn default() -> Self {
+        Listen {
+            socket: PathBuf::from("/run/harrier/harrier.sock"),
+            socket_mode: "0660".into(),
+            tcp: None,
+            client_queue: 64,
+            shutdown_grace_s: 2.0,
+        }
+    }
+}
+
+/// `[pipeline]`.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelineConfig {
+    /// `sim`, `cpu`, `fpga`, `null`.
+    pub backend: BackendKind,
+    /// Cores (default: the backend's count, or 5).
+    pub cores: Option<usize>,
+    /// `pool` or `per-camera`.
+    pub assignment: Assignment,
+    /// `drop-oldest` (default for a live service) or `block`.
+    pub policy: Policy,
+    /// Frames waiting for a core, at most (default 2 per core).
+    pub queue_depth: Option<usize>,
+    /// fpga: the device model instead of the board.
+    pub device_model: bool,
+    /// fpga: the bitstream manifest.
+    pub manifest: Option<PathBuf>,
+    /// Score threshold.
+    pub threshold: u32,
+    /// Harris k (real).
+    pub k: f64,
+    /// Hardware corner cap.
+    pub max_corners: u32,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            backend: BackendKind::Sim,
+            cores: None,
+            assignment: Assignment::Pool,
+            policy: Policy::DropOldest,
+            queue_depth: None,
+            device_model: false,
+            manifest: None,
+            threshold: spec::DEFAULT_THRESHOLD,
+            k: 0.04,
+            max_corners: spec::DEFAULT_MAX_CORNERS,
+        }
+    }
+}
+
+/// `[vo]`.
+#[derive(Debug, Clone, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VoConfig {
+    /// Keep at most this many corners per frame.
+    pub keep: Option<usize>,
+    /// `WxH:N` buckets.
+    pub bucket: Option<String>,
+    /// Adaptive threshold toward this count.
+    pub target_corners: Option<u32>,
+}
+
+/// `[[camera]]`.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Id (default: its index).
+    pub id: Option<u32>,
+    /// A source spec (see [`crate::source`]).
+    pub source: String,
+    /// Raw frame size `WxH`, for raw video.
+    pub raw: Option<String>,
+    /// Frame rate to pace a recorded source at.
+    pub fps: Option<f64>,
+    /// Stop after this many frames.
+    pub limit: Option<u64>,
+}
+
+/// Why the configuration is unusable.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Not valid TOML for this schema.
+    #[error("{0}")]
+    Toml(#[from] toml::de::Error),
+    /// A value is wrong.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl ServiceConfig {
+    /// Parses and checks a configuration.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        let c: ServiceConfig = toml::from_str(text)?;
+        c.check()?;
+        Ok(c)
+    }
+
+    /// Reads a file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::parse(&text)
+    }
+
+    /// Checks the values.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        self.socket_mode()?;
+        self.settings()?;
+        self.selection()?;
+        if let Some(a) = self.service.tcp {
+            if !a.ip().is_loopback() {
+                return Err(ConfigError::Invalid(format!(
+                    "service.tcp = {a}: only loopback addresses are served (the protocol has no authentication)"
+                )));
+            }
+        }
+        if self.cameras.is_empty() {
+            return Err(ConfigError::Invalid("no [[camera]] configured".into()));
+        }
+        let mut ids = std::collections::HashSet::new();
+        for (i, c) in self.cameras.iter().enumerate() {
+            if !ids.insert(c.id.unwrap_or(i as u32)) {
+                return Err(ConfigError::Invalid(format!(
+                    "camera id {} used twice",
+                    c.id.unwrap_or(i as u32)
+                )));
+            }
+        }
+        if self.service.client_queue == 0 {
+            return Err(ConfigError::Invalid(
+                "service.client_queue must be at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The socket's permission bits.
+    pub fn socket_mode(&self) -> Result<u32, ConfigError> {
+        u32::from_str_radix(self.service.socket_mode.trim_start_matches("0o"), 8)
+            .ok()
+            .filter(|m| *m <= 0o777)
+            .ok_or_else(|| {
+                ConfigError::Invalid(format!(
+                    "service.socket_mode = {:?}: expected octal like \"0660\"",
+                    self.service.socket_mode
+                ))
+            })
+    }
+
+    /// The core registers.
+    pub fn settings(&self) -> Result<Settings, ConfigError> {
+        let k = Config::k_from_f64(self.pipeline.k).ok_or_else(|| {
+            ConfigError::Invalid(format!(
+                "pipeline.k = {}: expected [0, 0.25)",
+                self.pipeline.k
+            ))
+        })?;
+        Ok(Settings {
+            threshold: self.pipeline.threshold,
+            k,
+            max_corners: self.pipeline.max_corners,
+        })
+    }
+
+    /// The VO selection.
+    pub fn selection(&self) -> Result<Selection, ConfigError> {
+        let bucket = match &self.vo.bucket {
+            Some(b) => Some(Bucket::parse(b).ok_or_else(|| {
+                ConfigError::Invalid(format!("vo.bucket = {b:?}: expected \"WxH:N\""))
+            })?),
+            None => None,
+        };
+        Ok(Selection {
+            max_corners: self.vo.keep,
+            bucket,
+        })
+    }
+
+    /// The adaptive threshold.
+    pub fn adaptive(&self) -> Option<AdaptiveConfig> {
+        self.vo.target_corners.map(|target| AdaptiveConfig {
+            target,
+            ..Default::default()
+        })
+    }
+}
