@@ -1,0 +1,225 @@
+# harrier: the Vivado block design of the five-core PL image, from hw/rtl.
+#
+#   vivado -mode batch -source bitstreams/build_bd.tcl -tclargs <part> [board_part] [out_dir] [jobs]
+#
+#   part        xc7z100ffg900-2 (the paper's Z-7100, e.g. a ZC706) or xc7z020clg400-1 (PYNQ-Z2)
+#   board_part  optional Vivado board part (e.g. xilinx.com:zc706:part0:1.4 or
+#               tul.com.tw:pynq-z2:part0:1.0) whose PS7 preset (DDR, MIO) is applied; without
+#               it the PS7 keeps Vivado's defaults and its DDR settings must be set by hand.
+#   out_dir     default build/<tag> beside this script
+#   jobs        default 4
+#
+# Vivado cannot run in this project's CI: this script is checked by reading, not by
+# running (see bitstreams/README.md). It writes <out_dir>/harrier_<tag>.bit and, with
+# bootgen on PATH, harrier_<tag>.bin (what the FPGA manager loads; `harrier load` also
+# converts a .bit itself).
+#
+# The design, which bitstreams/manifest.toml and harrier-overlay.dtso describe:
+#   PS7: FCLK_CLK0 = 166.67 MHz (IO PLL 1000 MHz / 6), M_AXI_GP0 for the registers,
+#        S_AXI_HP0..3 (64-bit) for the DMA, IRQ_F2P[9:0] from the PL.
+#   core i (i = 0..4): harris_core (hw/rtl, module reference) at 0x43C0_0000 + i*0x1_0000
+#        (4 KiB), its AXI DMA (direct register mode, LENGTH 23 bits, MM2S 8-bit stream,
+#        S2MM 64-bit stream) at 0x4040_0000 + i*0x1_0000 (64 KiB), the DMA's MM2S and S2MM
+#        memory masters on HP port (i mod 4).
+#   interrupts: IRQ_F2P[2i] = core i irq, IRQ_F2P[2i+1] = DMA i mm2s_introut | s2mm_introut.
+#        IRQ_F2P[7:0] are GIC IDs 61..68, IRQ_F2P[15:8] are 84..91.
+
+set script_dir [file dirname [file normalize [info script]]]
+set rtl_dir    [file normalize [file join $script_dir .. hw rtl]]
+
+set part       [expr {[llength $argv] > 0 ? [lindex $argv 0] : "xc7z100ffg900-2"}]
+set board_part [expr {[llength $argv] > 1 ? [lindex $argv 1] : ""}]
+switch -glob -- $part {
+    xc7z100* { set tag z7100 }
+    xc7z020* { set tag z7020 }
+    default  { error "build_bd.tcl: part $part is neither a Z-7100 (xc7z100*) nor a Z-7020 (xc7z020*)" }
+}
+set out_dir    [expr {[llength $argv] > 2 ? [lindex $argv 2] : [file join $script_dir build $tag]}]
+set jobs       [expr {[llength $argv] > 3 ? [lindex $argv 3] : 4}]
+
+set NUM_CORES      5
+set LENGTH_BITS    23     ;# >= 19: a 1241x376 frame (466,616 bytes) in one transfer; 2048x2048 needs 23
+set FCLK_MHZ       166.666666
+set CORE_BASE      0x43C00000
+set DMA_BASE       0x40400000
+set STRIDE         0x00010000
+
+# --- project and sources --------------------------------------------------------------
+create_project harrier_$tag [file join $out_dir project] -part $part -force
+if {$board_part ne ""} {
+    set_property board_part $board_part [current_project]
+}
+set sources [glob -directory $rtl_dir *.v]
+add_files -norecurse $sources
+add_files -norecurse [file join $rtl_dir harris_regs.vh]
+set_property file_type {Verilog Header} [get_files harris_regs.vh]
+set_property include_dirs $rtl_dir [current_fileset]
+update_compile_order -fileset sources_1
+
+create_bd_design harrier
+
+# --- PS7 ------------------------------------------------------------------------------
+set ps [create_bd_cell -type ip -vlnv xilinx.com:ip:processing_system7:5.5 ps7]
+apply_bd_automation -rule xilinx.com:bd_rule:processing_system7 \
+    -config [list make_external "FIXED_IO, DDR" apply_board_preset [expr {$board_part ne "" ? 1 : 0}] Master Disable Slave Disable] $ps
+set_property -dict [list \
+    CONFIG.PCW_FPGA0_PERIPHERAL_FREQMHZ $FCLK_MHZ \
+    CONFIG.PCW_EN_CLK0_PORT 1 \
+    CONFIG.PCW_EN_RST0_PORT 1 \
+    CONFIG.PCW_USE_M_AXI_GP0 1 \
+    CONFIG.PCW_USE_S_AXI_HP0 1 CONFIG.PCW_S_AXI_HP0_DATA_WIDTH 64 \
+    CONFIG.PCW_USE_S_AXI_HP1 1 CONFIG.PCW_S_AXI_HP1_DATA_WIDTH 64 \
+    CONFIG.PCW_USE_S_AXI_HP2 1 CONFIG.PCW_S_AXI_HP2_DATA_WIDTH 64 \
+    CONFIG.PCW_USE_S_AXI_HP3 1 CONFIG.PCW_S_AXI_HP3_DATA_WIDTH 64 \
+    CONFIG.PCW_USE_FABRIC_INTERRUPT 1 \
+    CONFIG.PCW_IRQ_F2P_INTR 1 \
+] $ps
+
+set clk  [get_bd_pins ps7/FCLK_CLK0]
+set rst  [create_bd_cell -type ip -vlnv xilinx.com:ip:proc_sys_reset:5.0 rst_fclk0]
+connect_bd_net $clk [get_bd_pins rst_fclk0/slowest_sync_clk]
+connect_bd_net [get_bd_pins ps7/FCLK_RESET0_N] [get_bd_pins rst_fclk0/ext_reset_in]
+set aresetn [get_bd_pins rst_fclk0/peripheral_aresetn]
+set ic_aresetn [get_bd_pins rst_fclk0/interconnect_aresetn]
+set reset_hi [get_bd_pins rst_fclk0/peripheral_reset]
+connect_bd_net $clk [get_bd_pins ps7/M_AXI_GP0_ACLK]
+foreach hp {0 1 2 3} {
+    connect_bd_net $clk [get_bd_pins ps7/S_AXI_HP${hp}_ACLK]
+}
+
+# --- register interconnect: GP0 -> 5 DMAs + 5 cores ------------------------------------
+set gp [create_bd_cell -type ip -vlnv xilinx.com:ip:axi_interconnect:2.1 gp0_ic]
+set_property CONFIG.NUM_MI [expr {2 * $NUM_CORES}] $gp
+connect_bd_intf_net [get_bd_intf_pins ps7/M_AXI_GP0] [get_bd_intf_pins gp0_ic/S00_AXI]
+connect_bd_net $clk [get_bd_pins gp0_ic/ACLK] [get_bd_pins gp0_ic/S00_ACLK]
+connect_bd_net $ic_aresetn [get_bd_pins gp0_ic/ARESETN]
+connect_bd_net $aresetn [get_bd_pins gp0_ic/S00_ARESETN]
+
+# --- memory interconnects: one per HP port ---------------------------------------------
+array set hp_users {}
+for {set i 0} {$i < $NUM_CORES} {incr i} {
+    lappend hp_users([expr {$i % 4}]) $i
+}
+foreach hp {0 1 2 3} {
+    set n [expr {2 * [llength $hp_users($hp)]}]
+    set ic [create_bd_cell -type ip -vlnv xilinx.com:ip:axi_interconnect:2.1 hp${hp}_ic]
+    set_property -dict [list CONFIG.NUM_SI $n CONFIG.NUM_MI 1] $ic
+    connect_bd_intf_net [get_bd_intf_pins hp${hp}_ic/M00_AXI] [get_bd_intf_pins ps7/S_AXI_HP${hp}]
+    connect_bd_net $clk [get_bd_pins hp${hp}_ic/ACLK] [get_bd_pins hp${hp}_ic/M00_ACLK]
+    connect_bd_net $ic_aresetn [get_bd_pins hp${hp}_ic/ARESETN]
+    connect_bd_net $aresetn [get_bd_pins hp${hp}_ic/M00_ARESETN]
+    for {set s 0} {$s < $n} {incr s} {
+        connect_bd_net $clk [get_bd_pins hp${hp}_ic/[format S%02d_ACLK $s]]
+        connect_bd_net $aresetn [get_bd_pins hp${hp}_ic/[format S%02d_ARESETN $s]]
+    }
+}
+
+# --- interrupts -----------------------------------------------------------------------
+set cc [create_bd_cell -type ip -vlnv xilinx.com:ip:xlconcat:2.1 irq_concat]
+set_property CONFIG.NUM_PORTS [expr {2 * $NUM_CORES}] $cc
+connect_bd_net [get_bd_pins irq_concat/dout] [get_bd_pins ps7/IRQ_F2P]
+
+# --- the five cores -------------------------------------------------------------------
+for {set i 0} {$i < $NUM_CORES} {incr i} {
+    # AXI DMA, direct register mode.
+    set dma [create_bd_cell -type ip -vlnv xilinx.com:ip:axi_dma:7.1 dma$i]
+    set_property -dict [list \
+        CONFIG.c_include_sg 0 \
+        CONFIG.c_sg_length_width $LENGTH_BITS \
+        CONFIG.c_sg_include_stscntrl_strm 0 \
+        CONFIG.c_include_mm2s 1 \
+        CONFIG.c_include_s2mm 1 \
+        CONFIG.c_m_axi_mm2s_data_width 64 \
+        CONFIG.c_m_axis_mm2s_tdata_width 8 \
+        CONFIG.c_mm2s_burst_size 64 \
+        CONFIG.c_m_axi_s2mm_data_width 64 \
+        CONFIG.c_s_axis_s2mm_tdata_width 64 \
+        CONFIG.c_s2mm_burst_size 64 \
+        CONFIG.c_include_mm2s_dre 0 \
+        CONFIG.c_include_s2mm_dre 0 \
+        CONFIG.c_addr_width 32 \
+    ] $dma
+    connect_bd_net $clk [get_bd_pins dma$i/s_axi_lite_aclk] [get_bd_pins dma$i/m_axi_mm2s_aclk] [get_bd_pins dma$i/m_axi_s2mm_aclk]
+    connect_bd_net $aresetn [get_bd_pins dma$i/axi_resetn]
+
+    # The Harris core from hw/rtl (s_axis_*, m_axis_*, s_axil_* are inferred as AXI
+    # interfaces from their prefixes; rst is synchronous, active high).
+    set core [create_bd_cell -type module -reference harris_core core$i]
+    set_property -dict [list CONFIG.MAX_WIDTH 2048 CONFIG.MAX_HEIGHT 2048 CONFIG.NMS_LOG 1] $core
+    set_property CONFIG.POLARITY ACTIVE_HIGH [get_bd_pins core$i/rst]
+    set_property CONFIG.ASSOCIATED_BUSIF {s_axis:m_axis:s_axil} [get_bd_pins core$i/clk]
+    set_property CONFIG.ASSOCIATED_RESET {rst} [get_bd_pins core$i/clk]
+    set_property CONFIG.FREQ_HZ 166666666 [get_bd_pins core$i/clk]
+    connect_bd_net $clk [get_bd_pins core$i/clk]
+    connect_bd_net $reset_hi [get_bd_pins core$i/rst]
+
+    # Streams: pixels MM2S -> core, records core -> S2MM (TKEEP all ones from the core).
+    connect_bd_intf_net [get_bd_intf_pins dma$i/M_AXIS_MM2S] [get_bd_intf_pins core$i/s_axis]
+    connect_bd_intf_net [get_bd_intf_pins core$i/m_axis] [get_bd_intf_pins dma$i/S_AXIS_S2MM]
+
+    # Registers on GP0.
+    connect_bd_intf_net [get_bd_intf_pins gp0_ic/[format M%02d_AXI [expr {2 * $i}]]] [get_bd_intf_pins dma$i/S_AXI_LITE]
+    connect_bd_intf_net [get_bd_intf_pins gp0_ic/[format M%02d_AXI [expr {2 * $i + 1}]]] [get_bd_intf_pins core$i/s_axil]
+    foreach m [list [expr {2 * $i}] [expr {2 * $i + 1}]] {
+        connect_bd_net $clk [get_bd_pins gp0_ic/[format M%02d_ACLK $m]]
+        connect_bd_net $aresetn [get_bd_pins gp0_ic/[format M%02d_ARESETN $m]]
+    }
+
+    # Memory on HP (i mod 4).
+    set hp [expr {$i % 4}]
+    set slot [expr {2 * [lsearch $hp_users($hp) $i]}]
+    connect_bd_intf_net [get_bd_intf_pins dma$i/M_AXI_MM2S] [get_bd_intf_pins hp${hp}_ic/[format S%02d_AXI $slot]]
+    connect_bd_intf_net [get_bd_intf_pins dma$i/M_AXI_S2MM] [get_bd_intf_pins hp${hp}_ic/[format S%02d_AXI [expr {$slot + 1}]]]
+
+    # Interrupts: the core's, then its DMA's two OR'd into one (one UIO device, one IRQ).
+    set or [create_bd_cell -type ip -vlnv xilinx.com:ip:util_vector_logic:2.0 dma${i}_irq_or]
+    set_property -dict [list CONFIG.C_OPERATION or CONFIG.C_SIZE 1] $or
+    connect_bd_net [get_bd_pins dma$i/mm2s_introut] [get_bd_pins dma${i}_irq_or/Op1]
+    connect_bd_net [get_bd_pins dma$i/s2mm_introut] [get_bd_pins dma${i}_irq_or/Op2]
+    connect_bd_net [get_bd_pins core$i/irq] [get_bd_pins irq_concat/In[expr {2 * $i}]]
+    connect_bd_net [get_bd_pins dma${i}_irq_or/Res] [get_bd_pins irq_concat/In[expr {2 * $i + 1}]]
+}
+
+# --- addresses (the manifest's core_base / dma_base) ----------------------------------
+for {set i 0} {$i < $NUM_CORES} {incr i} {
+    assign_bd_address -offset [format 0x%08X [expr {$DMA_BASE + $i * $STRIDE}]] -range 64K \
+        -target_address_space [get_bd_addr_spaces ps7/Data] [get_bd_addr_segs dma$i/S_AXI_LITE/Reg]
+    assign_bd_address -offset [format 0x%08X [expr {$CORE_BASE + $i * $STRIDE}]] -range 4K \
+        -target_address_space [get_bd_addr_spaces ps7/Data] [get_bd_addr_segs core$i/s_axil/reg0]
+}
+# Each DMA master sees all of DDR through its HP port.
+assign_bd_address
+
+validate_bd_design
+save_bd_design
+
+# --- synthesis, implementation, bitstream ----------------------------------------------
+set bd_file [get_files harrier.bd]
+generate_target all $bd_file
+set wrapper [make_wrapper -files $bd_file -top]
+add_files -norecurse $wrapper
+set_property top harrier_wrapper [current_fileset]
+update_compile_order -fileset sources_1
+
+launch_runs impl_1 -to_step write_bitstream -jobs $jobs
+wait_on_run impl_1
+if {[get_property PROGRESS [get_runs impl_1]] ne "100%"} {
+    error "build_bd.tcl: implementation did not finish (see [file join $out_dir project])"
+}
+open_run impl_1
+report_utilization -file [file join $out_dir utilization_$tag.rpt]
+report_timing_summary -file [file join $out_dir timing_$tag.rpt]
+set bit [file join $out_dir harrier_$tag.bit]
+file copy -force [glob [file join $out_dir project harrier_$tag.runs impl_1 *.bit]] $bit
+
+# The FPGA manager wants the .bin: header stripped, 32-bit words byte-swapped.
+if {[auto_execok bootgen] ne ""} {
+    set bif [file join $out_dir harrier_$tag.bif]
+    set f [open $bif w]
+    puts $f "all:\n{\n  $bit\n}"
+    close $f
+    exec bootgen -image $bif -arch zynq -process_bitstream bin -w on
+    puts "build_bd.tcl: wrote $bit and [file rootname $bit].bit.bin (rename to harrier_$tag.bin)"
+} else {
+    puts "build_bd.tcl: wrote $bit (no bootgen: `harrier load $bit` converts it)"
+}
