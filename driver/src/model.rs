@@ -43,6 +43,9 @@ use crate::error::{DriverError, Result};
 use crate::hal::{DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
 use crate::manifest::Manifest;
 
+#[cfg(feature = "rtl")]
+pub mod rtl;
+
 /// Computes one frame's records from what came on the input stream (SPEC.md §9: a
 /// function of the stream up to TLAST, the latched registers and FRAMES).
 pub trait FrameEngine: Send {
@@ -78,12 +81,12 @@ pub trait CoreEmulator: Send {
     /// Writes a register (unmapped offsets and RO bits ignore writes).
     fn write32(&mut self, offset: u32, value: u32);
     /// True if the core accepts a frame now (CONTROL.ENABLE and not busy).
-    fn ready(&self) -> bool;
+    fn ready(&mut self) -> bool;
     /// One whole input transfer (TLAST on its last byte). Returns the output stream up
     /// to its TLAST, or `None` if the core never finishes the frame.
     fn stream(&mut self, data: &[u8]) -> Option<Vec<u8>>;
     /// The level of the core's interrupt output.
-    fn irq(&self) -> bool;
+    fn irq(&mut self) -> bool;
     /// Arms a fault for the next frame; false if this emulation cannot do it.
     fn inject(&mut self, fault: CoreFault) -> bool {
         let _ = fault;
@@ -176,7 +179,7 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
         self.set(r.offset, v & !(value & cm));
     }
 
-    fn ready(&self) -> bool {
+    fn ready(&mut self) -> bool {
         self.get(hoff::CONTROL) & hbits::CONTROL_ENABLE != 0
             && self.get(hoff::STATUS) & hbits::STATUS_BUSY == 0
     }
@@ -209,7 +212,7 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
         Some(out.bytes())
     }
 
-    fn irq(&self) -> bool {
+    fn irq(&mut self) -> bool {
         self.get(hoff::STATUS) & hbits::STATUS_DONE != 0
             && self.get(hoff::CONTROL) & hbits::CONTROL_IRQ_EN != 0
     }

@@ -1,10 +1,13 @@
 //! The driver's integration tests: everything above the OS layer against the device
 //! model, fault by fault; the OS layer against a fake sysfs tree (see `os.rs` module).
 
+mod bitstreams;
 mod faults;
 mod helpers;
 mod model_regs;
 mod os_layer;
+#[cfg(feature = "rtl")]
+mod rtl;
 mod tools;
 
 use harrier_driver::{Board, CoreOptions, WaitMode};
