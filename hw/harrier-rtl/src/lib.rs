@@ -443,6 +443,36 @@ impl RtlCore {
         Ok(runs)
     }
 
+    /// Offers `beats` on the input stream (TLAST on the last one if `tlast`) with no
+    /// gaps, discarding any output, and returns once the core has accepted them all:
+    /// for tests that cut a frame short with SOFT_RESET.
+    pub fn feed_beats(&mut self, beats: &[u8], tlast: bool) -> Result<(), RtlError> {
+        let budget = 20 * beats.len() as u64 + 10_000;
+        let start = self.cycle;
+        let mut i = 0;
+        self.inp.m_tready = 1;
+        while i < beats.len() {
+            if self.cycle - start > budget {
+                return Err(RtlError::Timeout {
+                    cycles: self.cycle - start,
+                    consumed: i,
+                    len: beats.len(),
+                });
+            }
+            self.inp.s_tvalid = 1;
+            self.inp.s_tdata = beats[i] as u32;
+            self.inp.s_tlast = u32::from(tlast && i + 1 == beats.len());
+            let before = self.out;
+            self.tick();
+            if before.s_tready != 0 {
+                i += 1;
+            }
+        }
+        self.inp.s_tvalid = 0;
+        self.inp.m_tready = 0;
+        Ok(())
+    }
+
     /// Streams one transfer (TLAST on its last beat) and returns the output bytes up to
     /// and including the end-of-frame record. The core must be configured.
     pub fn run_stream(&mut self, stream: &[u8], stall: &Stall) -> Result<StreamRun, RtlError> {

@@ -1,0 +1,599 @@
+//! Bit-exact co-simulation of the Verilated harris_core against harrier-sim: every
+//! shared image, adversarial frames, random input gaps and output backpressure, frame
+//! errors, registers, back-to-back frames. Every comparison is of the output bytes
+//! (all but the cycles field) and, where tapped, of the intermediate stages.
+#![cfg(feature = "rtl")]
+
+use std::path::PathBuf;
+
+use harrier_rtl::{offsets, same_except_cycles, RtlCore, Stall, Taps};
+use harrier_sim::model::{self, ideal_cycles};
+use harrier_sim::{record::flags, spec, Config};
+
+// ---------------------------------------------------------------- helpers
+
+fn images_dir() -> PathBuf {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let shared = root.join("../shared/data/images");
+    if shared.is_dir() {
+        shared
+    } else {
+        root.join("data/images")
+    }
+}
+
+fn images() -> Vec<(String, u32, u32, Vec<u8>)> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(images_dir())
+        .expect("images directory")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    paths.sort();
+    assert!(!paths.is_empty(), "no images in {}", images_dir().display());
+    paths
+        .iter()
+        .map(|p| {
+            let img = image::open(p).expect("decode").to_luma8();
+            let (w, h) = img.dimensions();
+            let name = p.file_stem().unwrap().to_string_lossy().into_owned();
+            (name, w, h, img.into_raw())
+        })
+        .collect()
+}
+
+fn crop(p: &[u8], w: u32, x0: u32, y0: u32, cw: u32, ch: u32) -> Vec<u8> {
+    let mut out = Vec::with_capacity((cw * ch) as usize);
+    for y in y0..y0 + ch {
+        let row = (y * w + x0) as usize;
+        out.extend_from_slice(&p[row..row + cw as usize]);
+    }
+    out
+}
+
+/// A small deterministic generator for the synthetic frames.
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> u8 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 56) as u8
+    }
+}
+
+const STALLS: [(u32, u32); 3] = [(30, 30), (75, 0), (0, 75)];
+
+/// Runs `stream` on the RTL (fresh core, FRAMES = 0) and on the model; asserts the bytes
+/// agree except the cycles field, and returns the RTL's run.
+fn check(
+    name: &str,
+    stream: &[u8],
+    cfg: &Config,
+    stall: &Stall,
+    taps: bool,
+) -> harrier_rtl::StreamRun {
+    let mut core = RtlCore::new().unwrap();
+    core.configure(cfg).unwrap();
+    if taps {
+        core.capture_taps(cfg.width, cfg.height);
+    }
+    let run = core.run_stream(stream, stall).unwrap();
+    let want = model::run_stream(stream, cfg, 0);
+    let got = harrier_sim::decode_frame(&run.bytes);
+    assert!(
+        same_except_cycles(&run.bytes, &want.bytes()),
+        "{name} {}x{} {stall:?}: RTL {:?}\nmodel {:?}",
+        cfg.width,
+        cfg.height,
+        got.map(|f| (f.corners.len(), f.end)),
+        (want.corners.len(), want.end)
+    );
+    assert_eq!(
+        core.read_reg(offsets::DETECTED).unwrap(),
+        want.detected,
+        "{name}: DETECTED"
+    );
+    assert_eq!(core.read_reg(offsets::CORNERS).unwrap(), want.end.corners);
+    if let Some(t) = core.take_taps().filter(|_| taps) {
+        compare_taps(name, &t, stream, cfg);
+    }
+    run
+}
+
+fn compare_taps(name: &str, t: &Taps, stream: &[u8], cfg: &Config) {
+    let mut px = stream.to_vec();
+    px.resize(cfg.pixels(), 0);
+    let st = model::stages(&px, cfg);
+    let (w, h) = (st.width, st.height);
+    let (m1, m2) = (spec::DERIV_RADIUS, spec::SCORE_MARGIN);
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if (m1..w - m1).contains(&x) && (m1..h - m1).contains(&y) {
+                assert_eq!(
+                    (t.ix[i], t.iy[i]),
+                    (st.ix[i], st.iy[i]),
+                    "{name}: Ix, Iy at ({x}, {y})"
+                );
+            }
+            if (m2..w - m2).contains(&x) && (m2..h - m2).contains(&y) {
+                assert_eq!(
+                    (t.sxx[i], t.syy[i], t.sxy[i]),
+                    (st.sxx[i], st.syy[i], st.sxy[i]),
+                    "{name}: S at ({x}, {y})"
+                );
+            }
+            // the RTL masks the score map to the scored region, as the model defines it
+            assert_eq!(t.score[i], st.score[i], "{name}: score at ({x}, {y})");
+        }
+    }
+}
+
+// ---------------------------------------------------------------- shared images
+
+#[test]
+fn every_shared_image_is_bit_exact_with_taps() {
+    for (name, w, h, px) in images() {
+        let cfg = Config::new(w, h);
+        let run = check(&name, &px, &cfg, &Stall::NONE, true);
+        // no stalls, no backlog: the model's ideal count is the RTL's
+        assert_eq!(
+            run.measured_cycles,
+            ideal_cycles(w, h, px.len()) as u64,
+            "{name}: measured cycles"
+        );
+        let end = harrier_sim::decode_frame(&run.bytes).unwrap().end;
+        assert_eq!(end.cycles as u64, run.measured_cycles, "{name}: EOF cycles");
+        if name == "wide_sail_1241x376" {
+            let c = run.measured_cycles as f64;
+            assert!((c - 466_616.0).abs() / 466_616.0 < 0.02, "{c} cycles");
+            eprintln!(
+                "wide_sail 1241x376: {} cycles, {:.1} fps at 166 MHz",
+                run.measured_cycles,
+                166e6 / c
+            );
+        }
+    }
+}
+
+#[test]
+fn shared_image_crops_under_random_stalls() {
+    for (k, (name, w, h, px)) in images().into_iter().enumerate() {
+        let (cw, ch) = (96.min(w), 64.min(h));
+        let c = crop(&px, w, (w - cw) / 2, (h - ch) / 2, cw, ch);
+        let cfg = Config::new(cw, ch).with_threshold(1000);
+        for (s, &(gi, go)) in STALLS.iter().enumerate() {
+            check(
+                &name,
+                &c,
+                &cfg,
+                &Stall::random(gi, go, (k * 10 + s) as u64),
+                false,
+            );
+        }
+    }
+}
+
+#[test]
+fn wide_sail_under_stalls() {
+    let (name, w, h, px) = images()
+        .into_iter()
+        .find(|i| i.0 == "wide_sail_1241x376")
+        .expect("wide_sail_1241x376.png");
+    check(
+        &name,
+        &px,
+        &Config::new(w, h),
+        &Stall::random(20, 20, 7),
+        false,
+    );
+}
+
+// ---------------------------------------------------------------- adversarial frames
+
+fn synthetic() -> Vec<(String, u32, u32, Vec<u8>)> {
+    let mut v = Vec::new();
+    let (w, h) = (64u32, 48u32);
+    let n = (w * h) as usize;
+    for c in [0u8, 128, 255] {
+        v.push((format!("constant {c}"), w, h, vec![c; n]));
+    }
+    for s in [1u32, 2, 3, 4, 5, 8, 16] {
+        let p = (0..n as u32)
+            .map(|i| {
+                if ((i % w) / s + (i / w) / s) % 2 == 0 {
+                    0
+                } else {
+                    255
+                }
+            })
+            .collect();
+        v.push((format!("checkerboard {s}"), w, h, p));
+    }
+    for (x, y) in [(32u32, 24u32), (6, 6), (57, 41), (3, 20), (10, 45)] {
+        let mut p = vec![0u8; n];
+        p[(y * w + x) as usize] = 255;
+        v.push((format!("impulse at {x},{y}"), w, h, p.clone()));
+        let inv: Vec<u8> = p.iter().map(|&q| 255 - q).collect();
+        v.push((format!("dark impulse at {x},{y}"), w, h, inv));
+    }
+    let vert = (0..n as u32)
+        .map(|i| if i % w < 30 { 0 } else { 255 })
+        .collect();
+    v.push(("vertical edge".into(), w, h, vert));
+    let horz = (0..n as u32)
+        .map(|i| if i / w < 20 { 255 } else { 0 })
+        .collect();
+    v.push(("horizontal edge".into(), w, h, horz));
+    let diag = (0..n as u32)
+        .map(|i| if i % w > i / w { 255 } else { 0 })
+        .collect();
+    v.push(("diagonal edge".into(), w, h, diag));
+    let quad = (0..n as u32)
+        .map(|i| if (i % w < 32) ^ (i / w < 24) { 255 } else { 0 })
+        .collect();
+    v.push(("four quadrants".into(), w, h, quad));
+    let mut g = Lcg(1);
+    v.push(("noise".into(), w, h, (0..n).map(|_| g.next()).collect()));
+    let mut g = Lcg(2);
+    v.push((
+        "smallest 16x16 noise".into(),
+        16,
+        16,
+        (0..256).map(|_| g.next()).collect(),
+    ));
+    let sq: Vec<u8> = (0..256u32)
+        .map(|i| {
+            if (6..10).contains(&(i % 16)) && (6..10).contains(&(i / 16)) {
+                255
+            } else {
+                0
+            }
+        })
+        .collect();
+    v.push(("smallest 16x16 square".into(), 16, 16, sq));
+    let mut g = Lcg(3);
+    let mw = spec::MAX_SIDE;
+    v.push((
+        "width = MAX_WIDTH noise".into(),
+        mw,
+        16,
+        (0..mw as usize * 16).map(|_| g.next()).collect(),
+    ));
+    let mut g = Lcg(4);
+    v.push((
+        "height = MAX_HEIGHT noise".into(),
+        16,
+        mw,
+        (0..mw as usize * 16).map(|_| g.next()).collect(),
+    ));
+    v
+}
+
+#[test]
+fn adversarial_frames_with_taps() {
+    for (name, w, h, px) in synthetic() {
+        for thr in [spec::DEFAULT_THRESHOLD, 0] {
+            let cfg = Config::new(w, h).with_threshold(thr);
+            let run = check(&name, &px, &cfg, &Stall::NONE, true);
+            let ideal = ideal_cycles(w, h, px.len()) as u64;
+            // exact, unless the records of corners in the last slots are still queued
+            // when the frame ends (output backlog: 2 beats per record)
+            let m = run.measured_cycles;
+            assert!(
+                (ideal..=ideal + 8).contains(&m),
+                "{name}: {m} cycles, ideal {ideal}"
+            );
+        }
+    }
+}
+
+#[test]
+fn adversarial_frames_under_random_stalls() {
+    for (k, (name, w, h, px)) in synthetic().into_iter().enumerate() {
+        let cfg = Config::new(w, h).with_threshold(0);
+        for (s, &(gi, go)) in STALLS.iter().enumerate() {
+            check(
+                &name,
+                &px,
+                &cfg,
+                &Stall::random(gi, go, (100 + k * 10 + s) as u64),
+                false,
+            );
+        }
+    }
+}
+
+#[test]
+fn extreme_k_and_corner_cap() {
+    let (w, h) = (64u32, 48u32);
+    let mut g = Lcg(9);
+    let px: Vec<u8> = (0..w * h).map(|_| g.next()).collect();
+    for k in [0u32, 1, 2621, spec::K_MAX] {
+        let cfg = Config::new(w, h).with_threshold(0).with_k(k);
+        check("k sweep", &px, &cfg, &Stall::NONE, false);
+    }
+    for cap in [0u32, 1, 5, 20] {
+        let cfg = Config::new(w, h).with_threshold(0).with_max_corners(cap);
+        check(
+            "corner cap",
+            &px,
+            &cfg,
+            &Stall::random(20, 50, cap as u64),
+            false,
+        );
+        let out = model::run_stream(&px, &cfg, 0);
+        assert!(
+            out.end.overflow(),
+            "the cap must act: {} detected",
+            out.detected
+        );
+    }
+    for thr in [u32::MAX, i32::MAX as u32, 1 << 20] {
+        check(
+            "threshold",
+            &px,
+            &Config::new(w, h).with_threshold(thr),
+            &Stall::NONE,
+            false,
+        );
+    }
+}
+
+// ---------------------------------------------------------------- frame errors
+
+fn noise(w: u32, h: u32, seed: u64) -> Vec<u8> {
+    let mut g = Lcg(seed);
+    (0..w * h).map(|_| g.next()).collect()
+}
+
+/// Runs frames one after another on one core, with registers rewritten between them,
+/// each against the model with the FRAMES counter it must carry.
+fn run_sequence(frames: &[(Vec<u8>, Config)], stall: &Stall) -> RtlCore {
+    let mut core = RtlCore::new().unwrap();
+    let mut size_errors = 0;
+    for (n, (stream, cfg)) in frames.iter().enumerate() {
+        core.configure(cfg).unwrap();
+        let run = core
+            .run_stream(
+                stream,
+                &Stall {
+                    seed: stall.seed + n as u64,
+                    ..*stall
+                },
+            )
+            .unwrap();
+        let want = model::run_stream(stream, cfg, n as u32);
+        assert!(
+            same_except_cycles(&run.bytes, &want.bytes()),
+            "frame {n} ({}x{}, {} beats): RTL {:?}\nmodel {:?}",
+            cfg.width,
+            cfg.height,
+            stream.len(),
+            harrier_sim::decode_frame(&run.bytes).map(|f| f.end),
+            want.end
+        );
+        let status = core.read_reg(offsets::STATUS).unwrap();
+        let s = want.end.status as u32;
+        assert_eq!((status >> 2) & 0xF, s, "frame {n}: STATUS flags");
+        assert_eq!(status & 0b11, 0b10, "frame {n}: DONE set, not BUSY");
+        if s & (flags::SHORT_FRAME | flags::LONG_FRAME) as u32 != 0 {
+            size_errors += 1;
+        }
+        assert_eq!(core.read_reg(offsets::SIZE_ERRORS).unwrap(), size_errors);
+        assert_eq!(core.read_reg(offsets::FRAMES).unwrap(), n as u32 + 1);
+        let end = harrier_sim::decode_frame(&run.bytes).unwrap().end;
+        assert_eq!(core.read_reg(offsets::CYCLES).unwrap(), end.cycles);
+        core.write_reg(offsets::STATUS, 0b10).unwrap(); // clear DONE
+    }
+    core
+}
+
+#[test]
+fn short_long_and_bad_frames_are_flagged_and_the_next_frame_is_correct() {
+    let (w, h) = (48u32, 40u32);
+    let cfg = Config::new(w, h).with_threshold(500);
+    let good = noise(w, h, 11);
+    let n = good.len();
+    let mut frames = vec![(good.clone(), cfg)];
+    for len in [n - 1, n / 2, w as usize * 7, 1] {
+        frames.push((good[..len].to_vec(), cfg)); // SHORT_FRAME
+        frames.push((good.clone(), cfg));
+    }
+    for extra in [1usize, 17, n] {
+        let mut long = good.clone();
+        long.extend(noise(extra as u32, 1, 12)); // LONG_FRAME
+        frames.push((long, cfg));
+        frames.push((good.clone(), cfg));
+    }
+    for bad in [
+        Config::new(15, h),
+        Config::new(w, 15),
+        Config::new(spec::MAX_SIDE + 1, h),
+        Config::new(w, spec::MAX_SIDE + 1),
+        Config::new(0, 0),
+        cfg.with_k(spec::K_MAX + 1),
+    ] {
+        frames.push((good.clone(), bad)); // BAD_CONFIG, whole frame
+        frames.push((good[..5].to_vec(), bad)); // BAD_CONFIG, a few beats
+        frames.push((good.clone(), cfg));
+    }
+    run_sequence(&frames, &Stall::NONE);
+    run_sequence(&frames, &Stall::random(40, 40, 1000));
+}
+
+#[test]
+fn back_to_back_frames_of_different_sizes_with_registers_changed() {
+    let mut frames = Vec::new();
+    for (i, &(w, h)) in [
+        (64u32, 48u32),
+        (16, 16),
+        (200, 20),
+        (33, 77),
+        (64, 48),
+        (2048, 16),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let cfg = Config::new(w, h)
+            .with_threshold([0, 300, 5000, 100][i % 4])
+            .with_k([2621, 0, 16383, 1000][i % 4])
+            .with_max_corners([8192, 3, 50, 0][i % 4]);
+        frames.push((noise(w, h, 20 + i as u64), cfg));
+    }
+    run_sequence(&frames, &Stall::NONE);
+    run_sequence(&frames, &Stall::random(25, 60, 77));
+}
+
+#[test]
+fn continuous_stream_of_frames_without_gaps_between_them() {
+    // One DMA transfer after another with no idle cycle in between, under stalls.
+    let (w, h) = (40u32, 32u32);
+    let cfg = Config::new(w, h).with_threshold(200);
+    let frames: Vec<Vec<u8>> = (0..4).map(|i| noise(w, h, 40 + i)).collect();
+    let mut short = frames[1].clone();
+    short.truncate(500);
+    let streams: Vec<&[u8]> = vec![&frames[0], &short, &frames[2], &frames[3]];
+    for stall in [
+        Stall::NONE,
+        Stall::random(30, 30, 5),
+        Stall::random(0, 80, 6),
+    ] {
+        let mut core = RtlCore::new().unwrap();
+        core.configure(&cfg).unwrap();
+        let runs = core.run_streams(&streams, &stall).unwrap();
+        for (n, (run, s)) in runs.iter().zip(&streams).enumerate() {
+            let want = model::run_stream(s, &cfg, n as u32);
+            assert!(
+                same_except_cycles(&run.bytes, &want.bytes()),
+                "frame {n} {stall:?}"
+            );
+        }
+    }
+}
+
+// ---------------------------------------------------------------- registers
+
+#[test]
+fn registers_read_back_and_read_only_ones_ignore_writes() {
+    let mut c = RtlCore::new().unwrap();
+    // reset values, from the one register map
+    for r in harrier_sim::regs::REGISTERS {
+        assert_eq!(
+            c.read_reg(r.offset).unwrap(),
+            r.reset,
+            "{} after reset",
+            r.name
+        );
+    }
+    // read-write registers read back what was written (only their fields)
+    for r in harrier_sim::regs::REGISTERS {
+        let wm = r.write_mask();
+        if wm == 0 || r.name == "CONTROL" {
+            continue;
+        }
+        for v in [0xFFFF_FFFFu32, 0x1234_5678, 0] {
+            c.write_reg(r.offset, v).unwrap();
+            assert_eq!(c.read_reg(r.offset).unwrap(), v & wm, "{}", r.name);
+        }
+    }
+    // byte strobes
+    c.write_reg(offsets::THRESHOLD, 0x1122_3344).unwrap();
+    c.write_reg_strb(offsets::THRESHOLD, 0xAABB_CCDD, 0b0101)
+        .unwrap();
+    assert_eq!(c.read_reg(offsets::THRESHOLD).unwrap(), 0x11BB_33DD);
+    // read-only registers ignore writes
+    for r in harrier_sim::regs::REGISTERS {
+        if r.write_mask() == 0 && r.clear_mask() == 0 {
+            let before = c.read_reg(r.offset).unwrap();
+            c.write_reg(r.offset, !before).unwrap();
+            assert_eq!(
+                c.read_reg(r.offset).unwrap(),
+                before,
+                "{} is read-only",
+                r.name
+            );
+        }
+    }
+    // unmapped offsets read 0 and ignore writes, OKAY response
+    for off in [0x40u32, 0x44, 0x100, 0x800, 0xFFC] {
+        c.write_reg(off, 0xDEAD_BEEF).unwrap();
+        assert_eq!(c.read_reg(off).unwrap(), 0, "unmapped {off:#x}");
+    }
+    // CONTROL: ENABLE and IRQ_EN read back; the pulse bits read 0
+    c.write_reg(offsets::CONTROL, 0xF).unwrap();
+    assert_eq!(c.read_reg(offsets::CONTROL).unwrap(), 0b11);
+    c.write_reg(offsets::CONTROL, 0).unwrap();
+    assert_eq!(c.read_reg(offsets::CONTROL).unwrap(), 0);
+}
+
+#[test]
+fn done_irq_clear_counters_and_soft_reset() {
+    let (w, h) = (32u32, 24u32);
+    let cfg = Config::new(w, h).with_threshold(100);
+    let px = noise(w, h, 3);
+    let mut c = RtlCore::new().unwrap();
+    c.configure(&cfg).unwrap();
+    c.write_reg(offsets::CONTROL, 0b11).unwrap(); // ENABLE | IRQ_EN
+    assert!(!c.irq());
+    c.run_stream(&px, &Stall::NONE).unwrap();
+    assert_eq!(c.read_reg(offsets::STATUS).unwrap() & 0b10, 0b10, "DONE");
+    assert!(c.irq(), "irq = DONE & IRQ_EN");
+    c.write_reg(offsets::STATUS, 0b10).unwrap();
+    assert_eq!(
+        c.read_reg(offsets::STATUS).unwrap() & 0b10,
+        0,
+        "DONE is write-1-to-clear"
+    );
+    assert!(!c.irq());
+    // a short frame counts in SIZE_ERRORS; CLEAR_COUNTERS zeroes it and FRAMES
+    c.run_stream(&px[..100], &Stall::NONE).unwrap();
+    assert_eq!(c.read_reg(offsets::FRAMES).unwrap(), 2);
+    assert_eq!(c.read_reg(offsets::SIZE_ERRORS).unwrap(), 1);
+    c.write_reg(offsets::CONTROL, 0b1000 | 1).unwrap();
+    assert_eq!(c.read_reg(offsets::FRAMES).unwrap(), 0);
+    assert_eq!(c.read_reg(offsets::SIZE_ERRORS).unwrap(), 0);
+    // the next frame carries frame number 0 again and is correct
+    let run = c.run_stream(&px, &Stall::NONE).unwrap();
+    assert!(same_except_cycles(
+        &run.bytes,
+        &model::run_stream(&px, &cfg, 0).bytes()
+    ));
+    // SOFT_RESET in the middle of a frame abandons it; the next frame is correct
+    // (run the first half of a frame by sending it as a stream whose TLAST we never reach)
+    let first_half = &px[..px.len() / 2];
+    let mut partial = first_half.to_vec();
+    partial.extend_from_slice(&px); // TLAST only after 1.5 frames: stop it midway
+    c.feed_beats(&partial[..px.len() / 2], false).unwrap();
+    assert_eq!(
+        c.read_reg(offsets::STATUS).unwrap() & 1,
+        1,
+        "BUSY mid-frame"
+    );
+    c.write_reg(offsets::CONTROL, 0b100 | 1).unwrap();
+    let busy = c.read_reg(offsets::STATUS).unwrap() & 1;
+    assert_eq!(busy, 0, "SOFT_RESET empties the pipeline");
+    let run = c.run_stream(&px, &Stall::NONE).unwrap();
+    assert!(same_except_cycles(
+        &run.bytes,
+        &model::run_stream(&px, &cfg, 1).bytes()
+    ));
+}
+
+#[test]
+fn the_runtime_entry_point_numbers_frames() {
+    let (w, h) = (32u32, 24u32);
+    let cfg = Config::new(w, h).with_threshold(100);
+    for (n, seed) in [(0u32, 1u64), (1, 2), (5, 3), (2, 4)] {
+        let px = noise(w, h, seed);
+        let got = harrier_rtl::run_frame(&px, &cfg, n).unwrap();
+        assert_eq!(got.end.frame, n);
+        assert!(same_except_cycles(
+            &got.bytes(),
+            &model::run_stream(&px, &cfg, n).bytes()
+        ));
+        assert_eq!(got.detected, model::run_stream(&px, &cfg, n).detected);
+    }
+}
