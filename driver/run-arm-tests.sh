@@ -11,5 +11,4 @@ fi
 for tool in arm-linux-gnueabihf-gcc qemu-arm; do
     command -v "$tool" >/dev/null || { echo "run-arm-tests: $tool is not installed" >&2; exit 1; }
 done
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target-drv}"
 cargo test -p harrier-driver --target "$target" "$@"

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use crate::error::Result;
 use crate::hal::{DmaMemory, Platform, UioHandle};
-pub use udmabuf::{CacheMode, UdmaBuf, UdmaBufInfo};
+pub use udmabuf::{CacheMode, SyncPath, UdmaBuf, UdmaBufInfo};
 pub use uio::{UioInfo, UioIrq, UioMap, UioWindow};
 
 /// The real kernel, under configurable roots (`/sys` and `/dev` by default).

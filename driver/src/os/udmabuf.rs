@@ -1,8 +1,10 @@
 //! u-dma-buf buffers: physical address and size from sysfs, the buffer mapped from
-//! `/dev/<name>`, cache maintenance through the sysfs `sync_*` attributes. Cached with
-//! explicit sync is the fast path; `O_SYNC` (uncached) the fallback.
+//! `/dev/<name>`, cache maintenance by ioctl (u-dma-buf 4.7 and later: no string on the
+//! hot path) or, where the ioctl is not there, through the sysfs `sync_*` attributes.
+//! Cached with explicit sync is the fast path; `O_SYNC` (uncached) the fallback.
 
 use std::fs::{File, OpenOptions};
+use std::os::fd::AsRawFd;
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 
@@ -86,6 +88,27 @@ pub fn find(sysfs_root: &Path, name: &str) -> Result<UdmaBufInfo> {
     })
 }
 
+// u-dma-buf-ioctl.h: U_DMA_BUF_IOCTL_SET_SYNC_FOR_CPU = _IOW('U', 5, uint64_t),
+// U_DMA_BUF_IOCTL_SET_SYNC_FOR_DEVICE = _IOW('U', 6, uint64_t).
+nix::ioctl_write_ptr!(ioctl_sync_for_cpu, b'U', 5, u64);
+nix::ioctl_write_ptr!(ioctl_sync_for_device, b'U', 6, u64);
+
+/// The argument of u-dma-buf's sync ioctls: offset in bits 63:32, size in bits 31:4
+/// (16-byte granules), direction in bits 3:2, bit 0 set.
+pub fn sync_arg(offset: usize, len: usize, direction: u32) -> u64 {
+    let size = (len as u64).div_ceil(16) * 16;
+    ((offset as u64 & 0xFFFF_FFFF) << 32) | (size & 0xFFFF_FFF0) | ((direction as u64 & 3) << 2) | 1
+}
+
+/// How cache maintenance reaches the kernel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SyncPath {
+    /// The ioctls (tried first).
+    Ioctl,
+    /// The sysfs attributes (after the ioctl was refused).
+    Sysfs,
+}
+
 /// An open, mapped u-dma-buf buffer; unmapped and closed on drop.
 #[derive(Debug)]
 pub struct UdmaBuf {
@@ -93,7 +116,8 @@ pub struct UdmaBuf {
     map: MmapRaw,
     mode: CacheMode,
     path: PathBuf,
-    _file: Flock<File>,
+    sync_path: SyncPath,
+    file: Flock<File>,
 }
 
 impl UdmaBuf {
@@ -131,7 +155,8 @@ impl UdmaBuf {
             map,
             mode,
             path,
-            _file: file,
+            sync_path: SyncPath::Ioctl,
+            file,
         })
     }
 
@@ -144,11 +169,41 @@ impl UdmaBuf {
         self.mode == CacheMode::Cached && !self.info.coherent
     }
 
-    /// u-dma-buf's manual sync: `sync_offset`, `sync_size`, `sync_direction`, then
-    /// `sync_for_cpu` or `sync_for_device`.
-    fn sync(&self, offset: usize, len: usize, direction: u32, attr: &str) -> Result<()> {
+    /// How syncs go now.
+    pub fn sync_path(&self) -> SyncPath {
+        self.sync_path
+    }
+
+    /// u-dma-buf's manual sync: the ioctl, or `sync_offset`, `sync_size`,
+    /// `sync_direction`, then `sync_for_cpu` or `sync_for_device` in sysfs.
+    fn sync(&mut self, offset: usize, len: usize, direction: u32, attr: &str) -> Result<()> {
         if !self.needs_sync() || len == 0 {
             return Ok(());
+        }
+        if self.sync_path == SyncPath::Ioctl {
+            let arg = sync_arg(offset, len, direction);
+            let fd = self.file.as_raw_fd();
+            // SAFETY: `fd` is this buffer's open u-dma-buf device file (owned by `self`),
+            // and `arg` is a live u64 that the kernel only reads (an _IOW ioctl). On a file
+            // that is not a u-dma-buf device the kernel refuses the request (ENOTTY).
+            let r = unsafe {
+                if direction == 1 {
+                    ioctl_sync_for_device(fd, &arg)
+                } else {
+                    ioctl_sync_for_cpu(fd, &arg)
+                }
+            };
+            match r {
+                Ok(_) => return Ok(()),
+                Err(nix::errno::Errno::ENOTTY) | Err(nix::errno::Errno::EINVAL) => {
+                    log::debug!(
+                        "{}: no sync ioctl (u-dma-buf < 4.7?), using sysfs",
+                        self.info.name
+                    );
+                    self.sync_path = SyncPath::Sysfs;
+                }
+                Err(e) => return Err(DriverError::io(&self.path, e.into())),
+            }
         }
         let d = &self.info.sysfs;
         write_attr(&d.join("sync_offset"), &offset.to_string())?;

@@ -4,7 +4,7 @@ use std::fs::OpenOptions;
 use std::io::Write;
 use std::time::{Duration, Instant};
 
-use harrier_driver::os::{udmabuf, uio, CacheMode, LinuxPlatform, UdmaBuf, UioIrq};
+use harrier_driver::os::{udmabuf, uio, CacheMode, LinuxPlatform, SyncPath, UdmaBuf, UioIrq};
 use harrier_driver::{Board, DmaMemory, DriverError, Interrupt, Manifest, Platform};
 
 use crate::helpers::*;
@@ -116,7 +116,10 @@ fn u_dma_buf_buffers_map_and_sync_through_sysfs() {
         b.write((1 << 16) - 2, b"abc"),
         Err(DriverError::BufferTooSmall { .. })
     ));
+    assert_eq!(b.sync_path(), SyncPath::Ioctl, "the ioctl is tried first");
     b.sync_for_device(64, 4096).unwrap();
+    // A plain file refuses the ioctl (ENOTTY): the sysfs attributes take over.
+    assert_eq!(b.sync_path(), SyncPath::Sysfs);
     assert_eq!(read(sys.join("sync_offset")), "64");
     assert_eq!(read(sys.join("sync_size")), "4096");
     assert_eq!(read(sys.join("sync_direction")), "1");
@@ -138,6 +141,16 @@ fn u_dma_buf_buffers_map_and_sync_through_sysfs() {
     let mut out = [0u8; 7];
     u.read(100, &mut out).unwrap();
     assert_eq!(&out, b"harrier", "same memory through the uncached mapping");
+}
+
+#[test]
+fn the_sync_ioctl_argument_is_packed_as_u_dma_buf_wants() {
+    // offset in 63:32, size in 31:4 (16-byte granules, rounded up), direction in 3:2, bit 0.
+    assert_eq!(udmabuf::sync_arg(0, 4096, 1), 0x1000 | (1 << 2) | 1);
+    assert_eq!(
+        udmabuf::sync_arg(0x40, 17, 2),
+        (0x40 << 32) | 32 | (2 << 2) | 1
+    );
 }
 
 #[test]
