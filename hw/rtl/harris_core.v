@@ -115,7 +115,7 @@ module harris_core #(
         .reg_wr(reg_wr), .reg_waddr(reg_waddr), .reg_wdata(reg_wdata), .reg_wstrb(reg_wstrb),
         .reg_rd(reg_rd), .reg_raddr(reg_raddr), .reg_rdata(reg_rdata)
     );
-    wire unused_rd = &{1'b0, reg_rd};
+    wire unused_rd = &{1'b0, reg_rd, ctrl_irq_en};  // irq is formed in harris_regs
 
     harris_regs #(.CAPS_VALUE(CAPS_VALUE), .MAX_SIZE_VALUE(MAX_SIZE_VALUE)) regs (
         .clk(clk), .rst(rst),
@@ -157,7 +157,12 @@ module harris_core #(
     reg  [31:0] emitted, detected, cyc;
     reg  [FAW:0] fifo_count;
 
-    wire fifo_room  = fifo_count <= FIFO_DEPTH - 2;
+    localparam integer FIFO_HI_I = FIFO_DEPTH - 2;  // room for one more record and the EOF
+    localparam [FAW:0] FIFO_HI = FIFO_HI_I[FAW:0];
+    localparam [FAW:0] FIFO_FULL = FIFO_DEPTH[FAW:0];
+    localparam [15:0] MAX_W16 = MAX_WIDTH[15:0];
+    localparam [15:0] MAX_H16 = MAX_HEIGHT[15:0];
+    wire fifo_room  = fifo_count <= FIFO_HI;
     wire feeding    = y < h;
     wire src_ok     = feeding ? (pad || in_valid) : 1'b1;
     wire ce /*verilator public_flat_rd*/;
@@ -171,8 +176,8 @@ module harris_core #(
     wire [7:0] pix = (feeding && !pad) ? in_data : 8'd0;
     wire [TAG_W-1:0] tag0 = {!fin_issued, fin_slot, y, x};
 
-    wire bad_cfg = (cfg_width < 16) || (cfg_width > MAX_WIDTH) || (cfg_height < 16)
-                 || (cfg_height > MAX_HEIGHT) || (cfg_k > 16'd16383);
+    wire bad_cfg = (cfg_width < 16'd16) || (cfg_width > MAX_W16) || (cfg_height < 16'd16)
+                 || (cfg_height > MAX_H16) || (cfg_k > 16'd16383);
 
     // ------------------------------------------------------------------ datapath
     // Stage outputs are marked public for the co-simulation taps (Verilator only).
@@ -238,7 +243,7 @@ module harris_core #(
     wire [127:0] eof_rec    = {8'hEF, 8'd1, eof_status, eof_cycles, emitted, frame_no};
 
     wire push_corner = ce && r_corner && (emitted < maxc);
-    wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_DEPTH);
+    wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_FULL);
 
     always @(posedge clk) begin
         if (crst) begin

@@ -45,19 +45,19 @@ module harris_deriv #(
     end
 
     // ---- stage 1: vertical pass. Rows oldest (r0, y-6) to newest (r6, y).
-    wire signed [17:0] r0 = $signed({10'd0, col[47:40]});
-    wire signed [17:0] r1 = $signed({10'd0, col[39:32]});
-    wire signed [17:0] r2 = $signed({10'd0, col[31:24]});
-    wire signed [17:0] r3 = $signed({10'd0, col[23:16]});
-    wire signed [17:0] r4 = $signed({10'd0, col[15:8]});
-    wire signed [17:0] r5 = $signed({10'd0, col[7:0]});
-    wire signed [17:0] r6 = $signed({10'd0, p1});
+    wire signed [21:0] r0 = $signed({14'd0, col[47:40]});
+    wire signed [21:0] r1 = $signed({14'd0, col[39:32]});
+    wire signed [21:0] r2 = $signed({14'd0, col[31:24]});
+    wire signed [21:0] r3 = $signed({14'd0, col[23:16]});
+    wire signed [21:0] r4 = $signed({14'd0, col[15:8]});
+    wire signed [21:0] r5 = $signed({14'd0, col[7:0]});
+    wire signed [21:0] r6 = $signed({14'd0, p1});
     // s: 1 6 15 20 15 6 1 ; d: -1 -4 -5 0 5 4 1
-    wire signed [17:0] vs_c = r0 + ((r1 <<< 2) + (r1 <<< 1)) + ((r2 <<< 4) - r2)
+    wire signed [21:0] vs_c = r0 + ((r1 <<< 2) + (r1 <<< 1)) + ((r2 <<< 4) - r2)
                             + ((r3 <<< 4) + (r3 <<< 2)) + ((r4 <<< 4) - r4)
                             + ((r5 <<< 2) + (r5 <<< 1)) + r6;
-    wire signed [17:0] vd_c = (r6 - r0) + ((r5 - r1) <<< 2) + (((r4 - r2) <<< 2) + (r4 - r2));
-    reg signed [17:0] vs2, vd2;
+    wire signed [21:0] vd_c = (r6 - r0) + ((r5 - r1) <<< 2) + (((r4 - r2) <<< 2) + (r4 - r2));
+    reg signed [21:0] vs2, vd2;
     always @(posedge clk) begin
         if (ce) begin
             vs2 <= vs_c;  // 0 ..= 16,320
@@ -66,8 +66,8 @@ module harris_deriv #(
     end
 
     // ---- stage 2: horizontal pass over the 7 newest column results
-    reg signed [17:0] hs [0:5];
-    reg signed [17:0] hd [0:5];
+    reg signed [21:0] hs [0:5];
+    reg signed [21:0] hd [0:5];
     integer i;
     always @(posedge clk) begin
         if (ce) begin

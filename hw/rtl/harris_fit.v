@@ -15,7 +15,8 @@ module harris_fit (
     output wire signed [15:0]  off_y
 );
     localparam integer FIT_BITS = 14;  // harrier_sim::model::FIT_BITS
-    localparam integer LATENCY  = 5 + 10;  // five stages, then the divider
+    // latency: 5 stages, then the divider's 10 (harris_core delays the record by 15)
+    localparam [4:0] FB = FIT_BITS[4:0];
 
     function signed [36:0] e(input signed [31:0] a);
         e = {{5{a[31]}}, a};
@@ -40,7 +41,7 @@ module harris_fit (
         if (ce) begin
             for (i = 0; i < 9; i = i + 1)
                 h[i] <= ($signed(win[i*32 +: 32]) > nf0 || i == 4) ? $signed(win[i*32 +: 32]) : nf0;
-            s0 <= (bl > FIT_BITS) ? bl - FIT_BITS : 5'd0;
+            s0 <= (bl > FB) ? bl - FB : 5'd0;
         end
     end
 
@@ -64,6 +65,7 @@ module harris_fit (
     end
 
     // ---- stage 2: rsym by s (identity for s = 0)
+    /* verilator lint_off UNUSEDSIGNAL */  // r[36:20] is zero by the bounds of §5
     function signed [19:0] rsv(input signed [36:0] v, input [4:0] sh);
         reg [36:0] mag;
         reg [36:0] r;
@@ -73,6 +75,7 @@ module harris_fit (
             rsv = v[36] ? -$signed(r[19:0]) : $signed(r[19:0]);
         end
     endfunction
+    /* verilator lint_on UNUSEDSIGNAL */
     reg signed [19:0] nx2, ny2, dx2, dy2, q2;
     always @(posedge clk) begin
         if (ce) begin

@@ -159,17 +159,21 @@ module harris_nms #(
 
     // ---- stage 2: the decision and the fit terms
     wire [TAG_W-1:0] tag2;
-    pipe_delay #(.WIDTH(TAG_W), .DEPTH(2)) tag_d2 (
+    pipe_delay #(.WIDTH(TAG_W), .DEPTH(LATENCY - 1)) tag_d2 (
         .clk(clk), .rst(rst), .ce(ce), .din(tag_in), .dout(tag2)
     );
-    wire signed [17:0] xs = $signed({2'b00, tag2[15:0]}) - OFFSET;
-    wire signed [17:0] ys = $signed({2'b00, tag2[31:16]}) - OFFSET;
+    localparam integer LIM_I = MARGIN + 1;
+    localparam signed [17:0] OFF18 = OFFSET[17:0];
+    localparam signed [17:0] MAR18 = MARGIN[17:0];
+    localparam signed [17:0] LIM18 = LIM_I[17:0];
+    wire signed [17:0] xs = $signed({2'b00, tag2[15:0]}) - OFF18;
+    wire signed [17:0] ys = $signed({2'b00, tag2[31:16]}) - OFF18;
     wire               wrap = xs < 0;
     wire signed [17:0] ccx = wrap ? xs + $signed({2'b00, width}) : xs;
-    wire signed [17:0] ccy = wrap ? ys - 1 : ys;
-    wire signed [17:0] wlim = $signed({2'b00, width}) - (MARGIN + 1);
-    wire signed [17:0] hlim = $signed({2'b00, height}) - (MARGIN + 1);
-    wire in_region = tag2[33] && ccx >= MARGIN && ccx <= wlim && ccy >= MARGIN && ccy <= hlim;
+    wire signed [17:0] ccy = wrap ? ys - 18'sd1 : ys;
+    wire signed [17:0] wlim = $signed({2'b00, width}) - LIM18;
+    wire signed [17:0] hlim = $signed({2'b00, height}) - LIM18;
+    wire in_region = tag2[33] && ccx >= MAR18 && ccx <= wlim && ccy >= MAR18 && ccy <= hlim;
 
     wire signed [31:0] s  = cen[2];
     wire signed [31:0] lm = smax(cen[3], cen[4]);

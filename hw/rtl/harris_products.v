@@ -21,6 +21,7 @@ module harris_products #(
     localparam integer LATENCY = 2;
 
     // rsym(v, 3) = sign(v) * ((|v| + 4) >> 3)
+    /* verilator lint_off UNUSEDSIGNAL */  // q < 2^17 by the bounds of §3
     function signed [17:0] rsym3(input signed [19:0] v);
         reg [19:0] mag;
         reg [19:0] q;
@@ -30,6 +31,7 @@ module harris_products #(
             rsym3 = v[19] ? -$signed(q[17:0]) : $signed(q[17:0]);
         end
     endfunction
+    /* verilator lint_on UNUSEDSIGNAL */
 
     reg signed [17:0] gx, gy;
     always @(posedge clk) begin

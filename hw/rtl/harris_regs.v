@@ -46,7 +46,9 @@ module harris_regs #(
     input  wire [31:0] cnt_cycles,
     input  wire [31:0] cnt_size_errors
 );
+/* verilator lint_off UNUSEDPARAM */  // the generated map defines every field
 `include "harris_regs.vh"
+/* verilator lint_on UNUSEDPARAM */
 
     reg st_done;
 

@@ -54,14 +54,16 @@ module harris_score #(
 
     // ---- stage 2: R, the shift, the region mask
     wire [TAG_W-1:0] tag2;
-    pipe_delay #(.WIDTH(TAG_W), .DEPTH(2)) tag_d2 (
+    pipe_delay #(.WIDTH(TAG_W), .DEPTH(LATENCY - 1)) tag_d2 (
         .clk(clk), .rst(rst), .ce(ce), .din(tag_in), .dout(tag2)
     );
     wire [15:0] xn = tag2[15:0];
     wire [15:0] yn = tag2[31:16];
     // centre = slot - OFFSET; a slot with xn < OFFSET has its centre at the right end of
     // the previous row, which lies outside the region (x >= W - MARGIN) anyway.
-    wire in_region = tag2[33] && (xn >= OFFSET + MARGIN) && (yn >= OFFSET + MARGIN) && (yn < height);
+    localparam integer LO_I = OFFSET + MARGIN;
+    localparam [15:0] LO = LO_I[15:0];
+    wire in_region = tag2[33] && (xn >= LO) && (yn >= LO) && (yn < height);
     wire signed [51:0] r = $signed({det[50], det}) - $signed({4'd0, ktt});
     wire signed [51:0] q = r >>> 17;
     always @(posedge clk) begin

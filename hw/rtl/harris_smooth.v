@@ -101,6 +101,7 @@ module harris_smooth #(
     end
 
     // rsym(v, 15) = sign(v) * ((|v| + 2^14) >> 15)
+    /* verilator lint_off UNUSEDSIGNAL */  // q < 2^25 by the bounds of §3
     function signed [25:0] rsym15(input signed [40:0] v);
         reg [40:0] mag;
         reg [40:0] q;
@@ -110,6 +111,7 @@ module harris_smooth #(
             rsym15 = v[40] ? -$signed(q[25:0]) : $signed(q[25:0]);
         end
     endfunction
+    /* verilator lint_on UNUSEDSIGNAL */
 
     wire signed [25:0] rxx = rsym15(txx);
     wire signed [25:0] ryy = rsym15(tyy);
