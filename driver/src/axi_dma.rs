@@ -262,6 +262,11 @@ impl AxiDma {
         DmaRegs { win: &*self.win }
     }
 
+    /// The LENGTH register's width in bits (from the manifest).
+    pub fn length_bits(&self) -> u32 {
+        self.length_bits
+    }
+
     /// The largest transfer LENGTH allows.
     pub fn max_transfer(&self) -> usize {
         (1usize << self.length_bits.min(31)) - 1

@@ -199,7 +199,7 @@ impl Core {
                 DriverError::TransferLength {
                     core: self.name.clone(),
                     bytes: pixels,
-                    bits: 0,
+                    bits: self.hw.dma.length_bits(),
                 }
             });
         }
@@ -305,7 +305,7 @@ impl Core {
             return Err(DriverError::TransferLength {
                 core: self.name.clone(),
                 bytes: n,
-                bits: 0,
+                bits: self.hw.dma.length_bits(),
             });
         }
         let out_len = Self::output_bytes(cfg);

@@ -60,3 +60,37 @@ fn polling_mode_gives_the_same_records() {
         harrier_sim::decode_frame(&model::run_frame(&px, &cfg, 0).bytes()).unwrap()
     );
 }
+
+#[test]
+fn a_kitti_size_frame_needs_and_gets_a_wide_length_register() {
+    let (w, h) = (1241u32, 376u32);
+    let cfg = Config::new(w, h);
+    let mut px = vec![0u8; (w * h) as usize];
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            // A checkerboard of 40-pixel squares with a gentle ramp: many corners.
+            let v = if (x / 40 + y / 40) % 2 == 0 { 40 } else { 200 };
+            px[y * w as usize + x] = (v + (x % 7) as i32) as u8;
+        }
+    }
+    let want = model::run_frame(&px, &cfg, 0);
+    assert!(want.corners.len() > 100);
+    let (mut core, _m) = one_core(CoreOptions::default(), &cfg);
+    assert_eq!(core.dma().length_bits(), 23);
+    let got = core.run_frame_report(&px).unwrap();
+    assert_eq!(got.records.corners, want.corners);
+    assert_eq!(got.s2mm_bytes, 16 * (want.corners.len() + 1));
+
+    // The IP's default 14-bit LENGTH (16,383 bytes) cannot take it: refused up front.
+    let mut manifest = harrier_driver::Manifest::model(1);
+    manifest.cores[0].dma_length_bits = 14;
+    let m = harrier_driver::DeviceModel::new(&manifest);
+    let mut board = Board::open(&manifest, &m).unwrap();
+    let core = board.core_mut(0).unwrap();
+    match core.configure(&cfg) {
+        Err(harrier_driver::DriverError::TransferLength { bytes, bits, .. }) => {
+            assert_eq!((bytes, bits), (466_616, 14))
+        }
+        other => panic!("{other:?}"),
+    }
+}
