@@ -195,7 +195,12 @@ impl UdmaBuf {
             };
             match r {
                 Ok(_) => return Ok(()),
-                Err(nix::errno::Errno::ENOTTY) | Err(nix::errno::Errno::EINVAL) => {
+                // ENOTTY: no such ioctl (u-dma-buf < 4.7, a plain file); ENOSYS: qemu-user.
+                Err(
+                    nix::errno::Errno::ENOTTY
+                    | nix::errno::Errno::EINVAL
+                    | nix::errno::Errno::ENOSYS,
+                ) => {
                     log::debug!(
                         "{}: no sync ioctl (u-dma-buf < 4.7?), using sysfs",
                         self.info.name

@@ -118,7 +118,7 @@ fn u_dma_buf_buffers_map_and_sync_through_sysfs() {
     ));
     assert_eq!(b.sync_path(), SyncPath::Ioctl, "the ioctl is tried first");
     b.sync_for_device(64, 4096).unwrap();
-    // A plain file refuses the ioctl (ENOTTY): the sysfs attributes take over.
+    // A plain file refuses the ioctl (ENOTTY; qemu-user: ENOSYS): sysfs takes over.
     assert_eq!(b.sync_path(), SyncPath::Sysfs);
     assert_eq!(read(sys.join("sync_offset")), "64");
     assert_eq!(read(sys.join("sync_size")), "4096");
