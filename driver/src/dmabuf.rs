@@ -2,6 +2,31 @@
 //! the device ([`DmaBuffer::lend`]) flushes the range and hands out a [`DeviceLease`]
 //! that borrows the buffer mutably, so the CPU cannot touch it until the lease is
 //! [reclaimed](DeviceLease::reclaim) (which invalidates the range the device wrote).
+//!
+//! ```
+//! # use harrier_driver::{DeviceModel, DmaBuffer, Manifest, Platform};
+//! let model = DeviceModel::new(&Manifest::model(1));
+//! let mut buf = DmaBuffer::new(model.open_buffer("harrier-in0").unwrap());
+//! buf.write(0, &[1, 2, 3, 4]).unwrap();
+//! let lease = buf.lend(0, 4).unwrap(); // flushed; the DMA owns it now
+//! let bus_address = lease.phys_addr();
+//! lease.reclaim(4).unwrap(); // invalidated; the CPU owns it again
+//! let mut out = [0u8; 4];
+//! buf.read(0, &mut out).unwrap();
+//! # assert_eq!(out, [1, 2, 3, 4]); let _ = bus_address;
+//! ```
+//!
+//! Reading while the device owns the buffer does not compile:
+//!
+//! ```compile_fail
+//! # use harrier_driver::{DeviceModel, DmaBuffer, Manifest, Platform};
+//! let model = DeviceModel::new(&Manifest::model(1));
+//! let mut buf = DmaBuffer::new(model.open_buffer("harrier-in0").unwrap());
+//! let lease = buf.lend(0, 4).unwrap();
+//! let mut out = [0u8; 4];
+//! buf.read(0, &mut out).unwrap(); // error: `buf` is borrowed by the lease
+//! lease.reclaim(4).unwrap();
+//! ```
 
 use std::fmt;
 

@@ -278,6 +278,18 @@ pub enum DriverError {
         message: String,
     },
 
+    /// A device-tree overlay was not applied.
+    ///
+    /// Fix: see dmesg; the base tree must be compiled with `-@` (symbols) and the overlay
+    /// must match it (`bitstreams/check.sh`).
+    #[error("overlay {dir}: status {status:?} (expected \"applied\"; see dmesg)")]
+    Overlay {
+        /// The overlay's configfs directory.
+        dir: PathBuf,
+        /// Its status.
+        status: String,
+    },
+
     /// The FPGA manager did not reach the `operating` state.
     ///
     /// Fix: check `dmesg`; the bitstream may be for another part.

@@ -263,6 +263,38 @@ pub fn load_with_timeout(
     }
 }
 
+/// Applies a device-tree overlay through configfs (`<configfs>/device-tree/overlays/<name>`)
+/// so that the UIO and u-dma-buf nodes appear, and checks its `status` (`applied`).
+/// `configfs` is usually `/sys/kernel/config`.
+pub fn apply_overlay(configfs: &Path, name: &str, dtbo: &Path) -> Result<()> {
+    let base = configfs.join("device-tree/overlays");
+    if !base.is_dir() {
+        return Err(DriverError::NotFound {
+            kind: "configfs overlay directory (mount configfs; kernel with CONFIG_OF_OVERLAY)",
+            name: name.into(),
+            root: base,
+        });
+    }
+    let dir = base.join(name);
+    if !dir.is_dir() {
+        std::fs::create_dir(&dir).map_err(|e| DriverError::io(&dir, e))?;
+    }
+    let blob = std::fs::read(dtbo).map_err(|e| DriverError::io(dtbo, e))?;
+    if !blob.starts_with(&[0xD0, 0x0D, 0xFE, 0xED]) {
+        return Err(bad(
+            dtbo,
+            "not a device-tree blob (compile the .dtso with dtc -@ -I dts -O dtb)",
+        ));
+    }
+    let target = dir.join("dtbo");
+    std::fs::write(&target, &blob).map_err(|e| DriverError::io(&target, e))?;
+    let status = read_attr(&dir.join("status"))?;
+    if status != "applied" {
+        return Err(DriverError::Overlay { dir, status });
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

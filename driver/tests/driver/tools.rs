@@ -171,3 +171,30 @@ fn the_shipped_manifest_is_probed_by_name() {
         path.parent().unwrap().join("harrier_z7100.bin")
     );
 }
+
+#[test]
+fn an_overlay_is_applied_through_configfs() {
+    let fs = FakeSys::new();
+    let cfgfs = fs.dir.path().join("config");
+    let dtbo = fs.dir.path().join("harrier.dtbo");
+    std::fs::write(&dtbo, [0xD0, 0x0D, 0xFE, 0xED, 0, 0, 0, 8]).unwrap();
+    // No configfs: a clear error.
+    let e = fpga::apply_overlay(&cfgfs, "harrier", &dtbo).unwrap_err();
+    assert!(e.to_string().contains("configfs"), "{e}");
+    // The kernel makes `status` when the directory appears; the fake makes it by hand.
+    let dir = cfgfs.join("device-tree/overlays/harrier");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("status"), "applied\n").unwrap();
+    fpga::apply_overlay(&cfgfs, "harrier", &dtbo).unwrap();
+    assert_eq!(
+        std::fs::read(dir.join("dtbo")).unwrap(),
+        std::fs::read(&dtbo).unwrap()
+    );
+    std::fs::write(fs.dir.path().join("x.dtbo"), b"nope").unwrap();
+    assert!(fpga::apply_overlay(&cfgfs, "harrier", &fs.dir.path().join("x.dtbo")).is_err());
+    std::fs::write(dir.join("status"), "unapplied\n").unwrap();
+    assert!(matches!(
+        fpga::apply_overlay(&cfgfs, "harrier", &dtbo),
+        Err(DriverError::Overlay { .. })
+    ));
+}
