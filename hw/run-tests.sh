@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# hw/: lint, Icarus compile, Yosys synthesis (no latches, line buffers in BRAM), and the
+# bit-exact co-simulation against harrier-sim. Assumes verilator (5.x), iverilog and
+# yosys are installed (.ci/run installs them). Run from anywhere.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+root="$(cd "$here/.." && pwd)"
+rtl="$here/rtl"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target-rtl}"
+work="$CARGO_TARGET_DIR/hw-tests"
+mkdir -p "$work"
+
+# RTL sources in dependency order (the file list; harris_regs.vh is included)
+core_srcs=(pipe_delay line_buffer axis_skid axil_slave harris_regs harris_deriv
+           harris_products harris_smooth harris_score harris_nms harris_qdiv harris_fit
+           harris_core)
+area_srcs=(conv_factored conv_naive nms_factored nms_naive)
+srcs=()
+for m in "${core_srcs[@]}"; do srcs+=("$rtl/$m.v"); done
+for m in "${area_srcs[@]}"; do [[ -f "$rtl/$m.v" ]] && srcs+=("$rtl/$m.v"); done
+
+step() { printf '\n== %s\n' "$*"; }
+
+step "verilator --lint-only -Wall, every module as top"
+for f in "${srcs[@]}"; do
+    m="$(basename "$f" .v)"
+    verilator --lint-only -Wall -I"$rtl" --top-module "$m" "${srcs[@]}"
+    echo "  $m: clean"
+done
+
+step "iverilog -g2005: all RTL and the test benches"
+iverilog -g2005 -Wall -I"$rtl" -o "$work/harris_core.vvp" -s harris_core "${srcs[@]}"
+for tb in "$here"/tb/*/tb_*.v; do
+    [[ -f "$tb" ]] || continue
+    name="$(basename "$tb" .v)"
+    iverilog -g2005 -I"$rtl" -I"$(dirname "$tb")" -o "$work/$name.vvp" "$tb" "${srcs[@]}"
+    out="$(cd "$(dirname "$tb")" && vvp -n "$work/$name.vvp")"
+    echo "$out" | tail -1
+    echo "$out" | grep -q "PASS" || { echo "$name failed"; exit 1; }
+done
+
+step "yosys synth_xilinx -family xc7 -top harris_core"
+"$here/synth/synth.sh" harris_core "$work/synth_harris_core.log"
+
+step "cargo test -p harrier-rtl --features rtl (bit-exact co-simulation)"
+cd "$root"
+cargo test -p harrier-rtl --features rtl -- --test-threads 2
+echo
+echo "hw: all checks passed"

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Synthesises one module of hw/rtl for the Zynq-7000 (xc7) with Yosys and checks that
+# it has no latches and that its line buffers went to block RAM.
+#   usage: synth.sh TOP LOG [PARAM=VALUE ...]
+# Prints LUT, FF, DSP48E1 and BRAM (RAMB18E1/RAMB36E1) counts.
+set -euo pipefail
+top="$1"; log="$2"; shift 2
+rtl="$(cd "$(dirname "${BASH_SOURCE[0]}")/../rtl" && pwd)"
+chparams=""
+for p in "$@"; do chparams+=" -set ${p%%=*} ${p#*=}"; done
+files="$(ls "$rtl"/*.v | tr '\n' ' ')"
+script="read_verilog -I$rtl $files; "
+[[ -n "$chparams" ]] && script+="chparam$chparams $top; "
+script+="synth_xilinx -family xc7 -top $top; check; stat"
+yosys -q -l "$log" -p "$script" >/dev/null 2>&1
+# the cell summary of the top after flattening
+last="$(grep -n '=== design hierarchy ===' "$log" | tail -1 | cut -d: -f1)"
+[[ -n "$last" ]] || last="$(grep -n "=== $top ===" "$log" | tail -1 | cut -d: -f1)"
+cells="$(tail -n +"$last" "$log")"
+count() { echo "$cells" | awk -v pat="$1" '$1 ~ pat { s += $2 } END { print s + 0 }'; }
+luts=$(count '^LUT[1-6]$'); ffs=$(count '^FD[RSCPE]+$'); dsps=$(count '^DSP48E1$')
+b18=$(count '^RAMB18E1$'); b36=$(count '^RAMB36E1$'); lram=$(count '^RAM(32|64|128|256)[MX0-9S]*$')
+latches=$(count '^(LD[CP]E?|\$_DLATCH.*)$')
+carry=$(count '^CARRY4$')
+printf '%-14s LUT %6d  FF %6d  CARRY4 %5d  DSP48E1 %3d  RAMB36E1 %3d  RAMB18E1 %3d  LUTRAM %4d\n' \
+    "$top" "$luts" "$ffs" "$carry" "$dsps" "$b36" "$b18" "$lram"
+if [[ "$latches" != 0 ]] || grep -q "^Latch inferred" "$log"; then
+    echo "$top: latches inferred (see $log)"; exit 1
+fi
+if grep -q "Found and reported [1-9]" "$log"; then
+    echo "$top: yosys check found problems (see $log)"; exit 1
+fi

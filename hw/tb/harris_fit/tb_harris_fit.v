@@ -1,0 +1,37 @@
+`resetall
+`timescale 1ns / 1ps
+`default_nettype none
+
+// tb_harris_fit: harris_fit (with harris_qdiv) against vectors from gen_cases.py, one
+// window at a time.
+module tb_harris_fit;
+    reg clk = 1'b0;
+    always #5 clk = ~clk;
+    reg  [287:0] win;
+    wire signed [15:0] ox, oy;
+    integer exp_x, exp_y, errs, n;
+    harris_fit dut (.clk(clk), .ce(1'b1), .win(win), .off_x(ox), .off_y(oy));
+
+    task check;
+        begin
+            repeat (16) @(posedge clk);
+            #1;
+            n = n + 1;
+            if (ox !== exp_x[15:0] || oy !== exp_y[15:0]) begin
+                errs = errs + 1;
+                if (errs < 5) $display("case %0d: got %0d %0d, want %0d %0d", n, ox, oy, exp_x, exp_y);
+            end
+        end
+    endtask
+
+    initial begin
+        errs = 0;
+        n = 0;
+`include "cases.vh"
+        if (errs == 0) $display("tb_harris_fit: PASS (%0d cases)", n);
+        else $display("tb_harris_fit: FAIL (%0d of %0d)", errs, n);
+        $finish;
+    end
+endmodule
+
+`resetall
