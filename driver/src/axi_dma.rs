@@ -289,6 +289,15 @@ impl AxiDma {
         }
     }
 
+    /// Stops both channels (RS = 0, interrupts off) without waiting.
+    pub fn halt(&mut self) {
+        let r = self.regs();
+        for ch in [Channel::Mm2s, Channel::S2mm] {
+            r.write(ch.cr(), 0);
+            r.write(ch.sr(), bits::SR_IRQ_ALL);
+        }
+    }
+
     /// Sets RS on both channels with the interrupt enables, clears stale interrupt bits,
     /// and waits until neither channel is halted.
     pub fn start(&mut self, irq: bool, timeout: Duration) -> Result<()> {

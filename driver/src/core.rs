@@ -401,6 +401,15 @@ impl Core {
     }
 }
 
+impl Drop for Core {
+    /// Leaves the hardware quiet: the core disabled with its interrupt off, the DMA
+    /// stopped. The devices are then unmapped and unlocked as their handles drop.
+    fn drop(&mut self) {
+        self.hw.harris.disable();
+        self.hw.dma.halt();
+    }
+}
+
 impl Hw {
     fn quiesce(&mut self) -> Result<()> {
         self.harris.soft_reset();

@@ -200,6 +200,13 @@ impl HarrisCore {
         self.regs().write(offset::CONTROL, v);
     }
 
+    /// Clears CONTROL (no frames accepted, interrupt off) and STATUS.DONE.
+    pub fn disable(&mut self) {
+        let r = self.regs();
+        r.write(offset::CONTROL, 0);
+        r.write(offset::STATUS, bits::STATUS_DONE);
+    }
+
     /// Abandons the frame in flight and empties the pipeline (CONTROL.SOFT_RESET); leaves
     /// the core disabled.
     pub fn soft_reset(&mut self) {

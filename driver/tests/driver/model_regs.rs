@@ -171,3 +171,22 @@ fn bad_configurations_are_refused_before_the_hardware() {
     // Still works.
     core.run_frame(&vec![0u8; 64 * 64]).unwrap();
 }
+
+#[test]
+fn a_dropped_core_leaves_the_hardware_quiet() {
+    let (mut core, m) = one_core(fast(), &Config::new(48, 48));
+    core.run_frame(&squares(48, 48, 0)).unwrap();
+    drop(core);
+    assert_eq!(m.peek(0, Device::Core, offset::CONTROL as usize), 0);
+    assert_eq!(
+        m.peek(0, Device::Dma, dreg::MM2S_DMACR) & 1,
+        0,
+        "MM2S stopped"
+    );
+    assert_eq!(
+        m.peek(0, Device::Dma, dreg::S2MM_DMACR) & 1,
+        0,
+        "S2MM stopped"
+    );
+    assert!(m.open_devices().is_empty());
+}
