@@ -808,7 +808,7 @@ mod tests {
         ));
         // A frame claiming 2^32-1 corners does not allocate them.
         let mut b = encode_body(&samples()[5]);
-        let n_at = 1 + 4 + 8 + 8 + 2 + 2 + 4 + 2 + 1 + 1 + 4 * 5;
+        let n_at = 1 + 4 + 8 + 8 + 2 + 2 + 4 + 2 + 1 + 1 + 4 * 4;
         b[n_at..n_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(decode_body(&b).is_err());
     }

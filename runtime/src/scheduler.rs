@@ -567,6 +567,18 @@ fn worker(
                 }),
             };
         let mut res = run(&mut core);
+        if let Err(CoreError::BadFrame { message, .. }) = &res {
+            let _ = events.send(Event::Done {
+                core: id,
+                meta: t.meta,
+                started,
+                on_core: started.elapsed(),
+                width: frame.width,
+                height: frame.height,
+                outcome: Outcome::Error(message.clone()),
+            });
+            continue;
+        }
         if let Err(e) = &res {
             log::warn!("core {id}: {e}; resetting and retrying the frame");
             resets += 1;
@@ -586,6 +598,17 @@ fn worker(
                     width: frame.width,
                     height: frame.height,
                     outcome: Outcome::Corners(det),
+                });
+            }
+            Err(CoreError::BadFrame { message, .. }) => {
+                let _ = events.send(Event::Done {
+                    core: id,
+                    meta: t.meta,
+                    started,
+                    on_core: started.elapsed(),
+                    width: frame.width,
+                    height: frame.height,
+                    outcome: Outcome::Error(message),
                 });
             }
             Err(error) => {

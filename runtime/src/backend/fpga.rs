@@ -1,11 +1,186 @@
-//! The `fpga` backend: the Harris cores through `harrier-driver`.
+//! The `fpga` backend: the Harris cores through `harrier-driver`, on a board (UIO and
+//! u-dma-buf under `/dev`) or on the driver's device model (no board: the same register
+//! protocol, the pipeline computed by the bit-exact model, faults injectable).
 
-use super::{Backend, BackendError, OpenOptions};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Duration;
 
-/// Opens the board (or the device model).
-pub fn open(_opts: &OpenOptions) -> Result<Box<dyn Backend>, BackendError> {
-    Err(BackendError::Unavailable {
+use harrier_driver::{Board, CoreOptions, DeviceModel, DriverError, Manifest};
+use harrier_sim::Config;
+
+use super::{detection_from_records, Backend, BackendError, Core, CoreError, OpenOptions};
+use crate::detection::Detection;
+use crate::frame::Frame;
+
+/// Where the manifest is looked for when none is given (or `$HARRIER_MANIFEST`).
+pub const DEFAULT_MANIFEST: &str = "/etc/harrier/manifest.toml";
+
+/// The cores of a board, handed out once.
+#[derive(Debug)]
+pub struct FpgaBackend {
+    cores: Mutex<Vec<harrier_driver::Core>>,
+    total: usize,
+    /// The device model, when running on it (a clone shares its devices).
+    model: Option<DeviceModel>,
+}
+
+impl FpgaBackend {
+    /// Every core of an opened board.
+    pub fn from_board(mut board: Board, model: Option<DeviceModel>) -> Self {
+        let cores = board.take_all();
+        FpgaBackend {
+            total: cores.len(),
+            cores: Mutex::new(cores),
+            model,
+        }
+    }
+
+    /// `n` cores on the device model; the model is returned too, to inject faults.
+    pub fn model(n: usize, options: CoreOptions) -> Result<(Self, DeviceModel), BackendError> {
+        let (board, model) = Board::open_model_with(n, options).map_err(open_err)?;
+        Ok((Self::from_board(board, Some(model.clone())), model))
+    }
+
+    /// The board described by a manifest.
+    pub fn linux(manifest: &Path) -> Result<Self, BackendError> {
+        if !manifest.exists() {
+            return Err(BackendError::Unavailable {
+                backend: "fpga",
+                reason: format!(
+                    "no bitstream manifest at {} (is this a Zynq with the harrier bitstream loaded? \
+                     give one with --manifest, or use --device-model)",
+                    manifest.display()
+                ),
+            });
+        }
+        let m = Manifest::load(manifest).map_err(open_err)?;
+        let board = Board::open_linux(&m).map_err(open_err)?;
+        Ok(Self::from_board(board, None))
+    }
+
+    /// The device model, if this runs on it.
+    pub fn device_model(&self) -> Option<&DeviceModel> {
+        self.model.as_ref()
+    }
+}
+
+fn open_err(e: DriverError) -> BackendError {
+    BackendError::Open {
         backend: "fpga",
-        reason: "the driver is not wired in yet".into(),
-    })
+        message: e.to_string(),
+    }
+}
+
+/// Opens the fpga backend as the options say.
+pub fn open(opts: &OpenOptions) -> Result<Box<dyn Backend>, BackendError> {
+    if opts.device_model {
+        let options = CoreOptions {
+            timeout: Duration::from_millis(250),
+            ..CoreOptions::default()
+        };
+        let (b, _model) = FpgaBackend::model(5, options)?;
+        return Ok(Box::new(b));
+    }
+    let path = opts
+        .manifest
+        .clone()
+        .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_MANIFEST));
+    Ok(Box::new(FpgaBackend::linux(&path)?))
+}
+
+impl Backend for FpgaBackend {
+    fn name(&self) -> &'static str {
+        "fpga"
+    }
+    fn max_cores(&self) -> Option<usize> {
+        Some(self.total)
+    }
+    fn open(&self, n: usize) -> Result<Vec<Box<dyn Core>>, BackendError> {
+        let mut cores = self.cores.lock().expect("fpga cores");
+        if n > cores.len() {
+            return Err(BackendError::TooManyCores {
+                backend: "fpga",
+                available: cores.len(),
+                requested: n,
+            });
+        }
+        Ok(cores
+            .drain(..n)
+            .enumerate()
+            .map(|(id, core)| Box::new(FpgaCore { id, core }) as Box<dyn Core>)
+            .collect())
+    }
+}
+
+/// One Harris core and its DMA.
+#[derive(Debug)]
+pub struct FpgaCore {
+    id: usize,
+    core: harrier_driver::Core,
+}
+
+impl FpgaCore {
+    fn err(&self, e: DriverError) -> CoreError {
+        match e {
+            DriverError::Timeout { timeout, .. } => CoreError::Timeout {
+                core: self.id,
+                ms: timeout.as_millis() as u64,
+            },
+            e => CoreError::Device {
+                core: self.id,
+                message: e.to_string(),
+            },
+        }
+    }
+}
+
+impl Core for FpgaCore {
+    fn id(&self) -> usize {
+        self.id
+    }
+
+    fn detect(
+        &mut self,
+        frame: &Frame,
+        cfg: &Config,
+        _frame_number: u32,
+    ) -> Result<Detection, CoreError> {
+        if let Err(e) = cfg.validate() {
+            return Err(CoreError::BadFrame {
+                core: self.id,
+                message: e.to_string(),
+            });
+        }
+        if frame.pixels.len() > self.core.max_frame_bytes() {
+            return Err(CoreError::BadFrame {
+                core: self.id,
+                message: format!(
+                    "a {}-byte frame is larger than the {}-byte DMA buffer",
+                    frame.pixels.len(),
+                    self.core.max_frame_bytes()
+                ),
+            });
+        }
+        if self.core.config() != Some(cfg) {
+            self.core.configure(cfg).map_err(|e| self.err(e))?;
+        }
+        // The one copy: the frame into the core's input DMA buffer.
+        let rep = self
+            .core
+            .run_frame_report(&frame.pixels)
+            .map_err(|e| self.err(e))?;
+        Ok(detection_from_records(
+            "fpga",
+            frame.width,
+            frame.height,
+            &rep.records,
+            rep.counters.detected,
+        ))
+    }
+
+    fn reset(&mut self) -> Result<(), CoreError> {
+        self.core.recover().map_err(|e| self.err(e))
+    }
 }

@@ -63,6 +63,15 @@ pub enum CoreError {
         /// How long it was given.
         ms: u64,
     },
+    /// The frame cannot run on this backend (its size, say): the frame gets an error
+    /// record, the core is not at fault and stays in the pool.
+    #[error("core {core}: {message}")]
+    BadFrame {
+        /// Core index.
+        core: usize,
+        /// Why.
+        message: String,
+    },
     /// The device reported an error (DMA error, bad records, ...).
     #[error("core {core}: {message}")]
     Device {

@@ -1,0 +1,319 @@
+//! The scheduler: order, bounded queues, the slow-consumer policies, accounting, failing
+//! and hanging cores.
+
+use std::collections::HashSet;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use harrier_driver::CoreOptions;
+use harrier_runtime::backend::fpga::FpgaBackend;
+use harrier_runtime::backend::{Backend, BackendError, Core, CoreError, SoftwareBackend};
+use harrier_runtime::detection::Detection;
+use harrier_runtime::frame::Frame;
+use harrier_runtime::queue::Policy;
+use harrier_runtime::result::{DropReason, FrameResult, Outcome};
+use harrier_runtime::scheduler::{Assignment, Job, Scheduler, SchedulerConfig};
+use harrier_runtime::vo::AdaptiveConfig;
+use harrier_sim::Config;
+
+use crate::square;
+
+/// A core that takes a while (longer for some frames) and can be told to fail.
+#[derive(Debug)]
+struct Slow {
+    id: usize,
+    /// Fails every frame from this many frames on (usize::MAX: never).
+    fail_from: usize,
+    done: Arc<AtomicUsize>,
+}
+
+impl Core for Slow {
+    fn id(&self) -> usize {
+        self.id
+    }
+    fn detect(&mut self, f: &Frame, cfg: &Config, n: u32) -> Result<Detection, CoreError> {
+        let k = self.done.fetch_add(1, Ordering::SeqCst);
+        if k >= self.fail_from {
+            return Err(CoreError::Device {
+                core: self.id,
+                message: "injected".into(),
+            });
+        }
+        // Uneven times, so that frames finish out of order.
+        std::thread::sleep(Duration::from_micros(
+            200 + 700 * ((n as u64 * 7 + self.id as u64) % 3),
+        ));
+        Ok(harrier_runtime::backend::detect_sim(f, cfg, n))
+    }
+}
+
+#[derive(Debug)]
+struct SlowBackend {
+    failing: Option<usize>,
+}
+
+impl Backend for SlowBackend {
+    fn name(&self) -> &'static str {
+        "slow"
+    }
+    fn max_cores(&self) -> Option<usize> {
+        None
+    }
+    fn open(&self, n: usize) -> Result<Vec<Box<dyn Core>>, BackendError> {
+        Ok((0..n)
+            .map(|id| {
+                Box::new(Slow {
+                    id,
+                    fail_from: if Some(id) == self.failing {
+                        2
+                    } else {
+                        usize::MAX
+                    },
+                    done: Arc::new(AtomicUsize::new(0)),
+                }) as Box<dyn Core>
+            })
+            .collect())
+    }
+}
+
+fn feed(
+    submit: harrier_runtime::scheduler::Submitter,
+    cameras: u32,
+    n: u64,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        for seq in 0..n {
+            for cam in 0..cameras {
+                submit
+                    .submit(Job::new(cam, seq, square(48, 48, (seq % 4) as u32)))
+                    .unwrap();
+            }
+        }
+    })
+}
+
+/// Every (camera, seq) exactly once and in order per camera.
+fn check_accounting(out: &[FrameResult], cameras: u32, n: u64) {
+    assert_eq!(out.len() as u64, cameras as u64 * n);
+    for cam in 0..cameras {
+        let seqs: Vec<u64> = out
+            .iter()
+            .filter(|r| r.camera == cam)
+            .map(|r| r.seq)
+            .collect();
+        assert_eq!(seqs, (0..n).collect::<Vec<_>>(), "camera {cam}");
+    }
+}
+
+#[test]
+fn results_come_in_order_per_camera_from_a_pool_and_per_camera() {
+    for assignment in [Assignment::Pool, Assignment::PerCamera] {
+        let mut cfg = SchedulerConfig::with_cores(3);
+        cfg.assignment = assignment;
+        let (submit, results, handle) =
+            Scheduler::start(&SlowBackend { failing: None }, cfg).unwrap();
+        let f = feed(submit, 3, 12);
+        let out: Vec<_> = results.collect();
+        f.join().unwrap();
+        check_accounting(&out, 3, 12);
+        assert!(out.iter().all(|r| r.corners().len() == 4));
+        if assignment == Assignment::PerCamera {
+            for r in &out {
+                assert_eq!(
+                    r.core,
+                    Some(r.camera as usize),
+                    "camera {} keeps its core",
+                    r.camera
+                );
+            }
+        }
+        let s = handle.join();
+        assert_eq!((s.submitted, s.completed, s.errors), (36, 36, 0));
+        let on_cores: u64 = s.cores.iter().map(|c| c.frames).sum();
+        assert_eq!(on_cores, 36);
+    }
+}
+
+#[test]
+fn a_slow_consumer_with_drop_oldest_gets_drop_records_and_nothing_vanishes() {
+    let mut cfg = SchedulerConfig::with_cores(2);
+    cfg.policy = Policy::DropOldest;
+    cfg.queue_depth = 2;
+    cfg.output_depth = 2;
+    let (submit, results, handle) = Scheduler::start(&SoftwareBackend::sim(), cfg).unwrap();
+    let f = feed(submit, 1, 60);
+    let mut out = Vec::new();
+    while let Some(r) = results.recv() {
+        std::thread::sleep(Duration::from_millis(2)); // slower than the cores
+        out.push(r);
+    }
+    f.join().unwrap();
+    check_accounting(&out, 1, 60);
+    let dropped = out
+        .iter()
+        .filter(|r| matches!(r.outcome, Outcome::Dropped(_)))
+        .count() as u64;
+    assert!(dropped > 0, "the consumer was slow: some frames must drop");
+    let s = handle.join();
+    assert_eq!(s.submitted, 60);
+    assert_eq!(s.accounted(), 60, "{s:?}");
+    assert_eq!(s.dropped_queue + s.dropped_consumer, dropped);
+    assert!(out
+        .iter()
+        .all(|r| !matches!(r.outcome, Outcome::Dropped(DropReason::Shutdown))));
+}
+
+#[test]
+fn a_slow_consumer_with_block_loses_nothing() {
+    let mut cfg = SchedulerConfig::with_cores(2);
+    cfg.policy = Policy::Block;
+    cfg.queue_depth = 1;
+    cfg.output_depth = 1;
+    let (submit, results, handle) = Scheduler::start(&SoftwareBackend::sim(), cfg).unwrap();
+    let f = feed(submit, 2, 15);
+    let mut out = Vec::new();
+    for r in results {
+        std::thread::sleep(Duration::from_millis(1));
+        out.push(r);
+    }
+    f.join().unwrap();
+    check_accounting(&out, 2, 15);
+    assert!(out.iter().all(|r| r.corners().len() == 4));
+    assert_eq!(handle.join().completed, 30);
+}
+
+#[test]
+fn a_failing_core_is_retried_then_taken_out_and_the_others_go_on() {
+    let (submit, results, handle) = Scheduler::start(
+        &SlowBackend { failing: Some(1) },
+        SchedulerConfig::with_cores(3),
+    )
+    .unwrap();
+    let f = feed(submit, 1, 30);
+    let out: Vec<_> = results.collect();
+    f.join().unwrap();
+    check_accounting(&out, 1, 30);
+    assert!(
+        out.iter().all(|r| r.corners().len() == 4),
+        "the failed frame went to another core"
+    );
+    let s = handle.join();
+    assert_eq!(s.completed, 30);
+    assert_eq!(s.active_cores(), 2);
+    let c1 = &s.cores[1];
+    assert!(c1.retired.as_deref().unwrap().contains("injected"));
+    assert_eq!(c1.failures, 1);
+    assert_eq!(c1.resets, 1, "reset once before it was retired");
+}
+
+#[test]
+fn when_every_core_has_failed_frames_get_error_records() {
+    let (submit, results, handle) = Scheduler::start(
+        &SlowBackend { failing: Some(0) },
+        SchedulerConfig::with_cores(1),
+    )
+    .unwrap();
+    let f = feed(submit, 1, 6);
+    let out: Vec<_> = results.collect();
+    f.join().unwrap();
+    check_accounting(&out, 1, 6);
+    assert_eq!(out.iter().filter(|r| r.corners().len() == 4).count(), 2);
+    assert!(out[2..]
+        .iter()
+        .all(|r| matches!(r.outcome, Outcome::Error(_))));
+    let s = handle.join();
+    assert_eq!((s.completed, s.errors, s.active_cores()), (2, 4, 0));
+}
+
+#[test]
+fn a_core_that_hangs_mid_run_on_the_device_model_is_retired_and_the_run_finishes() {
+    let opts = CoreOptions {
+        timeout: Duration::from_millis(60),
+        ..CoreOptions::default()
+    };
+    let (fpga, model) = FpgaBackend::model(5, opts).unwrap();
+    let (submit, results, handle) =
+        Scheduler::start(&fpga, SchedulerConfig::with_cores(5)).unwrap();
+    let f = feed(submit, 1, 40);
+    let mut out = Vec::new();
+    for r in results {
+        if out.len() == 8 {
+            // Core 2 stops finishing frames (far slower than the driver's timeout), and
+            // core 4 hangs once (a reset and a retry recover it).
+            model.set_latency(2, Duration::from_secs(30));
+            model.inject(4, harrier_driver::Fault::CoreHang);
+        }
+        out.push(r);
+    }
+    f.join().unwrap();
+    check_accounting(&out, 1, 40);
+    assert!(
+        out.iter().all(|r| r.corners().len() == 4),
+        "every frame has its corners"
+    );
+    let s = handle.join();
+    assert_eq!(s.completed, 40);
+    assert!(
+        s.cores[2].retired.as_deref().unwrap().contains("timed out"),
+        "{s:?}"
+    );
+    assert_eq!(s.active_cores(), 4);
+    model.set_latency(2, Duration::from_micros(200));
+}
+
+#[test]
+fn the_adaptive_threshold_steers_and_is_the_same_for_any_core_count() {
+    let run = |cores: usize| {
+        let mut cfg = SchedulerConfig::with_cores(cores);
+        cfg.adaptive = Some(AdaptiveConfig {
+            target: 60,
+            lag: 4,
+            ..Default::default()
+        });
+        let (submit, results, handle) = Scheduler::start(&SoftwareBackend::sim(), cfg).unwrap();
+        let f = std::thread::spawn(move || {
+            for seq in 0..30 {
+                let frame = harrier_runtime::source::pattern_frame(
+                    harrier_runtime::source::Pattern::Squares,
+                    320,
+                    240,
+                    seq,
+                );
+                submit.submit(Job::new(0, seq, frame)).unwrap();
+            }
+        });
+        let out: Vec<(u32, usize)> = results.map(|r| (r.threshold, r.corners().len())).collect();
+        f.join().unwrap();
+        handle.join();
+        out
+    };
+    let one = run(1);
+    assert_eq!(one, run(3), "deterministic in the frame index");
+    let first = one[0];
+    let last = one[one.len() - 1];
+    assert!(first.1.abs_diff(60) > last.1.abs_diff(60), "{one:?}");
+    let thresholds: HashSet<u32> = one.iter().map(|x| x.0).collect();
+    assert!(thresholds.len() > 1);
+}
+
+#[test]
+fn the_consumer_stream_is_async() {
+    use futures::StreamExt;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let (submit, results, handle) =
+        Scheduler::start(&SoftwareBackend::sim(), SchedulerConfig::with_cores(2)).unwrap();
+    let f = feed(submit, 2, 5);
+    let got: Vec<(u32, u64)> =
+        rt.block_on(results.into_stream().map(|r| (r.camera, r.seq)).collect());
+    f.join().unwrap();
+    assert_eq!(got.len(), 10);
+    for cam in 0..2 {
+        let s: Vec<u64> = got.iter().filter(|x| x.0 == cam).map(|x| x.1).collect();
+        assert_eq!(s, vec![0, 1, 2, 3, 4]);
+    }
+    handle.join();
+}

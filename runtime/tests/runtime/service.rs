@@ -1,0 +1,370 @@
+//! The feature service end to end on loopback: Rust and Python clients, TCP, slow and
+//! malformed clients, shutdown mid-stream (in-process and by SIGTERM to the binary).
+
+use std::path::Path;
+use std::time::Duration;
+
+use harrier_runtime::client::Client;
+use harrier_runtime::config::ServiceConfig;
+use harrier_runtime::protocol::{self, code, Message, WireOutcome};
+use harrier_runtime::service::{self, Listeners, ServiceReport};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+
+fn config(socket: &Path, extra: &str, cameras: &str) -> ServiceConfig {
+    let text = format!(
+        "[service]\nsocket = \"{}\"\n{extra}\n[pipeline]\nbackend = \"sim\"\ncores = 2\n{cameras}",
+        socket.display()
+    );
+    ServiceConfig::parse(&text).unwrap()
+}
+
+const TWO_CAMERAS: &str = r#"
+[[camera]]
+id = 0
+source = "synthetic:squares:96x64:0"
+fps = 100
+[[camera]]
+id = 1
+source = "synthetic:checker:96x64:0"
+fps = 100
+"#;
+
+async fn start(cfg: ServiceConfig) -> (oneshot::Sender<()>, JoinHandle<ServiceReport>, Listeners2) {
+    let l = Listeners::bind(&cfg).await.unwrap();
+    let tcp = l.tcp_addr();
+    let (tx, rx) = oneshot::channel::<()>();
+    let h = tokio::spawn(async move {
+        service::run(cfg, l, async {
+            let _ = rx.await;
+        })
+        .await
+        .unwrap()
+    });
+    (tx, h, Listeners2 { tcp })
+}
+
+struct Listeners2 {
+    tcp: Option<std::net::SocketAddr>,
+}
+
+async fn next_frame(c: &mut Client) -> protocol::FrameMsg {
+    loop {
+        match tokio::time::timeout(Duration::from_secs(20), c.next())
+            .await
+            .expect("a frame in time")
+            .unwrap()
+        {
+            Some(Message::Frame(f)) => return f,
+            Some(Message::Lagged { .. }) | Some(Message::Stats(_)) => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn rust_and_python_clients_then_shutdown_mid_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("h.sock");
+    let (stop, server, _) = start(config(&sock, "", TWO_CAMERAS)).await;
+    use std::os::unix::fs::PermissionsExt;
+    assert_eq!(
+        std::fs::metadata(&sock).unwrap().permissions().mode() & 0o777,
+        0o660
+    );
+
+    let mut c = Client::connect_unix(&sock, "rust-test").await.unwrap();
+    assert_eq!(c.cameras.len(), 2);
+    assert_eq!((c.cameras[0].width, c.cameras[0].height), (96, 64));
+    c.subscribe(&[1]).await.unwrap();
+    let mut last = None;
+    for _ in 0..5 {
+        let f = next_frame(&mut c).await;
+        assert_eq!(f.camera, 1);
+        assert_eq!(f.outcome, WireOutcome::Corners);
+        assert!(!f.corners.is_empty());
+        assert_eq!((f.width, f.height), (96, 64));
+        if let Some(l) = last {
+            assert!(f.seq > l, "in order");
+        }
+        last = Some(f.seq);
+    }
+
+    // The Python client (standard library only) reads the same service.
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python_client.py");
+    let out = tokio::process::Command::new("python3")
+        .arg(&script)
+        .arg("--socket")
+        .arg(&sock)
+        .args(["--frames", "6", "--quiet"])
+        .output()
+        .await
+        .expect("python3");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    let s = &summary["summary"];
+    assert_eq!(s["frames"], 6);
+    assert_eq!(s["in_order"], true);
+    assert!(s["corners"].as_u64().unwrap() > 0);
+    assert!(s["server"].as_str().unwrap().starts_with("harrier"));
+    assert!(s["stats"]["submitted"].as_u64().unwrap() >= 6);
+
+    // Shutdown mid-stream: the frames in flight come, then Shutdown, then the end.
+    stop.send(()).unwrap();
+    let mut got_shutdown = false;
+    while let Some(m) = tokio::time::timeout(Duration::from_secs(20), c.next())
+        .await
+        .unwrap()
+        .unwrap()
+    {
+        match m {
+            Message::Frame(f) => {
+                assert!(f.seq > last.unwrap());
+                last = Some(f.seq);
+            }
+            Message::Shutdown { .. } => got_shutdown = true,
+            Message::Lagged { .. } => {}
+            other => panic!("{other:?}"),
+        }
+    }
+    assert!(got_shutdown);
+    let report = server.await.unwrap();
+    let st = &report.stats;
+    assert_eq!(
+        st.accounted(),
+        st.submitted,
+        "every frame accounted for: {st:?}"
+    );
+    assert!(report.clients >= 2);
+    assert!(!sock.exists(), "the socket is removed");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tcp_on_loopback() {
+    let cfg = ServiceConfig::parse(
+        "[service]\nsocket = \"\"\ntcp = \"127.0.0.1:0\"\n[pipeline]\ncores = 1\n[[camera]]\nsource = \"synthetic:squares:64x48:0\"\nfps = 200\n",
+    )
+    .unwrap();
+    let (stop, server, l) = start(cfg).await;
+    let mut c = Client::connect_tcp(l.tcp.unwrap(), "tcp-test")
+        .await
+        .unwrap();
+    c.subscribe(&[]).await.unwrap();
+    for _ in 0..3 {
+        assert!(!next_frame(&mut c).await.corners.is_empty());
+    }
+    stop.send(()).unwrap();
+    server.await.unwrap();
+    // A non-loopback address is refused.
+    assert!(ServiceConfig::parse(
+        "[service]\ntcp = \"0.0.0.0:7878\"\n[[camera]]\nsource = \"synthetic:noise\"\n"
+    )
+    .is_err());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_slow_client_loses_its_own_frames_and_is_told_while_the_others_get_all() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("s.sock");
+    // Big messages (a checkerboard has hundreds of corners) so that the slow client's
+    // socket buffer fills quickly.
+    let cams = "[[camera]]\nsource = \"synthetic:checker:320x240:0\"\nfps = 150\n";
+    let (stop, server, _) = start(config(&sock, "client_queue = 32", cams)).await;
+    let mut fast = Client::connect_unix(&sock, "fast").await.unwrap();
+    fast.subscribe(&[]).await.unwrap();
+    let mut slow = Client::connect_unix(&sock, "slow").await.unwrap();
+    slow.subscribe(&[]).await.unwrap();
+    let first = next_frame(&mut fast).await;
+    assert!(first.corners.len() > 200, "{}", first.corners.len());
+    // The fast client reads 150 frames (1 s) while the slow one reads nothing.
+    // (On a loaded machine the fast client may lose a few frames to its own queue in a
+    // burst; it must lose far fewer than the slow one, and keep getting frames.)
+    let mut prev = first.seq;
+    let mut fast_lost = 0;
+    for _ in 0..150 {
+        let f = next_frame(&mut fast).await;
+        assert!(f.seq > prev, "in order");
+        fast_lost += f.seq - prev - 1;
+        prev = f.seq;
+    }
+    assert!(fast_lost <= 15, "the fast client lost {fast_lost} of 150");
+    // Now the slow client reads: somewhere it is told how many it lost.
+    let mut lagged = 0;
+    for _ in 0..400 {
+        match tokio::time::timeout(Duration::from_secs(20), slow.next())
+            .await
+            .unwrap()
+            .unwrap()
+        {
+            Some(Message::Lagged { total, .. }) => {
+                lagged = total;
+                break;
+            }
+            Some(Message::Frame(_)) => {}
+            other => panic!("{other:?}"),
+        }
+    }
+    assert!(lagged > 0, "the slow client is told it lost frames");
+    assert!(lagged > fast_lost, "slow lost {lagged}, fast {fast_lost}");
+    slow.request_stats().await.unwrap();
+    loop {
+        match tokio::time::timeout(Duration::from_secs(20), slow.next())
+            .await
+            .unwrap()
+            .unwrap()
+        {
+            Some(Message::Stats(s)) => {
+                assert!(s.client_dropped >= lagged);
+                break;
+            }
+            Some(_) => {}
+            None => panic!("closed"),
+        }
+    }
+    stop.send(()).unwrap();
+    server.await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_malformed_client_gets_an_error_and_is_disconnected_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("m.sock");
+    let (stop, server, _) = start(config(&sock, "", TWO_CAMERAS)).await;
+    let mut good = Client::connect_unix(&sock, "good").await.unwrap();
+    good.subscribe(&[0]).await.unwrap();
+    next_frame(&mut good).await;
+
+    async fn expect_error_then_eof(s: &mut tokio::net::UnixStream, want: u16) {
+        let m = tokio::time::timeout(Duration::from_secs(10), protocol::read_message(s))
+            .await
+            .unwrap()
+            .unwrap();
+        match m {
+            Some(Message::Error { code, .. }) => assert_eq!(code, want),
+            other => panic!("{other:?}"),
+        }
+        let mut rest = Vec::new();
+        tokio::time::timeout(Duration::from_secs(10), s.read_to_end(&mut rest))
+            .await
+            .unwrap()
+            .unwrap();
+        assert!(rest.is_empty(), "then the connection closes");
+    }
+    let hello = protocol::encode(&Message::Hello {
+        version: protocol::VERSION,
+        client: "bad".into(),
+    });
+    // An unknown message type after hello.
+    let mut s = tokio::net::UnixStream::connect(&sock).await.unwrap();
+    s.write_all(&hello).await.unwrap();
+    assert!(matches!(
+        protocol::read_message(&mut s).await.unwrap(),
+        Some(Message::Welcome { .. })
+    ));
+    s.write_all(&[3, 0, 0, 0, 0x7f, 1, 2]).await.unwrap();
+    expect_error_then_eof(&mut s, code::MALFORMED).await;
+    // A length beyond the limit.
+    let mut s = tokio::net::UnixStream::connect(&sock).await.unwrap();
+    s.write_all(&u32::MAX.to_le_bytes()).await.unwrap();
+    expect_error_then_eof(&mut s, code::TOO_LARGE).await;
+    // Subscribe before hello.
+    let mut s = tokio::net::UnixStream::connect(&sock).await.unwrap();
+    s.write_all(&protocol::encode(&Message::Subscribe { cameras: vec![] }))
+        .await
+        .unwrap();
+    expect_error_then_eof(&mut s, code::UNEXPECTED).await;
+    // Another protocol version.
+    let mut s = tokio::net::UnixStream::connect(&sock).await.unwrap();
+    s.write_all(&protocol::encode(&Message::Hello {
+        version: 99,
+        client: "future".into(),
+    }))
+    .await
+    .unwrap();
+    expect_error_then_eof(&mut s, code::VERSION).await;
+    // An unknown camera is an error but not fatal.
+    let mut c = Client::connect_unix(&sock, "typo").await.unwrap();
+    c.subscribe(&[7]).await.unwrap();
+    match c.next().await.unwrap() {
+        Some(Message::Error {
+            code: code::UNKNOWN_CAMERA,
+            ..
+        }) => {}
+        other => panic!("{other:?}"),
+    }
+    c.request_stats().await.unwrap();
+    assert!(matches!(c.next().await.unwrap(), Some(Message::Stats(_))));
+
+    // The good client never noticed.
+    let a = next_frame(&mut good).await;
+    let b = next_frame(&mut good).await;
+    assert!(b.seq > a.seq && a.camera == 0);
+    stop.send(()).unwrap();
+    server.await.unwrap();
+}
+
+#[test]
+fn harrier_serve_stops_cleanly_on_sigterm() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("t.sock");
+    let conf = dir.path().join("harrier.toml");
+    std::fs::write(
+        &conf,
+        format!(
+            "[service]\nsocket = \"{}\"\n[pipeline]\ncores = 2\n{TWO_CAMERAS}",
+            sock.display()
+        ),
+    )
+    .unwrap();
+    let child = crate::harrier()
+        .args(["serve", "--config"])
+        .arg(&conf)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    for _ in 0..200 {
+        if sock.exists() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let mut c = Client::connect_unix(&sock, "sigterm").await.unwrap();
+        c.subscribe(&[]).await.unwrap();
+        for _ in 0..3 {
+            next_frame(&mut c).await;
+        }
+        let st = std::process::Command::new("kill")
+            .args(["-TERM", &pid.to_string()])
+            .status()
+            .unwrap();
+        assert!(st.success());
+        let mut shutdown = false;
+        while let Some(m) = tokio::time::timeout(Duration::from_secs(20), c.next())
+            .await
+            .unwrap()
+            .unwrap()
+        {
+            if let Message::Shutdown { .. } = m {
+                shutdown = true;
+            }
+        }
+        assert!(shutdown, "clients are told");
+    });
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("SIGTERM") && err.contains("stopped"), "{err}");
+    assert!(!sock.exists());
+}
