@@ -4,13 +4,18 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 export CARGO_TERM_COLOR=never
+# One target directory for every step (hw/ and driver/ scripts honour it).
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
 
 scripts/setup.sh
 
 step() { printf '\n=== %s\n' "$*"; }
 
-step "Rust workspace (harrier-sim, harrier-driver, harrier-runtime)"
+step "Rust workspace (harrier-sim, harrier-driver, harrier-runtime, harrier-rtl)"
 cargo test --workspace
+
+step "the driver against the Verilated core behind the device model"
+cargo test -p harrier-driver --features rtl --test driver rtl
 
 for s in hw/run-tests.sh driver/run-arm-tests.sh bitstreams/check.sh; do
   step "$s"

@@ -413,9 +413,9 @@ mod tests {
         // Hessian [−800 300; 300 −800], gradient (120, 0): u* = 0.1745, v* = 0.0654.
         assert_eq!(subpixel_offsets(score[4], &t), (45, 17));
         // No maximum (a saddle): no offset.
-        let saddle: Vec<i32> = (0..9)
+        let saddle: Vec<i32> = (0..9i32)
             .map(|i| {
-                let (u, v) = ((i % 3) as i32 - 1, (i / 3) as i32 - 1);
+                let (u, v) = (i % 3 - 1, i / 3 - 1);
                 100 + 10 * u * u - 10 * v * v
             })
             .collect();
