@@ -33,7 +33,7 @@ iverilog -g2005 -Wall -I"$rtl" -o "$work/harris_core.vvp" -s harris_core "${srcs
 for tb in "$here"/tb/*/tb_*.v; do
     [[ -f "$tb" ]] || continue
     name="$(basename "$tb" .v)"
-    iverilog -g2005 -I"$rtl" -I"$(dirname "$tb")" -o "$work/$name.vvp" "$tb" "${srcs[@]}"
+    iverilog -g2005 -I"$rtl" -I"$(dirname "$tb")" -s "$name" -o "$work/$name.vvp" "$tb" "${srcs[@]}"
     out="$(cd "$(dirname "$tb")" && vvp -n "$work/$name.vvp")"
     echo "$out" | tail -1
     echo "$out" | grep -q "PASS" || { echo "$name failed"; exit 1; }
