@@ -12,6 +12,7 @@ use harrier_runtime::frame::Frame;
 use harrier_runtime::overlay;
 use harrier_sim::{spec, Config};
 
+mod cmd_bench;
 mod cmd_hw;
 mod cmd_run;
 mod cmd_serve;
@@ -41,6 +42,8 @@ enum Command {
     Run(cmd_run::RunArgs),
     /// The feature service: cameras to corners, for clients on a Unix socket or loopback TCP.
     Serve(cmd_serve::ServeArgs),
+    /// Measure the runtime's own cost per frame (or a backend's throughput).
+    Bench(cmd_bench::BenchArgs),
     /// Look for the harrier devices (UIO, u-dma-buf, FPGA manager) and check them.
     Probe(cmd_hw::ProbeArgs),
     /// Load a bitstream through the Linux FPGA manager.
@@ -138,6 +141,7 @@ fn main() -> ExitCode {
         Command::Detect(args) => detect(args),
         Command::Run(args) => cmd_run::run(args),
         Command::Serve(args) => cmd_serve::serve(args),
+        Command::Bench(args) => cmd_bench::bench(args),
         Command::Probe(args) => cmd_hw::probe(args),
         Command::Load(args) => cmd_hw::load(args),
     };
