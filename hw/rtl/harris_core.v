@@ -224,7 +224,7 @@ module harris_core #(
     harris_fit fit (.clk(clk), .ce(ce), .win(n_win), .off_x(off_x), .off_y(off_y));
     localparam integer PAY_W = 1 + 16 + 16 + 32 + 2;
     wire [PAY_W-1:0] pay;
-    pipe_delay #(.WIDTH(PAY_W), .DEPTH(15)) pay_d (
+    pipe_delay #(.WIDTH(PAY_W), .DEPTH(16)) pay_d (
         .clk(clk), .rst(crst), .ce(ce),
         .din({n_corner && tag5[33], n_cx, n_cy, n_score, tag5[33:32]}), .dout(pay)
     );

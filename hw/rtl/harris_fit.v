@@ -6,7 +6,7 @@
 // paraboloid a + bu + cv + du^2 + ev^2 + guv over the 3x3 scores, neighbours clamped
 // from below at -f0, its five coefficient sums rounded to 14 significant bits of f0,
 // the 2x2 solve, and two pipelined quantising dividers. One corner per slot; latency
-// LATENCY enabled cycles. DSP use: six multiplies of <= 19x19 bits.
+// 16 enabled cycles. DSP use: six multiplies of <= 20x20 bits, each with an output register.
 module harris_fit (
     input  wire                clk,
     input  wire                ce,
@@ -15,7 +15,7 @@ module harris_fit (
     output wire signed [15:0]  off_y
 );
     localparam integer FIT_BITS = 14;  // harrier_sim::model::FIT_BITS
-    // latency: 5 stages, then the divider's 10 (harris_core delays the record by 15)
+    // latency: 6 stages, then the divider's 10 (harris_core delays the record by 16)
     localparam [4:0] FB = FIT_BITS[4:0];
 
     function signed [36:0] e(input signed [31:0] a);
@@ -86,17 +86,25 @@ module harris_fit (
     end
 
     // ---- stage 3: the six products
+    reg signed [39:0] m_dynx, m_qny, m_dxny, m_qnx, m_dxdy, m_qq;
     reg signed [39:0] p_dynx, p_qny, p_dxny, p_qnx, p_dxdy, p_qq;
-    reg               dxpos3;
+    reg               dxpos_m, dxpos3;
     always @(posedge clk) begin
         if (ce) begin
-            p_dynx <= dy2 * nx2;
-            p_qny  <= q2 * ny2;
-            p_dxny <= dx2 * ny2;
-            p_qnx  <= q2 * nx2;
-            p_dxdy <= dx2 * dy2;
-            p_qq   <= q2 * q2;
-            dxpos3 <= dx2 > 20'sd0;
+            m_dynx <= dy2 * nx2;
+            m_qny  <= q2 * ny2;
+            m_dxny <= dx2 * ny2;
+            m_qnx  <= q2 * nx2;
+            m_dxdy <= dx2 * dy2;
+            m_qq   <= q2 * q2;
+            dxpos_m <= dx2 > 20'sd0;
+            p_dynx <= m_dynx;
+            p_qny  <= m_qny;
+            p_dxny <= m_dxny;
+            p_qnx  <= m_qnx;
+            p_dxdy <= m_dxdy;
+            p_qq   <= m_qq;
+            dxpos3 <= dxpos_m;
         end
     end
 

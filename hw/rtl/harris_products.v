@@ -18,7 +18,7 @@ module harris_products #(
     output reg  signed [31:0]  pxy,
     output wire [TAG_W-1:0]    tag_out
 );
-    localparam integer LATENCY = 2;
+    localparam integer LATENCY = 3;  // G, the multiply, its output register
 
     // rsym(v, 3) = sign(v) * ((|v| + 4) >> 3)
     /* verilator lint_off UNUSEDSIGNAL */  // q < 2^17 by the bounds of §3
@@ -41,11 +41,12 @@ module harris_products #(
         end
     end
 
-    wire signed [35:0] mxx = gx * gx;
-    wire signed [35:0] myy = gy * gy;
-    wire signed [35:0] mxy = gx * gy;
+    reg signed [35:0] mxx, myy, mxy;
     always @(posedge clk) begin
         if (ce) begin
+            mxx <= gx * gx;
+            myy <= gy * gy;
+            mxy <= gx * gy;
             pxx <= mxx[30:0];
             pyy <= myy[30:0];
             pxy <= mxy[31:0];

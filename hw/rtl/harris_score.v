@@ -4,8 +4,9 @@
 
 // harris_score: R = Sxx*Syy - Sxy^2 - floor(k*(Sxx+Syy)^2 / 2^16), score = floor(R / 2^17)
 // (SPEC.md §3 row 4), zero outside the scored region 5 <= x < W-5, 5 <= y < H-5 (§2),
-// so that the NMS window sees exactly the model's score map. Three pipeline stages:
-// the three 25x25 products, then k*T^2 and the determinant, then R and the shift.
+// so that the NMS window sees exactly the model's score map. Five pipeline stages: the
+// three 25x25 products and their output registers, k*T^2 and the determinant and their
+// output registers, then R and the shift.
 module harris_score #(
     parameter integer TAG_W = 34  // slot tag: [15:0] column, [31:16] row, [32] fin, [33] live
 ) (
@@ -21,7 +22,7 @@ module harris_score #(
     output reg  signed [31:0]  score,
     output wire [TAG_W-1:0]    tag_out
 );
-    localparam integer LATENCY = 3;
+    localparam integer LATENCY = 5;
     // The smoothed moments of a slot belong to the centre 5 columns left, 5 rows up
     // (3 for the derivative, 2 for the smoothing window) of that slot.
     localparam integer OFFSET = 5;
@@ -29,26 +30,31 @@ module harris_score #(
 
     // ---- stage 0: products
     wire [24:0] t = {1'b0, sxx} + {1'b0, syy};
-    reg  [47:0] ac;
-    reg  [49:0] bb;
-    reg  [49:0] tt;
+    reg  [47:0] ac0, ac;
+    reg  [49:0] bb0, bb;
+    reg  [49:0] tt0, tt;
     wire signed [49:0] bsq = sxy * sxy;
     always @(posedge clk) begin
         if (ce) begin
-            ac <= sxx * syy;
-            bb <= bsq;
-            tt <= t * t;
+            ac0 <= sxx * syy;
+            bb0 <= bsq;
+            tt0 <= t * t;
+            ac <= ac0;
+            bb <= bb0;
+            tt <= tt0;
         end
     end
 
     // ---- stage 1: k*T^2 >> 16 and the determinant
     wire [63:0] ktt_full = {50'd0, k} * {14'd0, tt};
-    reg  [47:0] ktt;
-    reg  signed [50:0] det;
+    reg  [47:0] ktt0, ktt;
+    reg  signed [50:0] det0, det;
     always @(posedge clk) begin
         if (ce) begin
-            ktt <= ktt_full[63:16];
-            det <= $signed({3'b000, ac}) - $signed({1'b0, bb});
+            ktt0 <= ktt_full[63:16];
+            det0 <= $signed({3'b000, ac}) - $signed({1'b0, bb});
+            ktt <= ktt0;
+            det <= det0;
         end
     end
 
