@@ -34,4 +34,5 @@ pub mod result;
 pub mod scheduler;
 pub mod service;
 pub mod source;
+pub mod track;
 pub mod vo;

@@ -4,6 +4,7 @@ mod backends;
 mod cli;
 mod scheduler;
 mod service;
+mod vo;
 
 use std::path::PathBuf;
 
