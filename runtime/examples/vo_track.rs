@@ -57,6 +57,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The runtime: 2 sim cores; corners capped per 40x40 bucket, as a VO front end wants.
     let mut cfg = SchedulerConfig::with_cores(2);
     cfg.settings.threshold = 2000;
+    cfg.keep_frames = true; // the pixels come back with the corners (moved, not copied)
     cfg.selection = Selection {
         max_corners: Some(400),
         bucket: Some(Bucket {
@@ -66,9 +67,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }),
     };
     let (submit, results, handle) = Scheduler::start(&SoftwareBackend::sim(), cfg)?;
-    let feed = frames.clone();
     let feeder = std::thread::spawn(move || {
-        for (i, f) in feed.into_iter().enumerate() {
+        for (i, f) in frames.into_iter().enumerate() {
             submit.submit(Job::new(0, i as u64, f)).expect("scheduler");
         }
     });
@@ -78,16 +78,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .build()?;
     let worst = rt.block_on(async {
         let mut stream = results.into_stream();
-        let mut prev: Option<(usize, Vec<harrier_runtime::detection::Corner>)> = None;
+        type Prev = (
+            usize,
+            Vec<harrier_runtime::detection::Corner>,
+            std::sync::Arc<Frame>,
+        );
+        let mut prev: Option<Prev> = None;
         let mut predict = (0.0, 0.0);
         let mut worst = 0.0f64;
         println!("frame  corners  matches   truth (dx, dy)      estimate (dx, dy)     error px");
         while let Some(r) = stream.next().await {
             let k = r.seq as usize;
             let corners = r.corners().to_vec();
-            if let Some((pk, pc)) = &prev {
+            let frame = r.frame.clone().expect("keep_frames");
+            if let Some((pk, pc, pf)) = &prev {
                 let t = (truth[k].0 - truth[*pk].0, truth[k].1 - truth[*pk].1);
-                match estimate_motion(&frames[*pk], pc, &frames[k], &corners, predict) {
+                match estimate_motion(pf, pc, &frame, &corners, predict) {
                     Some(m) => {
                         let err = ((m.dx - t.0).powi(2) + (m.dy - t.1).powi(2)).sqrt();
                         worst = worst.max(err);
@@ -108,7 +114,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     }
                 }
             }
-            prev = Some((k, corners));
+            prev = Some((k, corners, frame));
         }
         worst
     });

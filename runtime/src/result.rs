@@ -72,6 +72,10 @@ pub struct FrameResult {
     pub timings: Timings,
     /// The core that ran it.
     pub core: Option<usize>,
+    /// The frame's pixels, when the scheduler was asked to keep them
+    /// ([`SchedulerConfig::keep_frames`](crate::scheduler::SchedulerConfig::keep_frames)):
+    /// the buffer the core read, moved here, not copied (a KLT tracker needs the pixels).
+    pub frame: Option<std::sync::Arc<crate::frame::Frame>>,
 }
 
 impl FrameResult {

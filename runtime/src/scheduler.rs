@@ -163,6 +163,8 @@ pub struct SchedulerConfig {
     pub selection: Selection,
     /// Adaptive threshold (replaces `settings.threshold` after the first frames).
     pub adaptive: Option<AdaptiveConfig>,
+    /// Hand each frame's pixels to the consumer with its result ([`FrameResult::frame`]).
+    pub keep_frames: bool,
 }
 
 impl SchedulerConfig {
@@ -177,6 +179,7 @@ impl SchedulerConfig {
             settings: Settings::default(),
             selection: Selection::default(),
             adaptive: None,
+            keep_frames: false,
         }
     }
 }
@@ -267,6 +270,7 @@ impl Meta {
                 outcome,
                 timings: Timings::default(),
                 core: None,
+                frame: None,
             },
         )
     }
@@ -289,6 +293,7 @@ enum Event {
         width: u32,
         height: u32,
         outcome: Outcome,
+        frame: Option<Frame>,
     },
     Failed {
         core: usize,
@@ -473,9 +478,10 @@ impl Scheduler {
             let ev = ev_tx.clone();
             let settings = cfg.settings;
             let selection = cfg.selection;
+            let keep = cfg.keep_frames;
             let join = std::thread::Builder::new()
                 .name(format!("harrier-core{i}"))
-                .spawn(move || worker(i, core, wrx, ev, settings, selection))
+                .spawn(move || worker(i, core, wrx, ev, settings, selection, keep))
                 .expect("spawn worker thread");
             slots.push(Slot {
                 tx: Some(wtx),
@@ -532,6 +538,7 @@ fn worker(
     events: Sender<Event>,
     settings: Settings,
     selection: Selection,
+    keep_frames: bool,
 ) {
     let mut resets = 0u64;
     for t in rx {
@@ -547,6 +554,7 @@ fn worker(
                     width: 0,
                     height: 0,
                     outcome: Outcome::Error(e),
+                    frame: None,
                 });
                 continue;
             }
@@ -576,6 +584,7 @@ fn worker(
                 width: frame.width,
                 height: frame.height,
                 outcome: Outcome::Error(message.clone()),
+                frame: None,
             });
             continue;
         }
@@ -598,6 +607,7 @@ fn worker(
                     width: frame.width,
                     height: frame.height,
                     outcome: Outcome::Corners(det),
+                    frame: keep_frames.then_some(frame),
                 });
             }
             Err(CoreError::BadFrame { message, .. }) => {
@@ -609,6 +619,7 @@ fn worker(
                     width: frame.width,
                     height: frame.height,
                     outcome: Outcome::Error(message),
+                    frame: None,
                 });
             }
             Err(error) => {
@@ -752,6 +763,7 @@ impl Dispatcher {
                 width,
                 height,
                 outcome,
+                frame,
             } => {
                 self.slots[core].busy = false;
                 self.inflight -= 1;
@@ -767,6 +779,7 @@ impl Dispatcher {
                 r.core = Some(core);
                 r.timings.queued = queued;
                 r.timings.on_core = on_core;
+                r.frame = frame.map(Arc::new);
                 self.complete(ticket, sub, r);
             }
             Event::Failed {
