@@ -78,6 +78,9 @@ struct DetectArgs {
     /// Also write the image with the corners drawn on it to this PNG.
     #[arg(long)]
     overlay: Option<PathBuf>,
+    /// fpga backend: use the driver's device model instead of /dev (no board needed).
+    #[arg(long)]
+    device_model: bool,
 }
 
 pub(crate) fn parse_threshold(s: &str) -> Result<u32> {
@@ -100,7 +103,22 @@ fn detect(args: &DetectArgs) -> Result<()> {
         .with_threshold(threshold)
         .with_k(k)
         .with_max_corners(args.max_corners);
-    let det = backend::detect(args.backend, &frame, &cfg, 0);
+    let det = match args.backend {
+        BackendKind::Sim | BackendKind::Cpu | BackendKind::Null => {
+            backend::detect(args.backend, &frame, &cfg, 0)
+        }
+        BackendKind::Fpga => {
+            let b = backend::open(
+                args.backend,
+                &backend::OpenOptions {
+                    device_model: args.device_model,
+                    ..Default::default()
+                },
+            )?;
+            let mut cores = b.open(1)?;
+            cores[0].detect(&frame, &cfg, 0)?
+        }
+    };
     let text = match args.format {
         Format::Json => serde_json::to_string(&det)? + "\n",
         Format::Csv => det.to_csv(),

@@ -49,7 +49,7 @@ impl FpgaBackend {
                 backend: "fpga",
                 reason: format!(
                     "no bitstream manifest at {} (is this a Zynq with the harrier bitstream loaded? \
-                     give one with --manifest, or use --device-model)",
+                     point HARRIER_MANIFEST or pipeline.manifest at one, or use --device-model)",
                     manifest.display()
                 ),
             });
