@@ -35,4 +35,6 @@ pub mod scheduler;
 pub mod service;
 pub mod source;
 pub mod track;
+#[cfg(feature = "v4l2")]
+pub mod v4l2;
 pub mod vo;

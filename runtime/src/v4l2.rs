@@ -1,0 +1,112 @@
+//! A V4L2 camera source (cargo feature `v4l2`): GREY, or YUYV converted to luma (the Y
+//! bytes), memory-mapped streaming through the `v4l` crate. The capture runs on its own
+//! thread and hands frames on through a queue of two: a slow pipeline loses the oldest
+//! frames there, as a live camera must.
+
+use std::time::{Duration, SystemTime};
+
+use v4l::buffer::Type;
+use v4l::io::mmap::Stream;
+use v4l::io::traits::CaptureStream;
+use v4l::video::Capture;
+use v4l::{Device, FourCC};
+
+use crate::frame::{Frame, FrameError};
+use crate::scheduler::FrameInput;
+use crate::source::{yuyv_to_luma, Source, SourceError, SourceFrame};
+
+/// Opens `/dev/videoN` (or `N`).
+pub fn open(dev: &str) -> Result<Source, SourceError> {
+    let path = if dev.chars().all(|c| c.is_ascii_digit()) {
+        format!("/dev/video{dev}")
+    } else {
+        dev.to_string()
+    };
+    let io = |source: std::io::Error| SourceError::Io {
+        path: path.clone(),
+        source,
+    };
+    let device = Device::with_path(&path).map_err(io)?;
+    let mut fmt = device.format().map_err(io)?;
+    let grey = FourCC::new(b"GREY");
+    let yuyv = FourCC::new(b"YUYV");
+    fmt.fourcc = grey;
+    let mut fmt = device.set_format(&fmt).map_err(io)?;
+    if fmt.fourcc != grey {
+        fmt.fourcc = yuyv;
+        fmt = device.set_format(&fmt).map_err(io)?;
+    }
+    if fmt.fourcc != grey && fmt.fourcc != yuyv {
+        return Err(SourceError::Spec {
+            spec: format!("v4l2:{dev}"),
+            reason: format!("the camera offers {} (GREY or YUYV needed)", fmt.fourcc),
+        });
+    }
+    let (w, h, stride, is_grey) = (
+        fmt.width,
+        fmt.height,
+        fmt.stride as usize,
+        fmt.fourcc == grey,
+    );
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Result<SourceFrame, FrameError>>(2);
+    let name = path.clone();
+    std::thread::Builder::new()
+        .name("harrier-v4l2".into())
+        .spawn(move || {
+            let mut stream = match Stream::with_buffers(&device, Type::VideoCapture, 4) {
+                Ok(s) => s,
+                Err(source) => {
+                    let _ = tx.send(Err(FrameError::Io { path: name, source }));
+                    return;
+                }
+            };
+            let mut index = 0u64;
+            loop {
+                let (buf, meta) = match stream.next() {
+                    Ok(x) => x,
+                    Err(source) => {
+                        let _ = tx.send(Err(FrameError::Io { path: name, source }));
+                        return;
+                    }
+                };
+                let bpp = if is_grey { 1 } else { 2 };
+                let row = w as usize * bpp;
+                let stride = stride.max(row);
+                let mut luma = Vec::with_capacity((w * h) as usize);
+                for y in 0..h as usize {
+                    let Some(line) = buf.get(y * stride..y * stride + row) else {
+                        break;
+                    };
+                    if is_grey {
+                        luma.extend_from_slice(line);
+                    } else {
+                        luma.extend(yuyv_to_luma(line));
+                    }
+                }
+                let capture = SystemTime::UNIX_EPOCH
+                    + Duration::new(
+                        meta.timestamp.sec as u64,
+                        (meta.timestamp.usec as u32) * 1000,
+                    );
+                let item = Frame::new(w, h, luma).map(|f| SourceFrame {
+                    source: format!("{name}#{index}"),
+                    input: FrameInput::Ready(f),
+                    capture,
+                });
+                index += 1;
+                match tx.try_send(item) {
+                    Ok(()) | Err(std::sync::mpsc::TrySendError::Full(_)) => {}
+                    Err(std::sync::mpsc::TrySendError::Disconnected(_)) => return,
+                }
+            }
+        })
+        .map_err(io)?;
+    Ok(Source {
+        description: format!(
+            "V4L2 camera {path} ({w}x{h} {})",
+            if is_grey { "GREY" } else { "YUYV" }
+        ),
+        len: None,
+        frames: Box::new(rx.into_iter()),
+    })
+}
