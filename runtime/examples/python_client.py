@@ -175,6 +175,8 @@ def main():
         if m is None:
             break
         if m["type"] == "frame":
+            if a.frames and frames >= a.frames:
+                continue  # waiting for the stats we asked for
             frames += 1
             corners += len(m["corners"])
             prev = last_seq.get(m["camera"])

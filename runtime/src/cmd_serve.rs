@@ -21,7 +21,8 @@ pub struct ServeArgs {
 }
 
 pub fn serve(args: &ServeArgs) -> Result<()> {
-    let mut cfg = ServiceConfig::load(&args.config)?;
+    let mut cfg =
+        ServiceConfig::load(&args.config).with_context(|| format!("{}", args.config.display()))?;
     if let Some(s) = &args.socket {
         cfg.service.socket = s.clone();
     }

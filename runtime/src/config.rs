@@ -148,7 +148,7 @@ pub struct CameraConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Io {
         /// The file.
         path: String,
@@ -156,8 +156,13 @@ pub enum ConfigError {
         source: std::io::Error,
     },
     /// Not valid TOML for this schema.
-    #[error("{0}")]
-    Toml(#[from] toml::de::Error),
+    #[error("line {line}: {message}")]
+    Toml {
+        /// 1-based line of the problem.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
     /// A value is wrong.
     #[error("{0}")]
     Invalid(String),
@@ -166,7 +171,13 @@ pub enum ConfigError {
 impl ServiceConfig {
     /// Parses and checks a configuration.
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
-        let c: ServiceConfig = toml::from_str(text)?;
+        let c: ServiceConfig = toml::from_str(text).map_err(|e| ConfigError::Toml {
+            line: e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
+                .unwrap_or(0),
+            message: e.message().to_string(),
+        })?;
         c.check()?;
         Ok(c)
     }

@@ -38,7 +38,7 @@ pub enum ServiceError {
     #[error(transparent)]
     Backend(#[from] backend::BackendError),
     /// A socket could not be bound.
-    #[error("cannot listen on {what}: {source}")]
+    #[error("cannot listen on {what}")]
     Listen {
         /// The address.
         what: String,

@@ -80,7 +80,7 @@ pub enum SourceError {
         reason: String,
     },
     /// An I/O error.
-    #[error("{path}: {source}")]
+    #[error("cannot open {path}")]
     Io {
         /// The path.
         path: String,

@@ -175,7 +175,12 @@ async fn a_slow_client_loses_its_own_frames_and_is_told_while_the_others_get_all
     // Big messages (a checkerboard has hundreds of corners) so that the slow client's
     // socket buffer fills quickly.
     let cams = "[[camera]]\nsource = \"synthetic:checker:320x240:0\"\nfps = 150\n";
-    let (stop, server, _) = start(config(&sock, "client_queue = 32", cams)).await;
+    let (stop, server, _) = start(config(
+        &sock,
+        "client_queue = 32\nshutdown_grace_s = 0.3",
+        cams,
+    ))
+    .await;
     let mut fast = Client::connect_unix(&sock, "fast").await.unwrap();
     fast.subscribe(&[]).await.unwrap();
     let mut slow = Client::connect_unix(&sock, "slow").await.unwrap();
@@ -367,4 +372,36 @@ fn harrier_serve_stops_cleanly_on_sigterm() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("SIGTERM") && err.contains("stopped"), "{err}");
     assert!(!sock.exists());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn serve_on_the_fpga_backend_over_the_device_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("f.sock");
+    let cfg = ServiceConfig::parse(&format!(
+        "[service]\nsocket = \"{}\"\n[pipeline]\nbackend = \"fpga\"\ndevice_model = true\nassignment = \"per-camera\"\n{TWO_CAMERAS}",
+        sock.display()
+    ))
+    .unwrap();
+    let (stop, server, _) = start(cfg).await;
+    let mut c = Client::connect_unix(&sock, "fpga").await.unwrap();
+    c.subscribe(&[]).await.unwrap();
+    let mut seen = std::collections::HashSet::new();
+    for _ in 0..10 {
+        let f = next_frame(&mut c).await;
+        assert_eq!(f.outcome, WireOutcome::Corners);
+        assert_eq!(f.core as u32, f.camera, "per-camera assignment");
+        seen.insert(f.camera);
+    }
+    assert_eq!(seen.len(), 2);
+    c.request_stats().await.unwrap();
+    loop {
+        if let Some(Message::Stats(s)) = c.next().await.unwrap() {
+            assert_eq!(s.cores.len(), 5);
+            break;
+        }
+    }
+    stop.send(()).unwrap();
+    let r = server.await.unwrap();
+    assert_eq!(r.stats.accounted(), r.stats.submitted);
 }
