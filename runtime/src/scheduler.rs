@@ -500,6 +500,7 @@ impl Scheduler {
             adaptive: adaptive.clone(),
             stats: stats.clone(),
             inflight: 0,
+            next_core: 0,
         };
         let steal = (cfg.policy == Policy::DropOldest).then(|| rx.clone());
         let ev_keep = ev_tx.clone();
@@ -665,6 +666,7 @@ struct Dispatcher {
     adaptive: Option<Arc<AdaptiveThreshold>>,
     stats: Arc<Mutex<Stats>>,
     inflight: usize,
+    next_core: usize,
 }
 
 impl Dispatcher {
@@ -681,7 +683,13 @@ impl Dispatcher {
         let n = self.slots.len();
         match self.assignment {
             Assignment::Pool => {
-                (0..n).find(|&i| self.alive(i) && !self.slots[i].busy && !failed_on.contains(&i))
+                // Round robin from the core after the last one given a frame, so that
+                // every core is used (and a sick one is found) even when one could do all.
+                let c = (0..n)
+                    .map(|k| (self.next_core + k) % n)
+                    .find(|&i| self.alive(i) && !self.slots[i].busy && !failed_on.contains(&i))?;
+                self.next_core = (c + 1) % n;
+                Some(c)
             }
             Assignment::PerCamera => {
                 let mut c = *self

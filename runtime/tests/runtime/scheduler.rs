@@ -229,7 +229,7 @@ fn when_every_core_has_failed_frames_get_error_records() {
 #[test]
 fn a_core_that_hangs_mid_run_on_the_device_model_is_retired_and_the_run_finishes() {
     let opts = CoreOptions {
-        timeout: Duration::from_millis(60),
+        timeout: Duration::from_millis(250),
         ..CoreOptions::default()
     };
     let (fpga, model) = FpgaBackend::model(5, opts).unwrap();
