@@ -13,7 +13,7 @@ use harrier_runtime::backend::{self, BackendKind, OpenOptions};
 use harrier_runtime::output::{OutputFormat, ResultWriter};
 use harrier_runtime::pipeline::{self, Feed};
 use harrier_runtime::queue::Policy;
-use harrier_runtime::result::Outcome;
+use harrier_runtime::result::{FrameResult, Outcome};
 use harrier_runtime::scheduler::{Assignment, Scheduler, SchedulerConfig, Settings, Stats};
 use harrier_runtime::source;
 use harrier_runtime::vo::{AdaptiveConfig, Bucket, Selection};
@@ -194,7 +194,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     };
     let mut write_err = None;
     let mut failed = Vec::new();
-    for r in results {
+    let mut emit = |r: FrameResult| {
         if let Outcome::Error(e) = &r.outcome {
             if failed.len() < 5 {
                 failed.push(format!("{}: {e}", r.source));
@@ -207,10 +207,31 @@ pub fn run(args: &RunArgs) -> Result<()> {
             }
         }
         pb.inc(1);
+    };
+    // Several cameras: interleaved by (seq, camera), so that the file is the same for any
+    // thread count (the scheduler keeps order within a camera only).
+    let mut merge = Interleave::new(args.input.len());
+    let mut feeders: Vec<Option<std::thread::JoinHandle<u64>>> =
+        feeders.into_iter().map(Some).collect();
+    for r in results {
+        merge.push(r);
+        for (cam, f) in feeders.iter_mut().enumerate() {
+            if f.as_ref().is_some_and(|h| h.is_finished()) {
+                let n = f.take().expect("handle").join().unwrap_or(0);
+                merge.end(cam, n);
+            }
+        }
+        merge.drain(&mut emit);
     }
-    for f in feeders {
-        let _ = f.join();
+    for (cam, f) in feeders.iter_mut().enumerate() {
+        if let Some(h) = f.take() {
+            let n = h.join().unwrap_or(0);
+            merge.end(cam, n);
+        }
     }
+    merge.drain(&mut emit);
+    merge.flush(&mut emit);
+    drop(emit);
     let stats = handle.join();
     pb.finish_and_clear();
     if let Some(e) = write_err {
@@ -254,5 +275,66 @@ fn summary(s: &Stats, elapsed: std::time::Duration, backend: &str, cores: usize)
                 c.id, c.frames
             );
         }
+    }
+}
+
+/// Orders results of several cameras by (seq, camera).
+struct Interleave {
+    queues: Vec<std::collections::VecDeque<FrameResult>>,
+    ended: Vec<Option<u64>>,
+    seq: u64,
+    cam: usize,
+}
+
+impl Interleave {
+    fn new(cameras: usize) -> Self {
+        Interleave {
+            queues: (0..cameras).map(|_| Default::default()).collect(),
+            ended: vec![None; cameras],
+            seq: 0,
+            cam: 0,
+        }
+    }
+    fn push(&mut self, r: FrameResult) {
+        let c = r.camera as usize;
+        self.queues[c].push_back(r);
+    }
+    fn end(&mut self, cam: usize, frames: u64) {
+        self.ended[cam] = Some(frames);
+    }
+    fn advance(&mut self) {
+        self.cam += 1;
+        if self.cam == self.queues.len() {
+            self.cam = 0;
+            self.seq += 1;
+        }
+    }
+    /// Emits what is next in order, as far as it is there.
+    fn drain(&mut self, emit: &mut impl FnMut(FrameResult)) {
+        let n = self.queues.len();
+        let mut skipped = 0;
+        while skipped < n {
+            let c = self.cam;
+            if self.ended[c].is_some_and(|e| self.seq >= e) {
+                self.advance();
+                skipped += 1;
+                continue;
+            }
+            match self.queues[c].front() {
+                Some(r) if r.seq == self.seq => {
+                    let r = self.queues[c].pop_front().expect("front");
+                    emit(r);
+                    self.advance();
+                    skipped = 0;
+                }
+                _ => return,
+            }
+        }
+    }
+    /// Emits everything left (the run is over).
+    fn flush(&mut self, emit: &mut impl FnMut(FrameResult)) {
+        let mut rest: Vec<FrameResult> = self.queues.iter_mut().flat_map(|q| q.drain(..)).collect();
+        rest.sort_by_key(|r| (r.seq, r.camera));
+        rest.into_iter().for_each(emit);
     }
 }
