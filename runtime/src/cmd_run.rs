@@ -231,7 +231,6 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     merge.drain(&mut emit);
     merge.flush(&mut emit);
-    drop(emit);
     let stats = handle.join();
     pb.finish_and_clear();
     if let Some(e) = write_err {
