@@ -3,7 +3,7 @@
 //! thread and hands frames on through a queue of two: a slow pipeline loses the oldest
 //! frames there, as a live camera must.
 
-use std::time::{Duration, SystemTime};
+use std::time::SystemTime;
 
 use v4l::buffer::Type;
 use v4l::io::mmap::Stream;
@@ -83,11 +83,10 @@ pub fn open(dev: &str) -> Result<Source, SourceError> {
                         luma.extend(yuyv_to_luma(line));
                     }
                 }
-                let capture = SystemTime::UNIX_EPOCH
-                    + Duration::new(
-                        meta.timestamp.sec as u64,
-                        (meta.timestamp.usec as u32) * 1000,
-                    );
+                // The driver's timestamp is CLOCK_MONOTONIC, not wall time: the frame is
+                // stamped when it is dequeued.
+                let _ = meta;
+                let capture = SystemTime::now();
                 let item = Frame::new(w, h, luma).map(|f| SourceFrame {
                     source: format!("{name}#{index}"),
                     input: FrameInput::Ready(f),
