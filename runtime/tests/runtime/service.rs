@@ -350,11 +350,11 @@ fn harrier_serve_stops_cleanly_on_sigterm() {
         for _ in 0..3 {
             next_frame(&mut c).await;
         }
-        let st = std::process::Command::new("kill")
-            .args(["-TERM", &pid.to_string()])
-            .status()
-            .unwrap();
-        assert!(st.success());
+        nix::sys::signal::kill(
+            nix::unistd::Pid::from_raw(pid as i32),
+            nix::sys::signal::Signal::SIGTERM,
+        )
+        .unwrap();
         let mut shutdown = false;
         while let Some(m) = tokio::time::timeout(Duration::from_secs(20), c.next())
             .await
