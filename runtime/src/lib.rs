@@ -1,7 +1,43 @@
 //! # harrier-runtime
 //!
-//! The runtime around the harrier Harris cores: backends, the five-core scheduler, frame
-//! sources, the consumer API, the feature service and its wire protocol.
+//! The runtime around the harrier Harris cores: backends behind one trait (`sim`, `cpu`,
+//! `fpga`, `null`), the five-core [scheduler], frame [sources](source), the consumer API a
+//! visual-odometry front end reads (an async `Stream` of per-frame results, with
+//! [VO selection](vo)), the feature [service] and its wire [protocol], and the `harrier` CLI.
+//!
+//! In process, a VO consumer reads corners like this:
+//!
+//! ```
+//! use futures::StreamExt;
+//! use harrier_runtime::backend::SoftwareBackend;
+//! use harrier_runtime::pipeline::{self, Feed};
+//! use harrier_runtime::scheduler::SchedulerConfig;
+//! use harrier_runtime::{source, vo};
+//!
+//! let mut cfg = SchedulerConfig::with_cores(5);
+//! cfg.selection.bucket = Some(vo::Bucket { width: 50, height: 50, per_bucket: 2 });
+//! let feeds = vec![Feed {
+//!     camera: 0,
+//!     source: source::open("synthetic:squares:320x240:4", None).unwrap(),
+//!     limit: None,
+//!     fps: None,
+//! }];
+//! let (results, finish) = pipeline::start(&SoftwareBackend::sim(), cfg, feeds).unwrap().split();
+//! let rt = tokio::runtime::Builder::new_current_thread().build().unwrap();
+//! rt.block_on(async {
+//!     let mut stream = results.into_stream();
+//!     let mut seq = 0;
+//!     while let Some(r) = stream.next().await {
+//!         assert_eq!((r.camera, r.seq), (0, seq));
+//!         assert!(!r.corners().is_empty()); // x, y (OpenCV convention), score
+//!         seq += 1;
+//!     }
+//!     assert_eq!(seq, 4);
+//! });
+//! assert_eq!(finish.join().completed, 4);
+//! ```
+//!
+//! One frame, without a scheduler:
 //!
 //! ```
 //! use harrier_runtime::{backend, frame::Frame};

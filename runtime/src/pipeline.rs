@@ -5,7 +5,10 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use crate::scheduler::{FrameInput, Job, Submitter};
+use crate::backend::{Backend, BackendError};
+use crate::scheduler::{
+    FrameInput, Handle, Job, Results, Scheduler, SchedulerConfig, Stats, Submitter,
+};
 use crate::source::Source;
 
 /// One camera: a source and how to read it.
@@ -85,4 +88,76 @@ fn run_feed(feed: Feed, submit: Submitter, stop: Arc<AtomicBool>) -> u64 {
         }
     }
     seq
+}
+
+/// A running pipeline: sources feeding a scheduler; read [`Running::results`].
+#[derive(Debug)]
+pub struct Running {
+    /// The results, in order per camera (iterate, or [`Results::into_stream`]).
+    pub results: Results,
+    /// The scheduler's counters.
+    pub handle: Handle,
+    stop: Arc<AtomicBool>,
+    feeders: Vec<JoinHandle<u64>>,
+}
+
+impl Running {
+    /// Stops the sources; the frames in flight still come out, then the results end.
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+
+    /// A handle to stop the sources from elsewhere.
+    pub fn stopper(&self) -> Arc<AtomicBool> {
+        self.stop.clone()
+    }
+
+    /// Splits into the results and a [`Finish`] to wait on once they are read.
+    pub fn split(self) -> (Results, Finish) {
+        (
+            self.results,
+            Finish {
+                handle: self.handle,
+                feeders: self.feeders,
+            },
+        )
+    }
+}
+
+/// The end of a run: wait for it after reading the results.
+#[derive(Debug)]
+pub struct Finish {
+    handle: Handle,
+    feeders: Vec<JoinHandle<u64>>,
+}
+
+impl Finish {
+    /// The counters now.
+    pub fn stats(&self) -> Stats {
+        self.handle.stats()
+    }
+    /// Waits for the sources and the scheduler; the final counters.
+    pub fn join(self) -> Stats {
+        for f in self.feeders {
+            let _ = f.join();
+        }
+        self.handle.join()
+    }
+}
+
+/// Starts the sources on a scheduler of `backend`.
+pub fn start(
+    backend: &dyn Backend,
+    cfg: SchedulerConfig,
+    feeds: Vec<Feed>,
+) -> Result<Running, BackendError> {
+    let (submit, results, handle) = Scheduler::start(backend, cfg)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let feeders = spawn_feeds(feeds, submit, stop.clone());
+    Ok(Running {
+        results,
+        handle,
+        stop,
+        feeders,
+    })
 }
