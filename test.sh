@@ -17,6 +17,9 @@ cargo test --workspace
 step "the driver against the Verilated core behind the device model"
 cargo test -p harrier-driver --features rtl --test driver rtl
 
+step "the runtime's rtl backend: the behavioural suite and harrier detect --backend rtl"
+cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime
+
 for s in hw/run-tests.sh driver/run-arm-tests.sh bitstreams/check.sh; do
   step "$s"
   bash "$s"

@@ -50,7 +50,7 @@
 //!     }
 //! }
 //! let frame = Frame::new(64, 64, pixels).unwrap();
-//! let det = backend::detect(backend::BackendKind::Sim, &frame, &Config::new(64, 64), 0);
+//! let det = backend::detect(backend::BackendKind::Sim, &frame, &Config::new(64, 64), 0).unwrap();
 //! assert_eq!(det.corners.len(), 4);
 //! assert!((det.corners[0].x - 16.0).abs() < 1.0);
 //! ```

@@ -103,11 +103,9 @@ fn detect(args: &DetectArgs) -> Result<()> {
         .with_threshold(threshold)
         .with_k(k)
         .with_max_corners(args.max_corners);
-    let det = match args.backend {
-        BackendKind::Sim | BackendKind::Cpu | BackendKind::Null => {
-            backend::detect(args.backend, &frame, &cfg, 0)
-        }
-        BackendKind::Fpga => {
+    let det = match backend::detect(args.backend, &frame, &cfg, 0) {
+        Some(det) => det,
+        None => {
             let b = backend::open(
                 args.backend,
                 &backend::OpenOptions {

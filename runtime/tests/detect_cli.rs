@@ -177,3 +177,26 @@ fn bad_input_gets_one_line_and_a_nonzero_exit() {
     one_error_line(&out);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// `--backend rtl` (built with `--features rtl`) prints the sim's JSON but for the backend
+/// name: the Verilated core is bit-exact, and with no stalls its cycle count is the model's.
+#[cfg(feature = "rtl")]
+#[test]
+fn rtl_backend_prints_the_same_json_as_sim() {
+    for name in ["skimage_coins.png", "wide_sail_1241x376.png"] {
+        let img = shared_image(name);
+        let path = img.to_str().unwrap();
+        let sim = harrier(&["detect", path, "--backend", "sim"]);
+        let rtl = harrier(&["detect", path, "--backend", "rtl"]);
+        assert!(
+            rtl.status.success(),
+            "{}",
+            String::from_utf8_lossy(&rtl.stderr)
+        );
+        let mut s: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+        let r: serde_json::Value = serde_json::from_slice(&rtl.stdout).unwrap();
+        assert_eq!(r["backend"], "rtl");
+        s["backend"] = "rtl".into();
+        assert_eq!(r, s, "{name}");
+    }
+}

@@ -22,6 +22,8 @@ use crate::detection::{Corner, Detection, FrameInfo};
 use crate::frame::Frame;
 
 pub mod fpga;
+#[cfg(feature = "rtl")]
+pub mod rtl;
 
 /// Which pipeline computes the corners.
 #[derive(
@@ -37,6 +39,9 @@ pub enum BackendKind {
     Fpga,
     /// No pipeline: every frame answered at once with no corners (runtime cost).
     Null,
+    /// The Verilated RTL of the Harris core (built with `--features rtl`).
+    #[cfg(feature = "rtl")]
+    Rtl,
 }
 
 impl BackendKind {
@@ -47,6 +52,8 @@ impl BackendKind {
             BackendKind::Cpu => "cpu",
             BackendKind::Fpga => "fpga",
             BackendKind::Null => "null",
+            #[cfg(feature = "rtl")]
+            BackendKind::Rtl => "rtl",
         }
     }
 }
@@ -250,13 +257,19 @@ pub fn detect_null(frame: &Frame, _cfg: &Config, frame_number: u32) -> Detection
     }
 }
 
-/// Runs one frame on a software backend (`harrier detect`). The fpga backend needs a
-/// board: open it with [`open`].
-pub fn detect(kind: BackendKind, frame: &Frame, cfg: &Config, frame_number: u32) -> Detection {
+/// Runs one frame on a software backend (`sim`, `cpu`, `null`) on the calling thread;
+/// `None` for a backend that has devices to open (`fpga`, `rtl`): use [`open`] for those.
+pub fn detect(
+    kind: BackendKind,
+    frame: &Frame,
+    cfg: &Config,
+    frame_number: u32,
+) -> Option<Detection> {
     match kind {
-        BackendKind::Sim => detect_sim(frame, cfg, frame_number),
-        BackendKind::Cpu => detect_cpu(frame, cfg, frame_number),
-        BackendKind::Null | BackendKind::Fpga => detect_null(frame, cfg, frame_number),
+        BackendKind::Sim => Some(detect_sim(frame, cfg, frame_number)),
+        BackendKind::Cpu => Some(detect_cpu(frame, cfg, frame_number)),
+        BackendKind::Null => Some(detect_null(frame, cfg, frame_number)),
+        _ => None,
     }
 }
 
@@ -304,7 +317,11 @@ impl Core for SoftwareCore {
         cfg: &Config,
         frame_number: u32,
     ) -> Result<Detection, CoreError> {
-        Ok(detect(self.kind, frame, cfg, frame_number))
+        // A SoftwareCore is only ever made with a software kind (sim, cpu, null).
+        detect(self.kind, frame, cfg, frame_number).ok_or_else(|| CoreError::BadFrame {
+            core: self.id,
+            message: format!("{} is not a software backend", self.kind.name()),
+        })
     }
 }
 
@@ -343,6 +360,8 @@ pub fn open(kind: BackendKind, opts: &OpenOptions) -> Result<Box<dyn Backend>, B
         BackendKind::Cpu => Ok(Box::new(SoftwareBackend::cpu())),
         BackendKind::Null => Ok(Box::new(SoftwareBackend::null())),
         BackendKind::Fpga => fpga::open(opts),
+        #[cfg(feature = "rtl")]
+        BackendKind::Rtl => Ok(Box::new(rtl::RtlBackend)),
     }
 }
 

@@ -1,5 +1,5 @@
 //! One behavioural suite, run through every backend the same way (ripgrep style): sim,
-//! cpu, and fpga over the driver's device model.
+//! cpu, fpga over the driver's device model, and (with `--features rtl`) the Verilated RTL.
 
 use harrier_driver::CoreOptions;
 use harrier_runtime::backend::{fpga::FpgaBackend, Backend, SoftwareBackend};
@@ -11,11 +11,15 @@ use crate::{data, square};
 
 fn backends() -> Vec<Box<dyn Backend>> {
     let (fpga, _model) = FpgaBackend::model(3, CoreOptions::default()).unwrap();
-    vec![
+    #[allow(unused_mut)]
+    let mut v: Vec<Box<dyn Backend>> = vec![
         Box::new(SoftwareBackend::sim()),
         Box::new(SoftwareBackend::cpu()),
         Box::new(fpga),
-    ]
+    ];
+    #[cfg(feature = "rtl")]
+    v.push(Box::new(harrier_runtime::backend::rtl::RtlBackend));
+    v
 }
 
 fn run_all(

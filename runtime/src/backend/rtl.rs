@@ -1,12 +1,7 @@
 //! The `rtl` backend: the Verilated Harris core (`hw/harrier-rtl`), one per worker thread.
 //!
-//! NOT WIRED YET (the lead wires it): to enable, in runtime/Cargo.toml add
-//!     harrier-rtl = { path = "../hw/harrier-rtl", optional = true }
-//!     [features] rtl = ["dep:harrier-rtl", "harrier-rtl/rtl"]
-//! rename this file to rtl.rs, and in backend/mod.rs add `#[cfg(feature = "rtl")] pub mod rtl;`,
-//! a `BackendKind::Rtl` variant (behind the same cfg) and the arm
-//! `BackendKind::Rtl => Ok(Box::new(rtl::RtlBackend))` in `open`, and `"rtl"` in `name()`.
-//! Then add `Box::new(RtlBackend)` to `backends()` in tests/runtime/backends.rs.
+//! Built with `--features rtl` (`cargo run -p harrier-runtime --features rtl -- detect IMG
+//! --backend rtl`); without it the variant does not exist.
 
 use harrier_sim::record::FrameRecords;
 use harrier_sim::Config;
@@ -27,7 +22,9 @@ impl Backend for RtlBackend {
         None
     }
     fn open(&self, n: usize) -> Result<Vec<Box<dyn Core>>, BackendError> {
-        Ok((0..n).map(|id| Box::new(RtlCore { id }) as Box<dyn Core>).collect())
+        Ok((0..n)
+            .map(|id| Box::new(RtlCore { id }) as Box<dyn Core>)
+            .collect())
     }
 }
 
@@ -51,6 +48,12 @@ impl Core for RtlCore {
             corners: out.corners,
             end: out.end,
         };
-        Ok(detection_from_records("rtl", frame.width, frame.height, &records, out.detected))
+        Ok(detection_from_records(
+            "rtl",
+            frame.width,
+            frame.height,
+            &records,
+            out.detected,
+        ))
     }
 }
