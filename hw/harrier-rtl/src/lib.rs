@@ -35,33 +35,8 @@ use harrier_sim::record::{decode_frame, DecodeError};
 use harrier_sim::regs;
 use harrier_sim::Config;
 
-/// Register offsets used by the bridge (from `harrier_sim::regs`, the one register map).
-pub mod offsets {
-    /// CONTROL.
-    pub const CONTROL: u32 = 0x10;
-    /// STATUS.
-    pub const STATUS: u32 = 0x14;
-    /// WIDTH.
-    pub const WIDTH: u32 = 0x18;
-    /// HEIGHT.
-    pub const HEIGHT: u32 = 0x1C;
-    /// THRESHOLD.
-    pub const THRESHOLD: u32 = 0x20;
-    /// K.
-    pub const K: u32 = 0x24;
-    /// MAX_CORNERS.
-    pub const MAX_CORNERS: u32 = 0x28;
-    /// FRAMES.
-    pub const FRAMES: u32 = 0x2C;
-    /// CORNERS.
-    pub const CORNERS: u32 = 0x30;
-    /// DETECTED.
-    pub const DETECTED: u32 = 0x34;
-    /// CYCLES.
-    pub const CYCLES: u32 = 0x38;
-    /// SIZE_ERRORS.
-    pub const SIZE_ERRORS: u32 = 0x3C;
-}
+/// Register offsets: `harrier_sim::regs::offset`, the one register map.
+pub use harrier_sim::regs::offset as offsets;
 
 /// What can go wrong driving the Verilated core.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -364,8 +339,8 @@ impl RtlCore {
         self.write_reg(offsets::THRESHOLD, cfg.threshold)?;
         self.write_reg(offsets::K, cfg.k)?;
         self.write_reg(offsets::MAX_CORNERS, cfg.max_corners)?;
-        let irq_en = self.read_reg(offsets::CONTROL)? & 2;
-        self.write_reg(offsets::CONTROL, 1 | irq_en)
+        let irq_en = self.read_reg(offsets::CONTROL)? & regs::bits::CONTROL_IRQ_EN;
+        self.write_reg(offsets::CONTROL, regs::bits::CONTROL_ENABLE | irq_en)
     }
 
     /// Streams several transfers back to back (each closed by TLAST) and collects the
@@ -548,7 +523,7 @@ pub fn sync_frames(core: &mut RtlCore, frame: u32) -> Result<(), RtlError> {
         return Ok(());
     }
     if now > frame {
-        core.write_reg(offsets::CONTROL, 1 << 3)?; // CLEAR_COUNTERS (ENABLE drops)
+        core.write_reg(offsets::CONTROL, regs::bits::CONTROL_CLEAR_COUNTERS)?; // ENABLE drops
         now = 0;
     }
     if now < frame {
@@ -557,7 +532,7 @@ pub fn sync_frames(core: &mut RtlCore, frame: u32) -> Result<(), RtlError> {
             core.read_reg(offsets::HEIGHT)?,
         );
         core.write_reg(offsets::WIDTH, 0)?;
-        core.write_reg(offsets::CONTROL, 1)?;
+        core.write_reg(offsets::CONTROL, regs::bits::CONTROL_ENABLE)?;
         for _ in now..frame {
             core.run_stream(&[0], &Stall::NONE)?;
         }
