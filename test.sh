@@ -20,6 +20,9 @@ cargo test -p harrier-driver --features rtl --test driver rtl
 step "the runtime's rtl backend: the behavioural suite and harrier detect --backend rtl"
 cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime
 
+step "the fuzz target still compiles (running it needs nightly: fuzz/Cargo.toml)"
+cargo check --manifest-path fuzz/Cargo.toml
+
 for s in hw/run-tests.sh driver/run-arm-tests.sh bitstreams/check.sh; do
   step "$s"
   bash "$s"
