@@ -19,7 +19,7 @@ fn fake_bit(part: &str) -> (Vec<u8>, Vec<u8>) {
         0x00, 0x09, 0x0F, 0xF0, 0x0F, 0xF0, 0x0F, 0xF0, 0x0F, 0xF0, 0x00, 0x00, 0x01,
     ];
     for (k, v) in [
-        (b'a', "harrier_top"),
+        (b'a', "harrier_top;UserID=0XFFFFFFFF"),
         (b'b', part),
         (b'c', "2026/12/12"),
         (b'd', "05:00:00"),
@@ -197,4 +197,32 @@ fn an_overlay_is_applied_through_configfs() {
         fpga::apply_overlay(&cfgfs, "harrier", &dtbo),
         Err(DriverError::Overlay { .. })
     ));
+}
+
+#[test]
+fn bit_header_is_parsed_and_words_swapped() {
+    let (bit, data) = fake_bit("7z020clg400");
+    let (h, d) = fpga::parse_bit(&bit).unwrap();
+    assert_eq!(h.part, "7z020clg400");
+    assert_eq!(h.design, "harrier_top;UserID=0XFFFFFFFF");
+    assert_eq!(h.data_len, data.len());
+    assert_eq!(d, &data[..]);
+    let bin = fpga::bit_to_bin(d).unwrap();
+    assert_eq!(&bin[16..20], &[0x66, 0x55, 0x99, 0xAA]);
+    assert_eq!(
+        fpga::bit_to_bin(&bin).unwrap(),
+        data,
+        "swapping twice is the identity"
+    );
+}
+
+#[test]
+fn truncated_and_foreign_files_are_refused() {
+    let (bit, _) = fake_bit("7z020clg400");
+    assert!(fpga::parse_bit(&bit[..bit.len() - 3])
+        .unwrap_err()
+        .contains("claims"));
+    assert!(fpga::parse_bit(&bit[..20]).is_err());
+    assert!(fpga::parse_bit(b"\x00\x09hello world").is_err());
+    assert!(fpga::bit_to_bin(&[1, 2, 3]).is_err());
 }
