@@ -547,16 +547,15 @@ fn worker(
         let frame = match t.input.load() {
             Ok(f) => f,
             Err(e) => {
-                let _ = events.send(Event::Done {
-                    core: id,
-                    meta: t.meta,
+                send_done(
+                    &events,
+                    id,
+                    t.meta,
                     started,
-                    on_core: started.elapsed(),
-                    width: 0,
-                    height: 0,
-                    outcome: Outcome::Error(e),
-                    frame: None,
-                });
+                    (0, 0),
+                    Outcome::Error(e),
+                    None,
+                );
                 continue;
             }
         };
@@ -577,16 +576,15 @@ fn worker(
             };
         let mut res = run(&mut core);
         if let Err(CoreError::BadFrame { message, .. }) = &res {
-            let _ = events.send(Event::Done {
-                core: id,
-                meta: t.meta,
+            send_done(
+                &events,
+                id,
+                t.meta,
                 started,
-                on_core: started.elapsed(),
-                width: frame.width,
-                height: frame.height,
-                outcome: Outcome::Error(message.clone()),
-                frame: None,
-            });
+                (frame.width, frame.height),
+                Outcome::Error(message.clone()),
+                None,
+            );
             continue;
         }
         if let Err(e) = &res {
@@ -600,28 +598,26 @@ fn worker(
         match res {
             Ok(mut det) => {
                 selection.apply(&mut det);
-                let _ = events.send(Event::Done {
-                    core: id,
-                    meta: t.meta,
+                send_done(
+                    &events,
+                    id,
+                    t.meta,
                     started,
-                    on_core: started.elapsed(),
-                    width: frame.width,
-                    height: frame.height,
-                    outcome: Outcome::Corners(det),
-                    frame: keep_frames.then_some(frame),
-                });
+                    (frame.width, frame.height),
+                    Outcome::Corners(det),
+                    keep_frames.then_some(frame),
+                );
             }
             Err(CoreError::BadFrame { message, .. }) => {
-                let _ = events.send(Event::Done {
-                    core: id,
-                    meta: t.meta,
+                send_done(
+                    &events,
+                    id,
+                    t.meta,
                     started,
-                    on_core: started.elapsed(),
-                    width: frame.width,
-                    height: frame.height,
-                    outcome: Outcome::Error(message),
-                    frame: None,
-                });
+                    (frame.width, frame.height),
+                    Outcome::Error(message),
+                    None,
+                );
             }
             Err(error) => {
                 let job = Ticketed {
@@ -639,6 +635,28 @@ fn worker(
             }
         }
     }
+}
+
+/// Reports a frame's outcome from a worker thread (the receiver may be gone at shutdown).
+fn send_done(
+    events: &Sender<Event>,
+    core: usize,
+    meta: Meta,
+    started: Instant,
+    (width, height): (u32, u32),
+    outcome: Outcome,
+    frame: Option<Frame>,
+) {
+    let _ = events.send(Event::Done {
+        core,
+        meta,
+        started,
+        on_core: started.elapsed(),
+        width,
+        height,
+        outcome,
+        frame,
+    });
 }
 
 #[derive(Debug)]
