@@ -165,7 +165,7 @@ def main():
     send(sock, bytes([SUBSCRIBE]) + struct.pack("<H", len(a.camera))
          + b"".join(struct.pack("<I", c) for c in a.camera))
 
-    frames = corners = lagged = 0
+    frames = corners = dropped = lagged = 0
     last_seq = {}
     in_order = True
     stats = None
@@ -179,6 +179,7 @@ def main():
                 continue  # waiting for the stats we asked for
             frames += 1
             corners += len(m["corners"])
+            dropped += m["outcome"] == "dropped"
             prev = last_seq.get(m["camera"])
             if prev is not None and m["seq"] <= prev:
                 in_order = False
@@ -203,7 +204,8 @@ def main():
             break
     sock.close()
     print(json.dumps({"summary": {"server": welcome["server"], "cameras": welcome["cameras"],
-                                  "frames": frames, "corners": corners, "lagged": lagged,
+                                  "frames": frames, "corners": corners, "dropped": dropped,
+                                  "lagged": lagged,
                                   "in_order": in_order, "shutdown": shutdown, "stats": stats}}))
     return 0
 

@@ -235,16 +235,29 @@ fn a_core_that_hangs_mid_run_on_the_device_model_is_retired_and_the_run_finishes
     let (fpga, model) = FpgaBackend::model(5, opts).unwrap();
     let (submit, results, handle) =
         Scheduler::start(&fpga, SchedulerConfig::with_cores(5)).unwrap();
-    let f = feed(submit, 1, 40);
+    // The feeder sends 8 frames, waits until they are all back, then sends 32 more: the
+    // faults land mid-run whatever the machine's load (no frame is in flight when they do).
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+    let f = std::thread::spawn(move || {
+        for seq in 0..40 {
+            if seq == 8 {
+                go_rx.recv().unwrap();
+            }
+            submit
+                .submit(Job::new(0, seq, square(48, 48, (seq % 4) as u32)))
+                .unwrap();
+        }
+    });
     let mut out = Vec::new();
     for r in results {
+        out.push(r);
         if out.len() == 8 {
             // Core 2 stops finishing frames (far slower than the driver's timeout), and
             // core 4 hangs once (a reset and a retry recover it).
             model.set_latency(2, Duration::from_secs(30));
             model.inject(4, harrier_driver::Fault::CoreHang);
+            go_tx.send(()).unwrap();
         }
-        out.push(r);
     }
     f.join().unwrap();
     check_accounting(&out, 1, 40);

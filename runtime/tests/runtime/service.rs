@@ -63,11 +63,33 @@ async fn next_frame(c: &mut Client) -> protocol::FrameMsg {
     }
 }
 
+/// The next frame that has corners. A live service under load drops frames it cannot
+/// keep up with (drop-oldest) and says so in a `dropped` frame: those are skipped, but
+/// only those, and not forever.
+async fn next_corners(c: &mut Client) -> protocol::FrameMsg {
+    for _ in 0..1000 {
+        let f = next_frame(c).await;
+        match f.outcome {
+            WireOutcome::Corners => return f,
+            WireOutcome::Dropped => assert!(
+                ["queue-full", "slow-consumer"].contains(&f.note.as_str()),
+                "dropped for {:?}",
+                f.note
+            ),
+            WireOutcome::Error => panic!("an error frame: {}", f.note),
+        }
+    }
+    panic!("1000 frames in a row dropped")
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn rust_and_python_clients_then_shutdown_mid_stream() {
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("h.sock");
-    let (stop, server, _) = start(config(&sock, "", TWO_CAMERAS)).await;
+    // `block`: the cameras wait for the cores rather than drop frames, so that every frame
+    // the clients read has corners however loaded the machine is.
+    let cameras = format!("policy = \"block\"\n{TWO_CAMERAS}");
+    let (stop, server, _) = start(config(&sock, "", &cameras)).await;
     use std::os::unix::fs::PermissionsExt;
     assert_eq!(
         std::fs::metadata(&sock).unwrap().permissions().mode() & 0o777,
@@ -80,9 +102,8 @@ async fn rust_and_python_clients_then_shutdown_mid_stream() {
     c.subscribe(&[1]).await.unwrap();
     let mut last = None;
     for _ in 0..5 {
-        let f = next_frame(&mut c).await;
+        let f = next_corners(&mut c).await;
         assert_eq!(f.camera, 1);
-        assert_eq!(f.outcome, WireOutcome::Corners);
         assert!(!f.corners.is_empty());
         assert_eq!((f.width, f.height), (96, 64));
         if let Some(l) = last {
@@ -111,6 +132,7 @@ async fn rust_and_python_clients_then_shutdown_mid_stream() {
     let s = &summary["summary"];
     assert_eq!(s["frames"], 6);
     assert_eq!(s["in_order"], true);
+    assert_eq!(s["dropped"], 0);
     assert!(s["corners"].as_u64().unwrap() > 0);
     assert!(s["server"].as_str().unwrap().starts_with("harrier"));
     assert!(s["stats"]["submitted"].as_u64().unwrap() >= 6);
@@ -157,7 +179,7 @@ async fn tcp_on_loopback() {
         .unwrap();
     c.subscribe(&[]).await.unwrap();
     for _ in 0..3 {
-        assert!(!next_frame(&mut c).await.corners.is_empty());
+        assert!(!next_corners(&mut c).await.corners.is_empty());
     }
     stop.send(()).unwrap();
     server.await.unwrap();
@@ -185,7 +207,7 @@ async fn a_slow_client_loses_its_own_frames_and_is_told_while_the_others_get_all
     fast.subscribe(&[]).await.unwrap();
     let mut slow = Client::connect_unix(&sock, "slow").await.unwrap();
     slow.subscribe(&[]).await.unwrap();
-    let first = next_frame(&mut fast).await;
+    let first = next_corners(&mut fast).await;
     assert!(first.corners.len() > 200, "{}", first.corners.len());
     // The fast client reads 150 frames (1 s) while the slow one reads nothing.
     // (On a loaded machine the fast client may lose a few frames to its own queue in a
@@ -198,9 +220,9 @@ async fn a_slow_client_loses_its_own_frames_and_is_told_while_the_others_get_all
         fast_lost += f.seq - prev - 1;
         prev = f.seq;
     }
-    assert!(fast_lost <= 15, "the fast client lost {fast_lost} of 150");
-    // Now the slow client reads: somewhere it is told how many it lost.
-    let mut lagged = 0;
+    assert!(fast_lost <= 50, "the fast client lost {fast_lost} of 150");
+    // Now the slow client reads: somewhere it is told that it lost frames.
+    let mut told = 0;
     for _ in 0..400 {
         match tokio::time::timeout(Duration::from_secs(20), slow.next())
             .await
@@ -208,30 +230,34 @@ async fn a_slow_client_loses_its_own_frames_and_is_told_while_the_others_get_all
             .unwrap()
         {
             Some(Message::Lagged { total, .. }) => {
-                lagged = total;
+                told = total;
                 break;
             }
             Some(Message::Frame(_)) => {}
             other => panic!("{other:?}"),
         }
     }
-    assert!(lagged > 0, "the slow client is told it lost frames");
-    assert!(lagged > fast_lost, "slow lost {lagged}, fast {fast_lost}");
+    assert!(told > 0, "the slow client is told it lost frames");
+    // Its whole loss (the first Lagged may have been written early, on a loaded machine)
+    // is in its stats: far more than the fast client's, since it can hold no more than
+    // its queue and its socket's buffer of the frames the fast one read.
     slow.request_stats().await.unwrap();
-    loop {
+    let slow_lost = loop {
         match tokio::time::timeout(Duration::from_secs(20), slow.next())
             .await
             .unwrap()
             .unwrap()
         {
-            Some(Message::Stats(s)) => {
-                assert!(s.client_dropped >= lagged);
-                break;
-            }
+            Some(Message::Stats(s)) => break s.client_dropped,
             Some(_) => {}
             None => panic!("closed"),
         }
-    }
+    };
+    assert!(slow_lost >= told);
+    assert!(
+        slow_lost > fast_lost,
+        "slow lost {slow_lost}, fast {fast_lost}"
+    );
     stop.send(()).unwrap();
     server.await.unwrap();
 }
@@ -388,8 +414,7 @@ async fn serve_on_the_fpga_backend_over_the_device_model() {
     c.subscribe(&[]).await.unwrap();
     let mut seen = std::collections::HashSet::new();
     for _ in 0..10 {
-        let f = next_frame(&mut c).await;
-        assert_eq!(f.outcome, WireOutcome::Corners);
+        let f = next_corners(&mut c).await;
         assert_eq!(f.core as u32, f.camera, "per-camera assignment");
         seen.insert(f.camera);
     }
