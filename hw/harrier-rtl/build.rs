@@ -1,5 +1,6 @@
 //! Verilates hw/rtl/harris_core into OUT_DIR and links it with the C shim, when the
-//! `rtl` feature is on. Needs `verilator` (5.x) and a C++ compiler on PATH.
+//! `rtl` feature is on: twice, once per NMS architecture (NMS_LOG = 1 and 0). Needs
+//! `verilator` (5.x) and a C++ compiler on PATH.
 
 use std::env;
 use std::path::{Path, PathBuf};
@@ -21,7 +22,6 @@ fn main() {
     let manifest = PathBuf::from(env::var("CARGO_MANIFEST_DIR").unwrap());
     let rtl = manifest.join("../rtl").canonicalize().expect("hw/rtl");
     let out = PathBuf::from(env::var("OUT_DIR").unwrap());
-    let mdir = out.join("obj_dir");
 
     let mut sources: Vec<PathBuf> = std::fs::read_dir(&rtl)
         .expect("read hw/rtl")
@@ -34,18 +34,6 @@ fn main() {
     }
 
     let jobs = env::var("NUM_JOBS").unwrap_or_else(|_| "2".into());
-    let mut v = Command::new("verilator");
-    v.args(["--cc", "--build", "-Wno-fatal", "-Wno-lint", "-Wno-style"])
-        .args(["--top-module", "harris_core", "-O3", "--x-assign", "fast"])
-        .arg(format!("-I{}", rtl.display()))
-        .arg("--Mdir")
-        .arg(&mdir)
-        .args(["-j", &jobs])
-        .args(["-MAKEFLAGS", "OPT_FAST=-O2 OPT_SLOW=-O1 OPT_GLOBAL=-O2"])
-        .args(["-CFLAGS", "-fPIC"])
-        .args(&sources);
-    run(&mut v);
-
     let root = String::from_utf8(
         Command::new("verilator")
             .arg("--getenv")
@@ -57,45 +45,73 @@ fn main() {
     .unwrap();
     let inc = Path::new(root.trim()).join("include");
     let cxx = env::var("CXX").unwrap_or_else(|_| "g++".into());
-    let mut objs = Vec::new();
-    for (src, obj) in [
-        (manifest.join("csrc/shim.cpp"), out.join("shim.o")),
-        (inc.join("verilated.cpp"), out.join("verilated.o")),
-        (
-            inc.join("verilated_threads.cpp"),
-            out.join("verilated_threads.o"),
-        ),
-    ] {
+    let compile = |src: &Path, obj: &Path, mdir: &Path, defines: &[String]| {
         run(Command::new(&cxx)
             .args(["-O2", "-fPIC", "-std=c++17", "-faligned-new"])
             .arg("-I")
-            .arg(&mdir)
+            .arg(mdir)
             .arg("-I")
             .arg(&inc)
             .arg("-I")
             .arg(inc.join("vltstd"))
             .args(["-DVM_COVERAGE=0", "-DVM_SC=0", "-DVM_TRACE=0"])
+            .args(defines)
             .arg("-c")
-            .arg(&src)
+            .arg(src)
             .arg("-o")
-            .arg(&obj));
-        objs.push(obj);
-    }
-    for (name, members) in [("harris_shim", &objs[..1]), ("harris_vlrt", &objs[1..])] {
+            .arg(obj));
+    };
+    let archive = |name: &str, members: &[PathBuf]| {
         let lib = out.join(format!("lib{name}.a"));
         let _ = std::fs::remove_file(&lib);
         run(Command::new("ar").arg("rcs").arg(&lib).args(members));
+        println!("cargo:rustc-link-lib=static={name}");
+    };
+    println!("cargo:rustc-link-search=native={}", out.display());
+
+    // Two builds of the core: the default (logarithmic NMS) behind hc_*, and the
+    // factored NMS (NMS_LOG = 0) behind hcf_*; each its own Verilated class.
+    for (class, prefix, nms_log) in [("Vharris_core", "hc_", 1), ("Vharris_core_nmsf", "hcf_", 0)] {
+        let mdir = out.join(format!("obj_{class}"));
+        let mut v = Command::new("verilator");
+        v.args(["--cc", "--build", "-Wno-fatal", "-Wno-lint", "-Wno-style"])
+            .args(["--top-module", "harris_core", "-O3", "--x-assign", "fast"])
+            .args(["--prefix", class])
+            .arg(format!("-GNMS_LOG={nms_log}"))
+            .arg(format!("-I{}", rtl.display()))
+            .arg("--Mdir")
+            .arg(&mdir)
+            .args(["-j", &jobs])
+            .args(["-MAKEFLAGS", "OPT_FAST=-O2 OPT_SLOW=-O1 OPT_GLOBAL=-O2"])
+            .args(["-CFLAGS", "-fPIC"])
+            .args(&sources);
+        run(&mut v);
+        let shim = out.join(format!("shim_{class}.o"));
+        compile(
+            &manifest.join("csrc/shim.cpp"),
+            &shim,
+            &mdir,
+            &[
+                format!("-DVTOP={class}"),
+                format!("-DHC(name)={prefix}##name"),
+            ],
+        );
+        archive(&format!("harris_shim_{class}"), &[shim]);
+        let model = out.join(format!("lib{class}_model.a"));
+        std::fs::copy(mdir.join(format!("{class}__ALL.a")), &model)
+            .expect("copy the Verilated model library");
+        println!("cargo:rustc-link-lib=static={class}_model");
     }
 
-    println!("cargo:rustc-link-search=native={}", out.display());
-    std::fs::copy(
-        mdir.join("Vharris_core__ALL.a"),
-        out.join("libharris_vmodel.a"),
-    )
-    .expect("copy the Verilated model library");
-    println!("cargo:rustc-link-lib=static=harris_shim");
-    println!("cargo:rustc-link-lib=static=harris_vmodel");
-    println!("cargo:rustc-link-lib=static=harris_vlrt");
+    // The Verilator runtime, once for both (any build's obj_dir has its config header).
+    let mdir = out.join("obj_Vharris_core");
+    let mut runtime = Vec::new();
+    for name in ["verilated", "verilated_threads"] {
+        let obj = out.join(format!("{name}.o"));
+        compile(&inc.join(format!("{name}.cpp")), &obj, &mdir, &[]);
+        runtime.push(obj);
+    }
+    archive("harris_vlrt", &runtime);
     println!("cargo:rustc-link-lib=dylib=stdc++");
     println!("cargo:rustc-link-lib=dylib=pthread");
 }

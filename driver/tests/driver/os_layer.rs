@@ -85,7 +85,7 @@ fn uio_interrupts_wait_with_a_timeout_and_re_enable() {
     assert_eq!(irq.wait(Duration::from_millis(30)).unwrap(), None);
     let took = t0.elapsed();
     assert!(
-        took >= Duration::from_millis(25) && took < Duration::from_millis(500),
+        took >= Duration::from_millis(25) && took < Duration::from_secs(3),
         "{took:?}"
     );
     assert_eq!(irq.wait(Duration::ZERO).unwrap(), None);

@@ -1,10 +1,23 @@
 // extern "C" shim around the Verilated harris_core: one call per clock cycle.
 // Inputs are applied, the rising edge is evaluated, and the outputs (all registered in
 // harris_core) are read back, so the caller sees the state for the next cycle.
+//
+// Compiled once per Verilated build of the core (build.rs): VTOP is the model's class
+// (Verilator's --prefix) and HC(name) the prefix of this build's C functions, so that
+// two builds (NMS_LOG = 1 and 0) link into one program.
 #include <cstdint>
-#include "Vharris_core.h"
+#ifndef VTOP
+#define VTOP Vharris_core
+#define HC(name) hc_##name
+#endif
+#define HC_STR_(x) #x
+#define HC_STR(x) HC_STR_(x)
+#define HC_CAT_(a, b) a##b
+#define HC_CAT(a, b) HC_CAT_(a, b)
+#define VROOT HC_CAT(VTOP, ___024root)
+#include HC_STR(VTOP.h)
 #include "verilated.h"
-#include "Vharris_core___024root.h"
+#include HC_STR(VROOT.h)
 
 extern "C" {
 
@@ -35,12 +48,13 @@ struct HcTaps {
     uint32_t ce;
 };
 
+#define Hc HC(handle)  // one name per build: the struct holds that build's class
 struct Hc {
     VerilatedContext ctx;
-    Vharris_core* top;
+    VTOP* top;
 };
 
-static void read_out(const Vharris_core* t, HcOut* o) {
+static void read_out(const VTOP* t, HcOut* o) {
     o->m_tdata = t->m_axis_tdata;
     o->s_tready = t->s_axis_tready;
     o->m_tvalid = t->m_axis_tvalid;
@@ -57,15 +71,15 @@ static void read_out(const Vharris_core* t, HcOut* o) {
     o->irq = t->irq;
 }
 
-void* hc_new(void) {
+void* HC(new)(void) {
     Hc* h = new Hc();
-    h->top = new Vharris_core(&h->ctx, "harris_core");
+    h->top = new VTOP(&h->ctx, "harris_core");
     h->top->clk = 0;
     h->top->eval();
     return h;
 }
 
-void hc_free(void* p) {
+void HC(free)(void* p) {
     Hc* h = static_cast<Hc*>(p);
     h->top->final();
     delete h->top;
@@ -78,15 +92,15 @@ static int32_t sext(uint32_t v, int bits) {
     return (int32_t)((v ^ m) - m);
 }
 
-void hc_step_taps(void* p, const HcIn* in, HcOut* out, HcTaps* taps);
+void HC(step_taps)(void* p, const HcIn* in, HcOut* out, HcTaps* taps);
 
-void hc_step(void* p, const HcIn* in, HcOut* out) {
-    hc_step_taps(p, in, out, nullptr);
+void HC(step)(void* p, const HcIn* in, HcOut* out) {
+    HC(step_taps)(p, in, out, nullptr);
 }
 
-void hc_step_taps(void* p, const HcIn* in, HcOut* out, HcTaps* taps) {
+void HC(step_taps)(void* p, const HcIn* in, HcOut* out, HcTaps* taps) {
     Hc* h = static_cast<Hc*>(p);
-    Vharris_core* t = h->top;
+    VTOP* t = h->top;
     t->rst = in->rst;
     t->s_axis_tdata = in->s_tdata;
     t->s_axis_tvalid = in->s_tvalid;
@@ -106,7 +120,7 @@ void hc_step_taps(void* p, const HcIn* in, HcOut* out, HcTaps* taps) {
     t->clk = 0;
     t->eval();
     if (taps) {
-        const Vharris_core___024root* r = t->rootp;
+        const VROOT* r = t->rootp;
         taps->ce = r->harris_core__DOT__ce;
         taps->tag_i = r->harris_core__DOT__tag1;
         taps->tag_s = r->harris_core__DOT__tag3;

@@ -59,6 +59,7 @@ pub(crate) struct HcTaps {
 #[cfg(feature = "rtl")]
 mod imp {
     use super::{HcIn, HcOut, HcTaps};
+    use crate::Nms;
     use std::ffi::c_void;
 
     extern "C" {
@@ -66,28 +67,60 @@ mod imp {
         fn hc_free(h: *mut c_void);
         fn hc_step(h: *mut c_void, inp: *const HcIn, out: *mut HcOut);
         fn hc_step_taps(h: *mut c_void, inp: *const HcIn, out: *mut HcOut, taps: *mut HcTaps);
+        fn hcf_new() -> *mut c_void;
+        fn hcf_free(h: *mut c_void);
+        fn hcf_step(h: *mut c_void, inp: *const HcIn, out: *mut HcOut);
+        fn hcf_step_taps(h: *mut c_void, inp: *const HcIn, out: *mut HcOut, taps: *mut HcTaps);
     }
+
+    /// One build's entry points (the shim compiled for that build's class).
+    #[derive(Debug)]
+    struct Build {
+        new: unsafe extern "C" fn() -> *mut c_void,
+        free: unsafe extern "C" fn(*mut c_void),
+        step: unsafe extern "C" fn(*mut c_void, *const HcIn, *mut HcOut),
+        step_taps: unsafe extern "C" fn(*mut c_void, *const HcIn, *mut HcOut, *mut HcTaps),
+    }
+
+    const LOGARITHMIC: Build = Build {
+        new: hc_new,
+        free: hc_free,
+        step: hc_step,
+        step_taps: hc_step_taps,
+    };
+    const FACTORED: Build = Build {
+        new: hcf_new,
+        free: hcf_free,
+        step: hcf_step,
+        step_taps: hcf_step_taps,
+    };
 
     /// Owns one Verilated `harris_core` instance.
     #[derive(Debug)]
     pub(crate) struct Model {
         handle: *mut c_void,
+        build: &'static Build,
     }
 
     impl Model {
-        pub(crate) fn new() -> Option<Model> {
-            // SAFETY: hc_new has no preconditions; it returns a fresh heap object or aborts.
-            let handle = unsafe { hc_new() };
-            (!handle.is_null()).then_some(Model { handle })
+        pub(crate) fn new(nms: Nms) -> Option<Model> {
+            let build = match nms {
+                Nms::Logarithmic => &LOGARITHMIC,
+                Nms::Factored => &FACTORED,
+            };
+            // SAFETY: the shim's *_new has no preconditions; it returns a fresh heap
+            // object or aborts.
+            let handle = unsafe { (build.new)() };
+            (!handle.is_null()).then_some(Model { handle, build })
         }
 
         /// One clock cycle: apply `inp`, evaluate the rising edge, return the outputs.
         pub(crate) fn step(&mut self, inp: &HcIn) -> HcOut {
             let mut out = HcOut::default();
-            // SAFETY: `handle` came from hc_new and is freed only in Drop; `&mut self`
-            // gives exclusive use; both structs are repr(C) with the shim's layout and
-            // live for the call.
-            unsafe { hc_step(self.handle, inp, &mut out) };
+            // SAFETY: `handle` came from this build's *_new and is freed only in Drop;
+            // `&mut self` gives exclusive use; both structs are repr(C) with the shim's
+            // layout and live for the call.
+            unsafe { (self.build.step)(self.handle, inp, &mut out) };
             out
         }
 
@@ -95,15 +128,16 @@ mod imp {
         pub(crate) fn step_taps(&mut self, inp: &HcIn, taps: &mut HcTaps) -> HcOut {
             let mut out = HcOut::default();
             // SAFETY: as in `step`; `taps` is a live, exclusive repr(C) struct too.
-            unsafe { hc_step_taps(self.handle, inp, &mut out, taps) };
+            unsafe { (self.build.step_taps)(self.handle, inp, &mut out, taps) };
             out
         }
     }
 
     impl Drop for Model {
         fn drop(&mut self) {
-            // SAFETY: `handle` came from hc_new and is freed exactly once, here.
-            unsafe { hc_free(self.handle) };
+            // SAFETY: `handle` came from this build's *_new and is freed exactly once,
+            // here, by the same build.
+            unsafe { (self.build.free)(self.handle) };
         }
     }
 }
@@ -111,13 +145,14 @@ mod imp {
 #[cfg(not(feature = "rtl"))]
 mod imp {
     use super::{HcIn, HcOut, HcTaps};
+    use crate::Nms;
 
     /// Stand-in when the crate is built without the `rtl` feature.
     #[derive(Debug)]
     pub(crate) struct Model;
 
     impl Model {
-        pub(crate) fn new() -> Option<Model> {
+        pub(crate) fn new(_nms: Nms) -> Option<Model> {
             None
         }
 

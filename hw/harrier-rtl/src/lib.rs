@@ -38,6 +38,17 @@ use harrier_sim::Config;
 /// Register offsets: `harrier_sim::regs::offset`, the one register map.
 pub use harrier_sim::regs::offset as offsets;
 
+/// Which non-maximum suppression the Verilated core was built with (`NMS_LOG`, and
+/// CAPS.NMS_LOG as the core reports it). Both are linked; the results are the same bytes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Nms {
+    /// `NMS_LOG = 1`, the default build: the paper's logarithmic NMS.
+    #[default]
+    Logarithmic,
+    /// `NMS_LOG = 0`: the factored NMS (row maxima by a chain of comparators).
+    Factored,
+}
+
 /// What can go wrong driving the Verilated core.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum RtlError {
@@ -205,9 +216,14 @@ pub struct RtlCore {
 }
 
 impl RtlCore {
-    /// A core after a synchronous reset.
+    /// A core of the default build (logarithmic NMS) after a synchronous reset.
     pub fn new() -> Result<RtlCore, RtlError> {
-        let model = Model::new().ok_or(RtlError::NotBuilt)?;
+        Self::with_nms(Nms::default())
+    }
+
+    /// A core of the build with this NMS, after a synchronous reset.
+    pub fn with_nms(nms: Nms) -> Result<RtlCore, RtlError> {
+        let model = Model::new(nms).ok_or(RtlError::NotBuilt)?;
         let mut core = RtlCore {
             model,
             out: HcOut::default(),

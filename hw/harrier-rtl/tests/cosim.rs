@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use harrier_rtl::{offsets, same_except_cycles, RtlCore, Stall, Taps};
+use harrier_rtl::{offsets, same_except_cycles, Nms, RtlCore, Stall, Taps};
 use harrier_sim::model::{self, ideal_cycles};
 use harrier_sim::{record::flags, spec, Config};
 
@@ -64,16 +64,17 @@ impl Lcg {
 
 const STALLS: [(u32, u32); 3] = [(30, 30), (75, 0), (0, 75)];
 
-/// Runs `stream` on the RTL (fresh core, FRAMES = 0) and on the model; asserts the bytes
-/// agree except the cycles field, and returns the RTL's run.
+/// Runs `stream` on the RTL (fresh core of the build with `nms`, FRAMES = 0) and on the
+/// model; asserts the bytes agree except the cycles field, and returns the RTL's run.
 fn check(
+    nms: Nms,
     name: &str,
     stream: &[u8],
     cfg: &Config,
     stall: &Stall,
     taps: bool,
 ) -> harrier_rtl::StreamRun {
-    let mut core = RtlCore::new().unwrap();
+    let mut core = RtlCore::with_nms(nms).unwrap();
     core.configure(cfg).unwrap();
     if taps {
         core.capture_taps(cfg.width, cfg.height);
@@ -136,7 +137,7 @@ fn compare_taps(name: &str, t: &Taps, stream: &[u8], cfg: &Config) {
 fn every_shared_image_is_bit_exact_with_taps() {
     for (name, w, h, px) in images() {
         let cfg = Config::new(w, h);
-        let run = check(&name, &px, &cfg, &Stall::NONE, true);
+        let run = check(Nms::Logarithmic, &name, &px, &cfg, &Stall::NONE, true);
         // no stalls, no backlog: the model's ideal count is the RTL's
         assert_eq!(
             run.measured_cycles,
@@ -165,6 +166,7 @@ fn shared_image_crops_under_random_stalls() {
         let cfg = Config::new(cw, ch).with_threshold(1000);
         for (s, &(gi, go)) in STALLS.iter().enumerate() {
             check(
+                Nms::Logarithmic,
                 &name,
                 &c,
                 &cfg,
@@ -182,6 +184,7 @@ fn wide_sail_under_stalls() {
         .find(|i| i.0 == "wide_sail_1241x376")
         .expect("wide_sail_1241x376.png");
     check(
+        Nms::Logarithmic,
         &name,
         &px,
         &Config::new(w, h),
@@ -276,7 +279,7 @@ fn adversarial_frames_with_taps() {
     for (name, w, h, px) in synthetic() {
         for thr in [spec::DEFAULT_THRESHOLD, 0] {
             let cfg = Config::new(w, h).with_threshold(thr);
-            let run = check(&name, &px, &cfg, &Stall::NONE, true);
+            let run = check(Nms::Logarithmic, &name, &px, &cfg, &Stall::NONE, true);
             let ideal = ideal_cycles(w, h, px.len()) as u64;
             // exact, unless the records of corners in the last slots are still queued
             // when the frame ends (output backlog: 2 beats per record)
@@ -295,6 +298,7 @@ fn adversarial_frames_under_random_stalls() {
         let cfg = Config::new(w, h).with_threshold(0);
         for (s, &(gi, go)) in STALLS.iter().enumerate() {
             check(
+                Nms::Logarithmic,
                 &name,
                 &px,
                 &cfg,
@@ -305,6 +309,46 @@ fn adversarial_frames_under_random_stalls() {
     }
 }
 
+// ---------------------------------------------------------------- the factored NMS build
+
+#[test]
+fn the_factored_nms_build_is_bit_exact_too() {
+    // NMS_LOG = 0 reports itself in CAPS; the default build reports NMS_LOG = 1.
+    let nms_log = |nms| {
+        RtlCore::with_nms(nms)
+            .unwrap()
+            .read_reg(offsets::CAPS)
+            .unwrap()
+            >> 28
+            & 1
+    };
+    assert_eq!(nms_log(Nms::Logarithmic), 1);
+    assert_eq!(nms_log(Nms::Factored), 0);
+    // Every shared image whole, with the ideal cycle count (both NMS architectures take
+    // 3 cycles), and every adversarial frame under random stalls. (The taps end at the
+    // score, before the NMS: the default build's tests cover them.)
+    for (name, w, h, px) in images() {
+        let run = check(
+            Nms::Factored,
+            &name,
+            &px,
+            &Config::new(w, h),
+            &Stall::NONE,
+            false,
+        );
+        assert_eq!(
+            run.measured_cycles,
+            ideal_cycles(w, h, px.len()) as u64,
+            "{name}"
+        );
+    }
+    for (k, (name, w, h, px)) in synthetic().into_iter().enumerate() {
+        let cfg = Config::new(w, h).with_threshold(0);
+        let stall = Stall::random(30, 30, (500 + k) as u64);
+        check(Nms::Factored, &name, &px, &cfg, &stall, false);
+    }
+}
+
 #[test]
 fn extreme_k_and_corner_cap() {
     let (w, h) = (64u32, 48u32);
@@ -312,11 +356,12 @@ fn extreme_k_and_corner_cap() {
     let px: Vec<u8> = (0..w * h).map(|_| g.next()).collect();
     for k in [0u32, 1, 2621, spec::K_MAX] {
         let cfg = Config::new(w, h).with_threshold(0).with_k(k);
-        check("k sweep", &px, &cfg, &Stall::NONE, false);
+        check(Nms::Logarithmic, "k sweep", &px, &cfg, &Stall::NONE, false);
     }
     for cap in [0u32, 1, 5, 20] {
         let cfg = Config::new(w, h).with_threshold(0).with_max_corners(cap);
         check(
+            Nms::Logarithmic,
             "corner cap",
             &px,
             &cfg,
@@ -332,6 +377,7 @@ fn extreme_k_and_corner_cap() {
     }
     for thr in [u32::MAX, i32::MAX as u32, 1 << 20] {
         check(
+            Nms::Logarithmic,
             "threshold",
             &px,
             &Config::new(w, h).with_threshold(thr),
