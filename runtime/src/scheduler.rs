@@ -575,50 +575,25 @@ fn worker(
                 }),
             };
         let mut res = run(&mut core);
-        if let Err(CoreError::BadFrame { message, .. }) = &res {
-            send_done(
-                &events,
-                id,
-                t.meta,
-                started,
-                (frame.width, frame.height),
-                Outcome::Error(message.clone()),
-                None,
-            );
-            continue;
+        // A frame the core refuses is the frame's fault: no reset, no retry.
+        match &res {
+            Err(e) if !matches!(e, CoreError::BadFrame { .. }) => {
+                log::warn!("core {id}: {e}; resetting and retrying the frame");
+                resets += 1;
+                res = match core.reset() {
+                    Ok(()) => run(&mut core),
+                    Err(e) => Err(e),
+                };
+            }
+            _ => {}
         }
-        if let Err(e) = &res {
-            log::warn!("core {id}: {e}; resetting and retrying the frame");
-            resets += 1;
-            res = match core.reset() {
-                Ok(()) => run(&mut core),
-                Err(e) => Err(e),
-            };
-        }
-        match res {
+        let size = (frame.width, frame.height);
+        let (outcome, kept) = match res {
             Ok(mut det) => {
                 selection.apply(&mut det);
-                send_done(
-                    &events,
-                    id,
-                    t.meta,
-                    started,
-                    (frame.width, frame.height),
-                    Outcome::Corners(det),
-                    keep_frames.then_some(frame),
-                );
+                (Outcome::Corners(det), keep_frames.then_some(frame))
             }
-            Err(CoreError::BadFrame { message, .. }) => {
-                send_done(
-                    &events,
-                    id,
-                    t.meta,
-                    started,
-                    (frame.width, frame.height),
-                    Outcome::Error(message),
-                    None,
-                );
-            }
+            Err(CoreError::BadFrame { message, .. }) => (Outcome::Error(message), None),
             Err(error) => {
                 let job = Ticketed {
                     meta: t.meta,
@@ -633,7 +608,8 @@ fn worker(
                 });
                 return;
             }
-        }
+        };
+        send_done(&events, id, t.meta, started, size, outcome, kept);
     }
 }
 

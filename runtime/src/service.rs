@@ -237,41 +237,10 @@ pub async fn run(
     let Listeners { unix, tcp } = listeners;
     let socket_path = unix.as_ref().map(|(_, p)| p.clone());
     if let Some((ul, _)) = unix {
-        let sh = shared.clone();
-        let mut rx = accept_rx.clone();
-        tasks.spawn(async move {
-            let mut conns = tokio::task::JoinSet::new();
-            loop {
-                tokio::select! {
-                    _ = rx.changed() => break,
-                    a = ul.accept() => match a {
-                        Ok((s, _)) => { conns.spawn(client(s, sh.clone(), rx.clone())); }
-                        Err(e) => log::warn!("accept: {e}"),
-                    },
-                }
-            }
-            while conns.join_next().await.is_some() {}
-        });
+        tasks.spawn(accept_clients(ul, shared.clone(), accept_rx.clone()));
     }
     if let Some(tl) = tcp {
-        let sh = shared.clone();
-        let mut rx = accept_rx.clone();
-        tasks.spawn(async move {
-            let mut conns = tokio::task::JoinSet::new();
-            loop {
-                tokio::select! {
-                    _ = rx.changed() => break,
-                    a = tl.accept() => match a {
-                        Ok((s, _)) => {
-                            let _ = s.set_nodelay(true);
-                            conns.spawn(client(s, sh.clone(), rx.clone()));
-                        }
-                        Err(e) => log::warn!("accept: {e}"),
-                    },
-                }
-            }
-            while conns.join_next().await.is_some() {}
-        });
+        tasks.spawn(accept_clients(tl, shared.clone(), accept_rx.clone()));
     }
 
     // The distributor: every result to every subscribed client.
@@ -377,6 +346,47 @@ pub async fn run(
 fn synthetic_size(spec: &str) -> Option<(u32, u32)> {
     let rest = spec.strip_prefix("synthetic:")?;
     source::parse_size(rest.split(':').nth(1).unwrap_or("640x480"))
+}
+
+/// A listening socket: Unix or TCP, one accept loop for both.
+trait Listener: Send + 'static {
+    type Stream: AsyncRead + AsyncWrite + Send + 'static;
+    fn accept_stream(&self) -> impl Future<Output = std::io::Result<Self::Stream>> + Send;
+}
+
+impl Listener for UnixListener {
+    type Stream = tokio::net::UnixStream;
+    async fn accept_stream(&self) -> std::io::Result<Self::Stream> {
+        self.accept().await.map(|(s, _)| s)
+    }
+}
+
+impl Listener for TcpListener {
+    type Stream = tokio::net::TcpStream;
+    async fn accept_stream(&self) -> std::io::Result<Self::Stream> {
+        let (s, _) = self.accept().await?;
+        let _ = s.set_nodelay(true); // frame messages are small and latency matters
+        Ok(s)
+    }
+}
+
+/// Takes clients until `stop` changes, then waits for the ones it took to finish.
+async fn accept_clients<L: Listener>(
+    listener: L,
+    sh: Arc<Shared>,
+    mut stop: watch::Receiver<bool>,
+) {
+    let mut conns = tokio::task::JoinSet::new();
+    loop {
+        tokio::select! {
+            _ = stop.changed() => break,
+            a = listener.accept_stream() => match a {
+                Ok(s) => { conns.spawn(client(s, sh.clone(), stop.clone())); }
+                Err(e) => log::warn!("accept: {e}"),
+            },
+        }
+    }
+    while conns.join_next().await.is_some() {}
 }
 
 async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
