@@ -34,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args().nth(1).unwrap_or_else(|| {
         concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../shared/data/images/scipy_ascent.png"
+            "/../data/images/scipy_ascent.png"
         )
         .into()
     });

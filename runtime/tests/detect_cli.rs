@@ -12,7 +12,7 @@ fn harrier(args: &[&str]) -> Output {
 }
 
 fn shared_images() -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/images");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/images");
     let mut v: Vec<_> = std::fs::read_dir(dir)
         .expect("shared images")
         .map(|e| e.unwrap().path())

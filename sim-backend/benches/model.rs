@@ -6,7 +6,7 @@ use harrier_sim::{model, reference, Config};
 fn frame() -> (u32, u32, Vec<u8>) {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/images/wide_sail_1241x376.png"
+        "/../data/images/wide_sail_1241x376.png"
     );
     let img = image::open(path)
         .expect("wide_sail_1241x376.png")

@@ -1,5 +1,5 @@
 //! Measures the model against the float reference on every image in a folder
-//! (default `../shared/data/images`) at a threshold (default the spec's).
+//! (default `data/images`) at a threshold (default the spec's).
 //!
 //! `cargo run --release -p harrier-sim --example agreement -- [DIR] [THRESHOLD]`
 
@@ -8,7 +8,7 @@ use harrier_sim::{agreement, spec, Config};
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let dir = args.first().cloned().unwrap_or_else(|| {
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/images").to_string()
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../data/images").to_string()
     });
     let threshold: u32 = args
         .get(1)

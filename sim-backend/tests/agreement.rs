@@ -5,7 +5,7 @@ use harrier_sim::{agreement, Config};
 
 #[test]
 fn model_tracks_float_on_every_shared_image() {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/images");
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/images");
     let mut n = 0;
     for entry in std::fs::read_dir(dir).expect("shared images") {
         let path = entry.unwrap().path();

@@ -13,13 +13,7 @@ use harrier_sim::{record::flags, spec, Config};
 // ---------------------------------------------------------------- helpers
 
 fn images_dir() -> PathBuf {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let shared = root.join("../shared/data/images");
-    if shared.is_dir() {
-        shared
-    } else {
-        root.join("data/images")
-    }
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/images")
 }
 
 fn images() -> Vec<(String, u32, u32, Vec<u8>)> {

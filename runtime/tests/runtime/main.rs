@@ -12,7 +12,7 @@ use harrier_runtime::frame::Frame;
 
 /// The shared data folder.
 pub fn data() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data")
 }
 
 /// The `harrier` binary.
