@@ -2,6 +2,7 @@
 # Synthesises one module of hw/rtl for the Zynq-7000 (xc7) with Yosys and checks that
 # it has no latches and that its line buffers went to block RAM.
 #   usage: synth.sh TOP LOG [PARAM=VALUE ...]
+# With SYNTH_JSON=FILE in the environment the design is flattened and its netlist written there.
 # Prints LUT, FF, DSP48E1 and BRAM (RAMB18E1/RAMB36E1) counts.
 set -euo pipefail
 top="$1"; log="$2"; shift 2
@@ -11,7 +12,12 @@ for p in "$@"; do chparams+=" -set ${p%%=*} ${p#*=}"; done
 files="$(ls "$rtl"/*.v | tr '\n' ' ')"
 script="read_verilog -I$rtl $files; "
 [[ -n "$chparams" ]] && script+="chparam$chparams $top; "
-script+="synth_xilinx -family xc7 -top $top; check; stat"
+if [[ -n "${SYNTH_JSON:-}" ]]; then
+    # flattened, as Vivado synthesises by default, and written out for hw/synth/timing.sh
+    script+="synth_xilinx -family xc7 -flatten -top $top; check; stat; write_json $SYNTH_JSON"
+else
+    script+="synth_xilinx -family xc7 -top $top; check; stat"
+fi
 yosys -q -l "$log" -p "$script" >/dev/null 2>&1
 # the cell summary of the top after flattening
 last="$(grep -n '=== design hierarchy ===' "$log" | tail -1 | cut -d: -f1)"

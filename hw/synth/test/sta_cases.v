@@ -1,0 +1,33 @@
+// Two small designs with known answers for the static timing check (hw/synth/timing.sh
+// --self-test): a registered 16-bit adder, which meets 166.67 MHz on any 7-series part, and a
+// 32x32 multiply with a 64-bit add behind it and no pipeline register, which cannot.
+`default_nettype none
+module sta_fast (
+    input  wire        clk,
+    input  wire [15:0] a, b,
+    output reg  [16:0] y
+);
+    reg [15:0] ra, rb;
+    always @(posedge clk) begin
+        ra <= a;
+        rb <= b;
+        y  <= ra + rb;
+    end
+endmodule
+
+module sta_slow (
+    input  wire        clk,
+    input  wire [31:0] a, b,
+    input  wire [63:0] c,
+    output reg  [63:0] y
+);
+    reg [31:0] ra, rb;
+    reg [63:0] rc;
+    always @(posedge clk) begin
+        ra <= a;
+        rb <= b;
+        rc <= c;
+        y  <= ra * rb + rc;
+    end
+endmodule
+`default_nettype wire
