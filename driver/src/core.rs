@@ -105,7 +105,17 @@ enum Progress {
 impl Core {
     /// Opens a core's devices from its manifest entry, checks its identity, resets the
     /// DMA and the core and starts the DMA.
+    ///
+    /// The PL is checked first (programmed, FCLK0 at the manifest's `pl_clock_hz`): a
+    /// register access to an unclocked PL hangs the CPU.
     pub fn open(entry: &CoreEntry, platform: &dyn Platform, options: CoreOptions) -> Result<Core> {
+        if entry.pl_clock_hz == 0 {
+            return Err(DriverError::PlNotReady {
+                what: format!("{}: the core entry carries no pl_clock_hz", entry.name),
+                fix: "take the entry from Manifest::load, Manifest::parse or Manifest::model",
+            });
+        }
+        platform.check_pl(entry.pl_clock_hz)?;
         let dma_dev = platform.open_uio(&entry.dma_uio)?;
         let core_dev = platform.open_uio(&entry.core_uio)?;
         let input = DmaBuffer::new(platform.open_buffer(&entry.input_buffer)?);

@@ -290,6 +290,29 @@ pub enum DriverError {
         status: String,
     },
 
+    /// The PL is not programmed or not clocked: a register access would hang the CPU, so
+    /// none was made.
+    ///
+    /// Fix: as the message says (load the bitstream, give FCLK0 a consumer, mount debugfs).
+    #[error("the PL is not ready: {what} (no register was touched; fix: {fix})")]
+    PlNotReady {
+        /// What is wrong.
+        what: String,
+        /// What to do.
+        fix: &'static str,
+    },
+
+    /// A DMA soft reset did not complete: the engine may still be writing its buffers, so
+    /// the core refuses to touch them again.
+    ///
+    /// Fix: reset the PL by loading the bitstream again (`harrier load`, which also
+    /// re-applies the overlay), then reopen the core.
+    #[error("{core}: the DMA did not come out of reset and may still write its buffers; they are poisoned until the PL is reset: reload the bitstream (`harrier load`) and reopen the core")]
+    Poisoned {
+        /// The core.
+        core: String,
+    },
+
     /// The FPGA manager did not reach the `operating` state.
     ///
     /// Fix: check `dmesg`; the bitstream may be for another part.
@@ -302,6 +325,13 @@ pub enum DriverError {
         /// Its last state.
         state: String,
     },
+}
+
+impl DriverError {
+    /// The error of a core whose DMA reset failed earlier.
+    pub fn poisoned(core: &str) -> DriverError {
+        DriverError::Poisoned { core: core.into() }
+    }
 }
 
 impl DriverError {

@@ -69,6 +69,10 @@ pub struct UioHandle {
 /// model ([`crate::model::DeviceModel`]). Opening takes ownership: a second open of the
 /// same device fails with [`crate::DriverError::Busy`] until the first is dropped.
 pub trait Platform {
+    /// Checks that the PL is programmed and its clock runs at `expected_hz` (the
+    /// manifest's `pl_clock_hz`). Called before the first register access: on a Zynq a
+    /// register read with the PL unprogrammed or unclocked hangs the CPU.
+    fn check_pl(&self, expected_hz: u64) -> Result<()>;
     /// Opens the UIO device with this name (`/sys/class/uio/uioN/name`).
     fn open_uio(&self, name: &str) -> Result<UioHandle>;
     /// Opens the u-dma-buf buffer with this name.

@@ -14,6 +14,19 @@ use crate::harris::KNOWN_MAJOR;
 /// The manifest format this parser reads.
 pub const FORMAT: u32 = 1;
 
+/// The device model's PL clock (the shipped design's FCLK0, 1000 MHz / 6).
+pub const MODEL_PL_CLOCK_HZ: u64 = 166_666_666;
+
+/// The GIC interrupt ID (SPI + 32) of the Zynq-7000's IRQ_F2P[n]: [7:0] are 61..68,
+/// [15:8] are 84..91 (UG585, table 7-4).
+pub fn gic_of_irq_f2p(n: u32) -> u32 {
+    if n < 8 {
+        61 + n
+    } else {
+        84 + (n - 8)
+    }
+}
+
 /// A bitstream's description.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -71,6 +84,10 @@ pub struct CoreEntry {
     pub core_irq: u32,
     /// GIC interrupt (SPI number) of the DMA (MM2S and S2MM OR'd).
     pub dma_irq: u32,
+    /// The manifest's `pl_clock_hz`, copied here when the manifest is read (not a key of
+    /// `[[core]]`): [`crate::Core::open`] checks the PL clock against it.
+    #[serde(skip)]
+    pub pl_clock_hz: u64,
 }
 
 impl Manifest {
@@ -84,8 +101,11 @@ impl Manifest {
             path: path.map(Path::to_path_buf),
             message,
         };
-        let m: Manifest = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let mut m: Manifest = toml::from_str(text).map_err(|e| err(e.to_string()))?;
         m.validate().map_err(err)?;
+        for c in &mut m.cores {
+            c.pl_clock_hz = m.pl_clock_hz;
+        }
         Ok(m)
     }
 
@@ -118,7 +138,7 @@ impl Manifest {
             part: "model".into(),
             bitstream: "none.bin".into(),
             overlay: None,
-            pl_clock_hz: 166_000_000,
+            pl_clock_hz: MODEL_PL_CLOCK_HZ,
             cores: (0..n)
                 .map(|i| CoreEntry {
                     name: format!("core{i}"),
@@ -134,8 +154,9 @@ impl Manifest {
                     dma_length_bits: 23,
                     core_base: 0x43C0_0000 + 0x1_0000 * i as u64,
                     dma_base: 0x4040_0000 + 0x1_0000 * i as u64,
-                    core_irq: 61 + 2 * i as u32,
-                    dma_irq: 62 + 2 * i as u32,
+                    core_irq: gic_of_irq_f2p(1 + 2 * i as u32),
+                    dma_irq: gic_of_irq_f2p(2 + 2 * i as u32),
+                    pl_clock_hz: MODEL_PL_CLOCK_HZ,
                 })
                 .collect(),
         }

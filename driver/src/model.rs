@@ -613,16 +613,43 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The PL as the FPGA manager and the clock framework report it.
+#[derive(Debug, Clone)]
+struct PlState {
+    state: String,
+    clock_hz: u64,
+}
+
+impl PlState {
+    /// A register access completes (on a board: does not hang the CPU).
+    fn alive(&self) -> bool {
+        self.state == "operating" && self.clock_hz > 0
+    }
+}
+
 #[derive(Debug)]
 struct Slot {
     state: Mutex<CoreState>,
     cond: Condvar,
     ddr: Arc<Mutex<Ddr>>,
+    pl: Arc<Mutex<PlState>>,
     dma_uio: String,
     core_uio: String,
 }
 
 impl Slot {
+    /// False, with a violation recorded, if the PL is down: on a board the access would
+    /// hang the CPU.
+    fn pl_alive(&self, name: &str, offset: usize) -> bool {
+        if lock(&self.pl).alive() {
+            return true;
+        }
+        lock(&self.ddr).violations.push(format!(
+            "{name}: register {offset:#x} accessed with the PL unprogrammed or unclocked (a hang on a board)"
+        ));
+        false
+    }
+
     fn with<R>(&self, f: impl FnOnce(&mut CoreState, &Mutex<Ddr>) -> R) -> R {
         let mut st = lock(&self.state);
         st.advance(&self.ddr);
@@ -640,6 +667,7 @@ struct Shared {
     slots: Vec<Arc<Slot>>,
     ddr: Arc<Mutex<Ddr>>,
     open: Arc<Mutex<HashSet<String>>>,
+    pl: Arc<Mutex<PlState>>,
 }
 
 /// The emulated board. Cheap to clone: clones share the same devices, so a test keeps
@@ -665,6 +693,10 @@ impl DeviceModel {
         mut make: impl FnMut(usize) -> Box<dyn CoreEmulator>,
     ) -> DeviceModel {
         let ddr = Arc::new(Mutex::new(Ddr::default()));
+        let pl = Arc::new(Mutex::new(PlState {
+            state: "operating".into(),
+            clock_hz: manifest.pl_clock_hz,
+        }));
         let mut phys = DDR_BASE;
         let slots = manifest
             .cores
@@ -703,6 +735,7 @@ impl DeviceModel {
                     }),
                     cond: Condvar::new(),
                     ddr: ddr.clone(),
+                    pl: pl.clone(),
                     dma_uio: e.dma_uio.clone(),
                     core_uio: e.core_uio.clone(),
                 })
@@ -713,6 +746,7 @@ impl DeviceModel {
                 slots,
                 ddr,
                 open: Arc::new(Mutex::new(HashSet::new())),
+                pl,
             }),
         }
     }
@@ -750,6 +784,16 @@ impl DeviceModel {
             st.irq[0].spurious = false;
             st.irq[0].suppress = false;
         });
+    }
+
+    /// Sets what the FPGA manager's `state` and FCLK0's rate read (default `operating`
+    /// and the manifest's `pl_clock_hz`). With the PL down, a register access records a
+    /// violation and reads 0: on a board it would hang the CPU.
+    pub fn set_pl(&self, state: &str, clock_hz: u64) {
+        *lock(&self.shared.pl) = PlState {
+            state: state.into(),
+            clock_hz,
+        };
     }
 
     /// How long the DMA takes to move a frame (model time; default 200 µs).
@@ -818,6 +862,26 @@ fn not_found(kind: &'static str, name: &str) -> DriverError {
 }
 
 impl Platform for DeviceModel {
+    fn check_pl(&self, expected_hz: u64) -> Result<()> {
+        let pl = lock(&self.shared.pl).clone();
+        if pl.state != "operating" {
+            return Err(DriverError::PlNotReady {
+                what: format!("FPGA manager fpga0 is in state {:?}", pl.state),
+                fix: "load the bitstream first (`harrier load`)",
+            });
+        }
+        if !crate::os::pl::rate_matches(pl.clock_hz, expected_hz) {
+            return Err(DriverError::PlNotReady {
+                what: format!(
+                    "fclk0 runs at {} Hz, the manifest's pl_clock_hz is {expected_hz}",
+                    pl.clock_hz
+                ),
+                fix: "set FCLK0's rate (overlay `assigned-clock-rates`)",
+            });
+        }
+        Ok(())
+    }
+
     fn open_uio(&self, name: &str) -> Result<UioHandle> {
         let (slot, device, line) = self
             .shared
@@ -896,6 +960,9 @@ impl RegisterWindow for ModelWindow {
             "{}: offset {offset:#x}",
             self.name
         );
+        if !self.slot.pl_alive(&self.name, offset) {
+            return 0;
+        }
         self.slot.with(|st, _| {
             let v = match self.device {
                 Device::Dma => st.read_dma(offset),
@@ -912,6 +979,9 @@ impl RegisterWindow for ModelWindow {
             "{}: offset {offset:#x}",
             self.name
         );
+        if !self.slot.pl_alive(&self.name, offset) {
+            return;
+        }
         self.slot.with(|st, ddr| {
             st.log(self.device, true, offset, value);
             match self.device {

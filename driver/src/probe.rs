@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use nix::unistd::{access, AccessFlags};
 
 use crate::manifest::Manifest;
+use crate::os::pl::{self, PlPaths, PlStatus};
 use crate::os::sysfs::read_attr;
 use crate::os::{udmabuf, uio, UdmaBufInfo, UioInfo};
 
@@ -54,8 +55,13 @@ pub struct ProbeReport {
     pub cores: Vec<CoreProbe>,
     /// What the manifest needs and is not there.
     pub missing: Vec<String>,
-    /// What is there but unusable (permissions, unreadable attributes).
+    /// What is there but unusable (permissions, unreadable attributes, the PL down).
     pub problems: Vec<String>,
+    /// UIO devices left out because their attributes could not be read (another
+    /// driver's devices; never a reason to fail).
+    pub skipped: Vec<String>,
+    /// The PL's state and clock, if a manifest was given and the check passed.
+    pub pl: Option<PlStatus>,
 }
 
 impl ProbeReport {
@@ -79,8 +85,15 @@ impl ProbeReport {
 }
 
 /// Looks at `<sysfs_root>/class/{uio,u-dma-buf,fpga_manager}` and `<dev_root>`, and
-/// checks the manifest's cores against them.
+/// checks the manifest's cores against them; the PL clock is read from debugfs at
+/// `<sysfs_root>/kernel/debug` ([`probe_with`] to put it elsewhere).
 pub fn probe(sysfs_root: &Path, dev_root: &Path, manifest: Option<&Manifest>) -> ProbeReport {
+    probe_with(&PlPaths::under(sysfs_root), dev_root, manifest)
+}
+
+/// [`probe`] with the FPGA manager's and the PL clock's paths given.
+pub fn probe_with(pl_paths: &PlPaths, dev_root: &Path, manifest: Option<&Manifest>) -> ProbeReport {
+    let sysfs_root = pl_paths.sysfs_root.as_path();
     let mut r = ProbeReport {
         sysfs_root: sysfs_root.into(),
         dev_root: dev_root.into(),
@@ -90,11 +103,20 @@ pub fn probe(sysfs_root: &Path, dev_root: &Path, manifest: Option<&Manifest>) ->
         cores: Vec::new(),
         missing: Vec::new(),
         problems: Vec::new(),
+        skipped: Vec::new(),
+        pl: None,
     };
     let uio_dir = sysfs_root.join("class/uio");
     if uio_dir.is_dir() {
-        match uio::list(sysfs_root) {
-            Ok(v) => r.uio = v,
+        match uio::list_all(sysfs_root) {
+            Ok(v) => {
+                for u in v {
+                    match u {
+                        Ok(u) => r.uio.push(u),
+                        Err(e) => r.skipped.push(e.to_string()),
+                    }
+                }
+            }
             Err(e) => r.problems.push(e.to_string()),
         }
     } else {
@@ -116,13 +138,30 @@ pub fn probe(sysfs_root: &Path, dev_root: &Path, manifest: Option<&Manifest>) ->
         }
         r.fpga_managers.sort();
     }
-    for u in &r.uio {
+    // Access is checked on the devices the manifest needs (without one: the harrier
+    // ones); another driver's root-only /dev/uio* is none of our business.
+    let wanted = |name: &str| match manifest {
+        Some(m) => m.cores.iter().any(|c| {
+            uio::name_matches(name, &c.core_uio)
+                || uio::name_matches(name, &c.dma_uio)
+                || name == c.input_buffer
+                || name == c.output_buffer
+        }),
+        None => name.starts_with("harrier"),
+    };
+    for u in r.uio.iter().filter(|u| wanted(&u.name)) {
         check_access(&u.dev_path(dev_root), &mut r.problems);
     }
-    for b in &r.buffers {
+    for b in r.buffers.iter().filter(|b| wanted(&b.name)) {
         check_access(&dev_root.join(&b.name), &mut r.problems);
     }
     if let Some(m) = manifest {
+        if !r.fpga_managers.is_empty() {
+            match pl::check(pl_paths, m.pl_clock_hz) {
+                Ok(s) => r.pl = Some(s),
+                Err(e) => r.problems.push(e.to_string()),
+            }
+        }
         if r.fpga_managers.is_empty() {
             r.missing.push(format!(
                 "{}: no FPGA manager (cannot load {})",
@@ -131,7 +170,12 @@ pub fn probe(sysfs_root: &Path, dev_root: &Path, manifest: Option<&Manifest>) ->
             ));
         }
         for c in &m.cores {
-            let find_uio = |name: &str| r.uio.iter().find(|u| u.name == name).map(|u| u.number);
+            let find_uio = |name: &str| {
+                r.uio
+                    .iter()
+                    .find(|u| uio::name_matches(&u.name, name))
+                    .map(|u| u.number)
+            };
             let find_buf = |name: &str| r.buffers.iter().find(|b| b.name == name).map(|b| b.size);
             let p = CoreProbe {
                 name: c.name.clone(),
@@ -215,6 +259,16 @@ impl fmt::Display for ProbeReport {
         }
         for (n, s) in &self.fpga_managers {
             writeln!(f, "  {n:<8} {s}")?;
+        }
+        if let Some(pl) = &self.pl {
+            writeln!(
+                f,
+                "PL clock: {} Hz (enable count {})",
+                pl.clock_hz, pl.enable_count
+            )?;
+        }
+        for s in &self.skipped {
+            writeln!(f, "skipped: {s}")?;
         }
         if !self.cores.is_empty() {
             writeln!(f, "cores of the manifest:")?;

@@ -2,6 +2,7 @@
 //! the FPGA manager is in [`crate::fpga`]). Every path is under a configurable root, so
 //! the tests run it against a fake sysfs tree and device files in a temporary folder.
 
+pub mod pl;
 pub mod sysfs;
 pub mod udmabuf;
 pub mod uio;
@@ -10,6 +11,7 @@ use std::path::PathBuf;
 
 use crate::error::Result;
 use crate::hal::{DmaMemory, Platform, UioHandle};
+pub use pl::{PlPaths, PlStatus};
 pub use udmabuf::{CacheMode, SyncPath, UdmaBuf, UdmaBufInfo};
 pub use uio::{UioInfo, UioIrq, UioMap, UioWindow};
 
@@ -22,23 +24,24 @@ pub struct LinuxPlatform {
     pub dev_root: PathBuf,
     /// How the DMA buffers are mapped.
     pub cache: CacheMode,
+    /// Where the FPGA manager and the PL clock are (debugfs at `<sysfs_root>/kernel/debug`
+    /// unless set otherwise).
+    pub pl: PlPaths,
 }
 
 impl Default for LinuxPlatform {
     fn default() -> Self {
-        LinuxPlatform {
-            sysfs_root: PathBuf::from("/sys"),
-            dev_root: PathBuf::from("/dev"),
-            cache: CacheMode::Cached,
-        }
+        LinuxPlatform::with_roots("/sys", "/dev")
     }
 }
 
 impl LinuxPlatform {
     /// A platform under other roots (tests: a temporary folder).
     pub fn with_roots(sysfs_root: impl Into<PathBuf>, dev_root: impl Into<PathBuf>) -> Self {
+        let sysfs_root = sysfs_root.into();
         LinuxPlatform {
-            sysfs_root: sysfs_root.into(),
+            pl: PlPaths::under(&sysfs_root),
+            sysfs_root,
             dev_root: dev_root.into(),
             cache: CacheMode::Cached,
         }
@@ -46,6 +49,10 @@ impl LinuxPlatform {
 }
 
 impl Platform for LinuxPlatform {
+    fn check_pl(&self, expected_hz: u64) -> Result<()> {
+        pl::check(&self.pl, expected_hz).map(|_| ())
+    }
+
     fn open_uio(&self, name: &str) -> Result<UioHandle> {
         let info = uio::find(&self.sysfs_root, name)?;
         uio::open(&info, &self.dev_root)

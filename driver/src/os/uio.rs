@@ -17,9 +17,18 @@ use super::sysfs::{read_attr, read_int};
 use crate::error::{DriverError, Result};
 use crate::hal::{Interrupt, RegisterWindow, UioHandle};
 
-/// UIO maps map M at file offset M x page size; Linux on the Zynq's Cortex-A9 (and on
-/// x86-64) uses 4 KiB pages.
+/// The Zynq's page size; the driver asks the kernel ([`page_size`]).
+#[deprecated(note = "use page_size(), the kernel's page size")]
 pub const PAGE_SIZE: u64 = 4096;
+
+/// The kernel's page size (`sysconf(_SC_PAGESIZE)`): UIO maps map M at file offset
+/// M x page size. 4 KiB on the Zynq's Cortex-A9, but a kernel may use larger pages.
+pub fn page_size() -> u64 {
+    match nix::unistd::sysconf(nix::unistd::SysconfVar::PAGE_SIZE) {
+        Ok(Some(n)) if n > 0 => n as u64,
+        _ => 4096,
+    }
+}
 
 /// One register map of a UIO device (`maps/mapM`).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -32,6 +41,26 @@ pub struct UioMap {
     pub size: usize,
     /// Offset of the registers in the first page (`offset`).
     pub offset: u64,
+}
+
+impl UioMap {
+    /// Where the registers are in the mapping: (byte offset of the registers, bytes to
+    /// map, bytes of registers). Since Linux 5.x `uio_pdrv_genirq` gives a page-aligned
+    /// `addr`, the registers' place in the page as `offset`, and a `size` that already
+    /// counts that offset (rounded up to pages). Older kernels gave the unaligned `addr`,
+    /// `offset` 0 and the `reg` size: the offset is then `addr`'s place in its page. The
+    /// offset is counted once either way.
+    pub fn layout(&self, page: u64) -> (usize, usize, usize) {
+        let in_page = self.addr % page;
+        if in_page != 0 {
+            // Old layout: the mapping starts at the page below addr.
+            let start = in_page as usize;
+            (start, start + self.size, self.size)
+        } else {
+            let start = (self.offset % page) as usize;
+            (start, self.size, self.size.saturating_sub(start))
+        }
+    }
 }
 
 /// A UIO device as sysfs describes it.
@@ -58,8 +87,37 @@ fn class_dir(sysfs_root: &Path) -> PathBuf {
     sysfs_root.join("class/uio")
 }
 
-/// Every UIO device under `<sysfs_root>/class/uio`, by number.
+/// True if a UIO device's `name` is `wanted`, with or without the `@unit-address` suffix
+/// that Linux 6.10 and later add to device-tree UIO names (`harrier-core0@43c00000`).
+pub fn name_matches(name: &str, wanted: &str) -> bool {
+    name == wanted
+        || name
+            .strip_prefix(wanted)
+            .and_then(|rest| rest.strip_prefix('@'))
+            .is_some_and(|unit| {
+                !unit.is_empty() && unit.bytes().all(|b| b.is_ascii_hexdigit() || b == b',')
+            })
+}
+
+/// Every UIO device under `<sysfs_root>/class/uio`, by number. A device whose attributes
+/// cannot be read (another driver's, root-only) is left out with a debug message, so that
+/// an unrelated `/dev/uio*` never hides the harrier devices; [`list_all`] keeps the errors.
 pub fn list(sysfs_root: &Path) -> Result<Vec<UioInfo>> {
+    Ok(list_all(sysfs_root)?
+        .into_iter()
+        .filter_map(|r| match r {
+            Ok(u) => Some(u),
+            Err(e) => {
+                log::debug!("skipping a UIO device: {e}");
+                None
+            }
+        })
+        .collect())
+}
+
+/// Every UIO device under `<sysfs_root>/class/uio`, by number, each described or the
+/// error that stopped it. Fails only if the class directory cannot be read.
+pub fn list_all(sysfs_root: &Path) -> Result<Vec<Result<UioInfo>>> {
     let dir = class_dir(sysfs_root);
     let entries = std::fs::read_dir(&dir).map_err(|e| DriverError::io(&dir, e))?;
     let mut out = Vec::new();
@@ -73,10 +131,10 @@ pub fn list(sysfs_root: &Path) -> Result<Vec<UioInfo>> {
         else {
             continue;
         };
-        out.push(describe(&ent.path(), number)?);
+        out.push((number, describe(&ent.path(), number)));
     }
-    out.sort_by_key(|u| u.number);
-    Ok(out)
+    out.sort_by_key(|(n, _)| *n);
+    Ok(out.into_iter().map(|(_, r)| r).collect())
 }
 
 fn describe(dir: &Path, number: u32) -> Result<UioInfo> {
@@ -106,7 +164,7 @@ fn describe(dir: &Path, number: u32) -> Result<UioInfo> {
 pub fn find(sysfs_root: &Path, name: &str) -> Result<UioInfo> {
     list(sysfs_root)?
         .into_iter()
-        .find(|u| u.name == name)
+        .find(|u| name_matches(&u.name, name))
         .ok_or_else(|| DriverError::NotFound {
             kind: "UIO device",
             name: name.into(),
@@ -180,31 +238,30 @@ pub struct UioWindow {
 
 impl UioWindow {
     fn map(file: Arc<DevFile>, path: &Path, name: &str, m: &UioMap) -> Result<UioWindow> {
-        let start = (m.offset % PAGE_SIZE) as usize;
-        let len = start + m.size;
-        if m.size < 4 {
+        let (start, len, size) = m.layout(page_size());
+        if size < 4 {
             return Err(DriverError::Window {
                 device: name.into(),
-                size: m.size,
+                size,
                 offset: 4,
             });
         }
         let map = MmapOptions::new()
-            .offset(m.index as u64 * PAGE_SIZE)
+            .offset(m.index as u64 * page_size())
             .len(len)
             .map_raw(file.file())
             .map_err(|e| DriverError::io(path, e))?;
-        if map.as_ptr() as usize % 4 != 0 {
+        if (map.as_ptr() as usize + start) % 4 != 0 {
             return Err(DriverError::Window {
                 device: name.into(),
-                size: m.size,
+                size,
                 offset: start,
             });
         }
         Ok(UioWindow {
             map,
             start,
-            size: m.size,
+            size,
             name: name.into(),
             _file: file,
         })

@@ -85,6 +85,26 @@ impl FakeSys {
         dev
     }
 
+    /// `uioN` as `uio_pdrv_genirq` (Linux 5.x and later) shows a `reg` at `start` of
+    /// `len` bytes: `addr` the page below, `offset` the place in the page, `size` rounded
+    /// up to whole pages from the page start.
+    pub fn add_uio_reg(&self, n: u32, name: &str, start: u64, len: usize) -> PathBuf {
+        let (addr, offs) = (start & !0xFFF, start & 0xFFF);
+        let size = (offs as usize + len).div_ceil(0x1000) * 0x1000;
+        let dev = self.add_uio(n, name, addr, size);
+        let d = self.sys().join(format!("class/uio/uio{n}"));
+        Self::write(&d.join("maps/map0/offset"), &format!("{offs:#x}\n"));
+        dev
+    }
+
+    /// The PL clock as the clock framework's debugfs shows it.
+    pub fn set_clock(&self, rate_hz: u64, enable_count: u32) -> PathBuf {
+        let d = self.sys().join("kernel/debug/clk/fclk0");
+        Self::write(&d.join("clk_rate"), &format!("{rate_hz}\n"));
+        Self::write(&d.join("clk_enable_count"), &format!("{enable_count}\n"));
+        d
+    }
+
     /// A u-dma-buf buffer and its device file.
     pub fn add_udmabuf(&self, name: &str, phys: u64, size: usize, coherent: bool) -> PathBuf {
         let d = self.sys().join(format!("class/u-dma-buf/{name}"));
@@ -136,6 +156,7 @@ impl FakeSys {
             }
         }
         self.add_fpga_manager("operating");
+        self.set_clock(m.pl_clock_hz, 1);
     }
 }
 

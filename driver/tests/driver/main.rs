@@ -2,6 +2,7 @@
 //! model, fault by fault; the OS layer against a fake sysfs tree (see `os.rs` module).
 
 mod bitstreams;
+mod board_faults;
 mod faults;
 mod helpers;
 mod model_regs;

@@ -1,0 +1,163 @@
+//! Issue 8's faults a first board would hit, each through the fake sysfs tree or the
+//! device model: UIO names with a unit address, the PL checked before any register,
+//! unrelated UIO devices, unaligned `reg`.
+
+use harrier_driver::os::{uio, LinuxPlatform};
+use harrier_driver::probe::probe;
+use harrier_driver::{Board, DriverError, Manifest, Platform};
+
+use crate::helpers::*;
+
+#[test]
+fn uio_names_match_with_or_without_the_unit_address() {
+    // Linux 6.10+: /sys/class/uio/uioN/name reads "<node name>@<unit address>".
+    let fs = FakeSys::new();
+    fs.add_uio(0, "harrier-core0@43c00000", 0x43C0_0000, 0x1000);
+    fs.add_uio(1, "harrier-dma0", 0x4040_0000, 0x1_0000);
+    fs.add_uio(2, "harrier-core01@43c10000", 0x43C1_0000, 0x1000);
+    assert_eq!(uio::find(&fs.sys(), "harrier-core0").unwrap().number, 0);
+    assert_eq!(uio::find(&fs.sys(), "harrier-dma0").unwrap().number, 1);
+    // A longer name with the same prefix is another device.
+    assert_eq!(uio::find(&fs.sys(), "harrier-core01").unwrap().number, 2);
+    assert!(uio::name_matches("harrier-core0@43c00000", "harrier-core0"));
+    assert!(!uio::name_matches(
+        "harrier-core01@43c10000",
+        "harrier-core0"
+    ));
+    assert!(!uio::name_matches("harrier-core0@", "harrier-core0"));
+    assert!(!uio::name_matches("harrier-core0-x", "harrier-core0"));
+
+    // probe finds a whole manifest named the 6.10 way.
+    let m = Manifest::model(2);
+    let fs = FakeSys::new();
+    fs.add_manifest(&m);
+    for (n, c) in m.cores.iter().enumerate() {
+        for (k, (name, base)) in [(&c.core_uio, c.core_base), (&c.dma_uio, c.dma_base)]
+            .into_iter()
+            .enumerate()
+        {
+            let path = fs.sys().join(format!("class/uio/uio{}/name", 2 * n + k));
+            std::fs::write(path, format!("{name}@{base:08x}\n")).unwrap();
+        }
+    }
+    let r = probe(&fs.sys(), &fs.dev(), Some(&m));
+    assert!(r.is_complete(), "{r}");
+    let p = LinuxPlatform::with_roots(fs.sys(), fs.dev());
+    p.open_uio("harrier-dma1").unwrap();
+}
+
+/// A fake board whose core registers read the right identity (the DMA's reset never
+/// clears in a plain file, so a Board::open that reaches the registers ends in a Timeout).
+fn fake_board(m: &Manifest) -> FakeSys {
+    let fs = FakeSys::new();
+    fs.add_manifest(m);
+    fs
+}
+
+#[test]
+fn the_pl_is_checked_before_the_first_register_access() {
+    let m = Manifest::model(1);
+    // The device model: PL not programmed, then programmed with FCLK0 at 100 MHz (a
+    // common boot-image default): no register is touched either time.
+    let model = harrier_driver::DeviceModel::new(&m);
+    for (state, hz, needle) in [
+        ("unknown", m.pl_clock_hz, "state \"unknown\""),
+        ("operating", 100_000_000, "100000000 Hz"),
+    ] {
+        model.set_pl(state, hz);
+        match Board::open(&m, &model) {
+            Err(e @ DriverError::PlNotReady { .. }) => {
+                assert!(e.to_string().contains(needle), "{e}")
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(model.take_log(0).is_empty(), "a register was touched");
+        assert!(model.violations().is_empty(), "{:?}", model.violations());
+    }
+    model.set_pl("operating", 166_666_665); // the clock framework's rounding
+    Board::open(&m, &model).unwrap();
+
+    // The OS layer: the FPGA manager's state and debugfs's clk_rate / clk_enable_count.
+    let fs = fake_board(&m);
+    let p = LinuxPlatform::with_roots(fs.sys(), fs.dev());
+    let core_dev = fs.dev().join("uio0");
+    let before = std::fs::read(&core_dev).unwrap();
+    let cases: [(&str, u64, u32, &str); 4] = [
+        ("unknown", m.pl_clock_hz, 1, "harrier load"),
+        ("operating", 100_000_000, 1, "assigned-clock-rates"),
+        ("operating", m.pl_clock_hz, 0, "clk_enable_count 0"),
+        ("operating", m.pl_clock_hz, 1, ""),
+    ];
+    for (state, hz, count, needle) in cases {
+        std::fs::write(fs.sys().join("class/fpga_manager/fpga0/state"), state).unwrap();
+        fs.set_clock(hz, count);
+        let r = Board::open(&m, &p);
+        if needle.is_empty() {
+            // Past the PL check: the registers are read (and the fake's identity is 0).
+            assert!(matches!(r, Err(DriverError::Identity { .. })), "{r:?}");
+        } else {
+            match r {
+                Err(e @ DriverError::PlNotReady { .. }) => {
+                    assert!(e.to_string().contains(needle), "{e}")
+                }
+                other => panic!("{state} {hz} {count}: {other:?}"),
+            }
+        }
+        let r = probe(&fs.sys(), &fs.dev(), Some(&m));
+        assert_eq!(r.is_complete(), needle.is_empty(), "{r}");
+    }
+    assert_eq!(std::fs::read(&core_dev).unwrap(), before);
+    // No debugfs: the error says to mount it.
+    std::fs::remove_dir_all(fs.sys().join("kernel/debug")).unwrap();
+    let e = Board::open(&m, &p).unwrap_err();
+    assert!(e.to_string().contains("mount -t debugfs"), "{e}");
+}
+
+#[test]
+fn unrelated_uio_devices_do_not_fail_probe_or_open() {
+    let m = Manifest::model(1);
+    let fs = fake_board(&m);
+    // Another driver's device: no maps, and a name only root can read.
+    let other = fs.sys().join("class/uio/uio7");
+    std::fs::create_dir_all(&other).unwrap();
+    // `name` is a directory: reading it fails like an unreadable attribute.
+    std::fs::create_dir_all(other.join("name")).unwrap();
+    let r = probe(&fs.sys(), &fs.dev(), Some(&m));
+    assert!(r.is_complete(), "{r}");
+    assert_eq!(r.skipped.len(), 1, "{r}");
+    assert_eq!(uio::find(&fs.sys(), "harrier-core0").unwrap().number, 0);
+    // An unrelated device without its /dev node is no problem either.
+    fs.add_uio(9, "axi-gpio", 0x4120_0000, 0x1000);
+    std::fs::remove_file(fs.dev().join("uio9")).unwrap();
+    let r = probe(&fs.sys(), &fs.dev(), Some(&m));
+    assert!(r.is_complete(), "{r}");
+}
+
+#[test]
+fn an_unaligned_reg_counts_its_page_offset_once() {
+    let fs = FakeSys::new();
+    // reg = <0x43c00100 0x100>: addr 0x43c00000, offset 0x100, size 0x1000.
+    let dev = fs.add_uio_reg(0, "harrier-core0", 0x43C0_0100, 0x100);
+    let info = uio::find(&fs.sys(), "harrier-core0").unwrap();
+    assert_eq!(info.maps[0].layout(4096), (0x100, 0x1000, 0xF00));
+    let p = LinuxPlatform::with_roots(fs.sys(), fs.dev());
+    let h = p.open_uio("harrier-core0").unwrap();
+    assert_eq!(
+        h.regs.size(),
+        0xF00,
+        "the mapping is one page, not offset + size"
+    );
+    h.regs.write32(0, 0xC0DE_0001);
+    drop(h);
+    let bytes = std::fs::read(&dev).unwrap();
+    assert_eq!(&bytes[0x100..0x104], &0xC0DE_0001u32.to_ne_bytes());
+    // The old layout (unaligned addr, offset 0, the reg's size) maps the same registers.
+    let old = harrier_driver::os::UioMap {
+        index: 0,
+        addr: 0x43C0_0100,
+        size: 0x100,
+        offset: 0,
+    };
+    assert_eq!(old.layout(4096), (0x100, 0x200, 0x100));
+    assert!(uio::page_size() >= 4096);
+}
