@@ -4,8 +4,14 @@
 use std::fmt;
 use std::time::{Duration, Instant};
 
+use crate::dmabuf::DeviceLease;
 use crate::error::{DriverError, Result};
-use crate::hal::RegisterWindow;
+use crate::hal::{Direction, RegisterWindow};
+
+/// Alignment of MM2S source and S2MM destination addresses: the block design builds the
+/// DMA with 64-bit memory-map data (`c_m_axi_mm2s_data_width 64`) and without the data
+/// realignment engine (`c_include_mm2s_dre 0`), so PG021 requires 8-byte aligned addresses.
+pub const ADDRESS_ALIGN: u64 = 8;
 
 /// PG021 register offsets (direct register mode).
 pub mod reg {
@@ -212,8 +218,8 @@ impl DmaRegs<'_> {
     pub fn read(&self, offset: usize) -> u32 {
         self.win.read32(offset)
     }
-    /// Writes a register.
-    pub fn write(&self, offset: usize, value: u32) {
+    /// Writes a register (crate-private: the address registers take only a lease).
+    pub(crate) fn write(&self, offset: usize, value: u32) {
         self.win.write32(offset, value)
     }
     /// A channel's status.
@@ -333,9 +339,30 @@ impl AxiDma {
         Ok(())
     }
 
-    /// Arms S2MM: address, then LENGTH (the buffer size) last. Arm it before MM2S.
-    pub fn arm_s2mm(&mut self, addr: u64, len: usize) -> Result<()> {
-        self.check_length(len)?;
+    fn check_lease(&self, ch: Channel, lease: &DeviceLease<'_>, want: Direction) -> Result<u64> {
+        let addr = lease.phys_addr();
+        if lease.direction() != want || addr % ADDRESS_ALIGN != 0 {
+            return Err(DriverError::Unaligned {
+                core: self.name.clone(),
+                channel: ch,
+                addr,
+                align: ADDRESS_ALIGN,
+                reason: if lease.direction() != want {
+                    "the buffer was lent the other way"
+                } else {
+                    "not aligned to the 64-bit memory-map width (no DRE)"
+                },
+            });
+        }
+        self.check_length(lease.len())?;
+        Ok(addr)
+    }
+
+    /// Arms S2MM on a buffer lent for writing: address, then LENGTH (the whole lease)
+    /// last. Arm it before MM2S. The bytes received are [`AxiDma::s2mm_bytes`].
+    pub fn arm_s2mm(&mut self, lease: &DeviceLease<'_>) -> Result<()> {
+        let addr = self.check_lease(Channel::S2mm, lease, Direction::FromDevice)?;
+        let len = lease.len();
         let r = self.regs();
         r.write(reg::S2MM_DMASR, bits::SR_IRQ_ALL);
         r.write(reg::S2MM_DA, addr as u32);
@@ -344,9 +371,17 @@ impl AxiDma {
         Ok(())
     }
 
-    /// Starts MM2S: address, then LENGTH last (writing it starts the transfer).
-    pub fn start_mm2s(&mut self, addr: u64, len: usize) -> Result<()> {
-        self.check_length(len)?;
+    /// Starts MM2S on a lent buffer: address, then LENGTH (the whole lease) last (writing
+    /// it starts the transfer).
+    ///
+    /// ```compile_fail
+    /// # fn f(dma: &mut harrier_driver::axi_dma::AxiDma) {
+    /// dma.start_mm2s(0x1000_0000, 4096); // a raw address: refused at compile time
+    /// # }
+    /// ```
+    pub fn start_mm2s(&mut self, lease: &DeviceLease<'_>) -> Result<()> {
+        let addr = self.check_lease(Channel::Mm2s, lease, Direction::ToDevice)?;
+        let len = lease.len();
         let r = self.regs();
         r.write(reg::MM2S_DMASR, bits::SR_IRQ_ALL);
         r.write(reg::MM2S_SA, addr as u32);

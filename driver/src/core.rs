@@ -81,6 +81,8 @@ pub struct Core {
     output: DmaBuffer,
     config: Option<Config>,
     needs_recovery: bool,
+    /// A DMA reset failed (its error): the engine may still write the buffers.
+    poisoned: Option<String>,
 }
 
 /// The registers and interrupts of a core, apart from its buffers (so that a buffer can
@@ -142,6 +144,7 @@ impl Core {
             output,
             config: None,
             needs_recovery: false,
+            poisoned: None,
         };
         core.reset()?;
         Ok(core)
@@ -241,14 +244,22 @@ impl Core {
 
     /// Resets the DMA and the core, zeroes the counters and restores the configuration.
     pub fn reset(&mut self) -> Result<()> {
+        self.check_poison()?;
         self.quiesce()?;
         self.hw.harris.clear_counters();
         self.restart()
     }
 
+    /// True if a DMA reset failed: every call refuses with [`DriverError::Poisoned`]
+    /// until the PL is reset (reload the bitstream) and the core reopened.
+    pub fn is_poisoned(&self) -> bool {
+        self.poisoned.is_some()
+    }
+
     /// Recovers after a fault: soft reset of the DMA and the core, then the DMA restarted,
     /// the core re-enabled and the configuration written again. The counters are kept.
     pub fn recover(&mut self) -> Result<()> {
+        self.check_poison()?;
         self.hw.stats.recoveries += 1;
         self.quiesce()?;
         self.restart()
@@ -256,7 +267,29 @@ impl Core {
 
     fn quiesce(&mut self) -> Result<()> {
         self.needs_recovery = true;
-        self.hw.quiesce()
+        self.hw.quiesce().map_err(|e| self.poison(e))
+    }
+
+    /// After a failed DMA reset: the buffers stay poisoned for the life of this `Core`.
+    fn poison(&mut self, cause: DriverError) -> DriverError {
+        self.poisoned = Some(cause.to_string());
+        self.poison_error()
+    }
+
+    fn poison_error(&self) -> DriverError {
+        let e = DriverError::Poisoned {
+            core: self.name.clone(),
+            cause: self.poisoned.clone().unwrap_or_default(),
+        };
+        log::error!("{e}");
+        e
+    }
+
+    fn check_poison(&self) -> Result<()> {
+        match self.poisoned {
+            Some(_) => Err(self.poison_error()),
+            None => Ok(()),
+        }
     }
 
     fn restart(&mut self) -> Result<()> {
@@ -284,6 +317,7 @@ impl Core {
 
     /// [`Core::run_frame`] with the counters, the byte count and the time.
     pub fn run_frame_report(&mut self, pixels: &[u8]) -> Result<FrameReport> {
+        self.check_poison()?;
         let cfg = self.config.ok_or_else(|| DriverError::NotConfigured {
             core: self.name.clone(),
         })?;
@@ -297,7 +331,7 @@ impl Core {
             }
             Err(e) => {
                 self.hw.stats.frames_failed += 1;
-                if e.is_frame_fault() {
+                if e.is_frame_fault() && self.poisoned.is_none() {
                     log::warn!("{}: {e}; recovering", self.name);
                     if let Err(re) = self.recover() {
                         log::error!("{}: recovery failed: {re}", self.name);
@@ -319,6 +353,9 @@ impl Core {
             });
         }
         let out_len = Self::output_bytes(cfg);
+        // S2MM gets the whole buffer (PG021 leaves a packet longer than LENGTH undefined);
+        // what came is S2MM_LENGTH, checked against MAX_CORNERS + 1 records below.
+        let out_cap = self.output.size().min(self.hw.dma.max_transfer());
         self.input.write(0, pixels)?;
         self.hw.drain_interrupts()?;
         self.hw.harris.clear_done();
@@ -327,11 +364,11 @@ impl Core {
         let deadline = t0 + self.hw.options.timeout;
 
         let in_lease = self.input.lend(0, n)?;
-        let out_lease = self.output.lend(0, out_len)?;
+        let out_lease = self.output.lend_for_write(0, out_cap)?;
         // S2MM first, so that the records have somewhere to go; LENGTH last on each.
-        let mut waited = self.hw.dma.arm_s2mm(out_lease.phys_addr(), out_len);
+        let mut waited = self.hw.dma.arm_s2mm(&out_lease);
         if waited.is_ok() {
-            waited = self.hw.dma.start_mm2s(in_lease.phys_addr(), n);
+            waited = self.hw.dma.start_mm2s(&in_lease);
         }
         if waited.is_ok() {
             waited = self.hw.wait_dma(deadline);
@@ -342,9 +379,17 @@ impl Core {
         if waited.is_err() {
             // Stop the DMA before the CPU takes the buffers back.
             self.needs_recovery = true;
-            self.hw.quiesce()?;
+            if let Err(e) = self.hw.quiesce() {
+                self.poisoned = Some(e.to_string());
+                let e = DriverError::Poisoned {
+                    core: self.name.clone(),
+                    cause: e.to_string(),
+                };
+                log::error!("{e}");
+                return Err(e);
+            }
         }
-        let bytes = self.hw.dma.s2mm_bytes();
+        let bytes = self.hw.dma.s2mm_bytes().min(out_cap);
         out_lease.reclaim(bytes)?;
         in_lease.reclaim(0)?;
         waited?;
@@ -352,7 +397,7 @@ impl Core {
         if bytes > out_len {
             return Err(DriverError::Mismatch {
                 core: self.name.clone(),
-                what: "S2MM bytes above the armed length",
+                what: "S2MM bytes above MAX_CORNERS + 1 records",
                 expected: out_len as u64,
                 found: bytes as u64,
             });
@@ -412,10 +457,17 @@ impl Core {
 }
 
 impl Drop for Core {
-    /// Leaves the hardware quiet: the core disabled with its interrupt off, the DMA
-    /// stopped. The devices are then unmapped and unlocked as their handles drop.
+    /// Leaves the hardware quiet: the core disabled with its interrupt off, the DMA soft
+    /// reset (clearing RS alone leaves an armed S2MM undefined, PG021), then halted. The
+    /// devices are then unmapped and unlocked as their handles drop.
     fn drop(&mut self) {
         self.hw.harris.disable();
+        if let Err(e) = self.hw.dma.reset(self.hw.options.reset_timeout) {
+            log::error!(
+                "{}: DMA reset at close: {e}; reload the bitstream before reusing the buffers",
+                self.name
+            );
+        }
         self.hw.dma.halt();
     }
 }

@@ -31,7 +31,7 @@
 use std::fmt;
 
 use crate::error::{DriverError, Result};
-use crate::hal::DmaMemory;
+use crate::hal::{Direction, DmaMemory};
 
 /// A DMA buffer that the CPU owns.
 pub struct DmaBuffer {
@@ -92,14 +92,26 @@ impl DmaBuffer {
         self.mem.write(offset, data)
     }
 
-    /// Hands `offset..offset+len` to the device: flushes it and returns the lease, which
-    /// keeps the CPU off the whole buffer until it is reclaimed.
+    /// Hands `offset..offset+len` to the device to read (MM2S): flushes it and returns
+    /// the lease, which keeps the CPU off the whole buffer until it is reclaimed.
     pub fn lend(&mut self, offset: usize, len: usize) -> Result<DeviceLease<'_>> {
+        self.lend_dir(offset, len, Direction::ToDevice)
+    }
+
+    /// Hands `offset..offset+len` to the device to write (S2MM): invalidates it (no
+    /// dirty line may land on what the device writes) and returns the lease.
+    pub fn lend_for_write(&mut self, offset: usize, len: usize) -> Result<DeviceLease<'_>> {
+        self.lend_dir(offset, len, Direction::FromDevice)
+    }
+
+    fn lend_dir(&mut self, offset: usize, len: usize, dir: Direction) -> Result<DeviceLease<'_>> {
         self.check(offset, len)?;
-        self.mem.sync_for_device(offset, len)?;
+        self.mem.sync_for_device(offset, len, dir)?;
         Ok(DeviceLease {
             buf: self,
             offset,
+            len,
+            dir,
             reclaimed: false,
         })
     }
@@ -110,6 +122,8 @@ impl DmaBuffer {
 pub struct DeviceLease<'a> {
     buf: &'a mut DmaBuffer,
     offset: usize,
+    len: usize,
+    dir: Direction,
     reclaimed: bool,
 }
 
@@ -118,14 +132,33 @@ impl fmt::Debug for DeviceLease<'_> {
         f.debug_struct("DeviceLease")
             .field("buffer", &self.buf.name())
             .field("offset", &self.offset)
+            .field("len", &self.len)
+            .field("dir", &self.dir)
             .finish()
     }
 }
 
 impl DeviceLease<'_> {
-    /// The bus address of the lent range, for the DMA's address register.
+    /// The bus address of the lent range. Only a lease reaches the DMA's address
+    /// registers ([`crate::axi_dma::AxiDma::start_mm2s`], `arm_s2mm`): no safe function
+    /// points the engine at an arbitrary physical address.
     pub fn phys_addr(&self) -> u64 {
         self.buf.mem.phys_addr() + self.offset as u64
+    }
+
+    /// Bytes lent.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True if nothing was lent (never: a transfer is at least one byte).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Which way the device moves the data.
+    pub fn direction(&self) -> Direction {
+        self.dir
     }
 
     /// Ends the lease once the device is done: invalidates `len` bytes from the lent

@@ -207,6 +207,27 @@ pub enum DriverError {
         status: u32,
     },
 
+    /// A DMA address the engine cannot take (unaligned without DRE), or a lease of the
+    /// wrong direction.
+    ///
+    /// Fix: lend the buffer from an 8-byte aligned offset (u-dma-buf buffers are
+    /// page-aligned), MM2S with `DmaBuffer::lend`, S2MM with `DmaBuffer::lend_for_write`.
+    #[error(
+        "{core}: AXI DMA {channel} cannot take address {addr:#x}: {reason} (alignment {align})"
+    )]
+    Unaligned {
+        /// The core.
+        core: String,
+        /// The channel.
+        channel: Channel,
+        /// The lease's bus address.
+        addr: u64,
+        /// The alignment the engine needs.
+        align: u64,
+        /// What is wrong.
+        reason: &'static str,
+    },
+
     /// Something did not happen in time.
     ///
     /// Fix: a core that never finishes (check ENABLE, the clock, and that the stream
@@ -307,10 +328,12 @@ pub enum DriverError {
     ///
     /// Fix: reset the PL by loading the bitstream again (`harrier load`, which also
     /// re-applies the overlay), then reopen the core.
-    #[error("{core}: the DMA did not come out of reset and may still write its buffers; they are poisoned until the PL is reset: reload the bitstream (`harrier load`) and reopen the core")]
+    #[error("{core}: {cause}; the DMA may still write its buffers, so they are poisoned until the PL is reset: reload the bitstream (`harrier load`) and reopen the core")]
     Poisoned {
         /// The core.
         core: String,
+        /// The failed reset.
+        cause: String,
     },
 
     /// The FPGA manager did not reach the `operating` state.
@@ -325,13 +348,6 @@ pub enum DriverError {
         /// Its last state.
         state: String,
     },
-}
-
-impl DriverError {
-    /// The error of a core whose DMA reset failed earlier.
-    pub fn poisoned(core: &str) -> DriverError {
-        DriverError::Poisoned { core: core.into() }
-    }
 }
 
 impl DriverError {

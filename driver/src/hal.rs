@@ -36,6 +36,15 @@ pub trait Interrupt: Send + fmt::Debug {
     fn wait(&mut self, timeout: Duration) -> Result<Option<u32>>;
 }
 
+/// Which way a DMA transfer moves data (u-dma-buf's `sync_direction`: 1 and 2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// The device reads the buffer (MM2S).
+    ToDevice,
+    /// The device writes the buffer (S2MM).
+    FromDevice,
+}
+
 /// Physically contiguous memory that the DMA reads and writes (a u-dma-buf buffer, or a
 /// region of the model's DDR). The driver reaches it only through [`crate::DmaBuffer`],
 /// which keeps the CPU off it while the DMA owns it.
@@ -50,8 +59,11 @@ pub trait DmaMemory: Send + fmt::Debug {
     fn read(&self, offset: usize, out: &mut [u8]) -> Result<()>;
     /// Copies `data` into the buffer at `offset`.
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<()>;
-    /// Makes CPU writes in `offset..offset+len` visible to the device (cache flush).
-    fn sync_for_device(&mut self, offset: usize, len: usize) -> Result<()>;
+    /// Hands `offset..offset+len` to the device before a transfer: for
+    /// [`Direction::ToDevice`] CPU writes become visible to it (cache clean); for
+    /// [`Direction::FromDevice`] no dirty line may later overwrite what it writes (cache
+    /// invalidate), as the kernel's `dma_sync_single_for_device` does for each direction.
+    fn sync_for_device(&mut self, offset: usize, len: usize, dir: Direction) -> Result<()>;
     /// Makes device writes in `offset..offset+len` visible to the CPU (cache invalidate).
     fn sync_for_cpu(&mut self, offset: usize, len: usize) -> Result<()>;
 }

@@ -44,7 +44,7 @@ pub use crate::board::Board;
 pub use crate::core::{Core, CoreOptions, CoreStats, FrameReport, WaitMode};
 pub use crate::dmabuf::{DeviceLease, DmaBuffer};
 pub use crate::error::{DriverError, Result};
-pub use crate::hal::{DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
+pub use crate::hal::{Direction, DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
 pub use crate::harris::{Counters, Identity};
 pub use crate::manifest::{CoreEntry, Manifest};
 pub use crate::model::{DeviceModel, Fault};

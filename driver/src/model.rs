@@ -40,7 +40,7 @@ use harrier_sim::Config;
 
 use crate::axi_dma::{bits as dbits, reg as dreg, Channel, DmaFault};
 use crate::error::{DriverError, Result};
-use crate::hal::{DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
+use crate::hal::{Direction, DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
 use crate::manifest::Manifest;
 
 #[cfg(feature = "rtl")]
@@ -249,6 +249,9 @@ pub enum Fault {
     SpuriousInterrupt,
     /// The next DMA interrupt is lost (the level stays, the edge never reaches the CPU).
     MissedInterrupt,
+    /// The DMA's soft reset never completes (DMACR.Reset reads 1) until
+    /// [`DeviceModel::clear_faults`]: an AXI transaction the engine cannot finish.
+    ResetStuck,
     /// ID and VERSION read these values until [`DeviceModel::clear_faults`].
     WrongIdentity {
         /// The ID register's value.
@@ -335,6 +338,8 @@ struct Region {
     cpu_dirty: bool,
     /// Device wrote since the last sync for CPU.
     dev_dirty: bool,
+    /// The last sync for the device was for a device write (DMA_FROM_DEVICE).
+    lent_for_write: bool,
 }
 
 #[derive(Debug, Default)]
@@ -364,6 +369,7 @@ struct CoreState {
     dma_fault: Option<(Channel, DmaFault)>,
     short: Option<usize>,
     identity: Option<(u32, u32)>,
+    reset_stuck: bool,
     log: VecDeque<Access>,
     length_mask: u32,
     latency: Duration,
@@ -435,7 +441,12 @@ impl CoreState {
         match off {
             dreg::MM2S_DMACR | dreg::S2MM_DMACR => {
                 if v & dbits::CR_RESET != 0 {
-                    self.dma_reset();
+                    if self.reset_stuck {
+                        self.mm2s.cr |= dbits::CR_RESET;
+                        self.s2mm.cr |= dbits::CR_RESET;
+                    } else {
+                        self.dma_reset();
+                    }
                     return;
                 }
                 let c = self.chan(ch);
@@ -569,6 +580,12 @@ impl CoreState {
                 Some((r, off)) => {
                     r.data[off..off + n].copy_from_slice(&out[..n]);
                     r.dev_dirty = true;
+                    if !r.lent_for_write {
+                        let name = r.name.clone();
+                        d.violations.push(format!(
+                            "S2MM wrote {name} without a sync for the device in the device-write direction"
+                        ));
+                    }
                 }
             }
         }
@@ -713,6 +730,7 @@ impl DeviceModel {
                         data: vec![0; size],
                         cpu_dirty: false,
                         dev_dirty: false,
+                        lent_for_write: false,
                     });
                     phys += (size as u64).div_ceil(0x1000) * 0x1000;
                 }
@@ -729,6 +747,7 @@ impl DeviceModel {
                         dma_fault: None,
                         short: None,
                         identity: None,
+                        reset_stuck: false,
                         log: VecDeque::new(),
                         length_mask: ((1u64 << e.dma_length_bits) - 1) as u32,
                         latency: Duration::from_micros(200),
@@ -772,6 +791,7 @@ impl DeviceModel {
             Fault::SpuriousInterrupt => st.irq[0].spurious = true,
             Fault::MissedInterrupt => st.irq[0].suppress = true,
             Fault::WrongIdentity { id, version } => st.identity = Some((id, version)),
+            Fault::ResetStuck => st.reset_stuck = true,
         });
     }
 
@@ -781,6 +801,10 @@ impl DeviceModel {
             st.dma_fault = None;
             st.short = None;
             st.identity = None;
+            if st.reset_stuck {
+                st.reset_stuck = false;
+                st.dma_reset();
+            }
             st.irq[0].spurious = false;
             st.irq[0].suppress = false;
         });
@@ -1091,13 +1115,19 @@ impl DmaMemory for ModelBuffer {
         Ok(())
     }
 
-    fn sync_for_device(&mut self, _offset: usize, _len: usize) -> Result<()> {
-        self.region(&mut lock(&self.ddr)).cpu_dirty = false;
+    fn sync_for_device(&mut self, _offset: usize, _len: usize, dir: Direction) -> Result<()> {
+        let mut d = lock(&self.ddr);
+        let r = self.region(&mut d);
+        r.cpu_dirty = false;
+        r.lent_for_write = dir == Direction::FromDevice;
         Ok(())
     }
 
     fn sync_for_cpu(&mut self, _offset: usize, _len: usize) -> Result<()> {
-        self.region(&mut lock(&self.ddr)).dev_dirty = false;
+        let mut d = lock(&self.ddr);
+        let r = self.region(&mut d);
+        r.dev_dirty = false;
+        r.lent_for_write = false;
         Ok(())
     }
 }

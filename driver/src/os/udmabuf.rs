@@ -1,7 +1,11 @@
 //! u-dma-buf buffers: physical address and size from sysfs, the buffer mapped from
 //! `/dev/<name>`, cache maintenance by ioctl (u-dma-buf 4.7 and later: no string on the
 //! hot path) or, where the ioctl is not there, through the sysfs `sync_*` attributes.
-//! Cached with explicit sync is the fast path; `O_SYNC` (uncached) the fallback.
+//! Cached with explicit sync is the fast path; the fallback is `O_SYNC` with u-dma-buf's
+//! `sync_mode` 2, a write-combining mapping (Normal non-cacheable on ARM: unaligned
+//! copies work, writes are buffered) with a barrier before each transfer. A plain
+//! `O_SYNC` mapping is strongly ordered on ARM: every byte is a bus access, and an
+//! unaligned `memcpy` takes an alignment fault.
 
 use std::fs::{File, OpenOptions};
 use std::os::fd::AsRawFd;
@@ -13,7 +17,31 @@ use nix::fcntl::{Flock, FlockArg, OFlag};
 
 use super::sysfs::{read_attr, read_hex, read_int, write_attr};
 use crate::error::{DriverError, Result};
-use crate::hal::DmaMemory;
+use crate::hal::{Direction, DmaMemory};
+
+/// u-dma-buf's `sync_mode` for write-combine under `O_SYNC`.
+pub const SYNC_MODE_WRITE_COMBINE: u32 = 2;
+
+/// A full data synchronisation barrier: the CPU's buffered (write-combined) stores reach
+/// memory before the following register write starts the DMA, and the DMA's writes are
+/// seen by loads after the completion was read. Linux's `wmb()`/`rmb()` on ARMv7.
+pub fn dma_barrier() {
+    #[cfg(target_arch = "arm")]
+    // SAFETY: `dsb sy` only waits for outstanding memory accesses; it reads and writes
+    // no register or memory of the program.
+    unsafe {
+        std::arch::asm!("dsb sy", options(nostack, preserves_flags))
+    };
+    #[cfg(not(target_arch = "arm"))]
+    std::sync::atomic::fence(std::sync::atomic::Ordering::SeqCst);
+}
+
+/// True if a refused sync ioctl means "no such ioctl here" (u-dma-buf before 4.7, a plain
+/// file; ENOSYS under qemu-user) and the sysfs attributes should be used. Any other
+/// error (EINVAL: a bad offset or size) is a real error, not a missing ioctl.
+pub fn ioctl_missing(e: nix::errno::Errno) -> bool {
+    matches!(e, nix::errno::Errno::ENOTTY | nix::errno::Errno::ENOSYS)
+}
 
 /// How the CPU maps a buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -21,7 +49,8 @@ pub enum CacheMode {
     /// Cached mapping, flushed and invalidated around each transfer (fast).
     #[default]
     Cached,
-    /// `O_SYNC`: uncached, no sync needed (5-14x slower CPU access on the Zynq).
+    /// `O_SYNC` with `sync_mode` = 2: uncached, write-combining; a barrier (ARM `dsb`)
+    /// instead of cache maintenance around each transfer.
     Uncached,
 }
 
@@ -127,6 +156,11 @@ impl UdmaBuf {
         let mut opts = OpenOptions::new();
         opts.read(true).write(true);
         if mode == CacheMode::Uncached {
+            // sync_mode is read at open: write-combine instead of strongly ordered.
+            write_attr(
+                &info.sysfs.join("sync_mode"),
+                &SYNC_MODE_WRITE_COMBINE.to_string(),
+            )?;
             opts.custom_flags(OFlag::O_SYNC.bits());
         }
         let file = opts.open(&path).map_err(|e| DriverError::io(&path, e))?;
@@ -177,6 +211,10 @@ impl UdmaBuf {
     /// u-dma-buf's manual sync: the ioctl, or `sync_offset`, `sync_size`,
     /// `sync_direction`, then `sync_for_cpu` or `sync_for_device` in sysfs.
     fn sync(&mut self, offset: usize, len: usize, direction: u32, attr: &str) -> Result<()> {
+        if self.mode == CacheMode::Uncached {
+            dma_barrier();
+            return Ok(());
+        }
         if !self.needs_sync() || len == 0 {
             return Ok(());
         }
@@ -195,12 +233,7 @@ impl UdmaBuf {
             };
             match r {
                 Ok(_) => return Ok(()),
-                // ENOTTY: no such ioctl (u-dma-buf < 4.7, a plain file); ENOSYS: qemu-user.
-                Err(
-                    nix::errno::Errno::ENOTTY
-                    | nix::errno::Errno::EINVAL
-                    | nix::errno::Errno::ENOSYS,
-                ) => {
+                Err(e) if ioctl_missing(e) => {
                     log::debug!(
                         "{}: no sync ioctl (u-dma-buf < 4.7?), using sysfs",
                         self.info.name
@@ -277,8 +310,12 @@ impl DmaMemory for UdmaBuf {
         Ok(())
     }
 
-    fn sync_for_device(&mut self, offset: usize, len: usize) -> Result<()> {
-        self.sync(offset, len, 1, "sync_for_device")
+    fn sync_for_device(&mut self, offset: usize, len: usize, dir: Direction) -> Result<()> {
+        let direction = match dir {
+            Direction::ToDevice => 1,
+            Direction::FromDevice => 2,
+        };
+        self.sync(offset, len, direction, "sync_for_device")
     }
 
     fn sync_for_cpu(&mut self, offset: usize, len: usize) -> Result<()> {

@@ -161,3 +161,129 @@ fn an_unaligned_reg_counts_its_page_offset_once() {
     assert_eq!(old.layout(4096), (0x100, 0x200, 0x100));
     assert!(uio::page_size() >= 4096);
 }
+
+#[test]
+fn the_uncached_fallback_is_write_combine_and_einval_is_an_error() {
+    use harrier_driver::os::udmabuf::{self, ioctl_missing};
+    use harrier_driver::os::{CacheMode, UdmaBuf};
+    use harrier_driver::{Direction, DmaMemory};
+    let fs = FakeSys::new();
+    let sys = fs.add_udmabuf("harrier-out0", 0x3F00_0000, 1 << 16, false);
+    let info = udmabuf::find(&fs.sys(), "harrier-out0").unwrap();
+    // O_SYNC alone is strongly ordered on ARM: sync_mode 2 (write-combine) first.
+    let mut u = UdmaBuf::open(info.clone(), &fs.dev(), CacheMode::Uncached).unwrap();
+    assert_eq!(read(sys.join("sync_mode")), "2");
+    u.write(3, b"unaligned").unwrap();
+    u.sync_for_device(0, 64, Direction::ToDevice).unwrap(); // a barrier, no sysfs sync
+    assert_eq!(read(sys.join("sync_for_device")), "0");
+    drop(u);
+    // S2MM's pre-sync goes in the device-write direction (DMA_FROM_DEVICE = 2).
+    let mut c = UdmaBuf::open(info, &fs.dev(), CacheMode::Cached).unwrap();
+    c.sync_for_device(0, 64, Direction::FromDevice).unwrap();
+    assert_eq!(read(sys.join("sync_direction")), "2");
+    assert_eq!(read(sys.join("sync_for_device")), "1");
+    // Only "no such ioctl" falls back to sysfs; EINVAL (a bad range) is an error.
+    assert!(ioctl_missing(nix::errno::Errno::ENOTTY));
+    assert!(ioctl_missing(nix::errno::Errno::ENOSYS));
+    assert!(!ioctl_missing(nix::errno::Errno::EINVAL));
+    assert!(!ioctl_missing(nix::errno::Errno::EFAULT));
+}
+
+#[test]
+fn s2mm_is_lent_for_writing_and_armed_with_the_buffers_capacity() {
+    use harrier_driver::model::Device;
+    use harrier_sim::Config;
+    let cfg = Config::new(64, 48).with_max_corners(2);
+    let (mut core, m) = one_core(fast(), &cfg);
+    m.take_log(0);
+    let px = squares(64, 48, 0);
+    let got = core.run_frame_report(&px).unwrap();
+    let s2mm_len = m
+        .take_log(0)
+        .into_iter()
+        .find(|a| a.write && a.device == Device::Dma && a.offset == 0x58)
+        .unwrap()
+        .value;
+    assert_eq!(s2mm_len as usize, Manifest::model(1).cores[0].output_bytes);
+    // Records decoded from what was received: S2MM_LENGTH, not the armed length.
+    assert_eq!(got.s2mm_bytes, 16 * (got.records.corners.len() + 1));
+    assert!(m.violations().is_empty(), "{:?}", m.violations());
+}
+
+#[test]
+fn dma_addresses_come_from_leases_and_must_be_aligned() {
+    use harrier_driver::axi_dma::AxiDma;
+    use harrier_driver::DmaBuffer;
+    let m = Manifest::model(1);
+    let model = harrier_driver::DeviceModel::new(&m);
+    let dev = model.open_uio("harrier-dma0").unwrap();
+    let mut dma = AxiDma::new("core0", dev.regs, 23).unwrap();
+    let mut buf = DmaBuffer::new(model.open_buffer("harrier-in0").unwrap());
+    let lease = buf.lend(4, 64).unwrap();
+    match dma.start_mm2s(&lease) {
+        Err(e @ DriverError::Unaligned { .. }) => {
+            assert!(e.to_string().contains("0x10000004"), "{e}")
+        }
+        other => panic!("{other:?}"),
+    }
+    lease.reclaim(0).unwrap();
+    // A buffer lent for reading cannot be an S2MM destination.
+    let lease = buf.lend(0, 64).unwrap();
+    assert!(matches!(
+        dma.arm_s2mm(&lease),
+        Err(DriverError::Unaligned { .. })
+    ));
+    lease.reclaim(0).unwrap();
+    let lease = buf.lend_for_write(0, 64).unwrap();
+    dma.arm_s2mm(&lease).unwrap(); // aligned, lent for writing: accepted
+    lease.reclaim(0).unwrap();
+}
+
+#[test]
+fn closing_a_core_soft_resets_its_dma() {
+    use harrier_driver::model::Device;
+    let (mut board, m) = Board::open_model(1).unwrap();
+    let core = board.take_core(0).unwrap();
+    m.take_log(0);
+    drop(core);
+    let log = m.take_log(0);
+    assert!(
+        log.iter()
+            .any(|a| a.write && a.device == Device::Dma && a.offset == 0 && a.value & 4 != 0),
+        "no DMACR.Reset write at close: {log:?}"
+    );
+    assert!(m.open_devices().is_empty());
+}
+
+#[test]
+fn a_failed_reset_poisons_the_buffers_until_the_pl_is_reset() {
+    use harrier_driver::Fault;
+    use harrier_sim::Config;
+    let cfg = Config::new(64, 48);
+    let (mut core, m) = one_core(fast(), &cfg);
+    let px = squares(64, 48, 0);
+    m.inject(0, Fault::CoreHang);
+    m.inject(0, Fault::ResetStuck);
+    let e = core.run_frame(&px).unwrap_err();
+    assert!(matches!(e, DriverError::Poisoned { .. }), "{e:?}");
+    let text = e.to_string();
+    assert!(
+        text.contains("soft reset") && text.contains("harrier load"),
+        "{text}"
+    );
+    assert!(core.is_poisoned());
+    // Every later call refuses, even once the engine would reset again.
+    m.clear_faults(0);
+    for r in [
+        core.run_frame(&px).map(|_| ()),
+        core.reset(),
+        core.recover(),
+    ] {
+        assert!(matches!(r, Err(DriverError::Poisoned { .. })), "{r:?}");
+    }
+    // Reopened (after the PL reset that a reload does), the core runs.
+    drop(core);
+    let mut core = harrier_driver::Core::open(&Manifest::model(1).cores[0], &m, fast()).unwrap();
+    core.configure(&cfg).unwrap();
+    core.run_frame(&px).unwrap();
+}

@@ -133,9 +133,9 @@ fn a_short_s2mm_transfer_is_rejected_by_the_decoder() {
 }
 
 #[test]
-fn a_core_that_overflows_its_corner_cap_is_stopped_by_the_dma() {
-    // MAX_CORNERS = 2: the driver arms S2MM for 3 records; a core that ignores the cap
-    // sends more, and the DMA flags a packet longer than LENGTH.
+fn a_core_that_overflows_its_corner_cap_is_caught_by_the_received_length() {
+    // MAX_CORNERS = 2: S2MM is armed with the whole buffer; a core that ignores the cap
+    // sends more than 3 records, and S2MM_LENGTH says so.
     let c = cfg().with_max_corners(2);
     let px = squares(W, H, 3);
     let all = model::run_frame(&px, &cfg(), 0);
@@ -153,12 +153,10 @@ fn a_core_that_overflows_its_corner_cap_is_stopped_by_the_dma() {
 
     m.inject(0, Fault::CornerOverflow);
     match core.run_frame(&px) {
-        Err(DriverError::Dma {
-            channel: Channel::S2mm,
-            fault: DmaFault::Internal,
-            ..
-        }) => {}
-        other => panic!("expected an S2MM internal error, got {other:?}"),
+        Err(DriverError::Mismatch {
+            expected, found, ..
+        }) => assert_eq!((expected, found), (48, 16 * (all.corners.len() as u64 + 1))),
+        other => panic!("expected the received length refused, got {other:?}"),
     }
     let frames = core.counters().frames;
     let next = core.run_frame(&px).unwrap();

@@ -110,9 +110,11 @@ fn the_driver_arms_s2mm_before_mm2s_and_writes_length_last() {
     assert!(pos(dreg::S2MM_LENGTH) < pos(dreg::MM2S_SA));
     assert!(pos(dreg::MM2S_SA) < pos(dreg::MM2S_LENGTH));
     assert_eq!(w[pos(dreg::MM2S_LENGTH)].1, 64 * 48);
+    // S2MM is armed with the output buffer's capacity, not the expected record bytes
+    // (PG021: a packet longer than LENGTH is undefined).
     assert_eq!(
         w[pos(dreg::S2MM_LENGTH)].1 as usize,
-        16 * (harrier_sim::spec::DEFAULT_MAX_CORNERS as usize + 1)
+        harrier_driver::Manifest::model(1).cores[0].output_bytes
     );
     // No transfer register is written after MM2S_LENGTH except interrupt acknowledges.
     let after: Vec<_> = w[pos(dreg::MM2S_LENGTH) + 1..]

@@ -117,7 +117,8 @@ fn u_dma_buf_buffers_map_and_sync_through_sysfs() {
         Err(DriverError::BufferTooSmall { .. })
     ));
     assert_eq!(b.sync_path(), SyncPath::Ioctl, "the ioctl is tried first");
-    b.sync_for_device(64, 4096).unwrap();
+    b.sync_for_device(64, 4096, harrier_driver::Direction::ToDevice)
+        .unwrap();
     // A plain file refuses the ioctl (ENOTTY; qemu-user: ENOSYS): sysfs takes over.
     assert_eq!(b.sync_path(), SyncPath::Sysfs);
     assert_eq!(read(sys.join("sync_offset")), "64");
@@ -193,8 +194,8 @@ fn the_board_opens_through_the_os_layer_and_checks_identity() {
     }
     std::fs::write(&core0, &regs).unwrap();
     match Board::open(&m, &p) {
-        Err(DriverError::Timeout { waiting_for, .. }) => {
-            assert!(waiting_for.contains("soft reset"), "{waiting_for}")
+        Err(DriverError::Poisoned { cause, .. }) => {
+            assert!(cause.contains("soft reset"), "{cause}")
         }
         other => panic!("{other:?}"),
     }
