@@ -6,8 +6,12 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use nix::fcntl::{Flock, FlockArg};
+
 use crate::error::{DriverError, Result};
+use crate::manifest::Manifest;
 use crate::os::sysfs::{read_attr, write_attr};
+use crate::os::{udmabuf, uio};
 
 /// The configuration sync word as it stands in a `.bit` file.
 pub const SYNC_WORD: [u8; 4] = [0xAA, 0x99, 0x55, 0x66];
@@ -135,8 +139,16 @@ pub fn bit_to_bin(data: &[u8]) -> std::result::Result<Vec<u8>, String> {
         .collect())
 }
 
-fn find(hay: &[u8], needle: &[u8]) -> bool {
-    hay.windows(needle.len()).any(|w| w == needle)
+/// Bytes of the `.bin` the Zynq FPGA manager searches for the sync word: its
+/// `initial_header_size` (drivers/fpga/zynq-fpga.c: 128), at 4-byte aligned offsets
+/// (`zynq_fpga_has_sync` steps a word at a time).
+pub const SYNC_WINDOW: usize = 128;
+
+/// True if `word` is at a 4-aligned offset in the first [`SYNC_WINDOW`] bytes.
+fn has_sync(bytes: &[u8], word: [u8; 4]) -> bool {
+    bytes[..bytes.len().min(SYNC_WINDOW)]
+        .chunks_exact(4)
+        .any(|w| w == word)
 }
 
 /// Reads a bitstream and returns the `.bin` bytes the manager wants, and the `.bit`
@@ -145,26 +157,31 @@ pub fn prepare(path: &Path) -> Result<(Vec<u8>, Option<BitHeader>)> {
     let bytes = std::fs::read(path).map_err(|e| DriverError::io(path, e))?;
     if bytes.starts_with(&[0x00, 0x09, 0x0F, 0xF0]) {
         let (header, data) = parse_bit(&bytes).map_err(|m| bad(path, m))?;
-        if !find(&data[..data.len().min(1024)], &SYNC_WORD) {
-            return Err(bad(path, "no sync word in the configuration data"));
+        if !has_sync(data, SYNC_WORD) {
+            return Err(bad(
+                path,
+                "no sync word in the first 128 bytes of the configuration data (the kernel looks no further)",
+            ));
         }
         let bin = bit_to_bin(data).map_err(|m| bad(path, m))?;
         return Ok((bin, Some(header)));
     }
-    let head = &bytes[..bytes.len().min(1024)];
     let swapped = [SYNC_WORD[3], SYNC_WORD[2], SYNC_WORD[1], SYNC_WORD[0]];
     if bytes.len() % 4 != 0 || bytes.is_empty() {
         return Err(bad(path, "a .bin must be whole 32-bit words"));
     }
-    if find(head, &swapped) {
+    if has_sync(&bytes, swapped) {
         Ok((bytes, None))
-    } else if find(head, &SYNC_WORD) {
+    } else if has_sync(&bytes, SYNC_WORD) {
         Err(bad(
             path,
             "the words are not byte-swapped (a raw .bit body?): give the .bit, or `bootgen -process_bitstream bin`",
         ))
     } else {
-        Err(bad(path, "neither a .bit nor a .bin (no sync word)"))
+        Err(bad(
+            path,
+            "neither a .bit nor a .bin (no sync word in the first 128 bytes, where the kernel looks)",
+        ))
     }
 }
 
@@ -263,22 +280,98 @@ pub fn load_with_timeout(
     }
 }
 
-/// Applies a device-tree overlay through configfs (`<configfs>/device-tree/overlays/<name>`)
-/// so that the UIO and u-dma-buf nodes appear, and checks its `status` (`applied`).
-/// `configfs` is usually `/sys/kernel/config`.
-pub fn apply_overlay(configfs: &Path, name: &str, dtbo: &Path) -> Result<()> {
+/// The file operations the overlay lifecycle needs, so that it runs against the kernel's
+/// configfs ([`RealFs`]) or a fake with the same rules in tests. configfs differs from a
+/// plain folder: `mkdir` creates the attributes, `rmdir` removes a non-empty item (and
+/// with it the overlay), a binary attribute is taken when the file is closed.
+pub trait OverlayFs {
+    /// `mkdir`.
+    fn mkdir(&self, path: &Path) -> std::io::Result<()>;
+    /// `rmdir` (not a recursive delete: configfs refuses to unlink attributes).
+    fn rmdir(&self, path: &Path) -> std::io::Result<()>;
+    /// Reads a whole attribute.
+    fn read(&self, path: &Path) -> std::io::Result<Vec<u8>>;
+    /// Writes a whole attribute in one open/write/close.
+    fn write(&self, path: &Path, data: &[u8]) -> std::io::Result<()>;
+    /// True if the path is a directory.
+    fn is_dir(&self, path: &Path) -> bool;
+}
+
+/// The real file system.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RealFs;
+
+impl OverlayFs for RealFs {
+    fn mkdir(&self, path: &Path) -> std::io::Result<()> {
+        std::fs::create_dir(path)
+    }
+    fn rmdir(&self, path: &Path) -> std::io::Result<()> {
+        std::fs::remove_dir(path)
+    }
+    fn read(&self, path: &Path) -> std::io::Result<Vec<u8>> {
+        std::fs::read(path)
+    }
+    fn write(&self, path: &Path, data: &[u8]) -> std::io::Result<()> {
+        std::fs::write(path, data)
+    }
+    fn is_dir(&self, path: &Path) -> bool {
+        path.is_dir()
+    }
+}
+
+/// The configfs overlay directory, or an error that names the two kernel interfaces.
+fn overlays_dir(fs: &dyn OverlayFs, configfs: &Path, name: &str) -> Result<PathBuf> {
     let base = configfs.join("device-tree/overlays");
-    if !base.is_dir() {
+    if !fs.is_dir(&base) {
         return Err(DriverError::NotFound {
-            kind: "configfs overlay directory (mount configfs; kernel with CONFIG_OF_OVERLAY)",
+            kind: "configfs overlay directory (mount -t configfs none /sys/kernel/config; a kernel with CONFIG_OF_OVERLAY and either linux-xlnx's CONFIG_OF_CONFIGFS or the dtbocfg module on mainline)",
             name: name.into(),
             root: base,
         });
     }
-    let dir = base.join(name);
-    if !dir.is_dir() {
-        std::fs::create_dir(&dir).map_err(|e| DriverError::io(&dir, e))?;
+    Ok(base)
+}
+
+/// Status of an applied overlay: linux-xlnx's configfs says `applied`, dtbocfg `1`.
+fn is_applied(status: &str) -> bool {
+    status == "applied" || status == "1"
+}
+
+/// Removes the overlay `<configfs>/device-tree/overlays/<name>` if it is there (its
+/// devices go with it). True if there was one.
+pub fn remove_overlay(configfs: &Path, name: &str) -> Result<bool> {
+    remove_overlay_in(&RealFs, configfs, name)
+}
+
+/// [`remove_overlay`] on another [`OverlayFs`].
+pub fn remove_overlay_in(fs: &dyn OverlayFs, configfs: &Path, name: &str) -> Result<bool> {
+    let dir = overlays_dir(fs, configfs, name)?.join(name);
+    if !fs.is_dir(&dir) {
+        return Ok(false);
     }
+    fs.rmdir(&dir).map_err(|e| DriverError::io(&dir, e))?;
+    Ok(true)
+}
+
+/// Applies a device-tree overlay through configfs (`<configfs>/device-tree/overlays/<name>`)
+/// so that the UIO and u-dma-buf nodes appear, and checks its `status`. The directory
+/// must not exist: a configfs item whose `dtbo` was set is never reused (the kernel
+/// refuses a second `dtbo`); remove the old overlay first ([`remove_overlay`], which
+/// `harrier load` does). Works with linux-xlnx's `CONFIG_OF_CONFIGFS` (applied when
+/// `dtbo` is written) and with dtbocfg (applied when `status` is set to 1).
+/// `configfs` is usually `/sys/kernel/config`.
+pub fn apply_overlay(configfs: &Path, name: &str, dtbo: &Path) -> Result<()> {
+    apply_overlay_in(&RealFs, configfs, name, dtbo)
+}
+
+/// [`apply_overlay`] on another [`OverlayFs`].
+pub fn apply_overlay_in(
+    fs: &dyn OverlayFs,
+    configfs: &Path,
+    name: &str,
+    dtbo: &Path,
+) -> Result<()> {
+    let dir = overlays_dir(fs, configfs, name)?.join(name);
     let blob = std::fs::read(dtbo).map_err(|e| DriverError::io(dtbo, e))?;
     if !blob.starts_with(&[0xD0, 0x0D, 0xFE, 0xED]) {
         return Err(bad(
@@ -286,11 +379,115 @@ pub fn apply_overlay(configfs: &Path, name: &str, dtbo: &Path) -> Result<()> {
             "not a device-tree blob (compile the .dtso with dtc -@ -I dts -O dtb)",
         ));
     }
+    if fs.is_dir(&dir) {
+        return Err(DriverError::Overlay {
+            status: "present already: remove it first (`harrier load` does; or rmdir it)".into(),
+            dir,
+        });
+    }
+    fs.mkdir(&dir).map_err(|e| DriverError::io(&dir, e))?;
     let target = dir.join("dtbo");
-    std::fs::write(&target, &blob).map_err(|e| DriverError::io(&target, e))?;
-    let status = read_attr(&dir.join("status"))?;
-    if status != "applied" {
+    fs.write(&target, &blob)
+        .map_err(|e| DriverError::io(&target, e))?;
+    let status_path = dir.join("status");
+    let read_status = || -> Result<String> {
+        fs.read(&status_path)
+            .map(|b| String::from_utf8_lossy(&b).trim().to_string())
+            .map_err(|e| DriverError::io(&status_path, e))
+    };
+    let mut status = read_status()?;
+    if status == "0" {
+        // dtbocfg keeps the blob until told to apply it.
+        fs.write(&status_path, b"1")
+            .map_err(|e| DriverError::io(&status_path, e))?;
+        status = read_status()?;
+    }
+    if !is_applied(&status) {
         return Err(DriverError::Overlay { dir, status });
     }
     Ok(())
+}
+
+/// Refuses if any device of the harrier overlay is open in any process: each UIO device
+/// and u-dma-buf buffer of the manifest (without one: every device named `harrier*`) is
+/// locked as [`crate::Core`] locks it, and released at once. Reprogramming the PL under
+/// an open `Core` pulls its registers and buffers from under armed DMAs.
+pub fn check_no_users(
+    sysfs_root: &Path,
+    dev_root: &Path,
+    manifest: Option<&Manifest>,
+) -> Result<()> {
+    let ours = |name: &str| match manifest {
+        Some(m) => m.cores.iter().any(|c| {
+            uio::name_matches(name, &c.core_uio)
+                || uio::name_matches(name, &c.dma_uio)
+                || name == c.input_buffer
+                || name == c.output_buffer
+        }),
+        None => name.starts_with("harrier"),
+    };
+    let mut devices: Vec<(String, PathBuf)> = Vec::new();
+    if sysfs_root.join("class/uio").is_dir() {
+        for u in uio::list(sysfs_root)? {
+            if ours(&u.name) {
+                devices.push((u.name.clone(), u.dev_path(dev_root)));
+            }
+        }
+    }
+    for b in udmabuf::list(sysfs_root)? {
+        if ours(&b.name) {
+            devices.push((b.name.clone(), dev_root.join(&b.name)));
+        }
+    }
+    for (name, path) in devices {
+        let Ok(file) = std::fs::File::open(&path) else {
+            continue; // no device file: nobody can have it open
+        };
+        match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
+            Ok(_) => {}
+            Err((_, nix::errno::Errno::EWOULDBLOCK)) => {
+                return Err(DriverError::Busy {
+                    name: format!(
+                        "{name} ({}): a harrier core is open; stop the program that drives it before reprogramming the PL",
+                        path.display()
+                    ),
+                })
+            }
+            Err((_, e)) => return Err(DriverError::io(&path, e.into())),
+        }
+    }
+    Ok(())
+}
+
+/// What `harrier load` does with an overlay.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OverlayPlan {
+    /// configfs mount (`/sys/kernel/config`).
+    pub configfs: PathBuf,
+    /// The overlay's directory name (`harrier`).
+    pub name: String,
+    /// The compiled overlay to apply after loading, if any.
+    pub dtbo: Option<PathBuf>,
+}
+
+/// The whole reload: refuse while a core is open ([`check_no_users`]), remove the old
+/// overlay (its UIO and u-dma-buf devices go), program the PL, apply the overlay in a
+/// fresh configfs directory.
+pub fn reload(
+    fs: &dyn OverlayFs,
+    paths: &FpgaPaths,
+    dev_root: &Path,
+    overlay: &OverlayPlan,
+    manifest: Option<&Manifest>,
+    bitstream: &Path,
+) -> Result<LoadReport> {
+    check_no_users(&paths.sysfs_root, dev_root, manifest)?;
+    if fs.is_dir(&overlay.configfs.join("device-tree/overlays")) || overlay.dtbo.is_some() {
+        remove_overlay_in(fs, &overlay.configfs, &overlay.name)?;
+    }
+    let report = load(paths, bitstream)?;
+    if let Some(dtbo) = &overlay.dtbo {
+        apply_overlay_in(fs, &overlay.configfs, &overlay.name, dtbo)?;
+    }
+    Ok(report)
 }

@@ -39,6 +39,7 @@ pub mod manifest;
 pub mod model;
 pub mod os;
 pub mod probe;
+pub mod selftest;
 
 pub use crate::board::Board;
 pub use crate::core::{Core, CoreOptions, CoreStats, FrameReport, WaitMode};

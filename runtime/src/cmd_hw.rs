@@ -1,33 +1,54 @@
-//! `harrier probe` and `harrier load`: the hardware helpers (the driver does the work).
+//! `harrier probe`, `harrier load` and `harrier selftest`: the hardware helpers (the
+//! driver does the work).
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 
-use harrier_driver::fpga::FpgaPaths;
-use harrier_driver::Manifest;
+use harrier_driver::fpga::{FpgaPaths, OverlayPlan, RealFs};
+use harrier_driver::os::{LinuxPlatform, PlPaths};
+use harrier_driver::{selftest, Board, Manifest};
 
+/// Where the driver looks on a Zynq (the roots are options so that a fake tree can stand in).
 #[derive(clap::Args, Debug)]
-pub struct ProbeArgs {
-    /// The bitstream manifest to check the devices against.
-    #[arg(long)]
-    pub manifest: Option<PathBuf>,
+pub struct Roots {
     /// The sysfs root.
     #[arg(long, default_value = "/sys")]
     pub sysfs: PathBuf,
     /// The device root.
     #[arg(long, default_value = "/dev")]
     pub dev: PathBuf,
+    /// The debugfs root, where the PL clock's rate is read (`clk/fclk0/clk_rate`).
+    #[arg(long, default_value = "/sys/kernel/debug")]
+    pub debugfs: PathBuf,
+}
+
+impl Roots {
+    fn pl(&self) -> PlPaths {
+        PlPaths {
+            debugfs_root: self.debugfs.clone(),
+            ..PlPaths::under(&self.sysfs)
+        }
+    }
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ProbeArgs {
+    /// The bitstream manifest to check the devices against.
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+    #[command(flatten)]
+    pub roots: Roots,
+}
+
+fn load_manifest(p: &PathBuf) -> Result<Manifest> {
+    Manifest::load(p).with_context(|| format!("cannot use manifest {}", p.display()))
 }
 
 pub fn probe(args: &ProbeArgs) -> Result<()> {
-    let manifest = match &args.manifest {
-        Some(p) => Some(
-            Manifest::load(p).with_context(|| format!("cannot use manifest {}", p.display()))?,
-        ),
-        None => None,
-    };
-    let report = harrier_driver::probe::probe(&args.sysfs, &args.dev, manifest.as_ref());
+    let manifest = args.manifest.as_ref().map(load_manifest).transpose()?;
+    let report =
+        harrier_driver::probe::probe_with(&args.roots.pl(), &args.roots.dev, manifest.as_ref());
     println!("{report}");
     if !report.is_complete() {
         bail!(
@@ -50,9 +71,25 @@ pub struct LoadArgs {
     /// The sysfs root.
     #[arg(long, default_value = "/sys")]
     pub sysfs: PathBuf,
+    /// The device root (to check that no core is open).
+    #[arg(long, default_value = "/dev")]
+    pub dev: PathBuf,
     /// Where the kernel's firmware loader looks.
     #[arg(long, default_value = "/lib/firmware")]
     pub firmware_dir: PathBuf,
+    /// The compiled overlay to apply after loading (the old one is removed first).
+    #[arg(long)]
+    pub overlay: Option<PathBuf>,
+    /// The configfs mount.
+    #[arg(long, default_value = "/sys/kernel/config")]
+    pub configfs: PathBuf,
+    /// The overlay's configfs directory name.
+    #[arg(long, default_value = "harrier")]
+    pub overlay_name: String,
+    /// The manifest whose devices must be closed before reprogramming (default: every
+    /// `harrier*` device).
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
 }
 
 pub fn load(args: &LoadArgs) -> Result<()> {
@@ -61,8 +98,62 @@ pub fn load(args: &LoadArgs) -> Result<()> {
         firmware_dir: args.firmware_dir.clone(),
         manager: args.manager.clone(),
     };
-    let report = harrier_driver::fpga::load(&paths, &args.bitstream)
-        .with_context(|| format!("cannot load {}", args.bitstream.display()))?;
+    let manifest = args.manifest.as_ref().map(load_manifest).transpose()?;
+    let plan = OverlayPlan {
+        configfs: args.configfs.clone(),
+        name: args.overlay_name.clone(),
+        dtbo: args.overlay.clone(),
+    };
+    let report = harrier_driver::fpga::reload(
+        &RealFs,
+        &paths,
+        &args.dev,
+        &plan,
+        manifest.as_ref(),
+        &args.bitstream,
+    )
+    .with_context(|| format!("cannot load {}", args.bitstream.display()))?;
     println!("{report}");
+    if let Some(o) = &args.overlay {
+        println!(
+            "overlay:   {} applied as {}",
+            o.display(),
+            args.overlay_name
+        );
+    }
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SelftestArgs {
+    /// The bitstream manifest (default: $HARRIER_MANIFEST, else /etc/harrier/manifest.toml).
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+    /// Run on the driver's device model (five cores) instead of the board.
+    #[arg(long)]
+    pub device_model: bool,
+    #[command(flatten)]
+    pub roots: Roots,
+}
+
+pub fn selftest(args: &SelftestArgs) -> Result<()> {
+    let mut board = if args.device_model {
+        Board::open_model(5)?.0
+    } else {
+        let path = args
+            .manifest
+            .clone()
+            .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from(harrier_runtime::backend::fpga::DEFAULT_MANIFEST));
+        let manifest = load_manifest(&path)?;
+        let mut platform = LinuxPlatform::with_roots(&args.roots.sysfs, &args.roots.dev);
+        platform.pl = args.roots.pl();
+        Board::open(&manifest, &platform).context("cannot open the board")?
+    };
+    let report = selftest::run(&mut board);
+    println!("{report}");
+    if !report.passed() {
+        bail!("selftest failed: a core's records differ from harrier-sim or it did not run");
+    }
     Ok(())
 }

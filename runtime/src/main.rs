@@ -48,6 +48,8 @@ enum Command {
     Probe(cmd_hw::ProbeArgs),
     /// Load a bitstream through the Linux FPGA manager.
     Load(cmd_hw::LoadArgs),
+    /// Run a built-in frame through every core and compare its records with harrier-sim.
+    Selftest(cmd_hw::SelftestArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -160,6 +162,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => cmd_bench::bench(args),
         Command::Probe(args) => cmd_hw::probe(args),
         Command::Load(args) => cmd_hw::load(args),
+        Command::Selftest(args) => cmd_hw::selftest(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -163,3 +163,80 @@ impl FakeSys {
 pub fn read(path: impl AsRef<Path>) -> String {
     fs::read_to_string(path).unwrap().trim().to_string()
 }
+
+/// A fake configfs with the kernel's rules, over a temporary folder: `mkdir` of an
+/// overlay item makes its `status` (and an empty `dtbo`); a `dtbo` is taken once (a
+/// second write is EPERM, as dtbocfg and linux-xlnx's of_configfs refuse it) and applies
+/// the overlay (linux-xlnx) or waits for `status` = 1 (dtbocfg); `rmdir` removes the
+/// item with its attributes and unapplies it.
+pub struct FakeConfigfs {
+    /// dtbocfg's flavour (status 0/1) instead of linux-xlnx's (applied/unapplied).
+    pub dtbocfg: bool,
+    /// Overlays applied now, by directory.
+    pub applied: std::sync::Mutex<Vec<PathBuf>>,
+}
+
+impl FakeConfigfs {
+    pub fn new(dtbocfg: bool) -> Self {
+        FakeConfigfs {
+            dtbocfg,
+            applied: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+
+    fn status_text(&self, applied: bool) -> &'static str {
+        match (self.dtbocfg, applied) {
+            (true, true) => "1\n",
+            (true, false) => "0\n",
+            (false, true) => "applied\n",
+            (false, false) => "unapplied\n",
+        }
+    }
+
+    pub fn applied_count(&self) -> usize {
+        self.applied.lock().unwrap().len()
+    }
+}
+
+impl harrier_driver::fpga::OverlayFs for FakeConfigfs {
+    fn mkdir(&self, path: &Path) -> std::io::Result<()> {
+        fs::create_dir(path)?;
+        fs::write(path.join("dtbo"), b"")?;
+        fs::write(path.join("status"), self.status_text(false))
+    }
+    fn rmdir(&self, path: &Path) -> std::io::Result<()> {
+        self.applied.lock().unwrap().retain(|p| p != path);
+        fs::remove_dir_all(path)
+    }
+    fn read(&self, path: &Path) -> std::io::Result<Vec<u8>> {
+        fs::read(path)
+    }
+    fn write(&self, path: &Path, data: &[u8]) -> std::io::Result<()> {
+        let dir = path.parent().unwrap().to_path_buf();
+        let eperm = || std::io::Error::from(std::io::ErrorKind::PermissionDenied);
+        match path.file_name().and_then(|n| n.to_str()) {
+            Some("dtbo") => {
+                if !fs::read(path)?.is_empty() {
+                    return Err(eperm());
+                }
+                fs::write(path, data)?;
+                if !self.dtbocfg {
+                    self.applied.lock().unwrap().push(dir);
+                    fs::write(path.with_file_name("status"), self.status_text(true))?;
+                }
+                Ok(())
+            }
+            Some("status") if self.dtbocfg => {
+                if data.trim_ascii() == b"1" && !fs::read(dir.join("dtbo"))?.is_empty() {
+                    self.applied.lock().unwrap().push(dir);
+                    fs::write(path, self.status_text(true))?;
+                }
+                Ok(())
+            }
+            _ => Err(eperm()),
+        }
+    }
+    fn is_dir(&self, path: &Path) -> bool {
+        path.is_dir()
+    }
+}

@@ -9,6 +9,7 @@ mod model_regs;
 mod os_layer;
 #[cfg(feature = "rtl")]
 mod rtl;
+mod selftest;
 mod tools;
 
 use harrier_driver::{Board, CoreOptions, WaitMode};

@@ -174,29 +174,88 @@ fn the_shipped_manifest_is_probed_by_name() {
 
 #[test]
 fn an_overlay_is_applied_through_configfs() {
-    let fs = FakeSys::new();
-    let cfgfs = fs.dir.path().join("config");
-    let dtbo = fs.dir.path().join("harrier.dtbo");
-    std::fs::write(&dtbo, [0xD0, 0x0D, 0xFE, 0xED, 0, 0, 0, 8]).unwrap();
-    // No configfs: a clear error.
-    let e = fpga::apply_overlay(&cfgfs, "harrier", &dtbo).unwrap_err();
-    assert!(e.to_string().contains("configfs"), "{e}");
-    // The kernel makes `status` when the directory appears; the fake makes it by hand.
-    let dir = cfgfs.join("device-tree/overlays/harrier");
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("status"), "applied\n").unwrap();
-    fpga::apply_overlay(&cfgfs, "harrier", &dtbo).unwrap();
-    assert_eq!(
-        std::fs::read(dir.join("dtbo")).unwrap(),
-        std::fs::read(&dtbo).unwrap()
-    );
-    std::fs::write(fs.dir.path().join("x.dtbo"), b"nope").unwrap();
-    assert!(fpga::apply_overlay(&cfgfs, "harrier", &fs.dir.path().join("x.dtbo")).is_err());
-    std::fs::write(dir.join("status"), "unapplied\n").unwrap();
-    assert!(matches!(
-        fpga::apply_overlay(&cfgfs, "harrier", &dtbo),
-        Err(DriverError::Overlay { .. })
-    ));
+    for dtbocfg in [false, true] {
+        let fs = FakeSys::new();
+        let cfg = FakeConfigfs::new(dtbocfg);
+        let cfgfs = fs.dir.path().join("config");
+        let dtbo = fs.dir.path().join("harrier.dtbo");
+        std::fs::write(&dtbo, [0xD0, 0x0D, 0xFE, 0xED, 0, 0, 0, 8]).unwrap();
+        // No configfs: a clear error naming both kernel interfaces.
+        let e = fpga::apply_overlay_in(&cfg, &cfgfs, "harrier", &dtbo).unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.contains("CONFIG_OF_CONFIGFS") && s.contains("dtbocfg"),
+            "{s}"
+        );
+        std::fs::create_dir_all(cfgfs.join("device-tree/overlays")).unwrap();
+        fpga::apply_overlay_in(&cfg, &cfgfs, "harrier", &dtbo).unwrap();
+        let dir = cfgfs.join("device-tree/overlays/harrier");
+        assert_eq!(
+            std::fs::read(dir.join("dtbo")).unwrap(),
+            std::fs::read(&dtbo).unwrap()
+        );
+        assert_eq!(cfg.applied_count(), 1);
+        // A used directory is never written again (the kernel would refuse the dtbo).
+        match fpga::apply_overlay_in(&cfg, &cfgfs, "harrier", &dtbo) {
+            Err(e @ DriverError::Overlay { .. }) => {
+                assert!(e.to_string().contains("remove it first"), "{e}")
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(fpga::remove_overlay_in(&cfg, &cfgfs, "harrier").unwrap());
+        assert_eq!(cfg.applied_count(), 0);
+        assert!(!fpga::remove_overlay_in(&cfg, &cfgfs, "harrier").unwrap());
+        std::fs::write(fs.dir.path().join("x.dtbo"), b"nope").unwrap();
+        assert!(
+            fpga::apply_overlay_in(&cfg, &cfgfs, "harrier", &fs.dir.path().join("x.dtbo")).is_err()
+        );
+    }
+}
+
+#[test]
+fn load_twice_removes_the_old_overlay_and_refuses_under_an_open_core() {
+    let m = Manifest::model(2);
+    for dtbocfg in [false, true] {
+        let fs = FakeSys::new();
+        fs.add_manifest(&m);
+        let cfg = FakeConfigfs::new(dtbocfg);
+        let cfgfs = fs.dir.path().join("config");
+        std::fs::create_dir_all(cfgfs.join("device-tree/overlays")).unwrap();
+        let dtbo = fs.dir.path().join("harrier.dtbo");
+        std::fs::write(&dtbo, [0xD0, 0x0D, 0xFE, 0xED, 0, 0, 0, 8]).unwrap();
+        let (bit, _) = fake_bit("7z020clg400");
+        let bit_path = fs.dir.path().join("harrier_z7020.bit");
+        std::fs::write(&bit_path, &bit).unwrap();
+        let plan = fpga::OverlayPlan {
+            configfs: cfgfs.clone(),
+            name: "harrier".into(),
+            dtbo: Some(dtbo.clone()),
+        };
+        for _ in 0..3 {
+            fpga::reload(&cfg, &paths(&fs), &fs.dev(), &plan, Some(&m), &bit_path).unwrap();
+            assert_eq!(
+                cfg.applied_count(),
+                1,
+                "one overlay, applied afresh each time"
+            );
+        }
+        // A core holds its devices (the flock a Core takes): no reprogramming, and the
+        // overlay stays.
+        let p = harrier_driver::LinuxPlatform::with_roots(fs.sys(), fs.dev());
+        let held = harrier_driver::Platform::open_uio(&p, "harrier-dma1").unwrap();
+        let mgr = fs.sys().join("class/fpga_manager/fpga0");
+        std::fs::write(mgr.join("firmware"), "untouched\n").unwrap();
+        match fpga::reload(&cfg, &paths(&fs), &fs.dev(), &plan, Some(&m), &bit_path) {
+            Err(e @ DriverError::Busy { .. }) => {
+                assert!(e.to_string().contains("harrier-dma1"), "{e}")
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(read(mgr.join("firmware")), "untouched");
+        assert_eq!(cfg.applied_count(), 1);
+        drop(held);
+        fpga::reload(&cfg, &paths(&fs), &fs.dev(), &plan, None, &bit_path).unwrap();
+    }
 }
 
 #[test]
@@ -225,4 +284,29 @@ fn truncated_and_foreign_files_are_refused() {
     assert!(fpga::parse_bit(&bit[..20]).is_err());
     assert!(fpga::parse_bit(b"\x00\x09hello world").is_err());
     assert!(fpga::bit_to_bin(&[1, 2, 3]).is_err());
+}
+
+#[test]
+fn the_sync_word_must_be_where_the_kernel_looks() {
+    // zynq-fpga.c reads the first 128 bytes (initial_header_size) and steps by words.
+    let fs = FakeSys::new();
+    fs.add_fpga_manager("operating");
+    let swapped = [0x66, 0x55, 0x99, 0xAA];
+    for (at, ok) in [
+        (16usize, true),
+        (124, true),
+        (128, false),
+        (200, false),
+        (18, false),
+    ] {
+        let mut bin = vec![0xFFu8; 512];
+        bin[at..at + 4].copy_from_slice(&swapped);
+        let p = fs.dir.path().join(format!("s{at}.bin"));
+        std::fs::write(&p, &bin).unwrap();
+        let r = fpga::load(&paths(&fs), &p);
+        assert_eq!(r.is_ok(), ok, "sync word at {at}: {r:?}");
+        if !ok {
+            assert!(r.unwrap_err().to_string().contains("128 bytes"));
+        }
+    }
 }
