@@ -1,43 +1,74 @@
 # harrier: the Vivado block design of the five-core PL image, from hw/rtl.
 #
-#   vivado -mode batch -source bitstreams/build_bd.tcl -tclargs <part> [board_part] [out_dir] [jobs]
+#   vivado -mode batch -source bitstreams/build_bd.tcl -tclargs <board | part> [board_part] [out_dir] [jobs]
 #
-#   part        xc7z100ffg900-2 (the paper's Z-7100, e.g. a ZC706) or xc7z020clg400-1 (PYNQ-Z2)
-#   board_part  optional Vivado board part (e.g. xilinx.com:zc706:part0:1.4 or
-#               tul.com.tw:pynq-z2:part0:1.0) whose PS7 preset (DDR, MIO) is applied; without
-#               it the PS7 keeps Vivado's defaults and its DDR settings must be set by hand.
-#   out_dir     default build/<tag> beside this script
+#   board       one of the boards in BOARDS below (zedboard, zybo-z7-20, pynq-z2, zc706,
+#               te0782); its part and Vivado board part are taken from the table.
+#   part        or the FPGA part of one of those boards; with two boards on one part
+#               (xc7z020clg400-1: Zybo Z7-20 and PYNQ-Z2) the board part decides. Any other
+#               part is refused.
+#   board_part  optional Vivado board part whose PS7 preset (DDR, MIO) is applied
+#               (default: the board's, from the table; "-" = none: set the DDR by hand).
+#   out_dir     default build/<board> beside this script
 #   jobs        default 4
 #
 # Vivado cannot run in this project's CI: this script is checked by reading, not by
-# running (see bitstreams/README.md). It writes <out_dir>/harrier_<tag>.bit and, with
-# bootgen on PATH, harrier_<tag>.bin (what the FPGA manager loads; `harrier load` also
-# converts a .bit itself).
+# running (see bitstreams/README.md); driver/tests/driver/bitstreams.rs checks it against
+# every manifest. It writes <out_dir>/harrier_<board>.bit, harrier_<board>.xsa (the
+# hardware platform for the FSBL, PetaLinux or Yocto) and, with bootgen on PATH,
+# harrier_<board>.bin (what the FPGA manager loads and the manifest names; `harrier load`
+# also converts a .bit itself). It fails when timing is not met (WNS or WHS < 0).
 #
-# The design, which bitstreams/manifest.toml and harrier-overlay.dtso describe:
+# The design, which the manifests and the overlays describe:
 #   PS7: FCLK_CLK0 = 166.67 MHz (IO PLL 1000 MHz / 6), M_AXI_GP0 for the registers,
-#        S_AXI_HP0..3 (64-bit) for the DMA, IRQ_F2P[9:0] from the PL.
+#        S_AXI_HP0..3 (64-bit) for the DMA, IRQ_F2P[10:0] from the PL.
 #   core i (i = 0..4): harris_core (hw/rtl, module reference) at 0x43C0_0000 + i*0x1_0000
 #        (4 KiB), its AXI DMA (direct register mode, LENGTH 23 bits, MM2S 8-bit stream,
 #        S2MM 64-bit stream) at 0x4040_0000 + i*0x1_0000 (64 KiB), the DMA's MM2S and S2MM
 #        memory masters on HP port (i mod 4).
-#   interrupts: IRQ_F2P[2i] = core i irq, IRQ_F2P[2i+1] = DMA i mm2s_introut | s2mm_introut.
+#   interrupts: IRQ_F2P[0] unused (tied low; PYNQ-Z2's base device tree claims it with a
+#        generic-uio "fabric" node, SPI 29), IRQ_F2P[1+2i] = core i irq,
+#        IRQ_F2P[2+2i] = DMA i mm2s_introut | s2mm_introut.
 #        IRQ_F2P[7:0] are GIC IDs 61..68, IRQ_F2P[15:8] are 84..91.
 
 set script_dir [file dirname [file normalize [info script]]]
 set rtl_dir    [file normalize [file join $script_dir .. hw rtl]]
 
-set part       [expr {[llength $argv] > 0 ? [lindex $argv 0] : "xc7z100ffg900-2"}]
-set board_part [expr {[llength $argv] > 1 ? [lindex $argv 1] : ""}]
-switch -glob -- $part {
-    xc7z100* { set tag z7100 }
-    xc7z020* { set tag z7020 }
-    default  { error "build_bd.tcl: part $part is neither a Z-7100 (xc7z100*) nor a Z-7020 (xc7z020*)" }
+# The boards this design is built for: name, part, Vivado board part ("-": none known;
+# give it on the command line), cores, manifest. bitstreams/README.md cites each.
+set BOARDS {
+    zedboard    xc7z020clg484-1  avnet.com:zedboard:part0:1.4          5  manifest-zedboard.toml
+    zybo-z7-20  xc7z020clg400-1  digilentinc.com:zybo-z7-20:part0:1.1  5  manifest-zybo-z7-20.toml
+    pynq-z2     xc7z020clg400-1  tul.com.tw:pynq-z2:part0:1.0          5  manifest-z7020.toml
+    zc706       xc7z045ffg900-2  xilinx.com:zc706:part0:1.4            5  manifest-zc706.toml
+    te0782      xc7z100ffg900-2  -                                     5  manifest.toml
 }
+
+set what       [expr {[llength $argv] > 0 ? [lindex $argv 0] : "te0782"}]
+set board_arg  [expr {[llength $argv] > 1 ? [lindex $argv 1] : ""}]
+set matches {}
+foreach {name bpart bboard ncores bmanifest} $BOARDS {
+    if {$what eq $name} {
+        set matches [list [list $name $bpart $bboard $ncores $bmanifest]]
+        break
+    }
+    if {$what eq $bpart && ($board_arg eq "" || $board_arg eq $bboard || $bboard eq "-")} {
+        lappend matches [list $name $bpart $bboard $ncores $bmanifest]
+    }
+}
+if {[llength $matches] == 0} {
+    error "build_bd.tcl: $what is neither a board nor the part of one (boards: [lmap {n p b c m} $BOARDS {set n}]; parts: [lsort -unique [lmap {n p b c m} $BOARDS {set p}]])"
+}
+if {[llength $matches] > 1} {
+    error "build_bd.tcl: part $what is on several boards ([lmap m $matches {lindex $m 0}]): give the board name or its board part"
+}
+lassign [lindex $matches 0] tag part board_part NUM_CORES manifest
+if {$board_arg ne ""} { set board_part $board_arg }
+if {$board_part eq "-"} { set board_part "" }
 set out_dir    [expr {[llength $argv] > 2 ? [lindex $argv 2] : [file join $script_dir build $tag]}]
 set jobs       [expr {[llength $argv] > 3 ? [lindex $argv 3] : 4}]
+puts "build_bd.tcl: board $tag, part $part, board part [expr {$board_part eq "" ? "none" : $board_part}], $NUM_CORES cores, manifest $manifest"
 
-set NUM_CORES      5
 set LENGTH_BITS    23     ;# >= 19: a 1241x376 frame (466,616 bytes) in one transfer; 2048x2048 needs 23
 set FCLK_MHZ       166.666666
 set CORE_BASE      0x43C00000
@@ -115,9 +146,27 @@ foreach hp {0 1 2 3} {
 }
 
 # --- interrupts -----------------------------------------------------------------------
+# IRQ_F2P[0] is tied low: PYNQ-Z2's base tree claims it (generic-uio "fabric", SPI 29).
 set cc [create_bd_cell -type ip -vlnv xilinx.com:ip:xlconcat:2.1 irq_concat]
-set_property CONFIG.NUM_PORTS [expr {2 * $NUM_CORES}] $cc
+set_property CONFIG.NUM_PORTS [expr {2 * $NUM_CORES + 1}] $cc
 connect_bd_net [get_bd_pins irq_concat/dout] [get_bd_pins ps7/IRQ_F2P]
+set irq_low [create_bd_cell -type ip -vlnv xilinx.com:ip:xlconstant:1.1 irq_unused]
+set_property -dict [list CONFIG.CONST_VAL 0 CONFIG.CONST_WIDTH 1] $irq_low
+connect_bd_net [get_bd_pins irq_unused/dout] [get_bd_pins irq_concat/In0]
+
+# The cores' clock rate comes from the PS (what the PS7 really makes of FCLK_MHZ), not
+# from a constant; the manifest's pl_clock_hz must agree with it.
+set fclk_hz [get_property CONFIG.FREQ_HZ [get_bd_pins ps7/FCLK_CLK0]]
+set f [open [file join $script_dir $manifest] r]
+set manifest_text [read $f]
+close $f
+if {![regexp {pl_clock_hz\s*=\s*([0-9_]+)} $manifest_text -> manifest_hz]} {
+    error "build_bd.tcl: $manifest has no pl_clock_hz"
+}
+set manifest_hz [string map {_ ""} $manifest_hz]
+if {abs($fclk_hz - $manifest_hz) * 200 > $manifest_hz} {
+    error "build_bd.tcl: FCLK_CLK0 runs at $fclk_hz Hz, $manifest says pl_clock_hz = $manifest_hz"
+}
 
 # --- the five cores -------------------------------------------------------------------
 for {set i 0} {$i < $NUM_CORES} {incr i} {
@@ -149,7 +198,7 @@ for {set i 0} {$i < $NUM_CORES} {incr i} {
     set_property CONFIG.POLARITY ACTIVE_HIGH [get_bd_pins core$i/rst]
     set_property CONFIG.ASSOCIATED_BUSIF {s_axis:m_axis:s_axil} [get_bd_pins core$i/clk]
     set_property CONFIG.ASSOCIATED_RESET {rst} [get_bd_pins core$i/clk]
-    set_property CONFIG.FREQ_HZ 166666666 [get_bd_pins core$i/clk]
+    set_property CONFIG.FREQ_HZ $fclk_hz [get_bd_pins core$i/clk]
     connect_bd_net $clk [get_bd_pins core$i/clk]
     connect_bd_net $reset_hi [get_bd_pins core$i/rst]
 
@@ -176,8 +225,8 @@ for {set i 0} {$i < $NUM_CORES} {incr i} {
     set_property -dict [list CONFIG.C_OPERATION or CONFIG.C_SIZE 1] $or
     connect_bd_net [get_bd_pins dma$i/mm2s_introut] [get_bd_pins dma${i}_irq_or/Op1]
     connect_bd_net [get_bd_pins dma$i/s2mm_introut] [get_bd_pins dma${i}_irq_or/Op2]
-    connect_bd_net [get_bd_pins core$i/irq] [get_bd_pins irq_concat/In[expr {2 * $i}]]
-    connect_bd_net [get_bd_pins dma${i}_irq_or/Res] [get_bd_pins irq_concat/In[expr {2 * $i + 1}]]
+    connect_bd_net [get_bd_pins core$i/irq] [get_bd_pins irq_concat/In[expr {2 * $i + 1}]]
+    connect_bd_net [get_bd_pins dma${i}_irq_or/Res] [get_bd_pins irq_concat/In[expr {2 * $i + 2}]]
 }
 
 # --- addresses (the manifest's core_base / dma_base) ----------------------------------
@@ -209,8 +258,16 @@ if {[get_property PROGRESS [get_runs impl_1]] ne "100%"} {
 open_run impl_1
 report_utilization -file [file join $out_dir utilization_$tag.rpt]
 report_timing_summary -file [file join $out_dir timing_$tag.rpt]
+# Timing gate: a bitstream that misses timing computes wrong corners at 166.67 MHz.
+set wns [get_property STATS.WNS [get_runs impl_1]]
+set whs [get_property STATS.WHS [get_runs impl_1]]
+if {$wns < 0 || $whs < 0} {
+    error "build_bd.tcl: timing not met (WNS $wns ns, WHS $whs ns; see [file join $out_dir timing_$tag.rpt])"
+}
 set bit [file join $out_dir harrier_$tag.bit]
 file copy -force [glob [file join $out_dir project harrier_$tag.runs impl_1 *.bit]] $bit
+# The hardware platform (PS7 configuration, address map, bitstream) for FSBL/PetaLinux/Yocto.
+write_hw_platform -fixed -include_bit -force -file [file join $out_dir harrier_$tag.xsa]
 
 # The FPGA manager wants the .bin: header stripped, 32-bit words byte-swapped.
 if {[auto_execok bootgen] ne ""} {
@@ -219,7 +276,9 @@ if {[auto_execok bootgen] ne ""} {
     puts $f "all:\n{\n  $bit\n}"
     close $f
     exec bootgen -image $bif -arch zynq -process_bitstream bin -w on
-    puts "build_bd.tcl: wrote $bit and [file rootname $bit].bit.bin (rename to harrier_$tag.bin)"
+    # bootgen writes <bit>.bin; the manifest names harrier_<board>.bin.
+    file rename -force $bit.bin [file join $out_dir harrier_$tag.bin]
+    puts "build_bd.tcl: wrote $bit, harrier_$tag.xsa and harrier_$tag.bin (WNS $wns ns)"
 } else {
     puts "build_bd.tcl: wrote $bit (no bootgen: `harrier load $bit` converts it)"
 }

@@ -13,6 +13,7 @@ need dtc device-tree-compiler
 need arm-linux-gnueabihf-gcc gcc-arm-linux-gnueabihf
 need qemu-arm qemu-user
 need python3 python3
+need tclsh tcl
 [ -e /usr/arm-linux-gnueabihf/lib/libc.so.6 ] || pkgs+=(libc6-dev-armhf-cross)
 if [ ${#pkgs[@]} -gt 0 ]; then
   echo "setup: installing ${pkgs[*]}"

@@ -237,7 +237,13 @@ mod tests {
 
     #[test]
     fn shipped_manifests_parse() {
-        for f in ["manifest.toml", "manifest-z7020.toml"] {
+        for f in [
+            "manifest.toml",
+            "manifest-z7020.toml",
+            "manifest-zedboard.toml",
+            "manifest-zybo-z7-20.toml",
+            "manifest-zc706.toml",
+        ] {
             let p = Path::new(env!("CARGO_MANIFEST_DIR"))
                 .join("../bitstreams")
                 .join(f);

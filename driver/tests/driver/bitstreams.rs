@@ -1,90 +1,205 @@
-//! bitstreams/: the Tcl, the overlays and the manifests describe the same design.
+//! bitstreams/: the Tcl and every board's manifest describe the same design (the DMA's
+//! LENGTH width, addresses, the interrupt plan, the clock, the core count, the file
+//! names), and the Tcl's board selection accepts the listed boards and parts and refuses
+//! others. The overlays are checked against the manifests by bitstreams/check.sh.
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
+use harrier_driver::manifest::gic_of_irq_f2p;
 use harrier_driver::Manifest;
 
 fn dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../bitstreams")
 }
 
-fn tcl_value(tcl: &str, name: &str) -> u64 {
+fn tcl() -> String {
+    std::fs::read_to_string(dir().join("build_bd.tcl")).unwrap()
+}
+
+fn tcl_value(tcl: &str, name: &str) -> String {
     let line = tcl
         .lines()
         .find(|l| l.starts_with(&format!("set {name} ")))
         .unwrap_or_else(|| panic!("build_bd.tcl sets no {name}"));
-    let v = line.split_whitespace().nth(2).unwrap();
+    line.split_whitespace().nth(2).unwrap().to_string()
+}
+
+fn tcl_int(tcl: &str, name: &str) -> u64 {
+    let v = tcl_value(tcl, name);
     match v.strip_prefix("0x") {
         Some(h) => u64::from_str_radix(h, 16).unwrap(),
         None => v.parse().unwrap(),
     }
 }
 
-/// GIC interrupt ID of IRQ_F2P[n] on the Zynq-7000.
-fn gic(n: u32) -> u32 {
-    if n < 8 {
-        61 + n
+/// The Tcl's BOARDS table: (board, part, board part, cores, manifest).
+fn boards(tcl: &str) -> Vec<(String, String, String, usize, String)> {
+    let start = tcl
+        .find("set BOARDS {")
+        .expect("build_bd.tcl has a BOARDS table");
+    let body = &tcl[start + 12..start + tcl[start..].find("\n}").unwrap()];
+    body.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            assert_eq!(f.len(), 5, "BOARDS row {l:?}");
+            (
+                f[0].into(),
+                f[1].into(),
+                f[2].into(),
+                f[3].parse().unwrap(),
+                f[4].into(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn the_tcl_and_every_boards_manifest_agree() {
+    let tcl = tcl();
+    let rows = boards(&tcl);
+    let names: Vec<&str> = rows.iter().map(|r| r.0.as_str()).collect();
+    assert_eq!(
+        names,
+        ["zedboard", "zybo-z7-20", "pynq-z2", "zc706", "te0782"]
+    );
+    let (core_base, dma_base) = (tcl_int(&tcl, "CORE_BASE"), tcl_int(&tcl, "DMA_BASE"));
+    let stride = tcl_int(&tcl, "STRIDE");
+    let length_bits = tcl_int(&tcl, "LENGTH_BITS");
+    let fclk_hz = (tcl_value(&tcl, "FCLK_MHZ").parse::<f64>().unwrap() * 1e6) as u64;
+    // What the Tcl does with those values, so that a number cannot drift from its use.
+    for needle in [
+        "CONFIG.c_sg_length_width $LENGTH_BITS",
+        "CONFIG.PCW_FPGA0_PERIPHERAL_FREQMHZ $FCLK_MHZ",
+        "CONFIG.FREQ_HZ $fclk_hz [get_bd_pins core$i/clk]",
+        "[get_bd_pins irq_concat/In[expr {2 * $i + 1}]]",
+        "[get_bd_pins irq_concat/In[expr {2 * $i + 2}]]",
+        "[get_bd_pins irq_unused/dout] [get_bd_pins irq_concat/In0]",
+        "CONFIG.c_m_axi_mm2s_data_width 64",
+        "CONFIG.c_include_mm2s_dre 0",
+        "write_hw_platform -fixed -include_bit",
+        "if {$wns < 0 || $whs < 0}",
+        "file rename -force $bit.bin [file join $out_dir harrier_$tag.bin]",
+    ] {
+        assert!(tcl.contains(needle), "build_bd.tcl lacks {needle:?}");
+    }
+    assert_eq!(
+        harrier_driver::axi_dma::ADDRESS_ALIGN,
+        64 / 8,
+        "the driver's DMA alignment is the Tcl's memory-map width"
+    );
+    for (board, part, _, cores, file) in &rows {
+        let m = Manifest::load(dir().join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert_eq!(&m.part, part, "{file}");
+        assert_eq!(m.bitstream, format!("harrier_{board}.bin"), "{file}");
+        assert_eq!(m.cores.len(), *cores, "{file}");
+        assert!(
+            harrier_driver::os::pl::rate_matches(fclk_hz, m.pl_clock_hz),
+            "{file}: pl_clock_hz {} vs the Tcl's FCLK {fclk_hz}",
+            m.pl_clock_hz
+        );
+        for (i, c) in m.cores.iter().enumerate() {
+            let n = i as u64;
+            assert_eq!(c.dma_length_bits as u64, length_bits, "{file} {}", c.name);
+            assert_eq!(c.core_base, core_base + n * stride, "{file} {}", c.name);
+            assert_eq!(c.dma_base, dma_base + n * stride, "{file} {}", c.name);
+            // IRQ_F2P[0] is left to PYNQ-Z2's base tree; core i has [1+2i] and [2+2i].
+            assert_eq!(
+                c.core_irq,
+                gic_of_irq_f2p(1 + 2 * i as u32),
+                "{file} {}",
+                c.name
+            );
+            assert_eq!(
+                c.dma_irq,
+                gic_of_irq_f2p(2 + 2 * i as u32),
+                "{file} {}",
+                c.name
+            );
+            assert_ne!(c.core_irq, 61, "{file}: IRQ_F2P[0] is PYNQ-Z2's");
+        }
+    }
+    // The agreed plan, spelled out: core0 62/63, ..., core3 68/84, core4 85/86.
+    let m = Manifest::load(dir().join("manifest.toml")).unwrap();
+    let irqs: Vec<(u32, u32)> = m.cores.iter().map(|c| (c.core_irq, c.dma_irq)).collect();
+    assert_eq!(irqs, [(62, 63), (64, 65), (66, 67), (68, 84), (85, 86)]);
+    // No manifest the Tcl does not build.
+    for ent in std::fs::read_dir(dir()).unwrap() {
+        let f = ent.unwrap().file_name().to_string_lossy().into_owned();
+        if f.starts_with("manifest") && f.ends_with(".toml") {
+            assert!(rows.iter().any(|r| r.4 == f), "{f} is in no BOARDS row");
+        }
+    }
+}
+
+/// Runs the Tcl's argument handling (everything before the first Vivado command) in tclsh.
+fn select(args: &[&str]) -> Result<String, String> {
+    let tcl = tcl();
+    let start = tcl.find("set script_dir").unwrap();
+    let end = tcl.find("puts \"build_bd.tcl: board").unwrap();
+    let prefix = &tcl[start..end + tcl[end..].find('\n').unwrap()];
+    let tmp = tempfile::tempdir().unwrap();
+    // info script must name a file in bitstreams/ (the Tcl reads its manifest from there later).
+    let script = tmp.path().join("select.tcl");
+    std::fs::write(
+        &script,
+        format!(
+            "{}\n",
+            prefix.replace(
+                "[info script]",
+                &format!("{{{}}}", dir().join("build_bd.tcl").display())
+            )
+        ),
+    )
+    .unwrap();
+    let out = Command::new("tclsh")
+        .arg(&script)
+        .args(args)
+        .output()
+        .expect("tclsh (scripts/setup.sh installs tcl)");
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    if out.status.success() {
+        Ok(text)
     } else {
-        84 + (n - 8)
+        Err(text)
     }
 }
 
 #[test]
-fn tcl_overlays_and_manifests_agree() {
-    let tcl = std::fs::read_to_string(dir().join("build_bd.tcl")).unwrap();
-    let overlays = ["harrier-overlay.dtso", "harrier-boot-overlay.dtso"]
-        .map(|f| std::fs::read_to_string(dir().join(f)).unwrap());
-    let (core_base, dma_base) = (tcl_value(&tcl, "CORE_BASE"), tcl_value(&tcl, "DMA_BASE"));
-    let stride = tcl_value(&tcl, "STRIDE");
-    let n = tcl_value(&tcl, "NUM_CORES") as usize;
-    for (file, prefix) in [
-        ("manifest.toml", "xc7z100"),
-        ("manifest-z7020.toml", "xc7z020"),
+fn the_tcl_accepts_every_listed_board_and_part_and_refuses_others() {
+    for (args, want) in [
+        (&["zedboard"][..], "board zedboard, part xc7z020clg484-1"),
+        (
+            &["zybo-z7-20"][..],
+            "board zybo-z7-20, part xc7z020clg400-1",
+        ),
+        (&["pynq-z2"][..], "board pynq-z2, part xc7z020clg400-1"),
+        (&["zc706"][..], "board zc706, part xc7z045ffg900-2"),
+        (
+            &["xc7z045ffg900-2"][..],
+            "board zc706, part xc7z045ffg900-2, board part xilinx.com:zc706:part0:1.4",
+        ),
+        (
+            &["xc7z100ffg900-2"][..],
+            "board te0782, part xc7z100ffg900-2",
+        ),
+        (
+            &["xc7z020clg400-1", "tul.com.tw:pynq-z2:part0:1.0"][..],
+            "board pynq-z2",
+        ),
+        (&["xc7z020clg484-1"][..], "board zedboard"),
     ] {
-        let m = Manifest::load(dir().join(file)).unwrap();
-        assert!(m.part.starts_with(prefix), "{file}: {}", m.part);
-        assert!(
-            tcl.contains(&format!("{prefix}* {{ set tag")),
-            "the Tcl builds {prefix}"
-        );
-        assert_eq!(m.cores.len(), n, "{file}");
-        assert!(tcl.contains("CONFIG.PCW_FPGA0_PERIPHERAL_FREQMHZ $FCLK_MHZ"));
-        assert_eq!(m.pl_clock_hz / 1_000_000, 166);
-        for (i, c) in m.cores.iter().enumerate() {
-            let i64_ = i as u64;
-            assert_eq!(
-                c.dma_length_bits as u64,
-                tcl_value(&tcl, "LENGTH_BITS"),
-                "{file}"
-            );
-            assert_eq!(c.core_base, core_base + i64_ * stride, "{file} {}", c.name);
-            assert_eq!(c.dma_base, dma_base + i64_ * stride, "{file} {}", c.name);
-            assert_eq!(c.core_irq, gic(2 * i as u32), "{file} {}", c.name);
-            assert_eq!(c.dma_irq, gic(2 * i as u32 + 1), "{file} {}", c.name);
-            for o in &overlays {
-                for (name, base, irq) in [
-                    (&c.core_uio, c.core_base, c.core_irq),
-                    (&c.dma_uio, c.dma_base, c.dma_irq),
-                ] {
-                    let node = format!("{name}@{base:08x} {{");
-                    let at = o
-                        .find(&node)
-                        .unwrap_or_else(|| panic!("overlay lacks {node}"));
-                    let body = &o[at..at + o[at..].find("};").unwrap()];
-                    assert!(body.contains("compatible = \"generic-uio\";"), "{node}");
-                    assert!(body.contains(&format!("reg = <0x{base:08x} ")), "{node}");
-                    assert!(
-                        body.contains(&format!("interrupts = <0 {} 4>;", irq - 32)),
-                        "{node}"
-                    );
-                }
-                for b in [&c.input_buffer, &c.output_buffer] {
-                    assert!(
-                        o.contains(&format!("device-name = \"{b}\";")),
-                        "overlay lacks {b}"
-                    );
-                }
-            }
-        }
+        let out = select(args).unwrap_or_else(|e| panic!("{args:?}: {e}"));
+        assert!(out.contains(want), "{args:?}: {out}");
+    }
+    for (args, want) in [
+        (&["xc7z035ffg676-2"][..], "neither a board nor the part"),
+        (&["zc702"][..], "neither a board nor the part"),
+        (&["xc7z020clg400-1"][..], "several boards"),
+    ] {
+        let err = select(args).expect_err(&format!("{args:?} accepted"));
+        assert!(err.contains(want), "{args:?}: {err}");
     }
 }
