@@ -88,12 +88,16 @@ impl ProbeReport {
 /// checks the manifest's cores against them; the PL clock is read from debugfs at
 /// `<sysfs_root>/kernel/debug` ([`probe_with`] to put it elsewhere).
 pub fn probe(sysfs_root: &Path, dev_root: &Path, manifest: Option<&Manifest>) -> ProbeReport {
-    probe_with(&PlPaths::under(sysfs_root), dev_root, manifest)
+    probe_with(sysfs_root, dev_root, &PlPaths::under(sysfs_root), manifest)
 }
 
 /// [`probe`] with the FPGA manager's and the PL clock's paths given.
-pub fn probe_with(pl_paths: &PlPaths, dev_root: &Path, manifest: Option<&Manifest>) -> ProbeReport {
-    let sysfs_root = pl_paths.sysfs_root.as_path();
+pub fn probe_with(
+    sysfs_root: &Path,
+    dev_root: &Path,
+    pl_paths: &PlPaths,
+    manifest: Option<&Manifest>,
+) -> ProbeReport {
     let mut r = ProbeReport {
         sysfs_root: sysfs_root.into(),
         dev_root: dev_root.into(),
@@ -129,7 +133,7 @@ pub fn probe_with(pl_paths: &PlPaths, dev_root: &Path, manifest: Option<&Manifes
         Ok(v) => r.buffers = v,
         Err(e) => r.problems.push(e.to_string()),
     }
-    let fm = sysfs_root.join("class/fpga_manager");
+    let fm = pl_paths.sysfs_root.join("class/fpga_manager");
     if let Ok(entries) = std::fs::read_dir(&fm) {
         for ent in entries.flatten() {
             let name = ent.file_name().to_string_lossy().into_owned();

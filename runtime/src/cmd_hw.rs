@@ -21,13 +21,17 @@ pub struct Roots {
     /// The debugfs root, where the PL clock's rate is read (`clk/fclk0/clk_rate`).
     #[arg(long, default_value = "/sys/kernel/debug")]
     pub debugfs: PathBuf,
+    /// Where `class/fpga_manager` is looked up, if not under --sysfs (an emulated Zynq
+    /// with no PL: a prepared tree stands in for the FPGA manager).
+    #[arg(long)]
+    pub fpga_sysfs: Option<PathBuf>,
 }
 
 impl Roots {
     fn pl(&self) -> PlPaths {
         PlPaths {
             debugfs_root: self.debugfs.clone(),
-            ..PlPaths::under(&self.sysfs)
+            ..PlPaths::under(self.fpga_sysfs.as_ref().unwrap_or(&self.sysfs))
         }
     }
 }
@@ -47,8 +51,12 @@ fn load_manifest(p: &PathBuf) -> Result<Manifest> {
 
 pub fn probe(args: &ProbeArgs) -> Result<()> {
     let manifest = args.manifest.as_ref().map(load_manifest).transpose()?;
-    let report =
-        harrier_driver::probe::probe_with(&args.roots.pl(), &args.roots.dev, manifest.as_ref());
+    let report = harrier_driver::probe::probe_with(
+        &args.roots.sysfs,
+        &args.roots.dev,
+        &args.roots.pl(),
+        manifest.as_ref(),
+    );
     println!("{report}");
     if !report.is_complete() {
         bail!(

@@ -41,3 +41,53 @@ fn selftest_off_a_zynq_fails_cleanly() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("FPGA manager"), "{err}");
 }
+
+#[test]
+fn probe_reads_the_pl_from_the_roots_it_is_given() {
+    let dir = tempfile::tempdir().unwrap();
+    let (sys, fpga, debug) = (
+        dir.path().join("sys"),
+        dir.path().join("fpga"),
+        dir.path().join("debug"),
+    );
+    let mgr = fpga.join("class/fpga_manager/fpga0");
+    let clk = debug.join("clk/fclk0");
+    for d in [&sys, &mgr, &clk] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    std::fs::write(mgr.join("state"), "operating\n").unwrap();
+    std::fs::write(clk.join("clk_rate"), "166666665\n").unwrap();
+    std::fs::write(clk.join("clk_enable_count"), "1\n").unwrap();
+    let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/../bitstreams/manifest.toml");
+    let run = || {
+        Command::new(env!("CARGO_BIN_EXE_harrier"))
+            .args(["probe", "--manifest", manifest, "--sysfs"])
+            .arg(&sys)
+            .arg("--dev")
+            .arg(&sys)
+            .arg("--fpga-sysfs")
+            .arg(&fpga)
+            .arg("--debugfs")
+            .arg(&debug)
+            .output()
+            .unwrap()
+    };
+    let out = run();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("PL clock: 166666665 Hz (enable count 1)"),
+        "{text}"
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "the UIO devices are missing: {text}"
+    );
+    // FCLK0 at a boot image's 100 MHz: a problem named with its fix.
+    std::fs::write(clk.join("clk_rate"), "100000000\n").unwrap();
+    let text = String::from_utf8_lossy(&run().stdout).into_owned();
+    assert!(
+        text.contains("problem: the PL is not ready: fclk0 runs at 100000000 Hz"),
+        "{text}"
+    );
+}
