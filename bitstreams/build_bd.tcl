@@ -3,7 +3,7 @@
 #   vivado -mode batch -source bitstreams/build_bd.tcl -tclargs <board | part> [board_part] [out_dir] [jobs]
 #
 #   board       one of the boards in BOARDS below (zedboard, zybo-z7-20, pynq-z2, zc706,
-#               te0782); its part and Vivado board part are taken from the table.
+#               mini-itx); its part and Vivado board part are taken from the table.
 #   part        or the FPGA part of one of those boards; with two boards on one part
 #               (xc7z020clg400-1: Zybo Z7-20 and PYNQ-Z2) the board part decides. Any other
 #               part is refused.
@@ -41,10 +41,10 @@ set BOARDS {
     zybo-z7-20  xc7z020clg400-1  digilentinc.com:zybo-z7-20:part0:1.1  5  manifest-zybo-z7-20.toml
     pynq-z2     xc7z020clg400-1  tul.com.tw:pynq-z2:part0:1.0          5  manifest-z7020.toml
     zc706       xc7z045ffg900-2  xilinx.com:zc706:part0:1.4            5  manifest-zc706.toml
-    te0782      xc7z100ffg900-2  -                                     5  manifest.toml
+    mini-itx    xc7z100ffg900-2  em.avnet.com:mini_itx_7z100:part0:1.0 5  manifest.toml
 }
 
-set what       [expr {[llength $argv] > 0 ? [lindex $argv 0] : "te0782"}]
+set what       [expr {[llength $argv] > 0 ? [lindex $argv 0] : "mini-itx"}]
 set board_arg  [expr {[llength $argv] > 1 ? [lindex $argv 1] : ""}]
 set matches {}
 foreach {name bpart bboard ncores bmanifest} $BOARDS {

@@ -62,7 +62,7 @@ fn the_tcl_and_every_boards_manifest_agree() {
     let names: Vec<&str> = rows.iter().map(|r| r.0.as_str()).collect();
     assert_eq!(
         names,
-        ["zedboard", "zybo-z7-20", "pynq-z2", "zc706", "te0782"]
+        ["zedboard", "zybo-z7-20", "pynq-z2", "zc706", "mini-itx"]
     );
     let (core_base, dma_base) = (tcl_int(&tcl, "CORE_BASE"), tcl_int(&tcl, "DMA_BASE"));
     let stride = tcl_int(&tcl, "STRIDE");
@@ -183,7 +183,7 @@ fn the_tcl_accepts_every_listed_board_and_part_and_refuses_others() {
         ),
         (
             &["xc7z100ffg900-2"][..],
-            "board te0782, part xc7z100ffg900-2",
+            "board mini-itx, part xc7z100ffg900-2, board part em.avnet.com:mini_itx_7z100:part0:1.0",
         ),
         (
             &["xc7z020clg400-1", "tul.com.tw:pynq-z2:part0:1.0"][..],

@@ -168,7 +168,7 @@ fn the_shipped_manifest_is_probed_by_name() {
     assert!(probe(&fs.sys(), &fs.dev(), Some(&m)).is_complete());
     assert_eq!(
         m.bitstream_path(&path),
-        path.parent().unwrap().join("harrier_te0782.bin")
+        path.parent().unwrap().join("harrier_mini-itx.bin")
     );
 }
 
