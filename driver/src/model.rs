@@ -40,7 +40,7 @@ use harrier_sim::Config;
 
 use crate::axi_dma::{bits as dbits, reg as dreg, Channel, DmaFault};
 use crate::error::{DriverError, Result};
-use crate::hal::{DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
+use crate::hal::{Direction, DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
 use crate::manifest::Manifest;
 
 #[cfg(feature = "rtl")]
@@ -249,6 +249,9 @@ pub enum Fault {
     SpuriousInterrupt,
     /// The next DMA interrupt is lost (the level stays, the edge never reaches the CPU).
     MissedInterrupt,
+    /// The DMA's soft reset never completes (DMACR.Reset reads 1) until
+    /// [`DeviceModel::clear_faults`]: an AXI transaction the engine cannot finish.
+    ResetStuck,
     /// ID and VERSION read these values until [`DeviceModel::clear_faults`].
     WrongIdentity {
         /// The ID register's value.
@@ -335,6 +338,8 @@ struct Region {
     cpu_dirty: bool,
     /// Device wrote since the last sync for CPU.
     dev_dirty: bool,
+    /// The last sync for the device was for a device write (DMA_FROM_DEVICE).
+    lent_for_write: bool,
 }
 
 #[derive(Debug, Default)]
@@ -364,6 +369,7 @@ struct CoreState {
     dma_fault: Option<(Channel, DmaFault)>,
     short: Option<usize>,
     identity: Option<(u32, u32)>,
+    reset_stuck: bool,
     log: VecDeque<Access>,
     length_mask: u32,
     latency: Duration,
@@ -435,7 +441,12 @@ impl CoreState {
         match off {
             dreg::MM2S_DMACR | dreg::S2MM_DMACR => {
                 if v & dbits::CR_RESET != 0 {
-                    self.dma_reset();
+                    if self.reset_stuck {
+                        self.mm2s.cr |= dbits::CR_RESET;
+                        self.s2mm.cr |= dbits::CR_RESET;
+                    } else {
+                        self.dma_reset();
+                    }
                     return;
                 }
                 let c = self.chan(ch);
@@ -569,6 +580,12 @@ impl CoreState {
                 Some((r, off)) => {
                     r.data[off..off + n].copy_from_slice(&out[..n]);
                     r.dev_dirty = true;
+                    if !r.lent_for_write {
+                        let name = r.name.clone();
+                        d.violations.push(format!(
+                            "S2MM wrote {name} without a sync for the device in the device-write direction"
+                        ));
+                    }
                 }
             }
         }
@@ -613,16 +630,43 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The PL as the FPGA manager and the clock framework report it.
+#[derive(Debug, Clone)]
+struct PlState {
+    state: String,
+    clock_hz: u64,
+}
+
+impl PlState {
+    /// A register access completes (on a board: does not hang the CPU).
+    fn alive(&self) -> bool {
+        self.state == "operating" && self.clock_hz > 0
+    }
+}
+
 #[derive(Debug)]
 struct Slot {
     state: Mutex<CoreState>,
     cond: Condvar,
     ddr: Arc<Mutex<Ddr>>,
+    pl: Arc<Mutex<PlState>>,
     dma_uio: String,
     core_uio: String,
 }
 
 impl Slot {
+    /// False, with a violation recorded, if the PL is down: on a board the access would
+    /// hang the CPU.
+    fn pl_alive(&self, name: &str, offset: usize) -> bool {
+        if lock(&self.pl).alive() {
+            return true;
+        }
+        lock(&self.ddr).violations.push(format!(
+            "{name}: register {offset:#x} accessed with the PL unprogrammed or unclocked (a hang on a board)"
+        ));
+        false
+    }
+
     fn with<R>(&self, f: impl FnOnce(&mut CoreState, &Mutex<Ddr>) -> R) -> R {
         let mut st = lock(&self.state);
         st.advance(&self.ddr);
@@ -640,6 +684,7 @@ struct Shared {
     slots: Vec<Arc<Slot>>,
     ddr: Arc<Mutex<Ddr>>,
     open: Arc<Mutex<HashSet<String>>>,
+    pl: Arc<Mutex<PlState>>,
 }
 
 /// The emulated board. Cheap to clone: clones share the same devices, so a test keeps
@@ -665,6 +710,10 @@ impl DeviceModel {
         mut make: impl FnMut(usize) -> Box<dyn CoreEmulator>,
     ) -> DeviceModel {
         let ddr = Arc::new(Mutex::new(Ddr::default()));
+        let pl = Arc::new(Mutex::new(PlState {
+            state: "operating".into(),
+            clock_hz: manifest.pl_clock_hz,
+        }));
         let mut phys = DDR_BASE;
         let slots = manifest
             .cores
@@ -681,6 +730,7 @@ impl DeviceModel {
                         data: vec![0; size],
                         cpu_dirty: false,
                         dev_dirty: false,
+                        lent_for_write: false,
                     });
                     phys += (size as u64).div_ceil(0x1000) * 0x1000;
                 }
@@ -697,12 +747,14 @@ impl DeviceModel {
                         dma_fault: None,
                         short: None,
                         identity: None,
+                        reset_stuck: false,
                         log: VecDeque::new(),
                         length_mask: ((1u64 << e.dma_length_bits) - 1) as u32,
                         latency: Duration::from_micros(200),
                     }),
                     cond: Condvar::new(),
                     ddr: ddr.clone(),
+                    pl: pl.clone(),
                     dma_uio: e.dma_uio.clone(),
                     core_uio: e.core_uio.clone(),
                 })
@@ -713,6 +765,7 @@ impl DeviceModel {
                 slots,
                 ddr,
                 open: Arc::new(Mutex::new(HashSet::new())),
+                pl,
             }),
         }
     }
@@ -738,6 +791,7 @@ impl DeviceModel {
             Fault::SpuriousInterrupt => st.irq[0].spurious = true,
             Fault::MissedInterrupt => st.irq[0].suppress = true,
             Fault::WrongIdentity { id, version } => st.identity = Some((id, version)),
+            Fault::ResetStuck => st.reset_stuck = true,
         });
     }
 
@@ -747,9 +801,23 @@ impl DeviceModel {
             st.dma_fault = None;
             st.short = None;
             st.identity = None;
+            if st.reset_stuck {
+                st.reset_stuck = false;
+                st.dma_reset();
+            }
             st.irq[0].spurious = false;
             st.irq[0].suppress = false;
         });
+    }
+
+    /// Sets what the FPGA manager's `state` and FCLK0's rate read (default `operating`
+    /// and the manifest's `pl_clock_hz`). With the PL down, a register access records a
+    /// violation and reads 0: on a board it would hang the CPU.
+    pub fn set_pl(&self, state: &str, clock_hz: u64) {
+        *lock(&self.shared.pl) = PlState {
+            state: state.into(),
+            clock_hz,
+        };
     }
 
     /// How long the DMA takes to move a frame (model time; default 200 µs).
@@ -818,6 +886,26 @@ fn not_found(kind: &'static str, name: &str) -> DriverError {
 }
 
 impl Platform for DeviceModel {
+    fn check_pl(&self, expected_hz: u64) -> Result<()> {
+        let pl = lock(&self.shared.pl).clone();
+        if pl.state != "operating" {
+            return Err(DriverError::PlNotReady {
+                what: format!("FPGA manager fpga0 is in state {:?}", pl.state),
+                fix: "load the bitstream first (`harrier load`)",
+            });
+        }
+        if !crate::os::pl::rate_matches(pl.clock_hz, expected_hz) {
+            return Err(DriverError::PlNotReady {
+                what: format!(
+                    "fclk0 runs at {} Hz, the manifest's pl_clock_hz is {expected_hz}",
+                    pl.clock_hz
+                ),
+                fix: "set FCLK0's rate (overlay `assigned-clock-rates`)",
+            });
+        }
+        Ok(())
+    }
+
     fn open_uio(&self, name: &str) -> Result<UioHandle> {
         let (slot, device, line) = self
             .shared
@@ -896,6 +984,9 @@ impl RegisterWindow for ModelWindow {
             "{}: offset {offset:#x}",
             self.name
         );
+        if !self.slot.pl_alive(&self.name, offset) {
+            return 0;
+        }
         self.slot.with(|st, _| {
             let v = match self.device {
                 Device::Dma => st.read_dma(offset),
@@ -912,6 +1003,9 @@ impl RegisterWindow for ModelWindow {
             "{}: offset {offset:#x}",
             self.name
         );
+        if !self.slot.pl_alive(&self.name, offset) {
+            return;
+        }
         self.slot.with(|st, ddr| {
             st.log(self.device, true, offset, value);
             match self.device {
@@ -1021,13 +1115,19 @@ impl DmaMemory for ModelBuffer {
         Ok(())
     }
 
-    fn sync_for_device(&mut self, _offset: usize, _len: usize) -> Result<()> {
-        self.region(&mut lock(&self.ddr)).cpu_dirty = false;
+    fn sync_for_device(&mut self, _offset: usize, _len: usize, dir: Direction) -> Result<()> {
+        let mut d = lock(&self.ddr);
+        let r = self.region(&mut d);
+        r.cpu_dirty = false;
+        r.lent_for_write = dir == Direction::FromDevice;
         Ok(())
     }
 
     fn sync_for_cpu(&mut self, _offset: usize, _len: usize) -> Result<()> {
-        self.region(&mut lock(&self.ddr)).dev_dirty = false;
+        let mut d = lock(&self.ddr);
+        let r = self.region(&mut d);
+        r.dev_dirty = false;
+        r.lent_for_write = false;
         Ok(())
     }
 }

@@ -85,6 +85,26 @@ impl FakeSys {
         dev
     }
 
+    /// `uioN` as `uio_pdrv_genirq` (Linux 5.x and later) shows a `reg` at `start` of
+    /// `len` bytes: `addr` the page below, `offset` the place in the page, `size` rounded
+    /// up to whole pages from the page start.
+    pub fn add_uio_reg(&self, n: u32, name: &str, start: u64, len: usize) -> PathBuf {
+        let (addr, offs) = (start & !0xFFF, start & 0xFFF);
+        let size = (offs as usize + len).div_ceil(0x1000) * 0x1000;
+        let dev = self.add_uio(n, name, addr, size);
+        let d = self.sys().join(format!("class/uio/uio{n}"));
+        Self::write(&d.join("maps/map0/offset"), &format!("{offs:#x}\n"));
+        dev
+    }
+
+    /// The PL clock as the clock framework's debugfs shows it.
+    pub fn set_clock(&self, rate_hz: u64, enable_count: u32) -> PathBuf {
+        let d = self.sys().join("kernel/debug/clk/fclk0");
+        Self::write(&d.join("clk_rate"), &format!("{rate_hz}\n"));
+        Self::write(&d.join("clk_enable_count"), &format!("{enable_count}\n"));
+        d
+    }
+
     /// A u-dma-buf buffer and its device file.
     pub fn add_udmabuf(&self, name: &str, phys: u64, size: usize, coherent: bool) -> PathBuf {
         let d = self.sys().join(format!("class/u-dma-buf/{name}"));
@@ -136,9 +156,87 @@ impl FakeSys {
             }
         }
         self.add_fpga_manager("operating");
+        self.set_clock(m.pl_clock_hz, 1);
     }
 }
 
 pub fn read(path: impl AsRef<Path>) -> String {
     fs::read_to_string(path).unwrap().trim().to_string()
+}
+
+/// A fake configfs with the kernel's rules, over a temporary folder: `mkdir` of an
+/// overlay item makes its `status` (and an empty `dtbo`); a `dtbo` is taken once (a
+/// second write is EPERM, as dtbocfg and linux-xlnx's of_configfs refuse it) and applies
+/// the overlay (linux-xlnx) or waits for `status` = 1 (dtbocfg); `rmdir` removes the
+/// item with its attributes and unapplies it.
+pub struct FakeConfigfs {
+    /// dtbocfg's flavour (status 0/1) instead of linux-xlnx's (applied/unapplied).
+    pub dtbocfg: bool,
+    /// Overlays applied now, by directory.
+    pub applied: std::sync::Mutex<Vec<PathBuf>>,
+}
+
+impl FakeConfigfs {
+    pub fn new(dtbocfg: bool) -> Self {
+        FakeConfigfs {
+            dtbocfg,
+            applied: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+
+    fn status_text(&self, applied: bool) -> &'static str {
+        match (self.dtbocfg, applied) {
+            (true, true) => "1\n",
+            (true, false) => "0\n",
+            (false, true) => "applied\n",
+            (false, false) => "unapplied\n",
+        }
+    }
+
+    pub fn applied_count(&self) -> usize {
+        self.applied.lock().unwrap().len()
+    }
+}
+
+impl harrier_driver::fpga::OverlayFs for FakeConfigfs {
+    fn mkdir(&self, path: &Path) -> std::io::Result<()> {
+        fs::create_dir(path)?;
+        fs::write(path.join("dtbo"), b"")?;
+        fs::write(path.join("status"), self.status_text(false))
+    }
+    fn rmdir(&self, path: &Path) -> std::io::Result<()> {
+        self.applied.lock().unwrap().retain(|p| p != path);
+        fs::remove_dir_all(path)
+    }
+    fn read(&self, path: &Path) -> std::io::Result<Vec<u8>> {
+        fs::read(path)
+    }
+    fn write(&self, path: &Path, data: &[u8]) -> std::io::Result<()> {
+        let dir = path.parent().unwrap().to_path_buf();
+        let eperm = || std::io::Error::from(std::io::ErrorKind::PermissionDenied);
+        match path.file_name().and_then(|n| n.to_str()) {
+            Some("dtbo") => {
+                if !fs::read(path)?.is_empty() {
+                    return Err(eperm());
+                }
+                fs::write(path, data)?;
+                if !self.dtbocfg {
+                    self.applied.lock().unwrap().push(dir);
+                    fs::write(path.with_file_name("status"), self.status_text(true))?;
+                }
+                Ok(())
+            }
+            Some("status") if self.dtbocfg => {
+                if data.trim_ascii() == b"1" && !fs::read(dir.join("dtbo"))?.is_empty() {
+                    self.applied.lock().unwrap().push(dir);
+                    fs::write(path, self.status_text(true))?;
+                }
+                Ok(())
+            }
+            _ => Err(eperm()),
+        }
+    }
+    fn is_dir(&self, path: &Path) -> bool {
+        path.is_dir()
+    }
 }

@@ -2,12 +2,14 @@
 //! model, fault by fault; the OS layer against a fake sysfs tree (see `os.rs` module).
 
 mod bitstreams;
+mod board_faults;
 mod faults;
 mod helpers;
 mod model_regs;
 mod os_layer;
 #[cfg(feature = "rtl")]
 mod rtl;
+mod selftest;
 mod tools;
 
 use harrier_driver::{Board, CoreOptions, WaitMode};
