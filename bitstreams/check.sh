@@ -1,14 +1,20 @@
 #!/usr/bin/env bash
 # Compiles the device-tree overlays with dtc (warnings are errors, except one that an
-# overlay cannot avoid), applies them to a minimal Zynq base tree with fdtoverlay, and
-# checks that every UIO and u-dma-buf node the manifests name is in the result with the
-# manifest's address and interrupt. Needs: dtc, fdtoverlay, fdtget (Debian: device-tree-compiler).
+# overlay cannot avoid), applies each to test/zynq-base.dts (the zynq-7000.dtsi nodes they
+# use, and PYNQ-Z2's IRQ_F2P[0] node) with fdtoverlay, and checks the result against EVERY
+# manifest in this folder (manifest*.toml; boards may differ in part, bitstream and core
+# count): each core's and DMA's UIO node under the PS bus &amba (an overlay's new bus gets
+# no child devices at run time), with linux,uio-name = the manifest's name, its address and
+# interrupt, FCLK0 as its clock at pl_clock_hz; no interrupt claimed twice; the u-dma-buf
+# nodes with at least the manifest's sizes; the run-time overlay programs the FPGA region;
+# the boot overlay keeps FCLK0 enabled (clkc fclk-enable).
+# Needs: dtc, fdtoverlay, fdtget (Debian: device-tree-compiler), python3 (tomllib, 3.11+).
 set -euo pipefail
 cd "$(dirname "$0")"
 out="${OUT_DIR:-$(mktemp -d)}"
 mkdir -p "$out"
-# avoid_unnecessary_addr_size: an overlay's __overlay__ node must state #address-cells for
-# its children's reg, but dtc cannot see that the target (/) has children with reg.
+# avoid_unnecessary_addr_size: the boot overlay's __overlay__ for / must state #address-cells
+# for reserved-memory's children, but dtc cannot see that the target (/) has children with reg.
 allow=(-W no-avoid_unnecessary_addr_size)
 fail=0
 dtc -@ -I dts -O dtb -o "$out/zynq-base.dtb" test/zynq-base.dts
@@ -20,35 +26,87 @@ for src in harrier-overlay.dtso harrier-boot-overlay.dtso; do
     if [ -s "$out/dtc.err" ]; then
         cat "$out/dtc.err" >&2; echo "check.sh: $src: dtc warnings" >&2; fail=1
     fi
-    merged="$out/${src%.dtso}-applied.dtb"
-    fdtoverlay -i "$out/zynq-base.dtb" -o "$merged" "$dtbo"
-    # Every node of the manifest, with its address and GIC interrupt.
-    nodes=0
-    while read -r name base irq; do
-        nodes=$((nodes + 1))
-        node="/amba_pl/$name@$(printf '%08x' "$base")"
-        compat=$(fdtget "$merged" "$node" compatible)
-        [ "$compat" = "generic-uio" ] || { echo "$src: $node is not generic-uio" >&2; fail=1; }
-        reg=$(fdtget -tx "$merged" "$node" reg | awk '{print $1}')
-        [ "$((16#$reg))" = "$((base))" ] || { echo "$src: $node reg $reg" >&2; fail=1; }
-        spi=$(fdtget "$merged" "$node" interrupts | awk '{print $2}')
-        [ "$((spi + 32))" = "$irq" ] || { echo "$src: $node interrupt SPI $spi, manifest GIC $irq" >&2; fail=1; }
-    done < <(awk -F' *= *' '
-        /^core_uio/ {gsub(/"/,"",$2); cu=$2} /^dma_uio/ {gsub(/"/,"",$2); du=$2}
-        /^core_base/ {split($2,a," "); gsub(/_/,"",a[1]); cb=a[1]} /^dma_base/ {split($2,a," "); gsub(/_/,"",a[1]); db=a[1]}
-        /^core_irq/ {split($2,a," "); ci=a[1]} /^dma_irq/ {split($2,a," "); print cu, cb, ci; print du, db, a[1]}
-    ' manifest.toml)
-    bufs=0
-    for buf in $(sed -n 's/^\(input\|output\)_buffer = "\(.*\)"/\2/p' manifest.toml); do
-        bufs=$((bufs + 1))
-        name=$(fdtget "$merged" "/$buf" device-name)
-        [ "$name" = "$buf" ] || { echo "$src: u-dma-buf $buf missing" >&2; fail=1; }
-    done
-    if [ "$nodes" != 10 ] || [ "$bufs" != 10 ]; then
-        echo "check.sh: $src: checked $nodes UIO nodes and $bufs buffers, expected 10 and 10" >&2; fail=1
-    fi
-    echo "check.sh: $src: $nodes UIO nodes and $bufs u-dma-buf nodes match manifest.toml ($(stat -c %s "$dtbo") bytes)"
+    fdtoverlay -i "$out/zynq-base.dtb" -o "$out/${src%.dtso}-applied.dtb" "$dtbo"
 done
-cmp <(grep -v '^part\|^bitstream\|^#' manifest.toml) <(grep -v '^part\|^bitstream\|^#' manifest-z7020.toml) \
-    || { echo "check.sh: the two manifests differ beyond part and bitstream" >&2; fail=1; }
+python3 - "$out" manifest*.toml <<'PY' || fail=1
+import subprocess, sys, tomllib
+out, manifests = sys.argv[1], sys.argv[2:]
+errors = []
+def err(msg): errors.append(msg); print("check.sh: " + msg, file=sys.stderr)
+def fdt(dtb, *args):
+    r = subprocess.run(["fdtget", *args, dtb], capture_output=True, text=True)
+    return r.stdout.strip() if r.returncode == 0 else None
+def get(dtb, node, prop, t=None):
+    r = subprocess.run(["fdtget"] + (["-t", t] if t else []) + [dtb, node, prop], capture_output=True, text=True)
+    return r.stdout.strip() if r.returncode == 0 else None
+def nodes(dtb, path):
+    r = subprocess.run(["fdtget", "-l", dtb, path], capture_output=True, text=True)
+    return r.stdout.split() if r.returncode == 0 else []
+base = f"{out}/zynq-base.dtb"
+base_buses = {"/", "/axi"}  # populated at boot: the only parents an overlay's devices may have
+for src in ("harrier-overlay", "harrier-boot-overlay"):
+    dtb = f"{out}/{src}-applied.dtb"
+    # Every generic-uio node the overlay adds, wherever it is.
+    added = [(p, n) for p in ("/", "/axi") for n in nodes(dtb, p) if n not in nodes(base, p)]
+    for p, n in added if src == "harrier-overlay" else []:
+        path = p.rstrip("/") + "/" + n
+        kids = nodes(dtb, path)
+        if kids and "simple-bus" in (get(dtb, path, "compatible") or ""):
+            err(f"{src}: adds a bus node {path}: at run time its children {kids[:2]}... get no devices (put them under &amba)")
+    # Interrupts: none claimed twice, the base tree's included (PYNQ-Z2 has SPI 29).
+    def walk(path):
+        yield path
+        for n in nodes(dtb, path):
+            yield from walk(path.rstrip("/") + "/" + n)
+    irq_owner = {}
+    for path in walk("/"):
+        c = (get(dtb, path, "interrupts", "u") or "").split()
+        for i in range(0, len(c) - 2, 3):
+            spi = int(c[i + 1])
+            if spi in irq_owner:
+                err(f"{src}: SPI {spi} (GIC {spi + 32}) claimed by {irq_owner[spi]} and {path}")
+            irq_owner[spi] = path
+    if src == "harrier-overlay":
+        fw = get(dtb, "/fpga-full", "firmware-name")
+        if not fw:
+            err(f"{src}: no fragment on the FPGA region with firmware-name: applying it does not program the PL")
+    else:
+        fe = get(dtb, "/axi/slcr@f8000000/clkc@100", "fclk-enable", "u")
+        if not fe or not int(fe) & 1:
+            err(f"{src}: clkc fclk-enable bit 0 not set: the kernel gates FCLK0 at boot (clk: Disabling unused clocks)")
+    for mpath in manifests:
+        with open(mpath, "rb") as f:
+            m = tomllib.load(f)
+        checked = 0
+        for core in m["core"]:
+            for kind in ("core", "dma"):
+                name, addr, irq = core[f"{kind}_uio"], core[f"{kind}_base"], core[f"{kind}_irq"]
+                node = f"/axi/{name}@{addr:x}"
+                if get(dtb, node, "compatible") != "generic-uio":
+                    err(f"{src} vs {mpath}: no generic-uio node {node}"); continue
+                if get(dtb, node, "linux,uio-name") != name:
+                    err(f"{src} vs {mpath}: {node}: linux,uio-name is not {name!r} (6.10+ names it {name}@{addr:x})")
+                reg = get(dtb, node, "reg", "x")
+                if not reg or int(reg.split()[0], 16) != addr:
+                    err(f"{src} vs {mpath}: {node}: reg {reg}, manifest 0x{addr:x}")
+                it = (get(dtb, node, "interrupts", "u") or "x x x").split()
+                if it[0] != "0" or int(it[1]) + 32 != irq:
+                    err(f"{src} vs {mpath}: {node}: interrupts {it}, manifest GIC {irq}")
+                if not get(dtb, node, "clocks", "x"):
+                    err(f"{src} vs {mpath}: {node}: no clocks (FCLK0)")
+                if kind == "core":
+                    rate = get(dtb, node, "assigned-clock-rates", "u")
+                    if rate is None or int(rate) != m["pl_clock_hz"]:
+                        err(f"{src} vs {mpath}: {node}: assigned-clock-rates {rate}, manifest pl_clock_hz {m['pl_clock_hz']}")
+                checked += 1
+            for kind in ("input", "output"):
+                buf = core[f"{kind}_buffer"]
+                if get(dtb, f"/{buf}", "device-name") != buf:
+                    err(f"{src} vs {mpath}: u-dma-buf {buf} missing"); continue
+                size = int(get(dtb, f"/{buf}", "size", "u") or 0)
+                if size < core[f"{kind}_bytes"]:
+                    err(f"{src} vs {mpath}: {buf} is {size} bytes, manifest {kind}_bytes {core[kind + '_bytes']}")
+        print(f"check.sh: {src}.dtso vs {mpath}: {len(m['core'])} cores, {checked} UIO nodes checked")
+sys.exit(1 if errors else 0)
+PY
 exit $fail
