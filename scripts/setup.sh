@@ -2,8 +2,12 @@
 # Installs what the build and the tests need, when it is missing: the RTL tools (Verilator,
 # Icarus Verilog, Yosys), the device-tree compiler, the ARM cross toolchain and qemu-user
 # (Debian packages), and the Rust pieces (rustfmt, clippy, the Zynq's armv7 target).
+# With --qemu, also what bitstreams/qemu/run.sh needs (the emulated Zynq, the kernel
+# source and its build tools, an armhf busybox, libclang for the v4l2 bindings).
 set -euo pipefail
 
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO=sudo
 pkgs=()
 need() { command -v "$1" >/dev/null 2>&1 || pkgs+=("$2"); }
 need verilator verilator
@@ -14,10 +18,22 @@ need arm-linux-gnueabihf-gcc gcc-arm-linux-gnueabihf
 need qemu-arm qemu-user
 need python3 python3
 [ -e /usr/arm-linux-gnueabihf/lib/libc.so.6 ] || pkgs+=(libc6-dev-armhf-cross)
+if [ "${1:-}" = --qemu ]; then
+  need qemu-system-arm qemu-system-arm
+  need flex flex
+  need bison bison
+  need bc bc
+  need cpio cpio
+  [ -e /usr/src/linux-source-6.1.tar.xz ] || pkgs+=(linux-source-6.1)
+  [ -e /usr/include/openssl/ssl.h ] || pkgs+=(libssl-dev)
+  compgen -G '/usr/lib/llvm-*/lib/libclang.so' >/dev/null || pkgs+=(libclang-dev)
+  if ! dpkg -s busybox-static:armhf >/dev/null 2>&1; then
+    dpkg --print-foreign-architectures | grep -qx armhf || $SUDO dpkg --add-architecture armhf
+    pkgs+=(busybox-static:armhf)
+  fi
+fi
 if [ ${#pkgs[@]} -gt 0 ]; then
   echo "setup: installing ${pkgs[*]}"
-  SUDO=""
-  [ "$(id -u)" -eq 0 ] || SUDO=sudo
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${pkgs[@]}" >/dev/null
 fi
