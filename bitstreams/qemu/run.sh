@@ -49,6 +49,12 @@ for o in harrier-overlay harrier-boot-overlay; do
     dtc -q -@ -I dts -O dtb -o "$work/$o.dtbo" "$root/bitstreams/$o.dtso"
 done
 dtc -q -@ -I dts -O dtb -o "$work/amba_pl-overlay.dtbo" "$root/bitstreams/test/amba_pl-overlay.dtso"
+# The run-time overlay as a board whose PL is already programmed uses it (no firmware-name:
+# QEMU's devcfg cannot complete a configuration), and one naming a bitstream with no sync word.
+cp "$work/harrier-overlay.dtbo" "$work/harrier-overlay-external.dtbo"
+fdtput -d "$work/harrier-overlay-external.dtbo" /fragment@0/__overlay__ firmware-name
+cp "$work/harrier-overlay.dtbo" "$work/harrier-overlay-nosync.dtbo"
+fdtput -t s "$work/harrier-overlay-nosync.dtbo" /fragment@0/__overlay__ firmware-name harrier-nosync.bin
 
 # boot: the boot overlay merged; each core's and DMA's reg moved into a reserved, unmapped
 # DDR range that QEMU preloads (core i at 0x1d000000 + i*0x10000, its DMA at 0x1d080000 +
@@ -101,6 +107,7 @@ initramfs() { # initramfs MODE
     python3 -c 'import sys; sys.stdout.buffer.write(b"\xff" * 32 + bytes.fromhex("bb000000 44002211 ffffffff ffffffff 665599aa 00000020") + b"\x00\x00\x00\x20" * 64)' \
         > "$ir/harrier/firmware/harrier.bin"
     cp "$ir/harrier/firmware/harrier.bin" "$ir/lib/firmware/harrier.bin"
+    head -c 312 /dev/zero > "$ir/lib/firmware/harrier-nosync.bin"
     mknod "$ir/dev/console" c 5 1
     (cd "$ir" && find . | cpio -o -H newc --quiet) | gzip -1 > "$work/$1.cpio.gz"
 }
@@ -137,10 +144,10 @@ expect_tests() { # MODE NAME...: each must PASS (or XFAIL) in MODE's log
     done
 }
 expect_tests boot boot-overlay-devices fclk0-enabled harrier-probe driver-os-layer v4l2-grey v4l2-yuyv
-expect_tests runtime runtime-overlay-amba_pl runtime-gone-after-old runtime-overlay-apply \
-    runtime-fpga-programmed runtime-overlay-devices runtime-probe runtime-overlay-remove \
-    runtime-gone-after-remove runtime-overlay-reapply runtime-overlay-devices-again \
-    runtime-overlay-remove-again harrier-load
+expect_tests runtime runtime-overlay-amba_pl runtime-gone-after-old runtime-unprogrammed-refused \
+    runtime-bad-bitstream-refused runtime-overlay-apply runtime-overlay-devices runtime-probe \
+    runtime-overlay-remove runtime-gone-after-remove runtime-overlay-reapply \
+    runtime-overlay-devices-again runtime-overlay-remove-again harrier-load-refused
 if [ "$fail" != 0 ]; then
     log "FAILED; serial logs: $work/boot.log $work/runtime.log"
     [ -n "${OUT_DIR:-}" ] || { tail -n 60 "$work/boot.log" "$work/runtime.log" >&2; }

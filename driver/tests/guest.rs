@@ -39,7 +39,12 @@ fn identity_and_registers_through_uio_mmap() {
         assert_eq!(core.identity().id, c.id);
         for v in [0x0000_1234, 0x00ab_cdef, 0] {
             core.regs().write(offset::THRESHOLD, v);
-            assert_eq!(core.regs().read(offset::THRESHOLD), v, "{}: THRESHOLD", c.name);
+            assert_eq!(
+                core.regs().read(offset::THRESHOLD),
+                v,
+                "{}: THRESHOLD",
+                c.name
+            );
         }
         drop(core);
         let h = p.open_uio(&c.core_uio).expect("reopen core UIO");
@@ -67,7 +72,10 @@ fn flock_excludes_a_second_process() {
             .success()
     };
     let h = p.open_uio(name).expect("open");
-    assert!(!try_lock(), "a second process locked {dev} while the driver held it");
+    assert!(
+        !try_lock(),
+        "a second process locked {dev} while the driver held it"
+    );
     drop(h);
     assert!(try_lock(), "{dev} still locked after the driver closed it");
     let mut holder = Command::new("flock")
@@ -91,25 +99,39 @@ fn flock_excludes_a_second_process() {
 fn interrupts_enable_disable_poll_and_delivery() {
     let m = manifest();
     let p = LinuxPlatform::default();
-    let gicd = p.open_uio("harrier-test-gicd").expect("GIC distributor UIO");
+    let gicd = p
+        .open_uio("harrier-test-gicd")
+        .expect("GIC distributor UIO");
     for c in &m.cores {
         for (name, gic) in [(&c.core_uio, c.core_irq), (&c.dma_uio, c.dma_irq)] {
             let mut h = p.open_uio(name).expect("open");
             h.irq.enable().expect("enable");
-            assert_eq!(h.irq.wait(Duration::from_millis(30)).expect("wait"), None, "{name}: an event from nowhere");
+            assert_eq!(
+                h.irq.wait(Duration::from_millis(30)).expect("wait"),
+                None,
+                "{name}: an event from nowhere"
+            );
             // Disable (write 0), as the driver's Drop does, then enable again.
-            let mut f = OpenOptions::new().write(true).open(dev_of(name)).expect("open dev");
+            let mut f = OpenOptions::new()
+                .write(true)
+                .open(dev_of(name))
+                .expect("open dev");
             f.write_all(&0u32.to_ne_bytes()).expect("disable");
             h.irq.enable().expect("enable again");
             let before = proc_interrupts(name);
             let (reg, bit) = (0x200 + 4 * (gic as usize / 32), gic % 32);
             gicd.regs.write32(reg, 1 << bit); // GICD_ISPENDRn: set pending
-            let n = h.irq.wait(Duration::from_secs(5)).expect("wait").unwrap_or_else(|| {
-                panic!("{name}: GIC {gic} raised, no event within 5 s")
-            });
+            let n = h
+                .irq
+                .wait(Duration::from_secs(5))
+                .expect("wait")
+                .unwrap_or_else(|| panic!("{name}: GIC {gic} raised, no event within 5 s"));
             assert!(n >= 1, "{name}: event count {n}");
             let after = proc_interrupts(name);
-            assert!(after > before, "{name}: /proc/interrupts count {before} -> {after}");
+            assert!(
+                after > before,
+                "{name}: /proc/interrupts count {before} -> {after}"
+            );
         }
     }
 }
@@ -138,9 +160,15 @@ fn udmabuf_buffers_and_sync() {
     let m = manifest();
     let p = LinuxPlatform::default();
     for c in &m.cores {
-        for (name, bytes) in [(&c.input_buffer, c.input_bytes), (&c.output_buffer, c.output_bytes)] {
+        for (name, bytes) in [
+            (&c.input_buffer, c.input_bytes),
+            (&c.output_buffer, c.output_bytes),
+        ] {
             let info = udmabuf::find(Path::new("/sys"), name).expect("sysfs");
-            assert!(info.size >= bytes && info.phys_addr != 0, "{name}: {info:?}");
+            assert!(
+                info.size >= bytes && info.phys_addr != 0,
+                "{name}: {info:?}"
+            );
             let mut b = p.open_buffer(name).expect("open buffer");
             assert_eq!(b.phys_addr(), info.phys_addr);
             let pattern: Vec<u8> = (0..bytes).map(|i| (i * 7 + i / 4096) as u8).collect();
@@ -150,7 +178,10 @@ fn udmabuf_buffers_and_sync() {
             let mut back = vec![0u8; bytes];
             b.read(0, &mut back).expect("read");
             assert!(back == pattern, "{name}: read back differs");
-            assert!(b.write(info.size - 1, &[0, 0]).is_err(), "{name}: write past the end accepted");
+            assert!(
+                b.write(info.size - 1, &[0, 0]).is_err(),
+                "{name}: write past the end accepted"
+            );
         }
     }
 }

@@ -15,8 +15,14 @@ use crate::frame::{Frame, FrameError};
 use crate::scheduler::FrameInput;
 use crate::source::{yuyv_to_luma, Source, SourceError, SourceFrame};
 
-/// Opens `/dev/videoN` (or `N`).
+/// Opens `/dev/videoN` (or `N`), in GREY if the camera offers it, else YUYV; a `:GREY`
+/// or `:YUYV` suffix (`/dev/video0:YUYV`) asks for that format only.
 pub fn open(dev: &str) -> Result<Source, SourceError> {
+    let (dev, only) = match dev.rsplit_once(':') {
+        Some((d, "GREY")) => (d, Some(FourCC::new(b"GREY"))),
+        Some((d, "YUYV")) => (d, Some(FourCC::new(b"YUYV"))),
+        _ => (dev, None),
+    };
     let path = if dev.chars().all(|c| c.is_ascii_digit()) {
         format!("/dev/video{dev}")
     } else {
@@ -30,16 +36,20 @@ pub fn open(dev: &str) -> Result<Source, SourceError> {
     let mut fmt = device.format().map_err(io)?;
     let grey = FourCC::new(b"GREY");
     let yuyv = FourCC::new(b"YUYV");
-    fmt.fourcc = grey;
+    fmt.fourcc = only.unwrap_or(grey);
     let mut fmt = device.set_format(&fmt).map_err(io)?;
-    if fmt.fourcc != grey {
+    if fmt.fourcc != grey && only.is_none() {
         fmt.fourcc = yuyv;
         fmt = device.set_format(&fmt).map_err(io)?;
     }
-    if fmt.fourcc != grey && fmt.fourcc != yuyv {
+    if fmt.fourcc != grey && fmt.fourcc != yuyv || only.is_some_and(|f| f != fmt.fourcc) {
         return Err(SourceError::Spec {
             spec: format!("v4l2:{dev}"),
-            reason: format!("the camera offers {} (GREY or YUYV needed)", fmt.fourcc),
+            reason: format!(
+                "the camera offers {} ({} needed)",
+                fmt.fourcc,
+                only.map_or("GREY or YUYV".into(), |f| f.to_string())
+            ),
         });
     }
     let (w, h, stride, is_grey) = (
