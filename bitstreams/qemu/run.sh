@@ -101,6 +101,11 @@ initramfs() { # initramfs MODE
     cp "$here/guest/init" "$ir/init"
     cp "$CARGO_TARGET_DIR/$target/release/harrier" "$guest_bin" "$ir/harrier/"
     mv "$ir/harrier/$(basename "$guest_bin")" "$ir/harrier/guest-tests"
+    ${cross}strip --strip-debug "$ir/harrier/harrier" "$ir/harrier/guest-tests"
+    # Their shared libraries (glibc, libgcc_s) from the cross toolchain's sysroot.
+    for lib in $(${cross}readelf -d "$ir/harrier/harrier" "$ir/harrier/guest-tests" | sed -n 's/.*NEEDED.*\[\(.*\)\]/\1/p' | sort -u); do
+        cp -L "/usr/arm-linux-gnueabihf/lib/$lib" "$ir/lib/"
+    done
     cp "$work/mod/u-dma-buf/u-dma-buf.ko" "$work/mod/dtbocfg/dtbocfg.ko" "$work"/*.dtbo "$ir/harrier/"
     cp "$work/$1/expect" "$work/$1/pl_clock_hz" "$ir/harrier/"
     cp "$manifest" "$ir/harrier/manifest.toml"
@@ -143,9 +148,9 @@ expect_tests() { # MODE NAME...: each must PASS (or XFAIL) in MODE's log
         grep -aEq "^HARRIER-TEST (PASS|XFAIL) $n:" "$work/$mode.log" || { log "$mode: $n did not pass"; fail=1; }
     done
 }
-expect_tests boot boot-overlay-devices fclk0-enabled harrier-probe driver-os-layer v4l2-grey v4l2-yuyv
+expect_tests boot boot-overlay-devices pl-programmed fclk0-enabled harrier-probe driver-os-layer v4l2-grey v4l2-yuyv
 expect_tests runtime runtime-overlay-amba_pl runtime-gone-after-old runtime-unprogrammed-refused \
-    runtime-bad-bitstream-refused runtime-overlay-apply runtime-overlay-devices runtime-probe \
+    runtime-bad-bitstream-refused pl-programmed runtime-overlay-apply runtime-overlay-devices runtime-fclk0 runtime-probe \
     runtime-overlay-remove runtime-gone-after-remove runtime-overlay-reapply \
     runtime-overlay-devices-again runtime-overlay-remove-again harrier-load-refused
 if [ "$fail" != 0 ]; then
