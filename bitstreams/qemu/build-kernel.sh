@@ -29,7 +29,13 @@ fi
 
 echo "build-kernel: building $out (linux-source-6.1 $ver; several minutes)" >&2
 tmp="$out.tmp"
-rm -rf "$tmp" && mkdir -p "$tmp"
+rm -rf "$tmp"
+# Start from the last kernel built from the same source, if any: kbuild then recompiles
+# only what the changed options touch (a full build is ~25 min on 2 busy cores).
+seed=$(ls -dt "$cache"/kernel-*/.done 2>/dev/null | while read -r d; do
+    d=${d%/.done}; [ "$(cat "$d/.source" 2>/dev/null)" = "$src" ] && echo "$d" && break; done)
+if [ -n "$seed" ]; then cp -a "$seed" "$tmp" && rm -f "$tmp/.done"; else mkdir -p "$tmp"; fi
+echo "$src" > "$tmp/.source"
 k=(make -s -C "$src" O="$tmp" ARCH=arm CROSS_COMPILE=arm-linux-gnueabihf- -j"$(nproc)")
 "${k[@]}" allnoconfig >/dev/null
 KCONFIG_CONFIG="$tmp/.config" "$src/scripts/kconfig/merge_config.sh" -m -O "$tmp" "$tmp/.config" "${frags[@]}" >/dev/null

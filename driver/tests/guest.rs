@@ -13,7 +13,7 @@ use std::time::Duration;
 
 use harrier_driver::harris::HarrisCore;
 use harrier_driver::os::{udmabuf, uio};
-use harrier_driver::{DriverError, LinuxPlatform, Manifest, Platform};
+use harrier_driver::{DriverError, LinuxPlatform, Manifest, Platform, UioHandle};
 use harrier_sim::regs::offset;
 
 fn manifest() -> Manifest {
@@ -34,8 +34,9 @@ fn identity_and_registers_through_uio_mmap() {
     let m = manifest();
     let p = LinuxPlatform::default();
     for c in &m.cores {
-        let h = p.open_uio(&c.core_uio).expect("open core UIO");
-        let core = HarrisCore::new(&c.name, h.regs, c.id, c.version, c.caps).expect("identity");
+        let UioHandle { regs, irq } = p.open_uio(&c.core_uio).expect("open core UIO");
+        drop(irq);
+        let core = HarrisCore::new(&c.name, regs, c.id, c.version, c.caps).expect("identity");
         assert_eq!(core.identity().id, c.id);
         for v in [0x0000_1234, 0x00ab_cdef, 0] {
             core.regs().write(offset::THRESHOLD, v);
@@ -55,39 +56,71 @@ fn identity_and_registers_through_uio_mmap() {
     }
 }
 
-/// One process holds a device; another (busybox flock) cannot take it, and takes it
-/// once the driver lets go. The other way round, the driver reports Busy.
+/// One process holds a device; another (this test binary again, as a child) cannot take
+/// it and gets `Busy`, and takes it once the first lets go; the other way round too.
 #[test]
 #[ignore = "needs the emulated Zynq: bitstreams/qemu/run.sh"]
 fn flock_excludes_a_second_process() {
     let m = manifest();
     let p = LinuxPlatform::default();
     let name = &m.cores[0].core_uio;
-    let dev = dev_of(name);
-    let try_lock = || {
-        Command::new("flock")
-            .args(["-n", &dev, "true"])
-            .status()
-            .expect("busybox flock")
-            .success()
+    // The child: "try" opens and reports (0 opened, 3 Busy); "hold" keeps it for 3 s.
+    if let Ok(role) = std::env::var("HARRIER_GUEST_FLOCK_CHILD") {
+        let mut r = p.open_uio(name);
+        if role == "hold" {
+            // The parent's own probing opens may hold it for a moment: retry a while.
+            for _ in 0..100 {
+                if r.is_ok() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+                r = p.open_uio(name);
+            }
+            r.as_ref().expect("child: open");
+            std::thread::sleep(Duration::from_secs(3));
+        }
+        std::process::exit(match r {
+            Ok(_) => 0,
+            Err(DriverError::Busy { .. }) => 3,
+            Err(e) => panic!("child: {e}"),
+        });
+    }
+    let child = |role: &str| {
+        Command::new(std::env::current_exe().expect("current_exe"))
+            .args(["--ignored", "--exact", "flock_excludes_a_second_process"])
+            .env("HARRIER_GUEST_FLOCK_CHILD", role)
+            .spawn()
+            .expect("child")
     };
+    let code = |mut c: std::process::Child| c.wait().expect("child").code();
     let h = p.open_uio(name).expect("open");
-    assert!(
-        !try_lock(),
-        "a second process locked {dev} while the driver held it"
+    assert_eq!(
+        code(child("try")),
+        Some(3),
+        "a second process opened {name} while this one held it"
     );
     drop(h);
-    assert!(try_lock(), "{dev} still locked after the driver closed it");
-    let mut holder = Command::new("flock")
-        .args([&dev, "sleep", "3"])
-        .spawn()
-        .expect("busybox flock");
-    std::thread::sleep(Duration::from_millis(500));
-    let r = p.open_uio(name);
-    holder.wait().expect("flock holder");
+    assert_eq!(
+        code(child("try")),
+        Some(0),
+        "{name} still held after the driver closed it"
+    );
+    let holder = child("hold");
+    let t0 = std::time::Instant::now();
+    // Until the child holds it (it exits after 3 s), a Busy must come.
+    let mut busy = false;
+    while t0.elapsed() < Duration::from_millis(2500) && !busy {
+        match p.open_uio(name) {
+            Err(DriverError::Busy { .. }) => busy = true,
+            Ok(h) => drop(h),
+            Err(e) => panic!("{e}"),
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(code(holder), Some(0));
     assert!(
-        matches!(r, Err(DriverError::Busy { .. })),
-        "the driver opened {dev} while another process held it: {r:?}"
+        busy,
+        "the driver never saw {name} as Busy while another process held it"
     );
 }
 
