@@ -18,6 +18,10 @@ key=$( { echo "recipe $RECIPE linux-source-6.1 $ver"; cat "${frags[@]}"; } | sha
 out="$cache/kernel-$key"
 if [ -e "$out/.done" ]; then echo "$out"; exit 0; fi
 mkdir -p "$cache"
+# One build at a time per cache (two CI runs on this machine share it).
+exec 9> "$cache/.lock"
+flock 9
+if [ -e "$out/.done" ]; then echo "$out"; exit 0; fi
 
 src="$cache/linux-source-$ver"
 if [ ! -e "$src/.done" ]; then
