@@ -191,17 +191,17 @@ module harris_core #(
         .clk(clk), .rst(crst), .ce(ce), .pix(pix), .tag_in(tag0),
         .ix(ix), .iy(iy), .tag_out(tag1)
     );
-    wire [30:0] pxx, pyy;
-    wire signed [31:0] pxy;
-    harris_products #(.TAG_W(TAG_W)) products (
+    wire [35:0] vxx, vyy;
+    wire signed [35:0] vxy;
+    harris_products #(.MAX_WIDTH(MAX_WIDTH), .AW(AW), .TAG_W(TAG_W)) products (
         .clk(clk), .rst(crst), .ce(ce), .ix(ix), .iy(iy), .tag_in(tag1),
-        .pxx(pxx), .pyy(pyy), .pxy(pxy), .tag_out(tag2)
+        .vxx(vxx), .vyy(vyy), .vxy(vxy), .tag_out(tag2)
     );
     wire [23:0] sxx /*verilator public_flat_rd*/;
     wire [23:0] syy /*verilator public_flat_rd*/;
     wire signed [24:0] sxy /*verilator public_flat_rd*/;
-    harris_smooth #(.MAX_WIDTH(MAX_WIDTH), .AW(AW), .TAG_W(TAG_W)) smooth (
-        .clk(clk), .rst(crst), .ce(ce), .pxx(pxx), .pyy(pyy), .pxy(pxy), .tag_in(tag2),
+    harris_smooth #(.TAG_W(TAG_W)) smooth (
+        .clk(clk), .rst(crst), .ce(ce), .vxx(vxx), .vyy(vyy), .vxy(vxy), .tag_in(tag2),
         .sxx(sxx), .syy(syy), .sxy(sxy), .tag_out(tag3)
     );
     wire signed [31:0] score /*verilator public_flat_rd*/;
