@@ -30,54 +30,46 @@ module harris_products #(
     output wire signed [35:0]  vxy,
     output wire [TAG_W-1:0]    tag_out
 );
-    // G 2 (the line buffer's read of 2 runs beside it), the 5-element chain 7
-    // (skew 4, A/B, M, P)
+    // G 1 and its delay 1 (beside the line buffer's read of 2, from the slot's own
+    // column), the 5-element chain 7 (skew 4, A/B, M, P)
     localparam integer LATENCY = 9;
     localparam integer GW = 17;  // |G| <= 40,800 < 2^16
 
-    // ---- stages 0, 1: rsym(v, 3) = sign(v) * ((|v| + 4) >> 3), one adder a stage
-    reg  signed [20:0] mx, my;   // |v| + 4
-    reg                sgx, sgy;
-    reg  [AW-1:0]      a0, a1;
+    // ---- stage 0: rsym(v, 3) = sign(v) * ((|v| + 4) >> 3) = (v + 3 + [v >= 0]) >>> 3,
+    // one adder (the negative case: -((-v + 4) >> 3) = ceil((v - 4) / 8) = floor((v + 3) / 8))
+    reg  [AW-1:0]        a0, a1;
+    wire signed [20:0]   rx3 = ix + 21'sd3 + $signed({20'd0, ~ix[19]});
+    wire signed [20:0]   ry3 = iy + 21'sd3 + $signed({20'd0, ~iy[19]});
+    reg  signed [GW-1:0] gx, gy, gx1, gy1;
     always @(posedge clk) begin
         if (ce) begin
-            mx  <= ix[19] ? 21'sd4 - ix : ix + 21'sd4;
-            my  <= iy[19] ? 21'sd4 - iy : iy + 21'sd4;
-            sgx <= ix[19];
-            sgy <= iy[19];
+            gx  <= rx3[19:3];   // |G| < 2^16 by the bounds of §3
+            gy  <= ry3[19:3];
+            gx1 <= gx;
+            gy1 <= gy;
             a0  <= tag_in[AW-1:0];
             a1  <= a0;
         end
     end
-    // (|v| + 4) >> 3 < 2^16 by the bounds of §3
-    wire signed [GW-1:0] qx = $signed({1'b0, mx[18:3]});
-    wire signed [GW-1:0] qy = $signed({1'b0, my[18:3]});
-    wire unused_m = &{1'b0, mx[20:19], mx[2:0], my[20:19], my[2:0]};
-    reg  signed [GW-1:0] gx, gy;
-    always @(posedge clk) begin
-        if (ce) begin
-            gx <= sgx ? -qx : qx;
-            gy <= sgy ? -qy : qy;
-        end
-    end
+    wire unused_r = &{1'b0, rx3[20], rx3[2:0], ry3[20], ry3[2:0]};
 
     // ---- the column of G, rows oldest (0) to newest (4): read with the slot's own
-    // column, so the 2-cycle read ends with G
+    // column, so the 2-cycle read ends with G delayed 1
     localparam integer RW = 2 * GW;
     wire [4*RW-1:0] col;
     line_buffer #(.DEPTH(MAX_WIDTH), .WIDTH(4*RW), .AW(AW), .READ_LATENCY(2)) lb (
         .clk(clk), .ce(ce),
         .raddr(tag_in[AW-1:0]), .rdata(col),
-        .waddr(a1), .wdata({col[3*RW-1:0], gx, gy})
+        .waddr(a1), .wdata({col[3*RW-1:0], gx1, gy1})
     );
     wire [RW-1:0] row [0:4];
     assign row[0] = col[4*RW-1:3*RW];
     assign row[1] = col[3*RW-1:2*RW];
     assign row[2] = col[2*RW-1:RW];
     assign row[3] = col[RW-1:0];
-    assign row[4] = {gx, gy};
+    assign row[4] = {gx1, gy1};
 
-    // ---- stages 2..8: three systolic chains of 5 multiply-adds
+    // ---- stages 1..7: three systolic chains of 5 multiply-adds
     localparam integer PW = 37;
     wire signed [PW-1:0] pxx [0:5];
     wire signed [PW-1:0] pyy [0:5];

@@ -6,7 +6,7 @@
 // S = rsym(sum, 15) (SPEC.md §3 row 3). The vertical pass (and the products, after the
 // line buffer of G) is harris_products'; here a 4-deep shift register of its column sums
 // and a registered adder tree, w = [1 4 6 4 1]: the symmetric pairs and 6 v2 first, then
-// their sum, then the rounding in two stages. The result belongs to the window whose
+// their sum, then the rounding. The result belongs to the window whose
 // newest column sum is the output tag's slot (centre 2 columns left, 2 rows up).
 module harris_smooth #(
     parameter integer TAG_W = 34  // slot tag bits; the top 2 are the control bits
@@ -23,7 +23,7 @@ module harris_smooth #(
     output reg  signed [24:0]  sxy,
     output wire [TAG_W-1:0]    tag_out
 );
-    localparam integer LATENCY = 4;  // pairs, sum, rounding 2
+    localparam integer LATENCY = 3;  // pairs, sum, rounding
     localparam integer SW = 41;      // |sum| < 256 * 2^31
 
     wire signed [SW-1:0] v [0:2];
@@ -52,18 +52,12 @@ module harris_smooth #(
                     t  <= pa + (pb <<< 2) + pc;
                 end
             end
-            // rsym(t, 15) = sign(t) * ((|t| + 2^14) >> 15); q < 2^24 by the bounds of §3
-            reg signed [SW-1:0] m;
-            reg                 neg;
-            always @(posedge clk) begin
-                if (ce) begin
-                    m   <= t[SW-1] ? 41'sd16384 - t : t + 41'sd16384;
-                    neg <= t[SW-1];
-                end
-            end
-            wire signed [24:0] q = $signed({1'b0, m[38:15]});
-            assign s[c] = neg ? -q : q;
-            wire unused_m = &{1'b0, m[SW-1:39], m[14:0]};
+            // rsym(t, 15) = sign(t) * ((|t| + 2^14) >> 15) = (t + 2^14 - 1 + [t >= 0]) >>> 15
+            // (for t < 0: -((-t + 2^14) >> 15) = ceil((t - 2^14) / 2^15)), one adder;
+            // |S| < 2^24 by the bounds of §3
+            wire signed [SW-1:0] tr = t + 41'sd16383 + $signed({40'd0, ~t[SW-1]});
+            assign s[c] = tr[39:15];
+            wire unused_t = &{1'b0, tr[SW-1], tr[14:0]};
         end
     endgenerate
 
