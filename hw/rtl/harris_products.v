@@ -9,11 +9,9 @@
 // Storing G (2 x 17 bits a row, 4 rows: one 136-bit word per column) instead of the three
 // products (94 bits a row) saves 232 bits a column, ~13 BRAM36 at 2048 columns, for 12
 // more multipliers: the products of all 5 rows are formed after the line buffer, every
-// cycle. Each sum is a systolic chain of 5 DSP48E1: element i multiplies (w_i G_i) by G_i
-// (the weight is folded into the 25-bit A operand, |6G| < 2^18) and adds the partial sum
-// of element i-1 (P cascade), with its operands delayed i cycles, so every multiply has
-// its A/B, M and P registers and no adder sits outside a DSP. The sums are exact:
-// |v| <= 16 * 40,800^2 < 2^35.
+// cycle, as (w_i G_i) * G_i with the weight folded into the 25-bit A operand (|6G| < 2^18),
+// each in one DSP48E1 with its A/B, M and P registers; the 5 weighted products of each sum
+// meet in a registered adder tree (one adder a stage). Exact: |v| <= 16 * 40,800^2 < 2^35.
 module harris_products #(
     parameter integer MAX_WIDTH = 2048,  // line-buffer depth; >= 16
     parameter integer AW        = 11,    // $clog2(MAX_WIDTH)
@@ -31,8 +29,8 @@ module harris_products #(
     output wire [TAG_W-1:0]    tag_out
 );
     // G 1 and its delay 1 (beside the line buffer's read of 2, from the slot's own
-    // column), the 5-element chain 7 (skew 4, A/B, M, P)
-    localparam integer LATENCY = 9;
+    // column), the multiplies 3 (A/B, M, P), the adder tree 3
+    localparam integer LATENCY = 8;
     localparam integer GW = 17;  // |G| <= 40,800 < 2^16
 
     // ---- stage 0: rsym(v, 3) = sign(v) * ((|v| + 4) >> 3) = (v + 3 + [v >= 0]) >>> 3,
@@ -69,14 +67,11 @@ module harris_products #(
     assign row[3] = col[RW-1:0];
     assign row[4] = {gx1, gy1};
 
-    // ---- stages 1..7: three systolic chains of 5 multiply-adds
+    // ---- stages 2..4: the 15 weighted products, (w G) * G, in DSP48E1 with A/B, M, P
     localparam integer PW = 37;
-    wire signed [PW-1:0] pxx [0:5];
-    wire signed [PW-1:0] pyy [0:5];
-    wire signed [PW-1:0] pxy [0:5];
-    assign pxx[0] = {PW{1'b0}};
-    assign pyy[0] = {PW{1'b0}};
-    assign pxy[0] = {PW{1'b0}};
+    wire signed [PW-1:0] qxx [0:4];
+    wire signed [PW-1:0] qyy [0:4];
+    wire signed [PW-1:0] qxy [0:4];
     genvar r;
     generate
         for (r = 0; r < 5; r = r + 1) begin : g_row
@@ -94,47 +89,54 @@ module harris_products #(
                 assign wx = {{3{rx[GW-1]}}, rx};
                 assign wy = {{3{ry[GW-1]}}, ry};
             end
-            // operands delayed r + 1 cycles; the last register is the DSP's A/B register
-            reg signed [GW+2:0] dwx [0:r];
-            reg signed [GW+2:0] dwy [0:r];
-            reg signed [GW-1:0] dgx [0:r];
-            reg signed [GW-1:0] dgy [0:r];
-            integer j;
+            reg signed [GW+2:0]   awx, awy;        // A registers
+            reg signed [GW-1:0]   bgx, bgy;        // B registers
+            reg signed [2*GW+2:0] mxx, myy, mxy;   // M registers
+            reg signed [2*GW+2:0] pxx, pyy, pxy;   // P registers
             always @(posedge clk) begin
                 if (ce) begin
-                    dwx[0] <= wx;
-                    dwy[0] <= wy;
-                    dgx[0] <= rx;
-                    dgy[0] <= ry;
-                    for (j = 1; j <= r; j = j + 1) begin
-                        dwx[j] <= dwx[j-1];
-                        dwy[j] <= dwy[j-1];
-                        dgx[j] <= dgx[j-1];
-                        dgy[j] <= dgy[j-1];
-                    end
+                    awx <= wx;
+                    awy <= wy;
+                    bgx <= rx;
+                    bgy <= ry;
+                    mxx <= awx * bgx;
+                    myy <= awy * bgy;
+                    mxy <= awx * bgy;
+                    pxx <= mxx;
+                    pyy <= myy;
+                    pxy <= mxy;
                 end
             end
-            reg signed [2*GW+2:0] mxx, myy, mxy;  // M registers
-            reg signed [PW-1:0]   sxx, syy, sxy;  // P registers
-            always @(posedge clk) begin
-                if (ce) begin
-                    mxx <= dwx[r] * dgx[r];
-                    myy <= dwy[r] * dgy[r];
-                    mxy <= dwx[r] * dgy[r];
-                    sxx <= pxx[r] + mxx;
-                    syy <= pyy[r] + myy;
-                    sxy <= pxy[r] + mxy;
-                end
-            end
-            assign pxx[r+1] = sxx;
-            assign pyy[r+1] = syy;
-            assign pxy[r+1] = sxy;
+            assign qxx[r] = pxx;
+            assign qyy[r] = pyy;
+            assign qxy[r] = pxy;
         end
     endgenerate
-    assign vxx = pxx[5][35:0];
-    assign vyy = pyy[5][35:0];
-    assign vxy = pxy[5][35:0];
-    wire unused_ok = &{1'b0, pxx[5][PW-1:36], pyy[5][PW-1:36], pxy[5][PW-1:36]};
+
+    // ---- stages 5..7: sum of the 5 rows, (0 + 4) + (1 + 3), then + 2
+    reg signed [PW-1:0] s04 [0:2];
+    reg signed [PW-1:0] s13 [0:2];
+    reg signed [PW-1:0] s2  [0:2];
+    reg signed [PW-1:0] s4  [0:2];
+    reg signed [PW-1:0] s5  [0:2];
+    reg signed [PW-1:0] sv  [0:2];
+    integer c;
+    always @(posedge clk) begin
+        if (ce) begin
+            s04[0] <= qxx[0] + qxx[4];  s13[0] <= qxx[1] + qxx[3];  s2[0] <= qxx[2];
+            s04[1] <= qyy[0] + qyy[4];  s13[1] <= qyy[1] + qyy[3];  s2[1] <= qyy[2];
+            s04[2] <= qxy[0] + qxy[4];  s13[2] <= qxy[1] + qxy[3];  s2[2] <= qxy[2];
+            for (c = 0; c < 3; c = c + 1) begin
+                s4[c] <= s04[c] + s13[c];
+                s5[c] <= s2[c];
+                sv[c] <= s4[c] + s5[c];
+            end
+        end
+    end
+    assign vxx = sv[0][35:0];
+    assign vyy = sv[1][35:0];
+    assign vxy = sv[2][35:0];
+    wire unused_ok = &{1'b0, sv[0][PW-1:36], sv[1][PW-1:36], sv[2][PW-1:36]};
 
     pipe_delay #(.WIDTH(TAG_W), .DEPTH(LATENCY), .RST_BITS(2)) tag_d (
         .clk(clk), .rst(rst), .ce(ce), .din(tag_in), .dout(tag_out)
