@@ -23,6 +23,7 @@
 
 pub mod agreement;
 pub mod config;
+pub mod fast;
 pub mod model;
 pub mod record;
 pub mod reference;

@@ -60,7 +60,55 @@ pub fn ideal_cycles(width: u32, height: u32, beats_in: usize) -> u32 {
 /// Runs one frame as the core sees it: `stream` is what came on the input stream up to
 /// and including TLAST, `frame` the FRAMES counter. A short stream is padded with zeros,
 /// a long one truncated, and the end-of-frame record says so.
+///
+/// Computed by the fast path ([`crate::fast`]); [`run_stream_oracle`] gives the same output
+/// from the clear stage-by-stage implementation.
 pub fn run_stream(stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
+    run_stream_at(crate::fast::Level::best(), stream, cfg, frame)
+}
+
+/// [`run_stream`] on the fast path's build for `level` (the tests run every level).
+///
+/// # Panics
+/// If the CPU cannot run `level`.
+pub fn run_stream_at(
+    level: crate::fast::Level,
+    stream: &[u8],
+    cfg: &Config,
+    frame: u32,
+) -> FrameOutput {
+    run_with(stream, cfg, frame, |p, cfg| {
+        let (w, h) = (cfg.width as usize, cfg.height as usize);
+        crate::fast::corners_at(
+            level,
+            p,
+            w,
+            h,
+            cfg.threshold,
+            cfg.k,
+            cfg.max_corners as usize,
+        )
+    })
+}
+
+/// [`run_stream`] computed from [`stages`] and [`corners_of`]: the oracle of the fast path.
+pub fn run_stream_oracle(stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
+    run_with(stream, cfg, frame, |p, cfg| {
+        let mut all = corners_of(&stages(p, cfg));
+        let detected = all.len();
+        all.truncate(cfg.max_corners as usize);
+        (all, detected)
+    })
+}
+
+/// The stream semantics around a detector that returns (at most MAX_CORNERS records,
+/// corners found before the cap) for a frame of exactly W·H pixels and a legal config.
+fn run_with(
+    stream: &[u8],
+    cfg: &Config,
+    frame: u32,
+    detect: impl FnOnce(&[u8], &Config) -> (Vec<CornerRecord>, usize),
+) -> FrameOutput {
     let cycles = ideal_cycles(cfg.width, cfg.height, stream.len());
     if cfg.validate().is_err() {
         return FrameOutput {
@@ -91,19 +139,15 @@ pub fn run_stream(stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
             &padded
         }
     };
-    let st = stages(pixels, cfg);
-    let all = corners_of(&st);
-    let detected = all.len().min(u32::MAX as usize) as u32;
-    let keep = all.len().min(cfg.max_corners as usize);
-    if keep < all.len() {
+    let (corners, found) = detect(pixels, cfg);
+    let detected = found.min(u32::MAX as usize) as u32;
+    if corners.len() < found {
         status |= flags::OVERFLOW;
     }
-    let mut corners = all;
-    corners.truncate(keep);
     FrameOutput {
         end: EndOfFrame {
             frame,
-            corners: keep as u32,
+            corners: corners.len() as u32,
             cycles,
             status,
         },
@@ -236,6 +280,7 @@ fn smoothed_products(ix: &[i32], iy: &[i32], w: usize, h: usize) -> (Vec<i32>, V
 
 /// Stage 4: R = Sxx·Syy − Sxy² − ⌊k·(Sxx+Syy)² / 2^16⌋, score = ⌊R / 2^17⌋.
 /// |R| < 1.7·10^14, so the score fits 31 bits and a sign (SPEC.md §3): the clamp never acts.
+#[inline]
 pub fn score_of(sxx: i32, syy: i32, sxy: i32, k: u32) -> i32 {
     let (a, c, b) = (sxx as i64, syy as i64, sxy as i64);
     let tr = (a + c) as u64; // a, c >= 0: rounded sums of squares
@@ -304,6 +349,7 @@ pub struct FitTerms {
 
 /// The fit sums at pixel `i` of a `w`-wide score map. Neighbours are clamped from below at
 /// −f₀ (the corner's own score), so a deep edge valley next to a corner cannot dominate.
+#[inline]
 pub fn fit_terms(score: &[i32], w: usize, i: usize) -> FitTerms {
     let f0 = score[i] as i64;
     let h = |dx: isize, dy: isize| {
@@ -328,6 +374,7 @@ pub const FIT_BITS: u32 = 14;
 /// u* = (8·Dy·Nx + 6·Q·Ny) / (16·Dx·Dy − 9·Q²), v* = (8·Dx·Ny + 6·Q·Nx) / (same), computed on
 /// the sums rounded by s = max(0, bitlen(f₀) − 14) bits (rsym); rounded half up in magnitude,
 /// clamped to ±128 (half a pixel), and (0, 0) where the paraboloid has no maximum.
+#[inline]
 pub fn subpixel_offsets(f0: i32, t: &FitTerms) -> (i16, i16) {
     let bitlen = 32 - (f0.max(0) as u32).leading_zeros();
     let s = bitlen.saturating_sub(FIT_BITS);
