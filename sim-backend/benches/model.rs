@@ -1,6 +1,10 @@
 //! The model on the paper's frame size: `cargo bench -p harrier-sim --bench model`.
+//! `model (bit-exact)` is `model::run_frame` (the fast path at the CPU's best level, what
+//! every user of the model runs); the other lines are its builds for each SIMD level, the
+//! clear implementation it is tested against, and the float reference.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use harrier_sim::fast::Level;
 use harrier_sim::{model, reference, Config};
 
 fn frame() -> (u32, u32, Vec<u8>) {
@@ -23,6 +27,14 @@ fn bench(c: &mut Criterion) {
     g.sample_size(20);
     g.bench_function("model (bit-exact)", |b| {
         b.iter(|| model::run_frame(&pixels, &cfg, 0))
+    });
+    for level in Level::available() {
+        g.bench_function(format!("model fast path, {level:?}"), |b| {
+            b.iter(|| model::run_stream_at(level, &pixels, &cfg, 0))
+        });
+    }
+    g.bench_function("model oracle (clear implementation)", |b| {
+        b.iter(|| model::run_stream_oracle(&pixels, &cfg, 0))
     });
     g.bench_function("float reference", |b| {
         b.iter(|| reference::detect(&pixels, w as usize, h as usize, cfg.threshold as f64, 0.04))
