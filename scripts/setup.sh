@@ -29,3 +29,10 @@ if command -v rustup >/dev/null 2>&1; then
   rustup target list --installed | grep -q '^armv7-unknown-linux-gnueabihf$' \
     || rustup target add armv7-unknown-linux-gnueabihf
 fi
+
+# scripts/speed-vs-opencv.py times the model beside OpenCV's Harris (issue 12).
+if ! python3 -c "import cv2, numpy" >/dev/null 2>&1; then
+  echo "setup: installing opencv-python-headless, numpy (pip)"
+  python3 -m pip install -q opencv-python-headless numpy 2>/dev/null \
+    || python3 -m pip install -q --break-system-packages opencv-python-headless numpy
+fi

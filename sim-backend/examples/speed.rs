@@ -1,16 +1,17 @@
 //! Times the model (`model::run_frame`, the fast path) on raw 8-bit frames, one thread:
-//! `cargo run --release -p harrier-sim --example speed -- FRAMES.raw WxH [PASSES]`.
+//! `cargo run --release -p harrier-sim --example speed -- FRAMES.raw WxH [PASSES [portable|avx2|avx512]]`.
 //! Prints `model: X ms a frame` (the median pass over all frames), the line
 //! scripts/speed-vs-opencv.py reads.
 
 use std::time::Instant;
 
+use harrier_sim::fast::Level;
 use harrier_sim::{model, Config};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: speed FRAMES.raw WxH [PASSES]");
+        eprintln!("usage: speed FRAMES.raw WxH [PASSES [portable|avx2|avx512]]");
         std::process::exit(2);
     }
     let data = std::fs::read(&args[1]).unwrap_or_else(|e| {
@@ -23,6 +24,20 @@ fn main() {
         std::process::exit(2)
     };
     let passes: usize = args.get(3).and_then(|p| p.parse().ok()).unwrap_or(3);
+    let level = match args.get(4).map(String::as_str) {
+        None => Level::best(),
+        Some("portable") => Level::Portable,
+        Some("avx2") => Level::Avx2,
+        Some("avx512") => Level::Avx512,
+        Some(l) => {
+            eprintln!("speed: unknown level '{l}'");
+            std::process::exit(2)
+        }
+    };
+    if !level.is_available() {
+        eprintln!("speed: this CPU cannot run {level:?}");
+        std::process::exit(2);
+    }
     let cfg = Config::new(w, h);
     if let Err(e) = cfg.validate() {
         eprintln!("speed: {e}");
@@ -40,17 +55,18 @@ fn main() {
             let t = Instant::now();
             corners = frames
                 .iter()
-                .map(|f| model::run_frame(f, &cfg, 0).corners.len())
+                .map(|f| model::run_stream_at(level, f, &cfg, 0).corners.len())
                 .sum::<usize>();
             t.elapsed().as_secs_f64() / frames.len() as f64
         })
         .collect();
     times.sort_by(f64::total_cmp);
     println!(
-        "model: {:.3} ms a frame ({} frames of {w}x{h}, median of {} passes, {corners} corners a pass, level {:?})",
+        "model: {:.3} ms a frame ({} frames of {w}x{h}, median of {} passes, best {:.3} ms, {corners} corners a pass, level {:?})",
         times[times.len() / 2] * 1e3,
         frames.len(),
         times.len(),
-        harrier_sim::fast::Level::best()
+        times[0] * 1e3,
+        level
     );
 }

@@ -14,7 +14,7 @@
 //! The clear implementation in [`crate::model`] stays the oracle: `tests/fast.rs` compares
 //! the two on the photos, random and adversarial frames, at every [`Level`].
 
-use crate::model::{fit_terms, score_of, subpixel_offsets};
+use crate::model::{fit_terms, subpixel_offsets};
 use crate::record::CornerRecord;
 use crate::spec::{self, DERIV_DIFF as D, DERIV_SMOOTH as S, SMOOTH as B};
 
@@ -162,11 +162,6 @@ fn rsym32(v: i32, s: u32) -> i32 {
     (v + (1 << (s - 1)) - (v < 0) as i32) >> s
 }
 
-#[inline(always)]
-fn rsym64(v: i64, s: u32) -> i64 {
-    (v + (1 << (s - 1)) - (v < 0) as i64) >> s
-}
-
 /// The whole frame, one row of each stage per step. At step `t` the product row `t`, the
 /// score row `t − 2` and the NMS row `t − 4` are made; each reads only rows already made.
 #[inline(always)]
@@ -174,41 +169,55 @@ fn pipeline(p: &[u8], w: usize, h: usize, k: u32, out: &mut Out) {
     let mut vs = vec![0i16; w];
     let mut vd = vec![0i16; w];
     // Rings of five rows; entries outside a stage's region stay zero (SPEC.md §2).
-    let mut pxx = vec![0i32; 5 * w];
-    let mut pyy = vec![0i32; 5 * w];
-    let mut pxy = vec![0i32; 5 * w];
-    let mut vxx = vec![0i64; w];
-    let mut vyy = vec![0i64; w];
-    let mut vxy = vec![0i64; w];
+    let mut prod = vec![0i32; PLANES * 5 * w];
+    let mut v = vec![0i32; PLANES * w];
     let mut score = vec![0i32; 5 * w];
+    let mut win = vec![0u8; w];
     for t in 3..=h - 3 {
         if t < h - 3 {
             sobel_columns(p, w, t, &mut vs, &mut vd);
-            let o = slot(t) * w;
-            products(
-                &vs,
-                &vd,
-                &mut pxx[o..o + w],
-                &mut pyy[o..o + w],
-                &mut pxy[o..o + w],
-            );
+            let mut planes = prod
+                .chunks_exact_mut(5 * w)
+                .map(|r| &mut r[slot(t) * w..][..w]);
+            let planes: [&mut [i32]; PLANES] =
+                std::array::from_fn(|_| planes.next().expect("plane"));
+            products(&vs, &vd, planes);
         }
         let ys = t - 2;
         if (5..h - 5).contains(&ys) {
-            smooth_columns(&pxx, w, ys, &mut vxx);
-            smooth_columns(&pyy, w, ys, &mut vyy);
-            smooth_columns(&pxy, w, ys, &mut vxy);
+            for (ring, v) in prod.chunks_exact(5 * w).zip(v.chunks_exact_mut(w)) {
+                smooth_columns(ring, w, ys, v);
+            }
             let o = slot(ys) * w;
-            score_row(&vxx, &vyy, &vxy, k, &mut score[o..o + w]);
+            score_row(&v, w, k, &mut score[o..o + w]);
         } else if ys == h - 5 {
             // The first row below the scored region: zeros for the last NMS rows.
             let o = slot(ys) * w;
             score[o..o + w].fill(0);
         }
         if t >= 10 && t - 4 < h - 6 {
-            nms_row(&score, w, t - 4, out);
+            nms_row(&score, w, t - 4, &mut win, out);
         }
     }
+}
+
+/// The products are smoothed in two i32 halves instead of one i64: `P = hi·2^15 + lo`
+/// (`hi = P >> 15`, `0 <= lo < 2^15`), so `Σ = 2^15·Σhi + Σlo` with |Σhi| < 256·2^16 and
+/// Σlo < 256·2^15, and `rsym(Σ, 15)` is put together from the two sums ([`join`]). Planes:
+/// xx hi, xx lo, yy hi, yy lo, xy hi, xy lo.
+const PLANES: usize = 6;
+const SPLIT: u32 = spec::S_SHIFT;
+const LO: i32 = (1 << SPLIT) - 1;
+// The halves' sums fit i32: 256·2^(31−SPLIT) and 256·2^SPLIT below 2^31.
+const _: () = assert!(SPLIT >= 9 && SPLIT <= 22);
+
+/// `rsym(2^15·hi + lo, 15)` for the sums of the halves: with `c = hi + (lo >> 15)` and
+/// `l = lo & (2^15 − 1)` the value is `2^15·c + l`, negative exactly when `c` is, so
+/// `rsym = c + ((l + 2^14 − [c < 0]) >> 15)`.
+#[inline(always)]
+fn join(hi: i32, lo: i32) -> i32 {
+    let c = hi + (lo >> SPLIT);
+    c + (((lo & LO) + (1 << (SPLIT - 1)) - (c < 0) as i32) >> SPLIT)
 }
 
 /// The vertical Sobel pass for moment row `y`: `vs = Σ s[j] p`, `vd = Σ d[j] p` over rows
@@ -227,9 +236,9 @@ fn sobel_columns(p: &[u8], w: usize, y: usize, vs: &mut [i16], vd: &mut [i16]) {
     }
 }
 
-/// The horizontal Sobel pass, G = rsym(I, 3) and the products, for x in 3..w−3.
+/// The horizontal Sobel pass, G = rsym(I, 3), the products and their halves, for x in 3..w−3.
 #[inline(always)]
-fn products(vs: &[i16], vd: &[i16], pxx: &mut [i32], pyy: &mut [i32], pxy: &mut [i32]) {
+fn products(vs: &[i16], vd: &[i16], planes: [&mut [i32]; PLANES]) {
     let w = vs.len();
     let n = w - 6;
     let (s0, s1, s2, s4, s5, s6) = (
@@ -249,7 +258,7 @@ fn products(vs: &[i16], vd: &[i16], pxx: &mut [i32], pyy: &mut [i32], pxy: &mut 
         &vd[5..n + 5],
         &vd[6..n + 6],
     );
-    let (pxx, pyy, pxy) = (&mut pxx[3..3 + n], &mut pyy[3..3 + n], &mut pxy[3..3 + n]);
+    let [xh, xl, yh, yl, ch, cl] = planes.map(|p| &mut p[3..3 + n]);
     let (s, d) = (S, D);
     for x in 0..n {
         let i = |v: i16| v as i32;
@@ -261,119 +270,183 @@ fn products(vs: &[i16], vd: &[i16], pxx: &mut [i32], pyy: &mut [i32], pxy: &mut 
             + s[2] * (i(d2[x]) + i(d4[x]))
             + s[3] * i(d3[x]);
         let (gx, gy) = (rsym32(ix, spec::G_SHIFT), rsym32(iy, spec::G_SHIFT));
-        pxx[x] = gx * gx;
-        pyy[x] = gy * gy;
-        pxy[x] = gx * gy;
+        let (pxx, pyy, pxy) = (gx * gx, gy * gy, gx * gy); // < 2^31 (SPEC.md §3)
+        (xh[x], xl[x]) = (pxx >> SPLIT, pxx & LO);
+        (yh[x], yl[x]) = (pyy >> SPLIT, pyy & LO);
+        (ch[x], cl[x]) = (pxy >> SPLIT, pxy & LO);
     }
 }
 
-/// The vertical binomial pass over product rows y−2..=y+2 (a ring of five), for x in 3..w−3.
+/// The vertical binomial pass over rows y−2..=y+2 of one plane's ring, for x in 3..w−3.
 #[inline(always)]
-fn smooth_columns(ring: &[i32], w: usize, y: usize, v: &mut [i64]) {
-    let row = |j: usize| &ring[slot(y + j - 2) * w..][..w];
+fn smooth_columns(ring: &[i32], w: usize, y: usize, v: &mut [i32]) {
+    let row = |j: usize| &ring[slot(y + j - 2) * w + 3..][..w - 6];
     let (q0, q1, q2, q3, q4) = (row(0), row(1), row(2), row(3), row(4));
-    let v = &mut v[..w];
-    for x in 3..w - 3 {
-        let q = |r: &[i32]| r[x] as i64;
-        v[x] = B[0] * (q(q0) + q(q4)) + B[1] * (q(q1) + q(q3)) + B[2] * q(q2);
+    let b = B.map(|t| t as i32);
+    for (x, v) in v[3..w - 3].iter_mut().enumerate() {
+        *v = b[0] * (q0[x] + q4[x]) + b[1] * (q1[x] + q3[x]) + b[2] * q2[x];
     }
 }
 
-/// The horizontal binomial pass, S = rsym(Σ, 15) and the score, for x in 5..w−5.
+/// The horizontal binomial pass of the six planes, S = rsym(Σ, 15) and the score, for x in
+/// 5..w−5.
 #[inline(always)]
-fn score_row(vxx: &[i64], vyy: &[i64], vxy: &[i64], k: u32, out: &mut [i32]) {
-    let w = vxx.len();
+fn score_row(v: &[i32], w: usize, k: u32, out: &mut [i32]) {
     let n = w - 10;
-    fn tap(v: &[i64], i: usize, n: usize) -> &[i64] {
-        &v[3 + i..3 + i + n]
-    }
-    let (a0, a1, a2, a3, a4) = (
-        tap(vxx, 0, n),
-        tap(vxx, 1, n),
-        tap(vxx, 2, n),
-        tap(vxx, 3, n),
-        tap(vxx, 4, n),
-    );
-    let (b0, b1, b2, b3, b4) = (
-        tap(vyy, 0, n),
-        tap(vyy, 1, n),
-        tap(vyy, 2, n),
-        tap(vyy, 3, n),
-        tap(vyy, 4, n),
-    );
-    let (c0, c1, c2, c3, c4) = (
-        tap(vxy, 0, n),
-        tap(vxy, 1, n),
-        tap(vxy, 2, n),
-        tap(vxy, 3, n),
-        tap(vxy, 4, n),
-    );
+    // Tap i of plane p for centre x (from column 5) is taps[p][i][x].
+    let taps: [[&[i32]; 5]; PLANES] =
+        std::array::from_fn(|p| std::array::from_fn(|i| &v[p * w + 3 + i..][..n]));
     let out = &mut out[5..5 + n];
-    let sm = |t0: i64, t1: i64, t2: i64, t3: i64, t4: i64| {
-        rsym64(
-            B[0] * (t0 + t4) + B[1] * (t1 + t3) + B[2] * t2,
-            spec::S_SHIFT,
-        ) as i32
+    let b = B.map(|t| t as i32);
+    let sm = |t: &[&[i32]; 5], x: usize| {
+        b[0] * (t[0][x] + t[4][x]) + b[1] * (t[1][x] + t[3][x]) + b[2] * t[2][x]
     };
-    for x in 0..n {
-        let sxx = sm(a0[x], a1[x], a2[x], a3[x], a4[x]);
-        let syy = sm(b0[x], b1[x], b2[x], b3[x], b4[x]);
-        let sxy = sm(c0[x], c1[x], c2[x], c3[x], c4[x]);
-        out[x] = score_of(sxx, syy, sxy, k);
+    for (x, o) in out.iter_mut().enumerate() {
+        let sxx = join(sm(&taps[0], x), sm(&taps[1], x));
+        let syy = join(sm(&taps[2], x), sm(&taps[3], x));
+        let sxy = join(sm(&taps[4], x), sm(&taps[5], x));
+        *o = score_fast(sxx, syy, sxy, k);
     }
 }
 
 /// NMS (SPEC.md §5, the raster-order tie rule) and the fit for the corners of row `y`,
-/// reading score rows y−2..=y+2 of the ring. Only pixels above the threshold are looked at.
+/// reading score rows y−2..=y+2 of the ring. The test runs branch-free over the row (the
+/// factored form: the maxima before and after the centre), then only the winners are fitted.
 #[inline(always)]
-fn nms_row(ring: &[i32], w: usize, y: usize, out: &mut Out) {
-    let row = |j: usize| &ring[slot(y + j - 2) * w..][..w];
-    let r = [row(0), row(1), row(2), row(3), row(4)];
-    let c = r[2];
+fn nms_row(ring: &[i32], w: usize, y: usize, win: &mut [u8], out: &mut Out) {
     let m = spec::CORNER_MARGIN;
-    for x in m..w - m {
-        let s = c[x];
-        if (s as i64) <= out.threshold {
+    let n = w - 2 * m;
+    // Row j of the window, from column m − 2: tap (j, i) of centre x is rows[j][x + i].
+    let rows: [&[i32]; 5] = std::array::from_fn(|j| &ring[slot(y + j - 2) * w + m - 2..][..n + 4]);
+    let [r0, r1, r2, r3, r4] = rows;
+    let t = out.threshold.min(i32::MAX as i64) as i32; // a score > i32::MAX cannot exist
+    let win = &mut win[..n];
+    let max5 = |r: &[i32], x: usize| r[x].max(r[x + 1]).max(r[x + 2]).max(r[x + 3]).max(r[x + 4]);
+    for x in 0..n {
+        let s = r2[x + 2];
+        let before = max5(r0, x).max(max5(r1, x)).max(r2[x]).max(r2[x + 1]);
+        let after = max5(r3, x).max(max5(r4, x)).max(r2[x + 3]).max(r2[x + 4]);
+        win[x] = ((s > t) & (before < s) & (after <= s)) as u8;
+    }
+    const CHUNK: usize = 32;
+    for (ci, chunk) in win.chunks(CHUNK).enumerate() {
+        if chunk.iter().fold(0, |a, &f| a | f) == 0 {
             continue;
         }
-        let win = |j: usize| &r[j][x - 2..x + 3];
-        let wins = win(0).iter().chain(win(1)).all(|&q| q < s)
-            && c[x - 2] < s
-            && c[x - 1] < s
-            && c[x + 1] <= s
-            && c[x + 2] <= s
-            && win(3).iter().chain(win(4)).all(|&q| q <= s);
-        if !wins {
-            continue;
-        }
-        out.detected += 1;
-        if out.corners.len() < out.cap {
-            let mut nb = [0i32; 9];
-            for j in 0..3 {
-                nb[3 * j..3 * j + 3].copy_from_slice(&r[j + 1][x - 1..x + 2]);
+        for (i, _) in chunk.iter().enumerate().filter(|(_, &f)| f != 0) {
+            let x = ci * CHUNK + i;
+            let s = r2[x + 2];
+            out.detected += 1;
+            if out.corners.len() < out.cap {
+                let mut nb = [0i32; 9];
+                for j in 0..3 {
+                    nb[3 * j..3 * j + 3].copy_from_slice(&rows[j + 1][x + 1..x + 4]);
+                }
+                let (dx, dy) = subpixel_offsets(s, &fit_terms(&nb, 3, 4));
+                out.corners.push(CornerRecord {
+                    x: (x + m) as u16,
+                    y: y as u16,
+                    dx,
+                    dy,
+                    score: s as u32, // > THRESHOLD >= 0
+                });
             }
-            let (dx, dy) = subpixel_offsets(s, &fit_terms(&nb, 3, 4));
-            out.corners.push(CornerRecord {
-                x: x as u16,
-                y: y as u16,
-                dx,
-                dy,
-                score: s as u32, // > THRESHOLD >= 0
-            });
         }
     }
+}
+
+/// [`score_of`] with only widening 32x32→64-bit multiplies (one instruction a lane in
+/// SSE2/AVX2/AVX-512, where a 64x64 multiply is several): Sxx, Syy < 2^24, |Sxy| < 2^25,
+/// T < 2^25, so T² < 2^50 = A·2^32 + B and ⌊k·T²/2^16⌋ = k·A·2^16 + ⌊k·B/2^16⌋ exactly.
+#[inline(always)]
+fn score_fast(sxx: i32, syy: i32, sxy: i32, k: u32) -> i32 {
+    let mul = |a: u32, b: u32| a as u64 * b as u64;
+    let (a, c, b) = (sxx as u32, syy as u32, sxy.unsigned_abs());
+    let t = a + c;
+    let t2 = mul(t, t);
+    let kt = (mul(k, (t2 >> 32) as u32) << 16) + (mul(k, t2 as u32) >> spec::K_FRAC_BITS);
+    let r = mul(a, c) as i64 - mul(b, b) as i64 - kt as i64;
+    (r >> spec::R_SHIFT) as i32 // |score| < 2^31 (SPEC.md §3)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::score_of;
+
+    #[test]
+    fn score_fast_is_score_of_over_the_legal_range() {
+        let s = 13_004_500i32; // the bound of Sxx, Syy, |Sxy| (SPEC.md §3)
+        let edges = [0, 1, 2, 3, 1 << 12, 65_535, 65_536, 1 << 20, s - 1, s];
+        let ks = [0, 1, 2621, 8192, spec::K_MAX];
+        for &a in &edges {
+            for &c in &edges {
+                for &b in &edges {
+                    for &k in &ks {
+                        for b in [b, -b] {
+                            assert_eq!(
+                                score_fast(a, c, b, k),
+                                score_of(a, c, b, k),
+                                "{a} {c} {b} {k}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        // A pseudo-random sweep (xorshift) over the whole legal box.
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = |m: u64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x % m
+        };
+        for _ in 0..200_000 {
+            let (a, c) = (next(s as u64 + 1) as i32, next(s as u64 + 1) as i32);
+            let b = next(2 * s as u64 + 1) as i32 - s;
+            let k = next(spec::K_MAX as u64 + 1) as u32;
+            assert_eq!(
+                score_fast(a, c, b, k),
+                score_of(a, c, b, k),
+                "{a} {c} {b} {k}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_halves_join_to_rsym() {
+        // Every split of sums over the whole range of Σ (SPEC.md §3: |Σ| < 2^39).
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for _ in 0..200_000 {
+            // 256 products, each split into halves, summed: the hi and lo sums of Σ.
+            let hi = (next() % (1 << 25)) as i32 - (1 << 24);
+            let lo = (next() % (1 << 23)) as i32;
+            let sum = ((hi as i64) << SPLIT) + lo as i64;
+            assert_eq!(join(hi, lo) as i64, spec::rsym(sum, SPLIT), "{hi} {lo}");
+        }
+        for hi in -70..70 {
+            for lo in (0..1 << 17)
+                .step_by(97)
+                .chain([0, 1, LO, LO + 1, 1 << 14, (1 << 14) - 1])
+            {
+                let sum = ((hi as i64) << SPLIT) + lo as i64;
+                assert_eq!(join(hi, lo) as i64, spec::rsym(sum, SPLIT), "{hi} {lo}");
+            }
+        }
+    }
 
     #[test]
     fn branchless_rsym_is_rsym() {
         for s in [3u32, 15] {
             for v in (-70_000i64..70_000).chain([i32::MIN as i64 / 2, i32::MAX as i64 / 2]) {
                 assert_eq!(rsym32(v as i32, s) as i64, spec::rsym(v, s), "{v} >> {s}");
-                assert_eq!(rsym64(v << 20, s), spec::rsym(v << 20, s), "{v}<<20 >> {s}");
             }
         }
     }
