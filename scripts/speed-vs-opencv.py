@@ -8,7 +8,8 @@ centre-cropped to 376 rows, as data/images/wide_sail_1241x376.png is), one threa
   (corner iff R == dilate(R) and R > 0.01 max R), the usual OpenCV recipe;
 - harrier: `harrier run --raw 1241x376 --threads 1` on a raw file of the same frames, end to
   end (reading, the model, JSON lines), its own frames/s figure;
-- the model alone: harrier_sim::model::run_frame via `harrier-sim --example speed`.
+- the model alone: harrier_sim::model::run_frame via `harrier-sim --example speed`;
+- `harrier run --threads 2` beside `--threads 1`: how the runtime scales on two cores.
 
 The three alternate round by round (so that a load change on a shared machine hits all of
 them alike) and the medians of the rounds give the ratios. Usage:
@@ -63,13 +64,13 @@ def opencv_round(imgs):
     return (time.perf_counter() - t0) / len(imgs), n
 
 
-def harrier_round(harrier, raw, count):
-    """Seconds per frame of `harrier run --raw --threads 1`, from its own summary line."""
+def harrier_round(harrier, raw, count, threads=1):
+    """Seconds per frame of `harrier run --raw --threads N`, from its own summary line."""
     p = subprocess.run(
-        [harrier, "run", "--input", raw, "--raw", f"{W}x{H}", "--threads", "1",
+        [harrier, "run", "--input", raw, "--raw", f"{W}x{H}", "--threads", str(threads),
          "--out", os.devnull, "--no-progress"],
         capture_output=True, text=True, check=True)
-    m = re.search(r"harrier run: (\d+) frames on sim x1 in ([0-9.]+) s", p.stderr)
+    m = re.search(rf"harrier run: (\d+) frames on sim x{threads} in ([0-9.]+) s", p.stderr)
     if not m or int(m.group(1)) != count:
         sys.exit(f"unexpected harrier run output: {p.stderr}")
     return float(m.group(2)) / count
@@ -115,13 +116,14 @@ def main():
         with open(raw, "wb") as f:
             for img in imgs:
                 f.write(img.tobytes())
-        cv, hr, md = [], [], []
+        cv, hr, hr2, md = [], [], [], []
         opencv_round(imgs)  # warm-up: OpenCV's first call allocates
         for _ in range(args.rounds):
             t, corners = opencv_round(imgs)
             cv.append(t)
             hr.append(harrier_round(harrier, raw, len(imgs)))
             md.append(model_round(speed, raw))
+            hr2.append(harrier_round(harrier, raw, len(imgs), threads=2))
     res = {
         "frames": len(imgs),
         "size": f"{W}x{H}",
@@ -129,6 +131,7 @@ def main():
         "opencv_ms": statistics.median(cv) * 1e3,
         "harrier_run_ms": statistics.median(hr) * 1e3,
         "model_ms": statistics.median(md) * 1e3,
+        "harrier_run_2_threads_ms": statistics.median(hr2) * 1e3,
         "opencv_corners": corners,
         "load_average": [round(load_before, 2), round(load(), 2)],
         "cpus": os.cpu_count(),
@@ -136,6 +139,7 @@ def main():
     }
     res["ratio_harrier_run"] = res["harrier_run_ms"] / res["opencv_ms"]
     res["ratio_model"] = res["model_ms"] / res["opencv_ms"]
+    res["scaling_2_threads"] = res["harrier_run_ms"] / res["harrier_run_2_threads_ms"]
     if args.json:
         print(json.dumps(res))
         return
@@ -146,6 +150,8 @@ def main():
           f"  ratio {res['ratio_harrier_run']:.3f}")
     print(f"  harrier-sim model::run_frame alone:                     {res['model_ms']:.2f} ms a frame"
           f"  ratio {res['ratio_model']:.3f}")
+    print(f"  harrier run --raw {W}x{H} --threads 2:                  {res['harrier_run_2_threads_ms']:.2f} ms a frame"
+          f"  scaling {res['scaling_2_threads']:.2f}x (needs 2 idle cores to mean anything)")
 
 
 if __name__ == "__main__":
