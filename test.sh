@@ -20,6 +20,7 @@ cargo test -p harrier-driver --features rtl --test driver rtl
 step "the runtime's rtl backend: the behavioural suite and harrier detect --backend rtl"
 cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime
 
+step "harrier-sim for armv7 under qemu-arm (the fast path's portable build against the oracle)" && cargo test -p harrier-sim --target armv7-unknown-linux-gnueabihf
 step "the fuzz target still compiles (running it needs nightly: fuzz/Cargo.toml)"
 cargo check --manifest-path fuzz/Cargo.toml
 
