@@ -107,7 +107,7 @@ fn fast_path_is_the_oracle_at_many_sizes() {
         let p = frame(w, h, |x, y| {
             // Blocks of random grey with a ramp: corners, edges and flat parts.
             let b = (x / 3 * 7919 + y / 3 * 104_729 + (x / 3) * (y / 3) * 31) % 251;
-            (b as usize + x + 2 * y) as u8
+            (b + x + 2 * y) as u8
         });
         for cfg in settings(w as u32, h as u32) {
             check(&format!("{w}x{h}"), &p, &cfg);
