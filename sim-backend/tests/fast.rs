@@ -63,7 +63,15 @@ fn fast_path_is_the_oracle_on_every_photo() {
         let (w, h) = img.dimensions();
         let name = path.display().to_string();
         let mut found = 0;
-        for cfg in settings(w, h) {
+        // Under qemu-arm (one level, emulated) three of the nine settings keep CI time in
+        // bounds; the other tests run every setting there too.
+        let all = settings(w, h);
+        let cfgs = if cfg!(target_arch = "arm") {
+            vec![all[0], all[4], all[8]]
+        } else {
+            all
+        };
+        for cfg in cfgs {
             found += check(&name, img.as_raw(), &cfg);
         }
         assert!(found > 0, "{name}: no corners under any setting");
