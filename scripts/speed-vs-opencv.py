@@ -36,6 +36,7 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 W, H = 1241, 376
+REPEAT = 5
 
 
 def frames():
@@ -113,17 +114,19 @@ def main():
     load_before = load()
     with tempfile.TemporaryDirectory() as tmp:
         raw = os.path.join(tmp, "frames.raw")
+        # harrier run's summary has 10 ms resolution: the file repeats the frames.
         with open(raw, "wb") as f:
-            for img in imgs:
-                f.write(img.tobytes())
+            for _ in range(REPEAT):
+                for img in imgs:
+                    f.write(img.tobytes())
         cv, hr, hr2, md = [], [], [], []
         opencv_round(imgs)  # warm-up: OpenCV's first call allocates
         for _ in range(args.rounds):
             t, corners = opencv_round(imgs)
             cv.append(t)
-            hr.append(harrier_round(harrier, raw, len(imgs)))
+            hr.append(harrier_round(harrier, raw, REPEAT * len(imgs)))
             md.append(model_round(speed, raw))
-            hr2.append(harrier_round(harrier, raw, len(imgs), threads=2))
+            hr2.append(harrier_round(harrier, raw, REPEAT * len(imgs), threads=2))
     res = {
         "frames": len(imgs),
         "size": f"{W}x{H}",
