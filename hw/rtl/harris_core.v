@@ -96,7 +96,7 @@ module harris_core #(
     wire        ctrl_enable, ctrl_irq_en, soft_reset, clear_counters;
     wire [15:0] cfg_width, cfg_height, cfg_k;
     wire [31:0] cfg_threshold, cfg_max_corners;
-    reg  [3:0]  st_flags;
+    reg  [4:0]  st_flags;
     reg  [31:0] cnt_frames, cnt_corners, cnt_detected, cnt_cycles, cnt_size_errors;
     wire        st_busy;
     wire        done_set;
@@ -130,15 +130,21 @@ module harris_core #(
         .cnt_cycles(cnt_cycles), .cnt_size_errors(cnt_size_errors)
     );
 
-    wire crst = rst || soft_reset;  // the datapath's reset: SOFT_RESET empties it
+    // SOFT_RESET empties the datapath (its control bits); the input skid, the record
+    // FIFO and the output keep the stream protocol: the frame in flight is closed by an
+    // ABORTED end-of-frame record behind the records already queued, and its input is
+    // dropped up to TLAST (SPEC.md §6).
+    wire crst = rst || soft_reset;
 
     // ------------------------------------------------------------------ input
     wire [7:0] in_data;
     wire       in_valid, in_last;
     wire       in_ready;
     wire       skid_s_ready;
+    // SOFT_RESET with ENABLE clear (the driver's quiesce, its DMA reset next) discards the
+    // beats already taken: no drop to a TLAST that a disabled core could never take
     axis_skid #(.DATA_WIDTH(8)) in_skid (
-        .clk(clk), .rst(crst),
+        .clk(clk), .rst(rst || (soft_reset && !ctrl_enable)),
         .s_axis_tdata(s_axis_tdata), .s_axis_tvalid(s_axis_tvalid && ctrl_enable),
         .s_axis_tready(skid_s_ready), .s_axis_tlast(s_axis_tlast),
         .m_axis_tdata(in_data), .m_axis_tvalid(in_valid),
@@ -153,7 +159,7 @@ module harris_core #(
     reg  [31:0] thr, maxc, frame_no;
     reg  [15:0] x, y;             // next slot
     reg         pad, dropping, fin_issued, eof_seen;
-    reg  [3:0]  fflags;           // this frame: {BAD, LONG, SHORT, OVERFLOW-unused}
+    reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
     reg  [31:0] emitted, detected, cyc;
     reg  [FAW:0] fifo_count;
 
@@ -239,14 +245,18 @@ module harris_core #(
     wire [127:0] corner_rec = {8'hC1, 24'd0, r_score, off_y, off_x, r_cy, r_cx};
     wire [31:0]  eof_cycles = cyc + CYCLE_ADJ;
     wire         overflow   = detected > emitted;
-    wire [15:0]  eof_status = {12'd0, fflags[3:1], overflow};
+    wire [15:0]  eof_status = {11'd0, fflags[4:1], overflow};
     wire [127:0] eof_rec    = {8'hEF, 8'd1, eof_status, eof_cycles, emitted, frame_no};
 
     wire push_corner = ce && r_corner && (emitted < maxc);
     wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_FULL);
+    // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
+    wire in_open     = (state == S_BAD) || (state == S_RUN && ((feeding && !pad) || dropping));
+    wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
+    wire abort_drop  = in_open && !(in_valid && in_last && in_ready) && ctrl_enable;
 
     always @(posedge clk) begin
-        if (crst) begin
+        if (rst) begin
             state      <= S_IDLE;
             pad        <= 1'b0;
             dropping   <= 1'b0;
@@ -260,7 +270,7 @@ module harris_core #(
             thr        <= 32'd0;
             maxc       <= 32'd0;
             frame_no   <= 32'd0;
-            fflags     <= 4'd0;
+            fflags     <= 5'd0;
             emitted    <= 32'd0;
             detected   <= 32'd0;
             cyc        <= 32'd0;
@@ -283,7 +293,7 @@ module harris_core #(
                     emitted    <= 32'd0;
                     detected   <= 32'd0;
                     cyc        <= 32'd0;
-                    fflags     <= bad_cfg ? 4'b1000 : 4'b0000;
+                    fflags     <= bad_cfg ? 5'b01000 : 5'b00000;
                     state      <= bad_cfg ? S_BAD : S_RUN;
                 end
                 S_BAD: if (in_valid && in_last) begin
@@ -315,13 +325,19 @@ module harris_core #(
                     if (push_eof) state <= S_IDLE;
                 end
             endcase
+            if (abort) begin
+                state     <= S_RUN;
+                eof_seen  <= 1'b1;
+                dropping  <= abort_drop;
+                fflags[4] <= 1'b1;  // ABORTED
+            end
         end
     end
 
     // counters and last-frame status, updated with the end-of-frame record
     always @(posedge clk) begin
         if (rst) begin
-            st_flags        <= 4'd0;
+            st_flags        <= 5'd0;
             cnt_frames      <= 32'd0;
             cnt_corners     <= 32'd0;
             cnt_detected    <= 32'd0;
@@ -329,7 +345,7 @@ module harris_core #(
             cnt_size_errors <= 32'd0;
         end else begin
             if (push_eof) begin
-                st_flags     <= eof_status[3:0];
+                st_flags     <= eof_status[4:0];
                 cnt_frames   <= cnt_frames + 32'd1;
                 cnt_corners  <= emitted;
                 cnt_detected <= detected;
@@ -361,7 +377,7 @@ module harris_core #(
         if (push) fifo_mem[wr_ptr] <= push_word;
     end
     always @(posedge clk) begin
-        if (crst) begin
+        if (rst) begin
             wr_ptr     <= {FAW{1'b0}};
             rd_ptr     <= {FAW{1'b0}};
             fifo_count <= {(FAW+1){1'b0}};

@@ -8,7 +8,7 @@
 //
 //   0x00 ID  0x04 VERSION  0x08 CAPS  0x0C MAX_SIZE          read-only constants
 //   0x10 CONTROL  ENABLE, IRQ_EN (RW), SOFT_RESET, CLEAR_COUNTERS (write 1: pulse, read 0)
-//   0x14 STATUS   BUSY, DONE (RW1C), OVERFLOW, SHORT_FRAME, LONG_FRAME, BAD_CONFIG
+//   0x14 STATUS   BUSY, DONE (RW1C), OVERFLOW, SHORT_FRAME, LONG_FRAME, BAD_CONFIG, ABORTED
 //   0x18 WIDTH 0x1C HEIGHT 0x20 THRESHOLD 0x24 K 0x28 MAX_CORNERS   (RW, latched per frame)
 //   0x2C FRAMES 0x30 CORNERS 0x34 DETECTED 0x38 CYCLES 0x3C SIZE_ERRORS   (RO counters)
 // Unmapped offsets read 0 and ignore writes; writes to read-only registers are ignored.
@@ -39,7 +39,7 @@ module harris_regs #(
     // from the core
     input  wire        st_busy,
     input  wire        st_done_set,     // one-cycle pulse: an end-of-frame record was sent
-    input  wire [3:0]  st_flags,        // last frame: {BAD_CONFIG, LONG, SHORT, OVERFLOW}
+    input  wire [4:0]  st_flags,        // last frame: {ABORTED, BAD_CONFIG, LONG, SHORT, OVERFLOW}
     input  wire [31:0] cnt_frames,
     input  wire [31:0] cnt_corners,
     input  wire [31:0] cnt_detected,
@@ -108,7 +108,8 @@ module harris_regs #(
                             | ({31'd0, st_flags[0]} << STATUS_OVERFLOW_LSB)
                             | ({31'd0, st_flags[1]} << STATUS_SHORT_FRAME_LSB)
                             | ({31'd0, st_flags[2]} << STATUS_LONG_FRAME_LSB)
-                            | ({31'd0, st_flags[3]} << STATUS_BAD_CONFIG_LSB);
+                            | ({31'd0, st_flags[3]} << STATUS_BAD_CONFIG_LSB)
+                            | ({31'd0, st_flags[4]} << STATUS_ABORTED_LSB);
     wire [31:0] control_word = ({31'd0, ctrl_enable} << CONTROL_ENABLE_LSB)
                              | ({31'd0, ctrl_irq_en} << CONTROL_IRQ_EN_LSB);
 

@@ -10,7 +10,7 @@ pub const KIND_END: u8 = 0xEF;
 /// Byte 14 of an end-of-frame record: the record-format version.
 pub const FORMAT_VERSION: u8 = 1;
 
-/// End-of-frame status flags (also STATUS bits 2..5).
+/// End-of-frame status flags (also STATUS bits 2..6).
 pub mod flags {
     /// More corners were detected than MAX_CORNERS; the list holds the first ones in raster order.
     pub const OVERFLOW: u16 = 1 << 0;
@@ -20,8 +20,11 @@ pub mod flags {
     pub const LONG_FRAME: u16 = 1 << 2;
     /// WIDTH, HEIGHT or K were illegal at frame start; the frame was dropped, no corners.
     pub const BAD_CONFIG: u16 = 1 << 3;
+    /// CONTROL.SOFT_RESET abandoned the frame: the corner records before this one are a
+    /// prefix of the frame's, and this record closes the output transfer (hw/SPEC.md §6).
+    pub const ABORTED: u16 = 1 << 4;
     /// All flags the format defines.
-    pub const ALL: u16 = OVERFLOW | SHORT_FRAME | LONG_FRAME | BAD_CONFIG;
+    pub const ALL: u16 = OVERFLOW | SHORT_FRAME | LONG_FRAME | BAD_CONFIG | ABORTED;
 }
 
 /// One corner as the core reports it.

@@ -230,8 +230,15 @@ pub const REGISTERS: &[Register] = &[
                 Ro,
                 "last frame: WIDTH, HEIGHT or K illegal",
             ),
+            f(
+                "ABORTED",
+                6,
+                1,
+                Ro,
+                "last frame: closed early by SOFT_RESET",
+            ),
         ],
-        doc: "status; bits 2..5 are the last end-of-frame record's flags",
+        doc: "status; bits 2..6 are the last end-of-frame record's flags",
     },
     Register {
         name: "WIDTH",

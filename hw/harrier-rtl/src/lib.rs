@@ -367,6 +367,18 @@ impl RtlCore {
         streams: &[&[u8]],
         stall: &Stall,
     ) -> Result<Vec<StreamRun>, RtlError> {
+        self.run_streams_with_write(streams, stall, None)
+    }
+
+    /// As [`RtlCore::run_streams`], with one AXI-Lite write `(cycle, offset, value)`
+    /// started `cycle` cycles into the run while both streams go on (e.g. a SOFT_RESET in
+    /// the middle of a frame, the input transfer still being sent up to its TLAST).
+    pub fn run_streams_with_write(
+        &mut self,
+        streams: &[&[u8]],
+        stall: &Stall,
+        write: Option<(u64, u32, u32)>,
+    ) -> Result<Vec<StreamRun>, RtlError> {
         if streams.iter().any(|s| s.is_empty()) {
             return Err(RtlError::EmptyStream);
         }
@@ -400,9 +412,35 @@ impl RtlCore {
                 self.inp.s_tvalid = 0;
             }
             self.inp.m_tready = u32::from(!rng.pct(stall.out_stall_pct));
+            if let Some((at, offset, value)) = write {
+                if self.cycle - start == at {
+                    self.inp.awaddr = offset & 0xFFF;
+                    self.inp.wdata = value;
+                    self.inp.wstrb = 0xF;
+                    self.inp.awvalid = 1;
+                    self.inp.wvalid = 1;
+                    self.inp.bready = 1;
+                }
+            }
             let before = self.out;
             let now = self.cycle;
             self.tick();
+            if self.inp.awvalid != 0 && before.awready != 0 {
+                self.inp.awvalid = 0;
+            }
+            if self.inp.wvalid != 0 && before.wready != 0 {
+                self.inp.wvalid = 0;
+            }
+            if self.inp.bready != 0 && before.bvalid != 0 {
+                self.inp.bready = 0;
+                if before.bresp != 0 {
+                    return Err(RtlError::Bus {
+                        op: "write",
+                        offset: write.map_or(0, |w| w.1),
+                        resp: before.bresp,
+                    });
+                }
+            }
             // handshakes of the cycle just simulated
             if self.inp.s_tvalid != 0 && before.s_tready != 0 {
                 if bi == 0 {
@@ -432,6 +470,29 @@ impl RtlCore {
         self.inp.s_tvalid = 0;
         self.inp.m_tready = 0;
         Ok(runs)
+    }
+
+    /// Takes the output up to and including its next TLAST beat, with no input offered.
+    pub fn read_output(&mut self) -> Result<Vec<u8>, RtlError> {
+        let mut bytes = Vec::new();
+        self.inp.s_tvalid = 0;
+        self.inp.m_tready = 1;
+        for _ in 0..100_000 {
+            let before = self.out;
+            self.tick();
+            if before.m_tvalid != 0 {
+                bytes.extend_from_slice(&before.m_tdata.to_le_bytes());
+                if before.m_tlast != 0 {
+                    self.inp.m_tready = 0;
+                    return Ok(bytes);
+                }
+            }
+        }
+        Err(RtlError::Timeout {
+            cycles: 100_000,
+            consumed: 0,
+            len: 0,
+        })
     }
 
     /// Offers `beats` on the input stream (TLAST on the last one if `tlast`) with no

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use harrier_rtl::{offsets, same_except_cycles, Nms, RtlCore, Stall, Taps};
 use harrier_sim::model::{self, ideal_cycles};
-use harrier_sim::{record::flags, spec, Config};
+use harrier_sim::{record::flags, regs, spec, Config};
 
 // ---------------------------------------------------------------- helpers
 
@@ -601,25 +601,115 @@ fn done_irq_clear_counters_and_soft_reset() {
         &run.bytes,
         &model::run_stream(&px, &cfg, 0).bytes()
     ));
-    // SOFT_RESET in the middle of a frame abandons it; the next frame is correct
-    // (run the first half of a frame by sending it as a stream whose TLAST we never reach)
-    let first_half = &px[..px.len() / 2];
-    let mut partial = first_half.to_vec();
-    partial.extend_from_slice(&px); // TLAST only after 1.5 frames: stop it midway
-    c.feed_beats(&partial[..px.len() / 2], false).unwrap();
+    // SOFT_RESET in the middle of a frame with ENABLE cleared (the driver's quiesce, which
+    // then resets its DMAs): the frame is closed by an ABORTED end-of-frame record at once
+    // (no drop to a TLAST that a disabled core could never take), and the next frame is
+    // correct (the first half of a frame, its TLAST never sent)
+    c.feed_beats(&px[..px.len() / 2], false).unwrap();
     assert_eq!(
         c.read_reg(offsets::STATUS).unwrap() & 1,
         1,
         "BUSY mid-frame"
     );
-    c.write_reg(offsets::CONTROL, 0b100 | 1).unwrap();
-    let busy = c.read_reg(offsets::STATUS).unwrap() & 1;
-    assert_eq!(busy, 0, "SOFT_RESET empties the pipeline");
+    c.write_reg(offsets::CONTROL, regs::bits::CONTROL_SOFT_RESET)
+        .unwrap();
+    let status = c.read_reg(offsets::STATUS).unwrap();
+    assert_eq!(status & 1, 0, "SOFT_RESET closes the frame");
+    assert_ne!(
+        status & (u32::from(flags::ABORTED) << 2),
+        0,
+        "STATUS.ABORTED"
+    );
+    assert_eq!(
+        c.read_reg(offsets::FRAMES).unwrap(),
+        2,
+        "the closing record counts"
+    );
+    c.write_reg(offsets::CONTROL, regs::bits::CONTROL_ENABLE)
+        .unwrap();
+    // the aborted frame's end-of-frame record comes first (the stream protocol; its corner
+    // records went with the beats fed above), then the next frame
+    let eof = c.read_output().unwrap();
+    assert_eq!(eof.len(), 16, "one record, closed by TLAST");
+    assert_eq!(eof[15], 0xEF, "an end-of-frame record");
+    assert_eq!(u16::from_le_bytes([eof[12], eof[13]]), flags::ABORTED);
+    assert_eq!(
+        u32::from_le_bytes([eof[0], eof[1], eof[2], eof[3]]),
+        1,
+        "frame 1"
+    );
     let run = c.run_stream(&px, &Stall::NONE).unwrap();
     assert!(same_except_cycles(
         &run.bytes,
-        &model::run_stream(&px, &cfg, 1).bytes()
+        &model::run_stream(&px, &cfg, 2).bytes()
     ));
+}
+
+/// SOFT_RESET at many points of a frame (before it, mid-record on m_axis under
+/// backpressure, during the flush, after it), the input transfers sent on up to their
+/// TLAST as a DMA would: every output transfer ends with a TLAST on a whole end-of-frame
+/// record, an aborted frame's corner records are a prefix of the model's, its input is
+/// dropped up to TLAST, and the next frame is bit-exact.
+#[test]
+fn soft_reset_keeps_the_stream_protocol() {
+    let (w, h) = (64u32, 64u32);
+    let cfg = Config::new(w, h).with_threshold(0);
+    let streams = [noise(w, h, 61), noise(w, h, 62)];
+    let want: Vec<_> = streams
+        .iter()
+        .enumerate()
+        .map(|(n, s)| model::run_stream(s, &cfg, n as u32))
+        .collect();
+    assert!(
+        want[0].corners.len() > 12,
+        "enough records to cut: {}",
+        want[0].corners.len()
+    );
+    let soft = regs::bits::CONTROL_ENABLE | regs::bits::CONTROL_SOFT_RESET;
+    let frame = ideal_cycles(w, h, streams[0].len()) as u64;
+    let (mut aborted, mut whole) = (0, 0);
+    for stall in [
+        Stall::NONE,
+        Stall::random(20, 50, 9),
+        Stall::random(0, 90, 10),
+    ] {
+        for k in 0..30u64 {
+            let at = frame * k / 25 + k;
+            let mut core = RtlCore::new().unwrap();
+            core.configure(&cfg).unwrap();
+            let refs: Vec<&[u8]> = streams.iter().map(|s| s.as_slice()).collect();
+            let runs = core
+                .run_streams_with_write(&refs, &stall, Some((at, offsets::CONTROL, soft)))
+                .unwrap_or_else(|e| panic!("SOFT_RESET at {at} {stall:?}: {e:?}"));
+            for (n, run) in runs.iter().enumerate() {
+                let got = harrier_sim::decode_frame(&run.bytes).unwrap_or_else(|e| {
+                    panic!("SOFT_RESET at {at} {stall:?}: transfer {n} is not a frame: {e:?}")
+                });
+                if got.end.status & flags::ABORTED != 0 {
+                    aborted += 1;
+                    assert_eq!(got.end.frame, n as u32);
+                    assert_eq!(got.end.status & !flags::ABORTED, 0);
+                    assert_eq!(
+                        got.corners[..],
+                        want[n].corners[..got.corners.len()],
+                        "SOFT_RESET at {at} {stall:?}: transfer {n}: a prefix of the frame"
+                    );
+                } else {
+                    whole += 1;
+                    assert!(
+                        same_except_cycles(&run.bytes, &want[n].bytes()),
+                        "SOFT_RESET at {at} {stall:?}: transfer {n}"
+                    );
+                }
+            }
+            let status = core.read_reg(offsets::STATUS).unwrap();
+            assert_eq!(status & 1, 0, "not BUSY after both transfers");
+        }
+    }
+    assert!(
+        aborted >= 40 && whole >= 60,
+        "aborted {aborted}, whole {whole}"
+    );
 }
 
 #[test]
