@@ -5,26 +5,29 @@
 // harris_nms: threshold, 5x5 non-max suppression with the spec's raster tie rule, and
 // the 3x3 score window of every corner for the sub-pixel fit (SPEC.md §5).
 //
-// Factored form: with M(r) the maximum of row r over the 5 window columns, L and Rt the
-// maxima of the two pixels left and right of the centre s, s wins iff
-//     M(y-2), M(y-1), L < s   and   Rt, M(y+1), M(y+2) <= s   and   s > THRESHOLD.
-// The row maxima are computed once, on the incoming score row, and kept in line buffers;
-// only the leading edge of the comparison tree is ever computed.
-//   NMS_LOG = 0 (factored, O(n)): M over 5 by a chain of 4 comparators; four row maxima
-//     in the line buffer, each compared with s.
-//   NMS_LOG = 1 (logarithmic, O(log n)): pairwise maxima kept in FIFOs of length n/2^i:
-//     m1 = max(s, s-1), m2 = max(m1, m1 delayed 2), M = max(m2, s-4) (3 comparators);
-//     vertically V1(r) = max(M(r), M(r-1)) in the line buffer, so that the two rows above
-//     and the two below are one value each: 1 comparator and 2 comparisons with s.
-// The result belongs to the centre 2 columns left and 2 rows up of the newest score slot.
+// Vertical first: one block RAM keeps the four score rows above the newest one (4 x 32 bits
+// a column), so each slot sees its whole 5-row column A..E (rows y-2 .. y+2 of the centre
+// row y = yn - 2). The tie rule becomes one comparison per term with the strict ones moved
+// by one (integers: q < s iff q + 1 <= s; |score| < 2^31 - 1, SPEC.md §3):
+//     V(c) = max(max(A, B) + 1, max(D, E))            per column, rows above and below
+//     s wins iff max(V over the 5 columns) <= s, max(L) + 1 <= s, max(Rt) <= s, s > THRESHOLD
+// with L, Rt the two centre-row scores left and right of s. Every stage is one
+// compare-select (or one adder) between registers, for timing closure.
+//   NMS_LOG = 0 (linear): the 5-column maximum of V by a chain of 4 compare-selects.
+//   NMS_LOG = 1 (logarithmic): by doubling, pairwise maxima kept in FIFOs of length n/2^i:
+//     max of 2, of 4 (the pair and the pair 2 back), of 5 (and V 5 back): 3 compare-selects,
+//     then one register so that both builds have the same latency.
+// Latency 10 enabled cycles, both builds. The decision in stage 10 belongs to the centre
+// 2 slots behind the slot of stage 9, whose tag is 7 columns and 7 rows ahead of the
+// centre (score window 5 + NMS window 2).
 module harris_nms #(
     parameter integer MAX_WIDTH = 2048,
     parameter integer AW        = 11,
     parameter integer TAG_W     = 34,
-    parameter integer NMS_LOG   = 1      // 0: factored (linear), 1: logarithmic
+    parameter integer NMS_LOG   = 1      // 0: linear chain, 1: logarithmic (doubling)
 ) (
     input  wire                clk,
-    input  wire                rst,
+    input  wire                rst,        // clears the control bits (corner, tags)
     input  wire                ce,
     input  wire [15:0]         width,      // latched WIDTH
     input  wire [15:0]         height,     // latched HEIGHT
@@ -38,10 +41,8 @@ module harris_nms #(
     output reg  [9*32-1:0]     win3,       // 3x3 scores f(u, v) at (v+1)*3 + (u+1)
     output wire [TAG_W-1:0]    tag_out
 );
-    localparam integer LATENCY = 3;
-    // the centre lies 7 slots (3 + 2 + 2) before the slot in each axis
-    localparam integer OFFSET = 7;
-    localparam integer MARGIN = 6;
+    localparam integer OFFSET  = 7;   // the centre lies 7 columns and 7 rows behind the tag
+    localparam integer MARGIN  = 6;
 
     initial begin
         if (NMS_LOG != 0 && NMS_LOG != 1) begin
@@ -54,135 +55,143 @@ module harris_nms #(
         smax = (a > b) ? a : b;
     endfunction
 
-    // ---- horizontal maximum of the 5 newest scores
-    reg signed [31:0] sh [0:3];   // previous scores, sh[0] = one slot back
-    integer i;
+    // ---- stages 1, 2: the column of the newest score, rows yn-1 .. yn-4 (registered read,
+    // then a fabric register, so that no logic follows the block RAM's clock-to-out)
+    localparam integer LBW = 4 * 32;
+    (* ram_style = "block" *)
+    reg  [LBW-1:0] mem [0:MAX_WIDTH-1];
+    reg  [LBW-1:0] rd1, col2;
+    reg  signed [31:0] e1, e2;
     always @(posedge clk) begin
         if (ce) begin
-            sh[0] <= score;
-            for (i = 1; i < 4; i = i + 1) sh[i] <= sh[i-1];
+            rd1  <= mem[tag_in[AW-1:0]];
+            col2 <= rd1;
+            e1   <= score;
+            e2   <= e1;
         end
     end
-    wire signed [31:0] hmax;
+    // column word: [31:0] S(yn-1) = D, [63:32] S(yn-2) = C, [95:64] S(yn-3) = B, [127:96] A
+    wire signed [31:0] cd = col2[31:0];
+    wire signed [31:0] cc = col2[63:32];
+    wire signed [31:0] cb = col2[95:64];
+    wire signed [31:0] ca = col2[127:96];
+
+    wire [TAG_W-1:0] tag2, tag8, tag9;
+    pipe_delay #(.WIDTH(TAG_W), .DEPTH(2)) tag_d2 (
+        .clk(clk), .rst(rst), .ce(ce), .din(tag_in), .dout(tag2)
+    );
+
+    // ---- stage 3: write the column back one row down; the pair maxima above and below
+    reg  [AW-1:0]  wa3;
+    reg  [LBW-1:0] wd3;
+    reg  signed [31:0] ab3, de3, b3, c3, d3;
+    always @(posedge clk) begin
+        if (ce) begin
+            wa3 <= tag2[AW-1:0];
+            wd3 <= {cb, cc, cd, e2};
+            ab3 <= smax(ca, cb);
+            de3 <= smax(cd, e2);
+            b3  <= cb;
+            c3  <= cc;
+            d3  <= cd;
+        end
+    end
+    always @(posedge clk) begin
+        if (ce) mem[wa3] <= wd3;
+    end
+
+    // ---- stage 4: the strict rows moved by one; stage 5: V
+    reg signed [31:0] ab4, de4, b4, c4, d4;
+    reg signed [31:0] v5, b5, c5, d5;
+    always @(posedge clk) begin
+        if (ce) begin
+            ab4 <= ab3 + 32'sd1;
+            de4 <= de3;
+            b4 <= b3; c4 <= c3; d4 <= d3;
+            v5 <= smax(ab4, de4);
+            b5 <= b4; c5 <= c4; d5 <= d4;
+        end
+    end
+
+    // ---- stages 6..9: the 5-column maximum of V; the centre row around the centre
+    // vsh[k], bsh[k], csh[k], dsh[k]: the value k + 1 slots behind stage 5
+    reg signed [31:0] vsh [0:6];
+    reg signed [31:0] bsh [0:6];
+    reg signed [31:0] csh [0:6];
+    reg signed [31:0] dsh [0:6];
+    integer k;
+    always @(posedge clk) begin
+        if (ce) begin
+            vsh[0] <= v5; bsh[0] <= b5; csh[0] <= c5; dsh[0] <= d5;
+            for (k = 1; k < 7; k = k + 1) begin
+                vsh[k] <= vsh[k-1];
+                bsh[k] <= bsh[k-1];
+                csh[k] <= csh[k-1];
+                dsh[k] <= dsh[k-1];
+            end
+        end
+    end
+    // hmax (stage 9): max of V over the 5 columns 4..8 slots behind stage 5, centre 6
+    reg signed [31:0] hmax;
     generate
         if (NMS_LOG != 0) begin : g_hlog
-            wire signed [31:0] m1 = smax(score, sh[0]);
-            reg  signed [31:0] m1d [0:1];  // FIFO of length n/2^1
+            reg signed [31:0] m1, m2, m3;
+            reg signed [31:0] m1d [0:1];  // FIFO of length n/2^1
             always @(posedge clk) begin
                 if (ce) begin
+                    m1     <= smax(v5, vsh[0]);        // V 1..2 behind (at stage 6)
                     m1d[0] <= m1;
                     m1d[1] <= m1d[0];
+                    m2     <= smax(m1, m1d[1]);        // 2..5
+                    m3     <= smax(m2, vsh[5]);        // 3..7
+                    hmax   <= m3;                      // 4..8
                 end
             end
-            wire signed [31:0] m2 = smax(m1, m1d[1]);
-            assign hmax = smax(m2, sh[3]);
         end else begin : g_hlin
-            assign hmax = smax(smax(smax(smax(score, sh[0]), sh[1]), sh[2]), sh[3]);
-        end
-    endgenerate
-
-    // ---- stage 0: read the column, register the row maximum
-    localparam integer LBW = 7 * 32;
-    wire [LBW-1:0] col;
-    reg  [LBW-1:0] wword;
-    reg  signed [31:0] h1, s1;
-    reg  [AW-1:0] a1;
-    line_buffer #(.DEPTH(MAX_WIDTH), .WIDTH(LBW), .AW(AW)) lb (
-        .clk(clk), .ce(ce),
-        .raddr(tag_in[AW-1:0]), .rdata(col),
-        .waddr(a1), .wdata(wword)
-    );
-    always @(posedge clk) begin
-        if (ce) begin
-            h1 <= hmax;
-            s1 <= score;
-            a1 <= tag_in[AW-1:0];
-        end
-    end
-
-    // column word: [31:0] S(yn-1), [63:32] S(yn-2), [95:64] S(yn-3), then Q0..Q3
-    wire signed [31:0] sr1 = col[31:0];
-    wire signed [31:0] sr2 = col[63:32];
-    wire signed [31:0] sr3 = col[95:64];
-    wire signed [31:0] q0  = col[127:96];
-    wire signed [31:0] q1  = col[159:128];
-    wire signed [31:0] q2  = col[191:160];
-    wire signed [31:0] q3  = col[223:192];
-
-    // ---- stage 1: the vertical part of the window
-    reg signed [31:0] above_a, above_b, below_a, below_b;
-    generate
-        if (NMS_LOG != 0) begin : g_vlog
-            // Q0 = M(yn-1), Q1..Q3 = V1(yn-1..yn-3), V1(r) = max(M(r), M(r-1))
-            wire signed [31:0] v1 = smax(h1, q0);
-            always @(*) wword = {q2, q1, v1, h1, sr2, sr1, s1};
+            reg signed [31:0] g1, g2, g3;
             always @(posedge clk) begin
                 if (ce) begin
-                    above_a <= q3;   // max(M(y-2), M(y-1))
-                    above_b <= q3;
-                    below_a <= v1;   // max(M(y+1), M(y+2))
-                    below_b <= v1;
-                end
-            end
-        end else begin : g_vlin
-            // Q0..Q3 = M(yn-1..yn-4)
-            always @(*) wword = {q2, q1, q0, h1, sr2, sr1, s1};
-            always @(posedge clk) begin
-                if (ce) begin
-                    above_a <= q3;   // M(y-2)
-                    above_b <= q2;   // M(y-1)
-                    below_a <= q0;   // M(y+1)
-                    below_b <= h1;   // M(y+2)
+                    g1   <= smax(v5, vsh[0]);          // 1..2
+                    g2   <= smax(g1, vsh[2]);          // 2..4
+                    g3   <= smax(g2, vsh[4]);          // 3..6
+                    hmax <= smax(g3, vsh[6]);          // 4..8
                 end
             end
         end
     endgenerate
-    wire unused_q1 = &{1'b0, q1};
 
-    // score rows around the centre row y = yn - 2, column k slots back at index k
-    reg signed [31:0] up  [0:3];   // row y-1
-    reg signed [31:0] cen [0:4];   // row y
-    reg signed [31:0] dn  [0:3];   // row y+1
-    always @(posedge clk) begin
-        if (ce) begin
-            up[0] <= sr3;
-            cen[0] <= sr2;
-            dn[0] <= sr1;
-            for (i = 1; i < 4; i = i + 1) begin
-                up[i] <= up[i-1];
-                dn[i] <= dn[i-1];
-            end
-            for (i = 1; i < 5; i = i + 1) cen[i] <= cen[i-1];
-        end
-    end
-    wire unused_sr = &{1'b0, up[0], dn[0]};
-
-    // ---- stage 2: the decision and the fit terms
-    wire [TAG_W-1:0] tag2;
-    pipe_delay #(.WIDTH(TAG_W), .DEPTH(LATENCY - 1)) tag_d2 (
-        .clk(clk), .rst(rst), .ce(ce), .din(tag_in), .dout(tag2)
+    // centre row at stage 9: s 6 slots behind stage 5, L 7..8, Rt 4..5; the centre
+    pipe_delay #(.WIDTH(TAG_W), .DEPTH(6)) tag_d8 (
+        .clk(clk), .rst(rst), .ce(ce), .din(tag2), .dout(tag8)
     );
     localparam integer LIM_I = MARGIN + 1;
     localparam signed [17:0] OFF18 = OFFSET[17:0];
-    localparam signed [17:0] MAR18 = MARGIN[17:0];
     localparam signed [17:0] LIM18 = LIM_I[17:0];
-    wire signed [17:0] xs = $signed({2'b00, tag2[15:0]}) - OFF18;
-    wire signed [17:0] ys = $signed({2'b00, tag2[31:16]}) - OFF18;
+    wire signed [17:0] xs = $signed({2'b00, tag8[15:0]}) - OFF18;
+    wire signed [17:0] ys = $signed({2'b00, tag8[31:16]}) - OFF18;
     wire               wrap = xs < 0;
-    wire signed [17:0] ccx = wrap ? xs + $signed({2'b00, width}) : xs;
-    wire signed [17:0] ccy = wrap ? ys - 18'sd1 : ys;
-    wire signed [17:0] wlim = $signed({2'b00, width}) - LIM18;
-    wire signed [17:0] hlim = $signed({2'b00, height}) - LIM18;
-    wire in_region = tag2[33] && ccx >= MAR18 && ccx <= wlim && ccy >= MAR18 && ccy <= hlim;
+    reg  signed [31:0] s9, l9, r9;
+    reg  signed [17:0] ccx9, ccy9, wlim9, hlim9;
+    always @(posedge clk) begin
+        if (ce) begin
+            s9    <= csh[4];
+            l9    <= smax(csh[5], csh[6]);
+            r9    <= smax(csh[2], csh[3]);
+            ccx9  <= wrap ? xs + $signed({2'b00, width}) : xs;
+            ccy9  <= wrap ? ys - 18'sd1 : ys;
+            wlim9 <= $signed({2'b00, width}) - LIM18;
+            hlim9 <= $signed({2'b00, height}) - LIM18;
+        end
+    end
+    pipe_delay #(.WIDTH(TAG_W), .DEPTH(1)) tag_d9 (
+        .clk(clk), .rst(rst), .ce(ce), .din(tag8), .dout(tag9)
+    );
 
-    wire signed [31:0] s  = cen[2];
-    wire signed [31:0] lm = smax(cen[3], cen[4]);
-    wire signed [31:0] rm = smax(cen[0], cen[1]);
-    wire above_ok = (NMS_LOG != 0) ? (above_a < s) : (above_a < s && above_b < s);
-    wire below_ok = (NMS_LOG != 0) ? (below_a <= s) : (below_a <= s && below_b <= s);
-    wire over_thr = $signed({s[31], s}) > $signed({1'b0, threshold});
-    wire win = in_region && over_thr && above_ok && below_ok && (lm < s) && (rm <= s);
-
+    // ---- stage 10: the decision, the fit window
+    localparam signed [17:0] MAR18 = MARGIN[17:0];
+    wire in_region = tag9[33] && ccx9 >= MAR18 && ccx9 <= wlim9 && ccy9 >= MAR18 && ccy9 <= hlim9;
+    wire over_thr  = $signed({s9[31], s9}) > $signed({1'b0, threshold});
+    wire win       = in_region && over_thr && (hmax <= s9) && (l9 < s9) && (r9 <= s9);
     always @(posedge clk) begin
         if (rst) begin
             corner <= 1'b0;
@@ -192,16 +201,17 @@ module harris_nms #(
     end
     always @(posedge clk) begin
         if (ce) begin
-            cx <= ccx[15:0];
-            cy <= ccy[15:0];
-            cscore <= s;
-            win3 <= {dn[1], dn[2], dn[3], cen[1], cen[2], cen[3], up[1], up[2], up[3]};
+            cx     <= ccx9[15:0];
+            cy     <= ccy9[15:0];
+            cscore <= s9;
+            win3   <= {dsh[4], dsh[5], dsh[6], csh[4], csh[5], csh[6], bsh[4], bsh[5], bsh[6]};
         end
     end
-    wire unused_c = &{1'b0, ccx[17:16], ccy[17:16], above_b, below_b, tag2[32]};
+    wire unused_c = &{1'b0, ccx9[17:16], ccy9[17:16], tag9[32], csh[0], csh[1], bsh[0], bsh[1],
+                      bsh[2], bsh[3], dsh[0], dsh[1], dsh[2], dsh[3], vsh[1], vsh[3]};
 
-    pipe_delay #(.WIDTH(TAG_W), .DEPTH(1)) tag_d3 (
-        .clk(clk), .rst(rst), .ce(ce), .din(tag2), .dout(tag_out)
+    pipe_delay #(.WIDTH(TAG_W), .DEPTH(1)) tag_d10 (
+        .clk(clk), .rst(rst), .ce(ce), .din(tag9), .dout(tag_out)
     );
 endmodule
 
