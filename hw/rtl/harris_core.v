@@ -228,9 +228,10 @@ module harris_core #(
     );
     wire signed [15:0] off_x, off_y;
     harris_fit fit (.clk(clk), .ce(ce), .win(n_win), .off_x(off_x), .off_y(off_y));
+    localparam integer FIT_LATENCY = 22;  // harris_fit's stages
     localparam integer PAY_W = 1 + 16 + 16 + 32 + 2;
     wire [PAY_W-1:0] pay;
-    pipe_delay #(.WIDTH(PAY_W), .DEPTH(16)) pay_d (
+    pipe_delay #(.WIDTH(PAY_W), .DEPTH(FIT_LATENCY)) pay_d (
         .clk(clk), .rst(crst), .ce(ce),
         .din({n_corner && tag5[33], n_cx, n_cy, n_score, tag5[33:32]}), .dout(pay)
     );

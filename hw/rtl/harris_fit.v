@@ -6,7 +6,9 @@
 // paraboloid a + bu + cv + du^2 + ev^2 + guv over the 3x3 scores, neighbours clamped
 // from below at -f0, its five coefficient sums rounded to 14 significant bits of f0,
 // the 2x2 solve, and two pipelined quantising dividers. One corner per slot; latency
-// 16 enabled cycles. DSP use: six multiplies of <= 20x20 bits, each with an output register.
+// 22 enabled cycles (harris_core delays the record by as many). Every stage is at most
+// one carry chain (or one shift, or one multiply) between registers, for timing closure.
+// DSP use: six multiplies of <= 20x20 bits, each with an M and a P register.
 module harris_fit (
     input  wire                clk,
     input  wire                ce,
@@ -15,18 +17,17 @@ module harris_fit (
     output wire signed [15:0]  off_y
 );
     localparam integer FIT_BITS = 14;  // harrier_sim::model::FIT_BITS
-    // latency: 6 stages, then the divider's 10 (harris_core delays the record by 16)
     localparam [4:0] FB = FIT_BITS[4:0];
 
     function signed [36:0] e(input signed [31:0] a);
         e = {{5{a[31]}}, a};
     endfunction
 
-    // ---- stage 0: clamp from below at -f0, and the rounding shift
+    // ---- stage 0: clamp from below at -f0; bitlen(f0)
     wire signed [31:0] f0 = $signed(win[4*32 +: 32]);  // f(0, 0)
     wire signed [31:0] nf0 = -f0;
     reg  signed [31:0] h [0:8];
-    reg  [4:0]         s0;
+    reg  [4:0]         bl0;
     function [4:0] bitlen(input [31:0] v);
         integer b;
         begin
@@ -35,60 +36,88 @@ module harris_fit (
                 if (v[b]) bitlen = b[4:0] + 5'd1;
         end
     endfunction
-    wire [4:0] bl = bitlen(f0[31] ? 32'd0 : f0);
     integer i;
     always @(posedge clk) begin
         if (ce) begin
             for (i = 0; i < 9; i = i + 1)
                 h[i] <= ($signed(win[i*32 +: 32]) > nf0 || i == 4) ? $signed(win[i*32 +: 32]) : nf0;
-            s0 <= (bl > FB) ? bl - FB : 5'd0;
+            bl0 <= bitlen(f0[31] ? 32'd0 : f0);
         end
     end
 
-    // ---- stage 1: the five exact sums. h index (v+1)*3 + (u+1)
-    wire signed [36:0] nx_c = (e(h[2]) - e(h[0])) + (e(h[5]) - e(h[3])) + (e(h[8]) - e(h[6]));
-    wire signed [36:0] ny_c = (e(h[6]) - e(h[0])) + (e(h[7]) - e(h[1])) + (e(h[8]) - e(h[2]));
-    wire signed [36:0] dx_c = ((e(h[1]) <<< 1) - e(h[0]) - e(h[2]))
-                            + ((e(h[4]) <<< 1) - e(h[3]) - e(h[5]))
-                            + ((e(h[7]) <<< 1) - e(h[6]) - e(h[8]));
-    wire signed [36:0] dy_c = ((e(h[3]) <<< 1) - e(h[0]) - e(h[6]))
-                            + ((e(h[4]) <<< 1) - e(h[1]) - e(h[7]))
-                            + ((e(h[5]) <<< 1) - e(h[2]) - e(h[8]));
-    wire signed [36:0] q_c  = e(h[8]) + e(h[0]) - e(h[2]) - e(h[6]);
-    reg  signed [36:0] nx1, ny1, dx1, dy1, q1;
-    reg  [4:0]         s1;
+    // ---- stage 1: column sums (u = -1, 0, 1), row sums (v), the diagonal pairs; the shift
+    // h index (v+1)*3 + (u+1)
+    reg signed [36:0] cm1, c0, cp1, rm1, r0, rp1, qa, qb;
+    reg  [4:0]        s1;
     always @(posedge clk) begin
         if (ce) begin
-            nx1 <= nx_c; ny1 <= ny_c; dx1 <= dx_c; dy1 <= dy_c; q1 <= q_c;
-            s1 <= s0;
+            cm1 <= e(h[0]) + e(h[3]) + e(h[6]);
+            c0  <= e(h[1]) + e(h[4]) + e(h[7]);
+            cp1 <= e(h[2]) + e(h[5]) + e(h[8]);
+            rm1 <= e(h[0]) + e(h[1]) + e(h[2]);
+            r0  <= e(h[3]) + e(h[4]) + e(h[5]);
+            rp1 <= e(h[6]) + e(h[7]) + e(h[8]);
+            qa  <= e(h[8]) + e(h[0]);
+            qb  <= e(h[2]) + e(h[6]);
+            s1  <= (bl0 > FB) ? bl0 - FB : 5'd0;
         end
     end
 
-    // ---- stage 2: rsym by s (identity for s = 0)
-    /* verilator lint_off UNUSEDSIGNAL */  // r[36:20] is zero by the bounds of §5
-    function signed [19:0] rsv(input signed [36:0] v, input [4:0] sh);
-        reg [36:0] mag;
+    // ---- stage 2: the five exact sums Nx, Ny, Dx, Dy, Q (SPEC.md §5), in the order
+    // v[0..4] = nx, ny, dx, dy, q
+    reg signed [36:0] v2 [0:4];
+    reg  [4:0]        s2;
+    always @(posedge clk) begin
+        if (ce) begin
+            v2[0] <= cp1 - cm1;
+            v2[1] <= rp1 - rm1;
+            v2[2] <= (c0 <<< 1) - cm1 - cp1;
+            v2[3] <= (r0 <<< 1) - rm1 - rp1;
+            v2[4] <= qa - qb;
+            s2    <= s1;
+        end
+    end
+
+    // ---- stages 3..6: rsym by s (identity for s = 0): magnitude, + half, >> s, sign
+    reg  [36:0] mag3 [0:4];
+    reg  [36:0] rnd4 [0:4];
+    reg  [19:0] sh5  [0:4];
+    reg  signed [19:0] r6 [0:4];
+    reg  [4:0]  neg3, neg4, neg5;
+    reg  [36:0] half3;
+    reg  [4:0]  s3, s4;
+    /* verilator lint_off UNUSEDSIGNAL */  // the sum >> s is < 2^19 by the bounds of §5
+    function [19:0] shr20(input [36:0] v, input [4:0] sh);
         reg [36:0] r;
         begin
-            mag = v[36] ? (~v + 37'd1) : v;
-            r = (mag + ((37'd1 << sh) >> 1)) >> sh;
-            rsv = v[36] ? -$signed(r[19:0]) : $signed(r[19:0]);
+            r = v >> sh;
+            shr20 = r[19:0];
         end
     endfunction
     /* verilator lint_on UNUSEDSIGNAL */
-    reg signed [19:0] nx2, ny2, dx2, dy2, q2;
     always @(posedge clk) begin
         if (ce) begin
-            nx2 <= rsv(nx1, s1); ny2 <= rsv(ny1, s1);
-            dx2 <= rsv(dx1, s1); dy2 <= rsv(dy1, s1);
-            q2  <= rsv(q1, s1);
+            for (i = 0; i < 5; i = i + 1) begin
+                mag3[i] <= v2[i][36] ? -v2[i] : v2[i];
+                neg3[i] <= v2[i][36];
+                rnd4[i] <= mag3[i] + half3;
+                neg4[i] <= neg3[i];
+                sh5[i]  <= shr20(rnd4[i], s4);
+                neg5[i] <= neg4[i];
+                r6[i]   <= neg5[i] ? -$signed(sh5[i]) : $signed(sh5[i]);
+            end
+            half3 <= (37'd1 << s2) >> 1;
+            s3 <= s2;
+            s4 <= s3;
         end
     end
+    wire signed [19:0] nx2 = r6[0], ny2 = r6[1], dx2 = r6[2], dy2 = r6[3], q2 = r6[4];
+    wire unused_s = &{1'b0, s3};
 
-    // ---- stage 3: the six products
+    // ---- stages 7, 8: the six products (DSP M and P registers)
     reg signed [39:0] m_dynx, m_qny, m_dxny, m_qnx, m_dxdy, m_qq;
     reg signed [39:0] p_dynx, p_qny, p_dxny, p_qnx, p_dxdy, p_qq;
-    reg               dxpos_m, dxpos3;
+    reg               dxpos_m, dxpos8;
     always @(posedge clk) begin
         if (ce) begin
             m_dynx <= dy2 * nx2;
@@ -104,31 +133,39 @@ module harris_fit (
             p_qnx  <= m_qnx;
             p_dxdy <= m_dxdy;
             p_qq   <= m_qq;
-            dxpos3 <= dxpos_m;
+            dxpos8 <= dxpos_m;
         end
     end
 
-    // ---- stage 4: numerators, denominator, the no-maximum case
+    // ---- stages 9, 10: numerators and denominator, one adder each
+    function signed [44:0] x45(input signed [39:0] a);
+        x45 = {{5{a[39]}}, a};
+    endfunction
+    reg signed [44:0] a_x, b_x, a_y, b_y, a_d, b_d;
     reg signed [44:0] num_x, num_y, den;
-    reg               zero4;
-    wire signed [44:0] den_c = ({{5{p_dxdy[39]}}, p_dxdy} <<< 4) - ({{5{p_qq[39]}}, p_qq} <<< 3)
-                             - {{5{p_qq[39]}}, p_qq};
+    reg               dxpos9, dxpos10;
     always @(posedge clk) begin
         if (ce) begin
-            num_x <= ({{5{p_dynx[39]}}, p_dynx} <<< 3) + ({{5{p_qny[39]}}, p_qny} <<< 2)
-                   + ({{5{p_qny[39]}}, p_qny} <<< 1);
-            num_y <= ({{5{p_dxny[39]}}, p_dxny} <<< 3) + ({{5{p_qnx[39]}}, p_qnx} <<< 2)
-                   + ({{5{p_qnx[39]}}, p_qnx} <<< 1);
-            den   <= den_c;
-            zero4 <= !dxpos3 || den_c <= 45'sd0;
+            a_x <= x45(p_dynx) <<< 3;
+            b_x <= (x45(p_qny) <<< 2) + (x45(p_qny) <<< 1);
+            a_y <= x45(p_dxny) <<< 3;
+            b_y <= (x45(p_qnx) <<< 2) + (x45(p_qnx) <<< 1);
+            a_d <= x45(p_dxdy) <<< 4;
+            b_d <= (x45(p_qq) <<< 3) + x45(p_qq);
+            dxpos9 <= dxpos8;
+            num_x <= a_x + b_x;
+            num_y <= a_y + b_y;
+            den   <= a_d - b_d;
+            dxpos10 <= dxpos9;
         end
     end
 
+    // the no-maximum case (Dx' <= 0 or den <= 0) is decided in the dividers' first stage
     harris_qdiv #(.NW(45), .DW(45)) div_x (
-        .clk(clk), .ce(ce), .num(num_x), .den(den), .zero(zero4), .off(off_x)
+        .clk(clk), .ce(ce), .num(num_x), .den(den), .zero(!dxpos10), .off(off_x)
     );
     harris_qdiv #(.NW(45), .DW(45)) div_y (
-        .clk(clk), .ce(ce), .num(num_y), .den(den), .zero(zero4), .off(off_y)
+        .clk(clk), .ce(ce), .num(num_y), .den(den), .zero(!dxpos10), .off(off_y)
     );
 endmodule
 

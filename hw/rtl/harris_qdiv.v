@@ -4,19 +4,20 @@
 
 // harris_qdiv: the quantiser of the sub-pixel fit (SPEC.md §5), fully pipelined so that
 // a corner can leave the NMS every slot:
-//     off = 0                                                   if zero
+//     off = 0                                                   if zero or den <= 0
 //     off = sign(num) * min(128, floor((512|num| + den) / (2 den)))   (1/256 px), den > 0
-// A restoring divider: one stage tests the saturation (quotient >= 128), then one
-// compare-subtract stage per remaining quotient bit (6..0), then the sign.
+// A restoring divider: the magnitude, then the dividend, then one stage tests the
+// saturation (quotient >= 128), then one compare-subtract stage per remaining quotient bit
+// (6..0), then the sign: 11 stages, each at most one carry chain and a select.
 module harris_qdiv #(
     parameter integer NW = 41,  // bits of num (signed), |num| < 2^(NW-1)
-    parameter integer DW = 42   // bits of den (signed, > 0 unless zero)
+    parameter integer DW = 42   // bits of den (signed)
 ) (
     input  wire                 clk,
     input  wire                 ce,
     input  wire signed [NW-1:0] num,
     input  wire signed [DW-1:0] den,
-    input  wire                 zero,  // no maximum: the offset is 0
+    input  wire                 zero,  // no maximum: the offset is 0 (so too if den <= 0)
     output reg  signed [15:0]   off    // -128 ..= 128
 );
     localparam integer QB = 7;               // quotient bits below the saturation
@@ -28,21 +29,33 @@ module harris_qdiv #(
         end
     end
 
-    // ---- stage 0: numerator, divisor, sign
-    wire [NW-1:0] nmag = num[NW-1] ? (~num + 1'b1) : num;
-    wire [RW-1:0] den_u = {{(RW-DW){1'b0}}, den};
+    // ---- stage 0: magnitude, sign, the no-maximum case
+    reg  [NW-1:0] nmag;
+    reg  [DW-1:0] dena;
+    reg           nega, zeroa;
+    always @(posedge clk) begin
+        if (ce) begin
+            nmag  <= num[NW-1] ? -num : num;
+            dena  <= den;
+            nega  <= num[NW-1];
+            zeroa <= zero || den <= 0;
+        end
+    end
+
+    // ---- stage 1: numerator, divisor
+    wire [RW-1:0] den_u = {{(RW-DW){1'b0}}, dena};
     reg  [RW-1:0] num0, den0;
     reg           neg0, zero0;
     always @(posedge clk) begin
         if (ce) begin
             num0  <= ({{(RW-NW){1'b0}}, nmag} << 9) + den_u;
             den0  <= den_u << 1;
-            neg0  <= num[NW-1];
-            zero0 <= zero;
+            neg0  <= nega;
+            zero0 <= zeroa;
         end
     end
 
-    // ---- stage 1: saturation
+    // ---- stage 2: saturation
     reg [RW-1:0] rem [0:QB];
     reg [RW-1:0] dvs [0:QB];
     reg [QB-1:0] q   [0:QB];
@@ -60,7 +73,7 @@ module harris_qdiv #(
         end
     end
 
-    // ---- stages 2..8: quotient bits 6..0
+    // ---- stages 3..9: quotient bits 6..0
     genvar g;
     generate
         for (g = 0; g < QB; g = g + 1) begin : g_bit
@@ -80,7 +93,7 @@ module harris_qdiv #(
         end
     endgenerate
 
-    // ---- stage 9: saturation and sign
+    // ---- stage 10: saturation and sign
     wire [15:0] mag = sat[QB] ? 16'd128 : {9'd0, q[QB]};
     always @(posedge clk) begin
         if (ce) off <= zro[QB] ? 16'sd0 : (neg[QB] ? -$signed(mag) : $signed(mag));

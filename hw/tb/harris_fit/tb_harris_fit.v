@@ -14,7 +14,7 @@ module tb_harris_fit;
 
     task check;
         begin
-            repeat (16) @(posedge clk);
+            repeat (22) @(posedge clk);  // harris_fit's latency
             #1;
             n = n + 1;
             if (ox !== exp_x[15:0] || oy !== exp_y[15:0]) begin
