@@ -11,7 +11,7 @@ work="$CARGO_TARGET_DIR/hw-tests"
 mkdir -p "$work"
 
 # RTL sources in dependency order (the file list; harris_regs.vh is included)
-core_srcs=(pipe_delay line_buffer axis_skid axil_slave harris_regs harris_deriv
+core_srcs=(pipe_delay pipe_shift line_buffer axis_skid axil_slave harris_regs harris_deriv
            harris_products harris_smooth harris_score harris_nms harris_qdiv harris_fit
            harris_core)
 area_srcs=(conv_factored conv_naive nms_factored nms_naive)

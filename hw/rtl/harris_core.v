@@ -156,6 +156,9 @@ module harris_core #(
     localparam [1:0] S_IDLE = 2'd0, S_RUN = 2'd1, S_BAD = 2'd2;
     reg  [1:0]  state;
     reg  [15:0] w, h, k;
+    reg  [15:0] wm1, hm1, hp1;    // w - 1, h - 1, h + 1: equality tests only on the slot path
+    reg         feeding, room;    // y < h; the FIFO has room (registered, so that ce is one
+                                  // level of logic from registers)
     reg  [31:0] thr, maxc, frame_no;
     reg  [15:0] x, y;             // next slot
     reg         pad, dropping, fin_issued, eof_seen;
@@ -163,22 +166,22 @@ module harris_core #(
     reg  [31:0] emitted, detected, cyc;
     reg  [FAW:0] fifo_count;
 
-    localparam integer FIFO_HI_I = FIFO_DEPTH - 2;  // room for one more record and the EOF
-    localparam [FAW:0] FIFO_HI = FIFO_HI_I[FAW:0];
     localparam [FAW:0] FIFO_FULL = FIFO_DEPTH[FAW:0];
     localparam [15:0] MAX_W16 = MAX_WIDTH[15:0];
     localparam [15:0] MAX_H16 = MAX_HEIGHT[15:0];
-    wire fifo_room  = fifo_count <= FIFO_HI;
-    wire feeding    = y < h;
+    // room: one cycle old, so one fewer free entry (only output backpressure notices)
+    localparam integer FIFO_ROOM_I = FIFO_DEPTH - 3;
+    localparam [FAW:0] FIFO_ROOM = FIFO_ROOM_I[FAW:0];
     wire src_ok     = feeding ? (pad || in_valid) : 1'b1;
     wire ce /*verilator public_flat_rd*/;
-    assign ce       = (state == S_RUN) && !eof_seen && src_ok && fifo_room;
+    assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
     wire take       = ce && feeding && !pad;
-    wire last_pix   = (x == w - 16'd1) && (y == h - 16'd1);
+    wire row_end    = x == wm1;
+    wire last_pix   = row_end && (y == hm1);
     wire drop_take  = dropping && in_valid;
     assign in_ready = take || drop_take || (state == S_BAD);
 
-    wire fin_slot = (x == 16'd0) && (y == h + 16'd1) && !fin_issued;
+    wire fin_slot = (x == 16'd0) && (y == hp1) && !fin_issued;
     wire [7:0] pix = (feeding && !pad) ? in_data : 8'd0;
     wire [TAG_W-1:0] tag0 = {!fin_issued, fin_slot, y, x};
 
@@ -231,9 +234,13 @@ module harris_core #(
     localparam integer FIT_LATENCY = 22;  // harris_fit's stages
     localparam integer PAY_W = 1 + 16 + 16 + 32 + 2;
     wire [PAY_W-1:0] pay;
-    pipe_delay #(.WIDTH(PAY_W), .DEPTH(FIT_LATENCY)) pay_d (
+    // the control bits (corner, fin, live) reset; the record fields in shift registers
+    pipe_delay #(.WIDTH(3), .DEPTH(FIT_LATENCY)) pay_c (
         .clk(clk), .rst(crst), .ce(ce),
-        .din({n_corner && tag5[33], n_cx, n_cy, n_score, tag5[33:32]}), .dout(pay)
+        .din({n_corner && tag5[33], tag5[33:32]}), .dout({pay[PAY_W-1], pay[1:0]})
+    );
+    pipe_shift #(.WIDTH(PAY_W-3), .DEPTH(FIT_LATENCY)) pay_d (
+        .clk(clk), .ce(ce), .din({n_cx, n_cy, n_score}), .dout(pay[PAY_W-2:2])
     );
     wire        r_corner = pay[PAY_W-1];
     wire [15:0] r_cx     = pay[PAY_W-2 -: 16];
@@ -267,6 +274,10 @@ module harris_core #(
             y          <= 16'd0;
             w          <= 16'd16;
             h          <= 16'd16;
+            wm1        <= 16'd15;
+            hm1        <= 16'd15;
+            hp1        <= 16'd17;
+            feeding    <= 1'b0;
             k          <= 16'd0;
             thr        <= 32'd0;
             maxc       <= 32'd0;
@@ -281,6 +292,10 @@ module harris_core #(
                 S_IDLE: if (ctrl_enable && in_valid) begin
                     w          <= cfg_width;
                     h          <= cfg_height;
+                    wm1        <= cfg_width - 16'd1;
+                    hm1        <= cfg_height - 16'd1;
+                    hp1        <= cfg_height + 16'd1;
+                    feeding    <= 1'b1;
                     k          <= cfg_k;
                     thr        <= cfg_threshold;
                     maxc       <= cfg_max_corners;
@@ -303,9 +318,10 @@ module harris_core #(
                 end
                 default: begin  // S_RUN
                     if (ce) begin
-                        if (x == w - 16'd1) begin
+                        if (row_end) begin
                             x <= 16'd0;
                             y <= y + 16'd1;
+                            if (y == hm1) feeding <= 1'b0;
                         end else begin
                             x <= x + 16'd1;
                         end
@@ -382,12 +398,14 @@ module harris_core #(
             wr_ptr     <= {FAW{1'b0}};
             rd_ptr     <= {FAW{1'b0}};
             fifo_count <= {(FAW+1){1'b0}};
+            room       <= 1'b1;
             out_valid  <= 1'b0;
             hi_valid   <= 1'b0;
         end else begin
             if (push) wr_ptr <= wr_ptr + 1'b1;
             if (pop) rd_ptr <= rd_ptr + 1'b1;
             fifo_count <= fifo_count + {{FAW{1'b0}}, push} - {{FAW{1'b0}}, pop};
+            room       <= fifo_count <= FIFO_ROOM;
             if (out_free) begin
                 if (hi_valid) begin
                     out_data  <= hi_data;

@@ -76,10 +76,16 @@ module harris_nms #(
     wire signed [31:0] cb = col2[95:64];
     wire signed [31:0] ca = col2[127:96];
 
-    wire [TAG_W-1:0] tag2, tag8, tag9;
-    pipe_delay #(.WIDTH(TAG_W), .DEPTH(2)) tag_d2 (
-        .clk(clk), .rst(rst), .ce(ce), .din(tag_in), .dout(tag2)
+    // the tag: its control bits (live, fin) reset, its position in shift registers
+    wire [TAG_W-1:32] ctl9, ctl10;
+    wire [31:0]       tag2, tag8, tag9, tag10;
+    pipe_delay #(.WIDTH(TAG_W-32), .DEPTH(9)) ctl_d9 (
+        .clk(clk), .rst(rst), .ce(ce), .din(tag_in[TAG_W-1:32]), .dout(ctl9)
     );
+    pipe_delay #(.WIDTH(TAG_W-32), .DEPTH(1)) ctl_d10 (
+        .clk(clk), .rst(rst), .ce(ce), .din(ctl9), .dout(ctl10)
+    );
+    pipe_shift #(.WIDTH(32), .DEPTH(2)) tag_d2 (.clk(clk), .ce(ce), .din(tag_in[31:0]), .dout(tag2));
 
     // ---- stage 3: write the column back one row down; the pair maxima above and below
     reg  [AW-1:0]  wa3;
@@ -161,9 +167,7 @@ module harris_nms #(
     endgenerate
 
     // centre row at stage 9: s 6 slots behind stage 5, L 7..8, Rt 4..5; the centre
-    pipe_delay #(.WIDTH(TAG_W), .DEPTH(6)) tag_d8 (
-        .clk(clk), .rst(rst), .ce(ce), .din(tag2), .dout(tag8)
-    );
+    pipe_shift #(.WIDTH(32), .DEPTH(6)) tag_d8 (.clk(clk), .ce(ce), .din(tag2), .dout(tag8));
     localparam integer LIM_I = MARGIN + 1;
     localparam signed [17:0] OFF18 = OFFSET[17:0];
     localparam signed [17:0] LIM18 = LIM_I[17:0];
@@ -183,13 +187,11 @@ module harris_nms #(
             hlim9 <= $signed({2'b00, height}) - LIM18;
         end
     end
-    pipe_delay #(.WIDTH(TAG_W), .DEPTH(1)) tag_d9 (
-        .clk(clk), .rst(rst), .ce(ce), .din(tag8), .dout(tag9)
-    );
+    pipe_shift #(.WIDTH(32), .DEPTH(1)) tag_d9 (.clk(clk), .ce(ce), .din(tag8), .dout(tag9));
 
     // ---- stage 10: the decision, the fit window
     localparam signed [17:0] MAR18 = MARGIN[17:0];
-    wire in_region = tag9[33] && ccx9 >= MAR18 && ccx9 <= wlim9 && ccy9 >= MAR18 && ccy9 <= hlim9;
+    wire in_region = ctl9[33] && ccx9 >= MAR18 && ccx9 <= wlim9 && ccy9 >= MAR18 && ccy9 <= hlim9;
     wire over_thr  = $signed({s9[31], s9}) > $signed({1'b0, threshold});
     wire win       = in_region && over_thr && (hmax <= s9) && (l9 < s9) && (r9 <= s9);
     always @(posedge clk) begin
@@ -207,12 +209,11 @@ module harris_nms #(
             win3   <= {dsh[4], dsh[5], dsh[6], csh[4], csh[5], csh[6], bsh[4], bsh[5], bsh[6]};
         end
     end
-    wire unused_c = &{1'b0, ccx9[17:16], ccy9[17:16], tag9[32], csh[0], csh[1], bsh[0], bsh[1],
+    wire unused_c = &{1'b0, ccx9[17:16], ccy9[17:16], ctl9[32], csh[0], csh[1], bsh[0], bsh[1],
                       bsh[2], bsh[3], dsh[0], dsh[1], dsh[2], dsh[3], vsh[1], vsh[3]};
 
-    pipe_delay #(.WIDTH(TAG_W), .DEPTH(1)) tag_d10 (
-        .clk(clk), .rst(rst), .ce(ce), .din(tag9), .dout(tag_out)
-    );
+    pipe_shift #(.WIDTH(32), .DEPTH(1)) tag_d10 (.clk(clk), .ce(ce), .din(tag9), .dout(tag10));
+    assign tag_out = {ctl10, tag10};
 endmodule
 
 `resetall
