@@ -230,8 +230,11 @@ module harris_core #(
         .win3(n_win), .tag_out(tag5)
     );
     wire signed [15:0] off_x, off_y;
-    harris_fit fit (.clk(clk), .ce(ce), .win(n_win), .off_x(off_x), .off_y(off_y));
-    localparam integer FIT_LATENCY = 22;  // harris_fit's stages
+    harris_fit fit (
+        .clk(clk), .ce(ce), .win(n_win), .corner(n_corner && tag5[33]),
+        .off_x(off_x), .off_y(off_y)
+    );
+    localparam integer FIT_LATENCY = 23;  // harris_fit's stages
     localparam integer PAY_W = 1 + 16 + 16 + 32 + 2;
     wire [PAY_W-1:0] pay;
     // the control bits (corner, fin, live) reset; the record fields in shift registers

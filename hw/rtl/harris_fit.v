@@ -5,15 +5,19 @@
 // harris_fit: the sub-pixel position of a corner (SPEC.md §5): the least-squares
 // paraboloid a + bu + cv + du^2 + ev^2 + guv over the 3x3 scores, neighbours clamped
 // from below at -f0, its five coefficient sums rounded to 14 significant bits of f0,
-// the 2x2 solve, and two pipelined quantising dividers. One corner per slot; latency
-// 22 enabled cycles (harris_core delays the record by as many). Every stage is at most
-// one carry chain (or one shift, or one multiply) between registers, for timing closure.
-// DSP use: six multiplies of <= 20x20 bits, each with an M and a P register.
+// the 2x2 solve, and one pipelined quantising divider shared by both quotients: corners
+// of the 5x5 NMS are at least 3 slots apart, so the slot after a corner (never a corner
+// itself) divides the corner's y while its own x is not needed. Latency 23 enabled cycles
+// from a corner's window to both offsets (harris_core delays the record by as many).
+// Every stage is at most one carry chain (or one shift, or one multiply) between
+// registers, for timing closure. DSP use: six multiplies of <= 20x20 bits, each with an M
+// and a P register.
 module harris_fit (
     input  wire                clk,
     input  wire                ce,
     input  wire [9*32-1:0]     win,   // f(u, v), index (v+1)*3 + (u+1), 32 bits each, signed
-    output wire signed [15:0]  off_x, // 1/256 px
+    input  wire                corner,  // this slot's window is a corner's (>= 3 slots apart)
+    output reg  signed [15:0]  off_x, // 1/256 px
     output wire signed [15:0]  off_y
 );
     localparam integer FIT_BITS = 14;  // harrier_sim::model::FIT_BITS
@@ -160,13 +164,32 @@ module harris_fit (
         end
     end
 
-    // the no-maximum case (Dx' <= 0 or den <= 0) is decided in the dividers' first stage
-    harris_qdiv #(.NW(45), .DW(45)) div_x (
-        .clk(clk), .ce(ce), .num(num_x), .den(den), .zero(!dxpos10), .off(off_x)
+    // ---- stages 11..22: the shared divider, x in the corner's slot, y in the next one
+    // (the no-maximum case, Dx' <= 0 or den <= 0, is decided in its first stage)
+    reg  [10:0]        cf;          // corner flags beside stages 0..10
+    reg                cf11;        // the slot before the divider's was a corner
+    reg  signed [44:0] num_y11, den11;
+    reg                zero11;
+    always @(posedge clk) begin
+        if (ce) begin
+            cf      <= {cf[9:0], corner};
+            cf11    <= cf[10];
+            num_y11 <= num_y;
+            den11   <= den;
+            zero11  <= !dxpos10;
+        end
+    end
+    wire signed [44:0] d_num = cf11 ? num_y11 : num_x;
+    wire signed [44:0] d_den = cf11 ? den11 : den;
+    wire               d_zero = cf11 ? zero11 : !dxpos10;
+    wire signed [15:0] q;
+    harris_qdiv #(.NW(45), .DW(45)) div (
+        .clk(clk), .ce(ce), .num(d_num), .den(d_den), .zero(d_zero), .off(q)
     );
-    harris_qdiv #(.NW(45), .DW(45)) div_y (
-        .clk(clk), .ce(ce), .num(num_y), .den(den), .zero(!dxpos10), .off(off_y)
-    );
+    assign off_y = q;
+    always @(posedge clk) begin
+        if (ce) off_x <= q;
+    end
 endmodule
 
 `resetall

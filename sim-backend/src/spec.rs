@@ -65,9 +65,9 @@ pub fn rsym(v: i64, shift: u32) -> i64 {
 /// Cycles of the RTL (hw/rtl/harris_core.v) beyond one cycle per input slot and the
 /// row of flush, when nothing stalls (SPEC.md §6), as the co-simulation measures them:
 /// 2 cycles from s_axis into the core (skid buffer, frame start), 1 flush slot (the
-/// one that carries `fin`), 34 pipeline stages (derivatives 3, products 3, smoothing 4,
-/// score 5, NMS 3, sub-pixel fit 16), and 4 from the end-of-frame push to its last beat.
-pub const PIPE_LATENCY: u32 = 54;
+/// one that carries `fin`), 48 pipeline stages (derivatives 3, products 3, smoothing 4,
+/// score 5, NMS 10, sub-pixel fit 23), and 4 from the end-of-frame push to its last beat.
+pub const PIPE_LATENCY: u32 = 55;
 
 /// Cycles between the last input pixel and the end-of-frame record's last beat when
 /// nothing stalls: one row of flush (the NMS window's last score row lies one row below

@@ -10,11 +10,15 @@ module tb_harris_fit;
     reg  [287:0] win;
     wire signed [15:0] ox, oy;
     integer exp_x, exp_y, errs, n;
-    harris_fit dut (.clk(clk), .ce(1'b1), .win(win), .off_x(ox), .off_y(oy));
+    reg corner = 1'b0;
+    harris_fit dut (.clk(clk), .ce(1'b1), .win(win), .corner(corner), .off_x(ox), .off_y(oy));
 
     task check;
         begin
-            repeat (22) @(posedge clk);  // harris_fit's latency
+            corner = 1'b1;  // one slot: the next may not be a corner
+            @(posedge clk);
+            #1 corner = 1'b0;
+            repeat (22) @(posedge clk);  // harris_fit's latency, 23
             #1;
             n = n + 1;
             if (ox !== exp_x[15:0] || oy !== exp_y[15:0]) begin
@@ -27,6 +31,9 @@ module tb_harris_fit;
     initial begin
         errs = 0;
         n = 0;
+        win = 288'd0;
+        repeat (12) @(posedge clk);  // no corner flags in the pipeline yet
+        #1;
 `include "cases.vh"
         if (errs == 0) $display("tb_harris_fit: PASS (%0d cases)", n);
         else $display("tb_harris_fit: FAIL (%0d of %0d)", errs, n);
