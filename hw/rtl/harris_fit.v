@@ -27,17 +27,18 @@ module harris_fit (
         e = {{5{a[31]}}, a};
     endfunction
 
-    // ---- stage 0: clamp from below at -f0; bitlen(f0)
+    // ---- stage 0: clamp from below at -f0; bitlen(f0) of each byte
     wire signed [31:0] f0 = $signed(win[4*32 +: 32]);  // f(0, 0)
     wire signed [31:0] nf0 = -f0;
+    wire        [31:0] fpos = f0[31] ? 32'd0 : f0;
     reg  signed [31:0] h [0:8];
-    reg  [4:0]         bl0;
-    function [4:0] bitlen(input [31:0] v);
+    reg  [3:0]         blb [0:3];  // bitlen of byte j of f0 (0 ..= 8)
+    function [3:0] bitlen8(input [7:0] v);
         integer b;
         begin
-            bitlen = 5'd0;
-            for (b = 0; b < 31; b = b + 1)
-                if (v[b]) bitlen = b[4:0] + 5'd1;
+            bitlen8 = 4'd0;
+            for (b = 0; b < 8; b = b + 1)
+                if (v[b]) bitlen8 = b[3:0] + 4'd1;
         end
     endfunction
     integer i;
@@ -45,9 +46,14 @@ module harris_fit (
         if (ce) begin
             for (i = 0; i < 9; i = i + 1)
                 h[i] <= ($signed(win[i*32 +: 32]) > nf0 || i == 4) ? $signed(win[i*32 +: 32]) : nf0;
-            bl0 <= bitlen(f0[31] ? 32'd0 : f0);
+            for (i = 0; i < 4; i = i + 1) blb[i] <= bitlen8(fpos[i*8 +: 8]);
         end
     end
+    // bitlen(f0): the highest byte that has a bit
+    wire [4:0] bl1 = (blb[3] != 4'd0) ? 5'd24 + {1'b0, blb[3]}
+                   : (blb[2] != 4'd0) ? 5'd16 + {1'b0, blb[2]}
+                   : (blb[1] != 4'd0) ? 5'd8 + {1'b0, blb[1]}
+                   : {1'b0, blb[0]};
 
     // ---- stage 1: column sums (u = -1, 0, 1), row sums (v), the diagonal pairs; the shift
     // h index (v+1)*3 + (u+1)
@@ -63,7 +69,7 @@ module harris_fit (
             rp1 <= e(h[6]) + e(h[7]) + e(h[8]);
             qa  <= e(h[8]) + e(h[0]);
             qb  <= e(h[2]) + e(h[6]);
-            s1  <= (bl0 > FB) ? bl0 - FB : 5'd0;
+            s1  <= (bl1 > FB) ? bl1 - FB : 5'd0;
         end
     end
 
