@@ -121,8 +121,11 @@ module harris_fit (
             s4 <= s3;
         end
     end
-    wire signed [19:0] nx2 = r6[0], ny2 = r6[1], dx2 = r6[2], dy2 = r6[3], q2 = r6[4];
-    wire unused_s = &{1'b0, s3};
+    // at SPEC.md §5's widths (|n|, |q| < 2^17, |d| < 2^18), so that d·n, q·n and q·q are
+    // one DSP48E1 each (25x18); d·d (19x19) takes two
+    wire signed [17:0] nx2 = r6[0][17:0], ny2 = r6[1][17:0], q2 = r6[4][17:0];
+    wire signed [18:0] dx2 = r6[2][18:0], dy2 = r6[3][18:0];
+    wire unused_s = &{1'b0, s3, r6[0][19:18], r6[1][19:18], r6[4][19:18], r6[2][19], r6[3][19]};
 
     // ---- stages 7, 8: the six products (DSP M and P registers)
     reg signed [39:0] m_dynx, m_qny, m_dxny, m_qnx, m_dxdy, m_qq;
@@ -136,7 +139,7 @@ module harris_fit (
             m_qnx  <= q2 * nx2;
             m_dxdy <= dx2 * dy2;
             m_qq   <= q2 * q2;
-            dxpos_m <= dx2 > 20'sd0;
+            dxpos_m <= dx2 > 19'sd0;
             p_dynx <= m_dynx;
             p_qny  <= m_qny;
             p_dxny <= m_dxny;
