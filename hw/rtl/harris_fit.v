@@ -122,14 +122,18 @@ module harris_fit (
         end
     end
     // at SPEC.md §5's widths (|n|, |q| < 2^17, |d| < 2^18), so that d·n, q·n and q·q are
-    // one DSP48E1 each (25x18); d·d (19x19) takes two
+    // one DSP48E1 each (25x18); d·d (19x19) is split by hand into two (dy = dyh·2^9 + dyl),
+    // so that no DSP-to-DSP cascade without a register sits on a path
     wire signed [17:0] nx2 = r6[0][17:0], ny2 = r6[1][17:0], q2 = r6[4][17:0];
     wire signed [18:0] dx2 = r6[2][18:0], dy2 = r6[3][18:0];
     wire unused_s = &{1'b0, s3, r6[0][19:18], r6[1][19:18], r6[4][19:18], r6[2][19], r6[3][19]};
 
     // ---- stages 7, 8: the six products (DSP M and P registers)
-    reg signed [39:0] m_dynx, m_qny, m_dxny, m_qnx, m_dxdy, m_qq;
-    reg signed [39:0] p_dynx, p_qny, p_dxny, p_qnx, p_dxdy, p_qq;
+    wire signed [9:0] dyh = dy2[18:9];
+    wire signed [9:0] dyl = {1'b0, dy2[8:0]};
+    reg signed [39:0] m_dynx, m_qny, m_dxny, m_qnx, m_qq;
+    reg signed [39:0] p_dynx, p_qny, p_dxny, p_qnx, p_qq;
+    reg signed [28:0] m_dxdyh, m_dxdyl, p_dxdyh, p_dxdyl;
     reg               dxpos_m, dxpos8;
     always @(posedge clk) begin
         if (ce) begin
@@ -137,14 +141,16 @@ module harris_fit (
             m_qny  <= q2 * ny2;
             m_dxny <= dx2 * ny2;
             m_qnx  <= q2 * nx2;
-            m_dxdy <= dx2 * dy2;
+            m_dxdyh <= dx2 * dyh;
+            m_dxdyl <= dx2 * dyl;
             m_qq   <= q2 * q2;
             dxpos_m <= dx2 > 19'sd0;
             p_dynx <= m_dynx;
             p_qny  <= m_qny;
             p_dxny <= m_dxny;
             p_qnx  <= m_qnx;
-            p_dxdy <= m_dxdy;
+            p_dxdyh <= m_dxdyh;
+            p_dxdyl <= m_dxdyl;
             p_qq   <= m_qq;
             dxpos8 <= dxpos_m;
         end
@@ -163,7 +169,7 @@ module harris_fit (
             b_x <= (x45(p_qny) <<< 2) + (x45(p_qny) <<< 1);
             a_y <= x45(p_dxny) <<< 3;
             b_y <= (x45(p_qnx) <<< 2) + (x45(p_qnx) <<< 1);
-            a_d <= x45(p_dxdy) <<< 4;
+            a_d <= ({{16{p_dxdyh[28]}}, p_dxdyh} <<< 13) + ({{16{p_dxdyl[28]}}, p_dxdyl} <<< 4);
             b_d <= (x45(p_qq) <<< 3) + x45(p_qq);
             dxpos9 <= dxpos8;
             num_x <= a_x + b_x;
