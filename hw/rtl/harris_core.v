@@ -96,7 +96,7 @@ module harris_core #(
     wire        ctrl_enable, ctrl_irq_en, soft_reset, clear_counters;
     wire [15:0] cfg_width, cfg_height, cfg_k;
     wire [31:0] cfg_threshold, cfg_max_corners;
-    reg  [3:0]  st_flags;
+    reg  [4:0]  st_flags;
     reg  [31:0] cnt_frames, cnt_corners, cnt_detected, cnt_cycles, cnt_size_errors;
     wire        st_busy;
     wire        done_set;
@@ -130,15 +130,21 @@ module harris_core #(
         .cnt_cycles(cnt_cycles), .cnt_size_errors(cnt_size_errors)
     );
 
-    wire crst = rst || soft_reset;  // the datapath's reset: SOFT_RESET empties it
+    // SOFT_RESET empties the datapath (its control bits); the input skid, the record
+    // FIFO and the output keep the stream protocol: the frame in flight is closed by an
+    // ABORTED end-of-frame record behind the records already queued, and its input is
+    // dropped up to TLAST (SPEC.md §6).
+    wire crst = rst || soft_reset;
 
     // ------------------------------------------------------------------ input
     wire [7:0] in_data;
     wire       in_valid, in_last;
     wire       in_ready;
     wire       skid_s_ready;
+    // SOFT_RESET with ENABLE clear (the driver's quiesce, its DMA reset next) discards the
+    // beats already taken: no drop to a TLAST that a disabled core could never take
     axis_skid #(.DATA_WIDTH(8)) in_skid (
-        .clk(clk), .rst(crst),
+        .clk(clk), .rst(rst || (soft_reset && !ctrl_enable)),
         .s_axis_tdata(s_axis_tdata), .s_axis_tvalid(s_axis_tvalid && ctrl_enable),
         .s_axis_tready(skid_s_ready), .s_axis_tlast(s_axis_tlast),
         .m_axis_tdata(in_data), .m_axis_tvalid(in_valid),
@@ -150,29 +156,32 @@ module harris_core #(
     localparam [1:0] S_IDLE = 2'd0, S_RUN = 2'd1, S_BAD = 2'd2;
     reg  [1:0]  state;
     reg  [15:0] w, h, k;
+    reg  [15:0] wm1, hm1, hp1;    // w - 1, h - 1, h + 1: equality tests only on the slot path
+    reg         feeding, room;    // y < h; the FIFO has room (registered, so that ce is one
+                                  // level of logic from registers)
     reg  [31:0] thr, maxc, frame_no;
     reg  [15:0] x, y;             // next slot
     reg         pad, dropping, fin_issued, eof_seen;
-    reg  [3:0]  fflags;           // this frame: {BAD, LONG, SHORT, OVERFLOW-unused}
+    reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
     reg  [31:0] emitted, detected, cyc;
     reg  [FAW:0] fifo_count;
 
-    localparam integer FIFO_HI_I = FIFO_DEPTH - 2;  // room for one more record and the EOF
-    localparam [FAW:0] FIFO_HI = FIFO_HI_I[FAW:0];
     localparam [FAW:0] FIFO_FULL = FIFO_DEPTH[FAW:0];
     localparam [15:0] MAX_W16 = MAX_WIDTH[15:0];
     localparam [15:0] MAX_H16 = MAX_HEIGHT[15:0];
-    wire fifo_room  = fifo_count <= FIFO_HI;
-    wire feeding    = y < h;
+    // room: one cycle old, so one fewer free entry (only output backpressure notices)
+    localparam integer FIFO_ROOM_I = FIFO_DEPTH - 3;
+    localparam [FAW:0] FIFO_ROOM = FIFO_ROOM_I[FAW:0];
     wire src_ok     = feeding ? (pad || in_valid) : 1'b1;
     wire ce /*verilator public_flat_rd*/;
-    assign ce       = (state == S_RUN) && !eof_seen && src_ok && fifo_room;
+    assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
     wire take       = ce && feeding && !pad;
-    wire last_pix   = (x == w - 16'd1) && (y == h - 16'd1);
+    wire row_end    = x == wm1;
+    wire last_pix   = row_end && (y == hm1);
     wire drop_take  = dropping && in_valid;
     assign in_ready = take || drop_take || (state == S_BAD);
 
-    wire fin_slot = (x == 16'd0) && (y == h + 16'd1) && !fin_issued;
+    wire fin_slot = (x == 16'd0) && (y == hp1) && !fin_issued;
     wire [7:0] pix = (feeding && !pad) ? in_data : 8'd0;
     wire [TAG_W-1:0] tag0 = {!fin_issued, fin_slot, y, x};
 
@@ -221,12 +230,20 @@ module harris_core #(
         .win3(n_win), .tag_out(tag5)
     );
     wire signed [15:0] off_x, off_y;
-    harris_fit fit (.clk(clk), .ce(ce), .win(n_win), .off_x(off_x), .off_y(off_y));
+    harris_fit fit (
+        .clk(clk), .ce(ce), .win(n_win), .corner(n_corner && tag5[33]),
+        .off_x(off_x), .off_y(off_y)
+    );
+    localparam integer FIT_LATENCY = 23;  // harris_fit's stages
     localparam integer PAY_W = 1 + 16 + 16 + 32 + 2;
     wire [PAY_W-1:0] pay;
-    pipe_delay #(.WIDTH(PAY_W), .DEPTH(16)) pay_d (
+    // the control bits (corner, fin, live) reset; the record fields in shift registers
+    pipe_delay #(.WIDTH(3), .DEPTH(FIT_LATENCY)) pay_c (
         .clk(clk), .rst(crst), .ce(ce),
-        .din({n_corner && tag5[33], n_cx, n_cy, n_score, tag5[33:32]}), .dout(pay)
+        .din({n_corner && tag5[33], tag5[33:32]}), .dout({pay[PAY_W-1], pay[1:0]})
+    );
+    pipe_shift #(.WIDTH(PAY_W-3), .DEPTH(FIT_LATENCY)) pay_d (
+        .clk(clk), .ce(ce), .din({n_cx, n_cy, n_score}), .dout(pay[PAY_W-2:2])
     );
     wire        r_corner = pay[PAY_W-1];
     wire [15:0] r_cx     = pay[PAY_W-2 -: 16];
@@ -239,14 +256,18 @@ module harris_core #(
     wire [127:0] corner_rec = {8'hC1, 24'd0, r_score, off_y, off_x, r_cy, r_cx};
     wire [31:0]  eof_cycles = cyc + CYCLE_ADJ;
     wire         overflow   = detected > emitted;
-    wire [15:0]  eof_status = {12'd0, fflags[3:1], overflow};
+    wire [15:0]  eof_status = {11'd0, fflags[4:1], overflow};
     wire [127:0] eof_rec    = {8'hEF, 8'd1, eof_status, eof_cycles, emitted, frame_no};
 
     wire push_corner = ce && r_corner && (emitted < maxc);
     wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_FULL);
+    // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
+    wire in_open     = (state == S_BAD) || (state == S_RUN && ((feeding && !pad) || dropping));
+    wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
+    wire abort_drop  = in_open && !(in_valid && in_last && in_ready) && ctrl_enable;
 
     always @(posedge clk) begin
-        if (crst) begin
+        if (rst) begin
             state      <= S_IDLE;
             pad        <= 1'b0;
             dropping   <= 1'b0;
@@ -256,11 +277,15 @@ module harris_core #(
             y          <= 16'd0;
             w          <= 16'd16;
             h          <= 16'd16;
+            wm1        <= 16'd15;
+            hm1        <= 16'd15;
+            hp1        <= 16'd17;
+            feeding    <= 1'b0;
             k          <= 16'd0;
             thr        <= 32'd0;
             maxc       <= 32'd0;
             frame_no   <= 32'd0;
-            fflags     <= 4'd0;
+            fflags     <= 5'd0;
             emitted    <= 32'd0;
             detected   <= 32'd0;
             cyc        <= 32'd0;
@@ -270,6 +295,10 @@ module harris_core #(
                 S_IDLE: if (ctrl_enable && in_valid) begin
                     w          <= cfg_width;
                     h          <= cfg_height;
+                    wm1        <= cfg_width - 16'd1;
+                    hm1        <= cfg_height - 16'd1;
+                    hp1        <= cfg_height + 16'd1;
+                    feeding    <= 1'b1;
                     k          <= cfg_k;
                     thr        <= cfg_threshold;
                     maxc       <= cfg_max_corners;
@@ -283,7 +312,7 @@ module harris_core #(
                     emitted    <= 32'd0;
                     detected   <= 32'd0;
                     cyc        <= 32'd0;
-                    fflags     <= bad_cfg ? 4'b1000 : 4'b0000;
+                    fflags     <= bad_cfg ? 5'b01000 : 5'b00000;
                     state      <= bad_cfg ? S_BAD : S_RUN;
                 end
                 S_BAD: if (in_valid && in_last) begin
@@ -292,9 +321,10 @@ module harris_core #(
                 end
                 default: begin  // S_RUN
                     if (ce) begin
-                        if (x == w - 16'd1) begin
+                        if (row_end) begin
                             x <= 16'd0;
                             y <= y + 16'd1;
+                            if (y == hm1) feeding <= 1'b0;
                         end else begin
                             x <= x + 16'd1;
                         end
@@ -315,13 +345,19 @@ module harris_core #(
                     if (push_eof) state <= S_IDLE;
                 end
             endcase
+            if (abort) begin
+                state     <= S_RUN;
+                eof_seen  <= 1'b1;
+                dropping  <= abort_drop;
+                fflags[4] <= 1'b1;  // ABORTED
+            end
         end
     end
 
     // counters and last-frame status, updated with the end-of-frame record
     always @(posedge clk) begin
         if (rst) begin
-            st_flags        <= 4'd0;
+            st_flags        <= 5'd0;
             cnt_frames      <= 32'd0;
             cnt_corners     <= 32'd0;
             cnt_detected    <= 32'd0;
@@ -329,7 +365,7 @@ module harris_core #(
             cnt_size_errors <= 32'd0;
         end else begin
             if (push_eof) begin
-                st_flags     <= eof_status[3:0];
+                st_flags     <= eof_status[4:0];
                 cnt_frames   <= cnt_frames + 32'd1;
                 cnt_corners  <= emitted;
                 cnt_detected <= detected;
@@ -361,16 +397,18 @@ module harris_core #(
         if (push) fifo_mem[wr_ptr] <= push_word;
     end
     always @(posedge clk) begin
-        if (crst) begin
+        if (rst) begin
             wr_ptr     <= {FAW{1'b0}};
             rd_ptr     <= {FAW{1'b0}};
             fifo_count <= {(FAW+1){1'b0}};
+            room       <= 1'b1;
             out_valid  <= 1'b0;
             hi_valid   <= 1'b0;
         end else begin
             if (push) wr_ptr <= wr_ptr + 1'b1;
             if (pop) rd_ptr <= rd_ptr + 1'b1;
             fifo_count <= fifo_count + {{FAW{1'b0}}, push} - {{FAW{1'b0}}, pop};
+            room       <= fifo_count <= FIFO_ROOM;
             if (out_free) begin
                 if (hi_valid) begin
                     out_data  <= hi_data;
