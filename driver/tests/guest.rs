@@ -13,7 +13,7 @@ use std::time::Duration;
 
 use harrier_driver::harris::HarrisCore;
 use harrier_driver::os::{udmabuf, uio};
-use harrier_driver::{DriverError, LinuxPlatform, Manifest, Platform, UioHandle};
+use harrier_driver::{Direction, DriverError, LinuxPlatform, Manifest, Platform, UioHandle};
 use harrier_sim::regs::offset;
 
 fn manifest() -> Manifest {
@@ -206,7 +206,10 @@ fn udmabuf_buffers_and_sync() {
             assert_eq!(b.phys_addr(), info.phys_addr);
             let pattern: Vec<u8> = (0..bytes).map(|i| (i * 7 + i / 4096) as u8).collect();
             b.write(0, &pattern).expect("write");
-            b.sync_for_device(0, bytes).expect("sync for device");
+            b.sync_for_device(0, bytes, Direction::ToDevice)
+                .expect("sync for device (to device)");
+            b.sync_for_device(0, bytes, Direction::FromDevice)
+                .expect("sync for device (from device)");
             b.sync_for_cpu(0, bytes).expect("sync for cpu");
             let mut back = vec![0u8; bytes];
             b.read(0, &mut back).expect("read");
