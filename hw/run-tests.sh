@@ -42,6 +42,9 @@ done
 step "yosys synth_xilinx -family xc7 -top harris_core"
 "$here/synth/synth.sh" harris_core "$work/synth_harris_core.log"
 
+step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh"
+step "cocotb + cocotbext-axi on Icarus against harrier-sim (hw/cocotb)"; "$here/cocotb/run.sh"
+
 step "cargo test -p harrier-rtl --features rtl (bit-exact co-simulation)"
 cd "$root"
 cargo test -p harrier-rtl --features rtl -- --test-threads 2

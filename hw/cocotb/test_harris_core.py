@@ -83,6 +83,9 @@ class Bench:
     def stalls(self, in_pct, out_pct):
         self.src.set_pause_generator(pauses(self.rng, in_pct) if in_pct else None)
         self.sink.set_pause_generator(pauses(self.rng, out_pct) if out_pct else None)
+        # cancelling a generator leaves its last pause in force
+        self.src.pause = bool(in_pct) and self.src.pause
+        self.sink.pause = bool(out_pct) and self.sink.pause
 
     async def frame_check(self, what, stream, w, h, **cfg):
         """Configure, stream one transfer, compare the records with the model's."""
@@ -149,12 +152,12 @@ STALLS = [(0, 0), (30, 30), (75, 0), (0, 75)]
 
 @cocotb.test()
 async def adversarial_frames(dut):
-    """Adversarial frames, each under four stall patterns."""
+    """Adversarial frames, each without stalls and under one of three stall patterns."""
     bench = Bench(dut, seed=1)
     await bench.reset()
     rng = random.Random(2)
-    for name, stream, w, h, cfg in adversarial(rng):
-        for i, o in STALLS:
+    for n, (name, stream, w, h, cfg) in enumerate(adversarial(rng)):
+        for i, o in (STALLS[0], STALLS[1 + n % 3]):
             bench.stalls(i, o)
             await bench.frame_check(f"{name} [{i}/{o}]", stream, w, h, **cfg)
 

@@ -16,7 +16,8 @@ fn fail(msg: &str) -> ! {
 }
 
 fn num(s: &str) -> u32 {
-    s.parse().unwrap_or_else(|_| fail(&format!("not a number: {s:?}")))
+    s.parse()
+        .unwrap_or_else(|_| fail(&format!("not a number: {s:?}")))
 }
 
 fn main() {
@@ -50,13 +51,19 @@ fn main() {
                 (0, 0, img.width(), img.height())
             };
             if x + w > img.width() || y + h > img.height() {
-                fail(&format!("crop {x},{y} {w}x{h} outside {}x{}", img.width(), img.height()));
+                fail(&format!(
+                    "crop {x},{y} {w}x{h} outside {}x{}",
+                    img.width(),
+                    img.height()
+                ));
             }
             let crop = image::imageops::crop_imm(&img, x, y, w, h).to_image();
             std::fs::write(&args[2], crop.as_raw())
                 .unwrap_or_else(|e| fail(&format!("{}: {e}", args[2])));
             println!("{w} {h}");
         }
-        _ => fail("usage: expect run W H THRESHOLD K MAX_CORNERS FRAME | expect gray IMAGE OUT [X Y W H]"),
+        _ => fail(
+            "usage: expect run W H THRESHOLD K MAX_CORNERS FRAME | expect gray IMAGE OUT [X Y W H]",
+        ),
     }
 }
