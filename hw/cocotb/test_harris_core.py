@@ -97,8 +97,8 @@ class Bench:
         want = expected(stream, w, h, want_cfg["threshold"], want_cfg["k"],
                         want_cfg["max_corners"], self.frame)
         await self.src.send(AxiStreamFrame(bytes(stream)))
-        # generous bound: every beat in and out stalled at the worst pause rate, 20x
-        bound = 20 * (max(len(stream), w * h) + 2 * w + 200 + 2 * len(want))
+        # generous bound: 40 cycles per beat in and out (95% pauses give 20)
+        bound = 40 * (max(len(stream), w * h) + 2 * w + 200 + 2 * len(want))
         rx = await with_timeout(self.sink.recv(), bound * 10, "ns")
         got = bytes(rx.tdata)
         assert rx.tkeep is None or all(rx.tkeep), f"{what}: TKEEP not all ones"
@@ -160,6 +160,19 @@ async def adversarial_frames(dut):
         for i, o in (STALLS[0], STALLS[1 + n % 3]):
             bench.stalls(i, o)
             await bench.frame_check(f"{name} [{i}/{o}]", stream, w, h, **cfg)
+
+
+@cocotb.test()
+async def backpressure(dut):
+    """Dense corners (an impulse every 4 px, threshold 0) under 95% output backpressure:
+    more records than the record FIFO holds wait at once, so ce must stall the pipeline."""
+    bench = Bench(dut, seed=5)
+    await bench.reset()
+    w, h = 64, 48
+    grid = bytes(255 if x % 4 == 2 and y % 4 == 2 else 0 for y in range(h) for x in range(w))
+    for i, o in ((0, 0), (0, 95), (50, 95)):
+        bench.stalls(i, o)
+        await bench.frame_check(f"impulse grid 4px [{i}/{o}]", grid, w, h, threshold=0)
 
 
 @cocotb.test()
