@@ -17,7 +17,7 @@
 //     whose maximum is delayed R+1 rows to serve as the rows above.
 // Latency 3: is_max belongs to the window whose newest slot came three cycles earlier.
 module nms_factored #(
-    parameter integer N         = 5,     // window side, odd, 3 ..= 15
+    parameter integer N         = 5,     // window side, odd, 3 ..= 31
     parameter integer LOG       = 1,     // 0: factored, 1: logarithmic
     parameter integer SW        = 32,    // score bits (signed)
     parameter integer MAX_WIDTH = 2048,
@@ -31,8 +31,8 @@ module nms_factored #(
 );
     localparam integer R = (N - 1) / 2;
     initial begin
-        if (N < 3 || N > 15 || N % 2 != 1 || (LOG != 0 && LOG != 1)) begin
-            $error("nms_factored: N must be odd in 3..15, LOG 0 or 1 (instance %m)");
+        if (N < 3 || N > 31 || N % 2 != 1 || (LOG != 0 && LOG != 1)) begin
+            $error("nms_factored: N must be odd in 3..31, LOG 0 or 1 (instance %m)");
             $finish;
         end
     end

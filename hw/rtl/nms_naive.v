@@ -9,7 +9,7 @@
 // and as the oracle of its test bench. Latency 2: is_max belongs to the window whose
 // newest slot was presented two enabled cycles earlier.
 module nms_naive #(
-    parameter integer N         = 5,     // window side, odd, 3 ..= 15
+    parameter integer N         = 5,     // window side, odd, 3 ..= 31
     parameter integer SW        = 32,    // score bits (signed)
     parameter integer MAX_WIDTH = 2048,  // line-buffer depth
     parameter integer AW        = 11     // $clog2(MAX_WIDTH)
@@ -22,8 +22,8 @@ module nms_naive #(
 );
     localparam integer R = (N - 1) / 2;
     initial begin
-        if (N < 3 || N > 15 || N % 2 != 1) begin
-            $error("nms_naive: N must be odd in 3..15 (instance %m)");
+        if (N < 3 || N > 31 || N % 2 != 1) begin
+            $error("nms_naive: N must be odd in 3..31 (instance %m)");
             $finish;
         end
     end

@@ -1,28 +1,67 @@
 #!/usr/bin/env bash
-# The area comparison of the paper's tables: factored vs naive N x N convolution and
-# linear/logarithmic vs naive N x N NMS, N = 5, 7, 11, each synthesised alone with
-# `synth_xilinx -family xc7` (line buffers of 2048 columns, 8-bit pixels, 32-bit scores).
-#   usage: area.sh [LOGDIR]     prints a Markdown table
+# The area comparison of the paper's tables (hw/AREA.md): the factored against the naive
+# N x N convolution, constant and programmable taps, and the logarithmic and factored
+# against the naive N x N NMS, each synthesised alone with Yosys `synth_xilinx -family xc7`
+# (hw/synth/synth.sh: 2048-column line buffers, 8-bit pixels, 12-bit taps, 32-bit
+# scores), plus harris_core as it is in this tree.
+#   usage: area.sh [--quick] [OUT]
+#     full:    N = 3 5 7 11 15 21; writes OUT (default hw/build/area.json), area_fit.json
+#              (log-log growth exponents) and area.svg beside it; prints the tables
+#     --quick: N = 5 7, no harris_core, OUT defaults to $CARGO_TARGET_DIR/area/area.json;
+#              fails unless factored < naive where the paper says so (hw/AREA.md)
+# Logs: $CARGO_TARGET_DIR/area/*.log (CARGO_TARGET_DIR defaults to target-rtl). A
+# synthesis that takes longer than AREA_LIMIT seconds (1200) is recorded as skipped.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-logs="${1:-${CARGO_TARGET_DIR:-$here/../../target-rtl}/area}"
+root="$(cd "$here/../.." && pwd)"
+quick=0
+if [[ "${1:-}" == "--quick" ]]; then quick=1; shift; fi
+logs="${CARGO_TARGET_DIR:-$root/target-rtl}/area"
 mkdir -p "$logs"
-echo "| design | N | LUT | FF | CARRY4 | DSP48E1 | RAMB36E1 | RAMB18E1 |"
-echo "|---|---|---|---|---|---|---|---|"
+if [[ $quick == 1 ]]; then
+    sizes=(5 7); out="${1:-$logs/area.json}"
+else
+    sizes=(3 5 7 11 15 21); out="${1:-$root/hw/build/area.json}"
+fi
+mkdir -p "$(dirname "$out")"
+rows="$logs/rows.jsonl" skipped="$logs/skipped.jsonl"
+: >"$rows"
+: >"$skipped"
+limit="${AREA_LIMIT:-1200}"  # seconds a synthesis may take (2 shared cores)
+
+# one synthesis: design label, coeffs label, top, n, parameters; appends a JSON row
 row() {
-    local label="$1" top="$2" n="$3"; shift 3
-    local line
-    line="$("$here/synth.sh" "$top" "$logs/${top}_${n}_$label.log" "N=$n" "$@" | head -1)"
+    local design="$1" coeffs="$2" top="$3" n="$4"; shift 4
+    local log="$logs/${design}_${n}_${coeffs}.log" line t0 t1
+    t0=$(date +%s)
+    if ! line="$(timeout "$limit" "$here/synth.sh" "$top" "$log" "$@" | head -1)" || [[ -z "$line" ]]; then
+        echo "area: $design N=$n $coeffs: no result within ${limit} s (see $log)" >&2
+        printf '{"design": "%s", "n": "%s", "coeffs": "%s", "limit_seconds": %d}\n' \
+            "$design" "$n" "$coeffs" "$limit" >>"$skipped"
+        return 0
+    fi
+    t1=$(date +%s)
     # "top LUT a FF b CARRY4 c DSP48E1 d RAMB36E1 e RAMB18E1 f LUTRAM g"
-    read -r _ _ lut _ ff _ carry _ dsp _ b36 _ b18 _ _ <<<"$line"
-    echo "| $label | $n | $lut | $ff | $carry | $dsp | $b36 | $b18 |"
+    read -r _ _ lut _ ff _ carry _ dsp _ b36 _ b18 _ lram <<<"$line"
+    local nj="$n" cj="\"$coeffs\""
+    [[ "$n" == "-" ]] && nj=null
+    [[ "$coeffs" == "-" ]] && cj=null
+    printf '{"design": "%s", "n": %s, "coeffs": %s, "lut": %d, "ff": %d, "dsp": %d, "bram18": %d, "bram36": %d, "carry4": %d, "lutram": %d, "seconds": %d}\n' \
+        "$design" "$nj" "$cj" "$lut" "$ff" "$dsp" "$b18" "$b36" "$carry" "$lram" $((t1 - t0)) | tee -a "$rows" >&2
 }
-for n in 5 7 11; do
-    row "conv factored" conv_factored "$n"
-    row "conv naive" conv_naive "$n"
+
+for n in "${sizes[@]}"; do
+    taps="$(python3 "$here/area.py" taps "$n")"
+    for d in conv_factored conv_naive; do
+        row "$d" constant "$d" "$n" "N=$n" "U=$taps" "V=$taps"
+        row "$d" programmable "$d" "$n" "N=$n" PROG=1
+    done
+    row nms_logarithmic - nms_factored "$n" "N=$n" LOG=1
+    row nms_factored - nms_factored "$n" "N=$n" LOG=0
+    row nms_naive - nms_naive "$n" "N=$n"
 done
-for n in 5 7 11; do
-    row "NMS logarithmic" nms_factored "$n" LOG=1
-    row "NMS factored" nms_factored "$n" LOG=0
-    row "NMS naive" nms_naive "$n"
-done
+[[ $quick == 1 ]] || row harris_core - harris_core -
+
+args=("$rows" "$skipped" "$out")
+[[ $quick == 1 ]] && args+=(--quick)
+python3 "$here/area.py" report "${args[@]}"

@@ -23,6 +23,7 @@
 
 pub mod agreement;
 pub mod config;
+pub mod kernel;
 pub mod model;
 pub mod record;
 pub mod reference;
