@@ -14,6 +14,7 @@ use harrier_sim::{spec, Config};
 
 mod cmd_bench;
 mod cmd_hw;
+mod cmd_kernel;
 mod cmd_run;
 mod cmd_serve;
 
@@ -48,6 +49,9 @@ enum Command {
     Probe(cmd_hw::ProbeArgs),
     /// Load a bitstream through the Linux FPGA manager.
     Load(cmd_hw::LoadArgs),
+    /// Factor a 2-D kernel into rank-k separable terms (SVD), quantised to conv_factored's
+    /// taps, with the approximation error of every k.
+    Kernel(cmd_kernel::KernelArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -160,6 +164,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => cmd_bench::bench(args),
         Command::Probe(args) => cmd_hw::probe(args),
         Command::Load(args) => cmd_hw::load(args),
+        Command::Kernel(args) => cmd_kernel::kernel(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,7 +5,6 @@
 //!   usage: cargo run -p harrier-sim --example conv_vectors -- OUTDIR
 //! OUTDIR/NAME/{kernel.vh, pix.hex, expect.hex} for NAME in log7, deriv30, rand5.
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use harrier_sim::kernel::{factor, quantise, Kernel};
@@ -15,9 +14,7 @@ const PHOTO_ROWS: usize = 24;
 const CHECK_ROWS: usize = 10;
 
 fn main() {
-    let out = std::env::args()
-        .nth(1)
-        .expect("usage: conv_vectors OUTDIR");
+    let out = std::env::args().nth(1).expect("usage: conv_vectors OUTDIR");
     let photo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/images/skimage_camera.png");
     let img = image::open(&photo)
         .expect("read the shared photo")
@@ -56,27 +53,18 @@ fn main() {
         let terms = factor(&k);
         let q = quantise(&k, &terms, rank, 12).expect("quantise");
         let n = q.side();
-        let tw = q.tw as usize;
-        let lit = |taps: &[Vec<i32>]| {
-            let mut bits = String::new();
-            // term r tap j at [(r*N + j)*TW +: TW]: the highest index first
-            for t in taps.iter().rev() {
-                for &x in t.iter().rev() {
-                    write!(bits, "{:0tw$b}", (x as u32) & ((1 << tw) - 1)).unwrap();
-                }
-            }
-            format!("{}'b{bits}", rank * n * tw)
-        };
+        let (u, v) = q.verilog();
         let dir = Path::new(&out).join(name);
         std::fs::create_dir_all(&dir).expect("create the vector directory");
         let vh = format!(
             "// written by `cargo run -p harrier-sim --example conv_vectors` ({name}: rank {rank}, \
-             relative error {:.2e})\nlocalparam integer N = {n}, RANK = {rank}, TW = {tw}, W = {WIDTH}, \
+             relative error {:.2e})\nlocalparam integer N = {n}, RANK = {rank}, TW = {}, W = {WIDTH}, \
              SLOTS = {};\nlocalparam [RANK*N*TW-1:0] U = {}, V = {};\n",
             q.error(&k),
+            q.tw,
             pixels.len(),
-            lit(&q.u),
-            lit(&q.v)
+            u,
+            v
         );
         std::fs::write(dir.join("kernel.vh"), vh).expect("write kernel.vh");
         let pix: String = pixels.iter().map(|p| format!("{p:02x}\n")).collect();

@@ -84,7 +84,7 @@ impl Kernel {
                 first,
             });
         }
-        if n != first || n < 3 || n > MAX_SIDE || n % 2 == 0 {
+        if n != first || !(3..=MAX_SIDE).contains(&n) || n % 2 == 0 {
             return Err(KernelError::Side {
                 rows: n,
                 cols: first,
@@ -289,6 +289,22 @@ impl Quantised {
     /// The side N.
     pub fn side(&self) -> usize {
         self.u.first().map_or(0, Vec::len)
+    }
+
+    /// `conv_factored`'s U and V parameters as Verilog literals (term r tap j at
+    /// [(r*N + j)*TW +: TW]).
+    pub fn verilog(&self) -> (String, String) {
+        let tw = self.tw as usize;
+        let lit = |taps: &[Vec<i32>]| {
+            let bits: String = taps
+                .iter()
+                .rev()
+                .flat_map(|t| t.iter().rev())
+                .map(|&x| format!("{:0tw$b}", (x as u32) & ((1u32 << tw) - 1)))
+                .collect();
+            format!("{}'b{bits}", bits.len())
+        };
+        (lit(&self.u), lit(&self.v))
     }
 
     /// The integer kernel Σᵣ Uᵣ ⊗ Vᵣ, row-major.

@@ -1,0 +1,157 @@
+//! `harrier kernel MATRIX`: the paper's method as a tool. Factors a 2-D kernel into rank-k
+//! separable terms by SVD, quantises each rank to `conv_factored`'s coefficient format
+//! (signed TW-bit taps, one power-of-two scale) and prints the approximation error of
+//! every k. The factoring and the model are `harrier_sim::kernel` (the bit-exact model of
+//! `hw/rtl/conv_factored.v` lives with the other models).
+
+use std::io::{Read, Write};
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use harrier_sim::kernel::{factor, quantise, truncation_error, Kernel, Quantised};
+
+/// The largest kernel file read (a 31 x 31 kernel is a few kB).
+const MAX_INPUT: u64 = 1 << 20;
+/// `conv_factored`'s RANK bound.
+const RTL_MAX_RANK: usize = 4;
+
+#[derive(clap::Args, Debug)]
+pub struct KernelArgs {
+    /// The kernel, square with an odd side 3..=31: rows of numbers (separated by spaces or
+    /// commas, `#` starts a comment) or a JSON array of rows; `-` reads stdin.
+    pub matrix: PathBuf,
+    /// Tap bits (signed) of conv_factored's coefficients (its TW parameter).
+    #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u32).range(2..=18))]
+    pub tw: u32,
+    /// Also print the quantised taps of this rank (U and V, and as Verilog parameters).
+    #[arg(long)]
+    pub rank: Option<usize>,
+    /// Print JSON: every rank's errors and taps.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn read_input(path: &PathBuf) -> Result<String> {
+    let mut text = String::new();
+    let what = if path.as_os_str() == "-" {
+        std::io::stdin()
+            .take(MAX_INPUT + 1)
+            .read_to_string(&mut text)
+            .context("cannot read the kernel from stdin")?;
+        "stdin".to_string()
+    } else {
+        std::fs::File::open(path)
+            .with_context(|| format!("cannot open {}", path.display()))?
+            .take(MAX_INPUT + 1)
+            .read_to_string(&mut text)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        path.display().to_string()
+    };
+    if text.len() as u64 > MAX_INPUT {
+        bail!("{what}: larger than {MAX_INPUT} bytes, not a kernel");
+    }
+    Ok(text)
+}
+
+/// A kernel from text: a JSON array of rows, or rows of numbers one a line.
+pub fn parse(text: &str) -> Result<Kernel> {
+    let rows: Vec<Vec<f64>> = if text.trim_start().starts_with('[') {
+        serde_json::from_str(text).context("not a JSON array of rows of numbers")?
+    } else {
+        let mut rows = Vec::new();
+        for (i, line) in text.lines().enumerate() {
+            let line = line.split('#').next().unwrap_or("");
+            let row = line
+                .split(|c: char| c.is_whitespace() || c == ',')
+                .filter(|t| !t.is_empty())
+                .map(|t| {
+                    t.parse::<f64>()
+                        .with_context(|| format!("line {}: '{t}' is not a number", i + 1))
+                })
+                .collect::<Result<Vec<f64>>>()?;
+            if !row.is_empty() {
+                rows.push(row);
+            }
+        }
+        if rows.is_empty() {
+            bail!("no kernel values (empty input)");
+        }
+        rows
+    };
+    Ok(Kernel::new(rows)?)
+}
+
+pub fn kernel(args: &KernelArgs) -> Result<()> {
+    let k = parse(&read_input(&args.matrix)?)?;
+    let n = k.side();
+    if let Some(r) = args.rank {
+        if r < 1 || r > n {
+            bail!("--rank {r} is outside 1..={n} for a {n}x{n} kernel");
+        }
+    }
+    let terms = factor(&k);
+    let ranks: Vec<Quantised> = (1..=n)
+        .map(|r| quantise(&k, &terms, r, args.tw))
+        .collect::<Result<_, _>>()?;
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        let list: Vec<serde_json::Value> = ranks
+            .iter()
+            .zip(&terms)
+            .map(|(q, t)| {
+                serde_json::json!({
+                    "rank": q.rank(),
+                    "sigma": t.sigma,
+                    "svd_error": truncation_error(&terms, q.rank()),
+                    "error": q.error(&k),
+                    "max_abs_error": q.max_abs_error(&k),
+                    "shift": q.shift,
+                    "u": q.u,
+                    "v": q.v,
+                })
+            })
+            .collect();
+        let doc = serde_json::json!({
+            "n": n,
+            "tw": args.tw,
+            "norm": k.norm(),
+            "rtl_max_rank": RTL_MAX_RANK,
+            "ranks": list,
+        });
+        writeln!(out, "{}", serde_json::to_string(&doc)?).context("cannot write to stdout")?;
+        return Ok(());
+    }
+    let mut text = format!(
+        "kernel {n}x{n}, Frobenius norm {:.6}; taps {}-bit signed, K ~ 2^-shift * sum_r U_r (x) V_r\n\
+         errors relative to the norm; conv_factored takes RANK 1..={RTL_MAX_RANK}\n\
+         rank  sigma         svd_error     error         max_abs_error  shift\n",
+        k.norm(),
+        args.tw
+    );
+    for (q, t) in ranks.iter().zip(&terms) {
+        text += &format!(
+            "{:>4}  {:<12.6e}  {:<12.6e}  {:<12.6e}  {:<13.6e}  {}\n",
+            q.rank(),
+            t.sigma,
+            truncation_error(&terms, q.rank()),
+            q.error(&k),
+            q.max_abs_error(&k),
+            q.shift
+        );
+    }
+    if let Some(r) = args.rank {
+        let q = &ranks[r - 1];
+        text += &format!("\nrank {r} taps (shift {}):\n", q.shift);
+        for (i, (u, v)) in q.u.iter().zip(&q.v).enumerate() {
+            text += &format!("U{i} = {u:?}\nV{i} = {v:?}\n");
+        }
+        let (u, v) = q.verilog();
+        text += &format!(
+            "conv_factored #(.N({n}), .RANK({r}), .TW({}), .U({u}), .V({v}))\n",
+            q.tw
+        );
+    }
+    out.write_all(text.as_bytes())
+        .context("cannot write to stdout")?;
+    Ok(())
+}
