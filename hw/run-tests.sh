@@ -14,7 +14,7 @@ mkdir -p "$work"
 core_srcs=(pipe_delay line_buffer axis_skid axil_slave harris_regs harris_deriv
            harris_products harris_smooth harris_score harris_nms harris_qdiv harris_fit
            harris_core)
-area_srcs=(conv_factored conv_naive nms_factored nms_naive)
+area_srcs=(add_tree conv_factored conv_naive nms_factored nms_naive)
 srcs=()
 for m in "${core_srcs[@]}"; do srcs+=("$rtl/$m.v"); done
 for m in "${area_srcs[@]}"; do [[ -f "$rtl/$m.v" ]] && srcs+=("$rtl/$m.v"); done
@@ -41,6 +41,8 @@ done
 
 step "yosys synth_xilinx -family xc7 -top harris_core"
 "$here/synth/synth.sh" harris_core "$work/synth_harris_core.log"
+
+step "area: low-rank conv_factored against harrier-sim, quick synthesis (hw/AREA.md)"; "$here/synth/area-ci.sh"
 
 step "cargo test -p harrier-rtl --features rtl (bit-exact co-simulation)"
 cd "$root"

@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# The CI step of the area comparison (hw/AREA.md): conv_factored with RANK > 1 co-simulated
+# bit-exact against harrier-sim's model, and the quick area run (N = 5, 7) asserting that
+# the factored designs are smaller than the naive ones where the paper says so.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+"$here/../tb/lowrank/run.sh"
+"$here/area.sh" --quick
