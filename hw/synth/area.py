@@ -125,7 +125,8 @@ def report(rows_path, skipped_path, out, quick):
     base = os.path.dirname(out) or "."
     if not quick:
         fits = [{"design": d, "coeffs": c, "n": [r["n"] for r in v],
-                 **{res: fit([(r["n"], r[res]) for r in v]) for res in RES}}
+                 **{res: fit([(r["n"], r[res]) for r in v]) for res in RES},
+                 "bram36_eq": fit([(r["n"], r["bram36"] + r["bram18"] / 2) for r in v])}
                 for (d, c), v in sorted(ser.items(), key=lambda kv: str(kv[0]))]
         with open(os.path.join(base, "area_fit.json"), "w") as f:
             json.dump({"fit": "least-squares slope of log(count) against log(N), zero counts left out",
@@ -162,7 +163,7 @@ def report(rows_path, skipped_path, out, quick):
         for s_ in skipped:
             print(f"skipped: {s_['design']} N={s_['n']} {s_['coeffs']} (over {s_['limit_seconds']} s)")
     if quick:
-        missing = [(fd, n, c) for fd, nd, c, _, qns in ORDER for n in qns
+        missing = [(d, n, c) for fd, nd, c, _, qns in ORDER for n in qns
                    for d in (fd, nd) if (d, n, c) not in idx]
         if missing or skipped:
             fails.append(f"missing results: {missing} {skipped}")

@@ -4,35 +4,46 @@
 # against the naive N x N NMS, each synthesised alone with Yosys `synth_xilinx -family xc7`
 # (hw/synth/synth.sh: 2048-column line buffers, 8-bit pixels, 12-bit taps, 32-bit
 # scores), plus harris_core as it is in this tree.
-#   usage: area.sh [--quick] [OUT]
-#     full:    N = 3 5 7 11 15 21; writes OUT (default hw/build/area.json), area_fit.json
+#   usage: area.sh [--quick] [--resume] [OUT]
+#     full:    conv N = 3 5 7 11 15 21, NMS N = 3 5 7 11; writes OUT (default hw/build/area.json), area_fit.json
 #              (log-log growth exponents) and area.svg beside it; prints the tables
-#     --quick: N = 5 7, no harris_core, OUT defaults to $CARGO_TARGET_DIR/area/area.json;
-#              fails unless factored < naive where the paper says so (hw/AREA.md)
+#     --quick: the convolutions at N = 5 7, the NMS at 7, no harris_core; OUT defaults to
+#              $CARGO_TARGET_DIR/area-quick/area.json; fails unless factored < naive where the
+#              paper says so (hw/synth/area.py ORDER)
+#     --resume: keep the rows of an interrupted run and synthesise only the missing ones
 # Logs: $CARGO_TARGET_DIR/area/*.log (CARGO_TARGET_DIR defaults to target-rtl). A
 # synthesis that takes longer than AREA_LIMIT seconds (1200) is recorded as skipped.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
-quick=0
+quick=0 resume=0
 if [[ "${1:-}" == "--quick" ]]; then quick=1; shift; fi
+if [[ "${1:-}" == "--resume" ]]; then resume=1; shift; fi
 logs="${CARGO_TARGET_DIR:-$root/target-rtl}/area"
+[[ $quick == 1 ]] && logs+="-quick"
 mkdir -p "$logs"
 if [[ $quick == 1 ]]; then
-    sizes=(5 7); out="${1:-$logs/area.json}"
+    sizes=(5 7); nms_sizes=(7); out="${1:-$logs/area.json}"
 else
-    sizes=(3 5 7 11 15 21); out="${1:-$root/hw/build/area.json}"
+    # nms_naive took 412 s at N = 11 on the 2 shared cores and grows as N^2: N = 15 and
+    # 21 would not end in minutes (hw/AREA.md)
+    sizes=(3 5 7 11 15 21); nms_sizes=(3 5 7 11); out="${1:-$root/hw/build/area.json}"
 fi
 mkdir -p "$(dirname "$out")"
 rows="$logs/rows.jsonl" skipped="$logs/skipped.jsonl"
-: >"$rows"
-: >"$skipped"
+if [[ $resume == 0 ]]; then : >"$rows"; : >"$skipped"; fi
 limit="${AREA_LIMIT:-1200}"  # seconds a synthesis may take (2 shared cores)
 
 # one synthesis: design label, coeffs label, top, n, parameters; appends a JSON row
 row() {
     local design="$1" coeffs="$2" top="$3" n="$4"; shift 4
     local log="$logs/${design}_${n}_${coeffs}.log" line t0 t1
+    local nj="$n" cj="\"$coeffs\""
+    [[ "$n" == "-" ]] && nj=null
+    [[ "$coeffs" == "-" ]] && cj=null
+    if grep -qF "{\"design\": \"$design\", \"n\": $nj, \"coeffs\": $cj," "$rows"; then
+        return 0  # --resume: already there
+    fi
     t0=$(date +%s)
     if ! line="$(timeout "$limit" "$here/synth.sh" "$top" "$log" "$@" | head -1)" || [[ -z "$line" ]]; then
         echo "area: $design N=$n $coeffs: no result within ${limit} s (see $log)" >&2
@@ -43,9 +54,6 @@ row() {
     t1=$(date +%s)
     # "top LUT a FF b CARRY4 c DSP48E1 d RAMB36E1 e RAMB18E1 f LUTRAM g"
     read -r _ _ lut _ ff _ carry _ dsp _ b36 _ b18 _ lram <<<"$line"
-    local nj="$n" cj="\"$coeffs\""
-    [[ "$n" == "-" ]] && nj=null
-    [[ "$coeffs" == "-" ]] && cj=null
     printf '{"design": "%s", "n": %s, "coeffs": %s, "lut": %d, "ff": %d, "dsp": %d, "bram18": %d, "bram36": %d, "carry4": %d, "lutram": %d, "seconds": %d}\n' \
         "$design" "$nj" "$cj" "$lut" "$ff" "$dsp" "$b18" "$b36" "$carry" "$lram" $((t1 - t0)) | tee -a "$rows" >&2
 }
@@ -56,11 +64,13 @@ for n in "${sizes[@]}"; do
         row "$d" constant "$d" "$n" "N=$n" "U=$taps" "V=$taps"
         row "$d" programmable "$d" "$n" "N=$n" PROG=1
     done
+done
+[[ $quick == 1 ]] || row harris_core - harris_core -
+for n in "${nms_sizes[@]}"; do
     row nms_logarithmic - nms_factored "$n" "N=$n" LOG=1
     row nms_factored - nms_factored "$n" "N=$n" LOG=0
     row nms_naive - nms_naive "$n" "N=$n"
 done
-[[ $quick == 1 ]] || row harris_core - harris_core -
 
 args=("$rows" "$skipped" "$out")
 [[ $quick == 1 ]] && args+=(--quick)
