@@ -145,11 +145,15 @@ pub fn kernel(args: &KernelArgs) -> Result<()> {
         for (i, (u, v)) in q.u.iter().zip(&q.v).enumerate() {
             text += &format!("U{i} = {u:?}\nV{i} = {v:?}\n");
         }
-        let (u, v) = q.verilog();
-        text += &format!(
-            "conv_factored #(.N({n}), .RANK({r}), .TW({}), .U({u}), .V({v}))\n",
-            q.tw
-        );
+        if r <= RTL_MAX_RANK {
+            let (u, v) = q.verilog();
+            text += &format!(
+                "conv_factored #(.N({n}), .RANK({r}), .TW({}), .U({u}), .V({v}))\n",
+                q.tw
+            );
+        } else {
+            text += &format!("(conv_factored takes RANK 1..={RTL_MAX_RANK})\n");
+        }
     }
     out.write_all(text.as_bytes())
         .context("cannot write to stdout")?;

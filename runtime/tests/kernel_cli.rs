@@ -92,6 +92,14 @@ fn a_laplacian_of_gaussian_needs_three_terms() {
         text.contains("conv_factored #(.N(7), .RANK(3), .TW(12), .U(252'b"),
         "{text}"
     );
+    // beyond conv_factored's RANK bound: the taps, but no instantiation
+    let out = harrier(&["kernel", path.to_str().unwrap(), "--rank", "5"], None);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("U4 = [") && !text.contains("conv_factored #("),
+        "{text}"
+    );
+    assert!(text.contains("conv_factored takes RANK 1..=4"), "{text}");
 }
 
 #[test]

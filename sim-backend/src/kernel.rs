@@ -207,7 +207,12 @@ pub fn factor(k: &Kernel) -> Vec<Term> {
 pub fn truncation_error(terms: &[Term], rank: usize) -> f64 {
     let all: f64 = terms.iter().map(|t| t.sigma * t.sigma).sum();
     // + 0.0: the empty sum is -0.0
-    let rest: f64 = terms.iter().skip(rank).map(|t| t.sigma * t.sigma).sum::<f64>() + 0.0;
+    let rest: f64 = terms
+        .iter()
+        .skip(rank)
+        .map(|t| t.sigma * t.sigma)
+        .sum::<f64>()
+        + 0.0;
     if all > 0.0 {
         (rest / all).sqrt()
     } else {
