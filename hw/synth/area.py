@@ -4,6 +4,7 @@
   area.py taps N [TW]        the constant taps of the area runs: a sampled Gaussian,
                              sigma = R/2 (every tap non-zero), scaled to TW-bit signed,
                              as a Verilog literal for conv_factored's U and V
+  area.py core ROWS OUT      replaces OUT's harris_core row by the one in ROWS
   area.py report ROWS SKIPPED OUT [--quick]
                              ROWS: one JSON row a line (area.sh); writes OUT (area.json,
                              a list of rows), OUT's area_fit.json (log-log growth
@@ -176,6 +177,17 @@ def report(rows_path, skipped_path, out, quick):
 if __name__ == "__main__":
     if sys.argv[1:2] == ["taps"]:
         print(taps(int(sys.argv[2]), int(sys.argv[3]) if len(sys.argv) > 3 else 12))
+    elif sys.argv[1:2] == ["core"]:
+        new = load(sys.argv[2])
+        if not new:
+            sys.exit("area: harris_core did not synthesise")
+        with open(sys.argv[3]) as f:
+            old = [r for r in json.load(f) if r["design"] != "harris_core"]
+        keep = ["design", "n", "coeffs"] + RES
+        with open(sys.argv[3], "w") as f:
+            json.dump(old + [{k: r[k] for k in keep} for r in new], f, indent=1)
+            f.write("\n")
+        print(f"area: harris_core row of {sys.argv[3]} replaced: {new[0]}")
     elif sys.argv[1:2] == ["report"]:
         report(sys.argv[2], sys.argv[3], sys.argv[4], "--quick" in sys.argv[5:])
     else:

@@ -11,13 +11,15 @@
 #              $CARGO_TARGET_DIR/area-quick/area.json; fails unless factored < naive where the
 #              paper says so (hw/synth/area.py ORDER)
 #     --resume: keep the rows of an interrupted run and synthesise only the missing ones
+#     --core:  synthesise harris_core only and replace its row in OUT (after RTL changes)
 # Logs: $CARGO_TARGET_DIR/area/*.log (CARGO_TARGET_DIR defaults to target-rtl). A
 # synthesis that takes longer than AREA_LIMIT seconds (1200) is recorded as skipped.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
-quick=0 resume=0
+quick=0 resume=0 core=0
 if [[ "${1:-}" == "--quick" ]]; then quick=1; shift; fi
+if [[ "${1:-}" == "--core" ]]; then core=1; shift; fi
 if [[ "${1:-}" == "--resume" ]]; then resume=1; shift; fi
 logs="${CARGO_TARGET_DIR:-$root/target-rtl}/area"
 [[ $quick == 1 ]] && logs+="-quick"
@@ -57,6 +59,13 @@ row() {
     printf '{"design": "%s", "n": %s, "coeffs": %s, "lut": %d, "ff": %d, "dsp": %d, "bram18": %d, "bram36": %d, "carry4": %d, "lutram": %d, "seconds": %d}\n' \
         "$design" "$nj" "$cj" "$lut" "$ff" "$dsp" "$b18" "$b36" "$carry" "$lram" $((t1 - t0)) | tee -a "$rows" >&2
 }
+
+if [[ $core == 1 ]]; then
+    rows="$logs/core.jsonl"  # the full run's rows stay for --resume
+    : >"$rows"
+    row harris_core - harris_core -
+    exec python3 "$here/area.py" core "$rows" "$out"
+fi
 
 for n in "${sizes[@]}"; do
     taps="$(python3 "$here/area.py" taps "$n")"
