@@ -1,28 +1,86 @@
 #!/usr/bin/env bash
-# The area comparison of the paper's tables: factored vs naive N x N convolution and
-# linear/logarithmic vs naive N x N NMS, N = 5, 7, 11, each synthesised alone with
-# `synth_xilinx -family xc7` (line buffers of 2048 columns, 8-bit pixels, 32-bit scores).
-#   usage: area.sh [LOGDIR]     prints a Markdown table
+# The area comparison of the paper's tables (hw/AREA.md): the factored against the naive
+# N x N convolution, constant and programmable taps, and the logarithmic and factored
+# against the naive N x N NMS, each synthesised alone with Yosys `synth_xilinx -family xc7`
+# (hw/synth/synth.sh: 2048-column line buffers, 8-bit pixels, 12-bit taps, 32-bit
+# scores), plus harris_core as it is in this tree.
+#   usage: area.sh [--quick] [--resume] [OUT]
+#     full:    conv N = 3 5 7 11 15 21, NMS N = 3 5 7 11; writes OUT (default hw/build/area.json), area_fit.json
+#              (log-log growth exponents) and area.svg beside it; prints the tables
+#     --quick: the convolutions at N = 5 7, the NMS at 7, no harris_core; OUT defaults to
+#              $CARGO_TARGET_DIR/area-quick/area.json; fails unless factored < naive where the
+#              paper says so (hw/synth/area.py ORDER)
+#     --resume: keep the rows of an interrupted run and synthesise only the missing ones
+#     --core:  synthesise harris_core only and replace its row in OUT (after RTL changes)
+# Logs: $CARGO_TARGET_DIR/area/*.log (CARGO_TARGET_DIR defaults to target-rtl). A
+# synthesis that takes longer than AREA_LIMIT seconds (1200) is recorded as skipped.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-logs="${1:-${CARGO_TARGET_DIR:-$here/../../target-rtl}/area}"
+root="$(cd "$here/../.." && pwd)"
+quick=0 resume=0 core=0
+if [[ "${1:-}" == "--quick" ]]; then quick=1; shift; fi
+if [[ "${1:-}" == "--core" ]]; then core=1; shift; fi
+if [[ "${1:-}" == "--resume" ]]; then resume=1; shift; fi
+logs="${CARGO_TARGET_DIR:-$root/target-rtl}/area"
+[[ $quick == 1 ]] && logs+="-quick"
 mkdir -p "$logs"
-echo "| design | N | LUT | FF | CARRY4 | DSP48E1 | RAMB36E1 | RAMB18E1 |"
-echo "|---|---|---|---|---|---|---|---|"
+if [[ $quick == 1 ]]; then
+    sizes=(5 7); nms_sizes=(7); out="${1:-$logs/area.json}"
+else
+    # nms_naive took 412 s at N = 11 on the 2 shared cores and grows as N^2: N = 15 and
+    # 21 would not end in minutes (hw/AREA.md)
+    sizes=(3 5 7 11 15 21); nms_sizes=(3 5 7 11); out="${1:-$root/hw/build/area.json}"
+fi
+mkdir -p "$(dirname "$out")"
+rows="$logs/rows.jsonl" skipped="$logs/skipped.jsonl"
+if [[ $resume == 0 ]]; then : >"$rows"; : >"$skipped"; fi
+limit="${AREA_LIMIT:-1200}"  # seconds a synthesis may take (2 shared cores)
+
+# one synthesis: design label, coeffs label, top, n, parameters; appends a JSON row
 row() {
-    local label="$1" top="$2" n="$3"; shift 3
-    local line
-    line="$("$here/synth.sh" "$top" "$logs/${top}_${n}_$label.log" "N=$n" "$@" | head -1)"
+    local design="$1" coeffs="$2" top="$3" n="$4"; shift 4
+    local log="$logs/${design}_${n}_${coeffs}.log" line t0 t1
+    local nj="$n" cj="\"$coeffs\""
+    [[ "$n" == "-" ]] && nj=null
+    [[ "$coeffs" == "-" ]] && cj=null
+    if grep -qF "{\"design\": \"$design\", \"n\": $nj, \"coeffs\": $cj," "$rows"; then
+        return 0  # --resume: already there
+    fi
+    t0=$(date +%s)
+    if ! line="$(timeout "$limit" "$here/synth.sh" "$top" "$log" "$@" | head -1)" || [[ -z "$line" ]]; then
+        echo "area: $design N=$n $coeffs: no result within ${limit} s (see $log)" >&2
+        printf '{"design": "%s", "n": "%s", "coeffs": "%s", "limit_seconds": %d}\n' \
+            "$design" "$n" "$coeffs" "$limit" >>"$skipped"
+        return 0
+    fi
+    t1=$(date +%s)
     # "top LUT a FF b CARRY4 c DSP48E1 d RAMB36E1 e RAMB18E1 f LUTRAM g"
-    read -r _ _ lut _ ff _ carry _ dsp _ b36 _ b18 _ _ <<<"$line"
-    echo "| $label | $n | $lut | $ff | $carry | $dsp | $b36 | $b18 |"
+    read -r _ _ lut _ ff _ carry _ dsp _ b36 _ b18 _ lram <<<"$line"
+    printf '{"design": "%s", "n": %s, "coeffs": %s, "lut": %d, "ff": %d, "dsp": %d, "bram18": %d, "bram36": %d, "carry4": %d, "lutram": %d, "seconds": %d}\n' \
+        "$design" "$nj" "$cj" "$lut" "$ff" "$dsp" "$b18" "$b36" "$carry" "$lram" $((t1 - t0)) | tee -a "$rows" >&2
 }
-for n in 5 7 11; do
-    row "conv factored" conv_factored "$n"
-    row "conv naive" conv_naive "$n"
+
+if [[ $core == 1 ]]; then
+    rows="$logs/core.jsonl"  # the full run's rows stay for --resume
+    : >"$rows"
+    row harris_core - harris_core -
+    exec python3 "$here/area.py" core "$rows" "$out"
+fi
+
+for n in "${sizes[@]}"; do
+    taps="$(python3 "$here/area.py" taps "$n")"
+    for d in conv_factored conv_naive; do
+        row "$d" constant "$d" "$n" "N=$n" "U=$taps" "V=$taps"
+        row "$d" programmable "$d" "$n" "N=$n" PROG=1
+    done
 done
-for n in 5 7 11; do
-    row "NMS logarithmic" nms_factored "$n" LOG=1
-    row "NMS factored" nms_factored "$n" LOG=0
-    row "NMS naive" nms_naive "$n"
+[[ $quick == 1 ]] || row harris_core - harris_core -
+for n in "${nms_sizes[@]}"; do
+    row nms_logarithmic - nms_factored "$n" "N=$n" LOG=1
+    row nms_factored - nms_factored "$n" "N=$n" LOG=0
+    row nms_naive - nms_naive "$n" "N=$n"
 done
+
+args=("$rows" "$skipped" "$out")
+[[ $quick == 1 ]] && args+=(--quick)
+python3 "$here/area.py" report "${args[@]}"

@@ -14,6 +14,7 @@ use harrier_sim::{spec, Config};
 
 mod cmd_bench;
 mod cmd_hw;
+mod cmd_kernel;
 mod cmd_run;
 mod cmd_serve;
 
@@ -50,6 +51,9 @@ enum Command {
     Load(cmd_hw::LoadArgs),
     /// Run a built-in frame through every core and compare its records with harrier-sim.
     Selftest(cmd_hw::SelftestArgs),
+    /// Factor a 2-D kernel into rank-k separable terms (SVD), quantised to conv_factored's
+    /// taps, with the approximation error of every k.
+    Kernel(cmd_kernel::KernelArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -163,6 +167,7 @@ fn main() -> ExitCode {
         Command::Probe(args) => cmd_hw::probe(args),
         Command::Load(args) => cmd_hw::load(args),
         Command::Selftest(args) => cmd_hw::selftest(args),
+        Command::Kernel(args) => cmd_kernel::kernel(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

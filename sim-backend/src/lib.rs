@@ -24,6 +24,7 @@
 pub mod agreement;
 pub mod config;
 pub mod fast;
+pub mod kernel;
 pub mod model;
 pub mod record;
 pub mod reference;
