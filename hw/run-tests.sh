@@ -39,10 +39,12 @@ for tb in "$here"/tb/*/tb_*.v; do
     echo "$out" | grep -q "PASS" || { echo "$name failed"; exit 1; }
 done
 
-step "yosys synth_xilinx -family xc7 -top harris_core"
-"$here/synth/synth.sh" harris_core "$work/synth_harris_core.log"
+step "yosys synth_xilinx -family xc7 -flatten -top harris_core, static timing at 166.67 MHz"
+SYNTH_JSON="$work/harris_core.json" "$here/synth/synth.sh" harris_core "$work/synth_harris_core.log"
+"$here/synth/timing.sh" --self-test
+"$here/synth/timing.sh" "$work/harris_core.json"
 
-step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh"
+step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh" --soft-reset
 step "cocotb + cocotbext-axi on Icarus against harrier-sim (hw/cocotb)"; "$here/cocotb/run.sh"
 step "area: low-rank conv_factored against harrier-sim, quick synthesis (hw/AREA.md)"; "$here/synth/area-ci.sh"
 
