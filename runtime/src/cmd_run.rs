@@ -26,7 +26,7 @@ pub struct TuneArgs {
     #[arg(long, allow_hyphen_values = true, default_value_t = spec::DEFAULT_THRESHOLD.to_string())]
     pub threshold: String,
     /// Harris k, a real number in [0, 0.25).
-    #[arg(long, default_value_t = 0.04)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 0.04)]
     pub k: f64,
     /// The hardware cap on corners per frame (the rest set `overflow`).
     #[arg(long, default_value_t = spec::DEFAULT_MAX_CORNERS)]
@@ -126,10 +126,21 @@ pub fn run(args: &RunArgs) -> Result<()> {
         ),
         None => None,
     };
+    if args.format == OutputFormat::Bin
+        && settings.max_corners as usize > harrier_runtime::protocol::MAX_FRAME_CORNERS
+    {
+        bail!(
+            "invalid --max-corners {} with --format bin: a corner-file record holds at most {} corners",
+            settings.max_corners,
+            harrier_runtime::protocol::MAX_FRAME_CORNERS
+        );
+    }
     let mut feeds = Vec::new();
+    let mut notes = Vec::new();
     let mut total = Some(0u64);
     for (i, spec) in args.input.iter().enumerate() {
-        let src = source::open(spec, raw)?;
+        let mut src = source::open(spec, raw)?;
+        notes.append(&mut src.notes);
         total = match (total, src.len) {
             (Some(t), Some(n)) => Some(t + args.limit.map_or(n as u64, |l| l.min(n as u64))),
             _ => None,
@@ -213,11 +224,19 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let mut merge = Interleave::new(args.input.len());
     let mut feeders: Vec<Option<std::thread::JoinHandle<u64>>> =
         feeders.into_iter().map(Some).collect();
+    let mut panicked = Vec::new();
+    let mut joined = |cam: usize, h: std::thread::JoinHandle<u64>| match h.join() {
+        Ok(n) => n,
+        Err(_) => {
+            panicked.push(cam);
+            0
+        }
+    };
     for r in results {
         merge.push(r);
         for (cam, f) in feeders.iter_mut().enumerate() {
             if f.as_ref().is_some_and(|h| h.is_finished()) {
-                let n = f.take().expect("handle").join().unwrap_or(0);
+                let n = joined(cam, f.take().expect("handle"));
                 merge.end(cam, n);
             }
         }
@@ -225,7 +244,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     for (cam, f) in feeders.iter_mut().enumerate() {
         if let Some(h) = f.take() {
-            let n = h.join().unwrap_or(0);
+            let n = joined(cam, h);
             merge.end(cam, n);
         }
     }
@@ -240,6 +259,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
         .finish()
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     summary(&stats, started.elapsed(), backend.name(), cores);
+    for n in &notes {
+        eprintln!("harrier run: {n}");
+    }
+    if !panicked.is_empty() {
+        bail!("the source of camera(s) {panicked:?} failed (panicked); their frames are missing");
+    }
     if stats.errors > 0 {
         for f in &failed {
             eprintln!("  {f}");

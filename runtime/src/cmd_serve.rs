@@ -35,7 +35,8 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    rt.block_on(async move {
+    let socket = cfg.service.socket.clone();
+    let res = rt.block_on(async move {
         let listeners = Listeners::bind(&cfg).await?;
         if !cfg.service.socket.as_os_str().is_empty() {
             eprintln!("harrier serve: listening on {}", cfg.service.socket.display());
@@ -43,7 +44,8 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         if let Some(a) = listeners.tcp_addr() {
             eprintln!("harrier serve: listening on tcp {a}");
         }
-        let report = service::run(cfg, listeners, shutdown_signal()).await?;
+        let signals = Signals::new()?;
+        let report = service::run(cfg, listeners, signals.first_then_force(socket)).await?;
         let s = &report.stats;
         eprintln!(
             "harrier serve: stopped; {} frames ({} with corners, {} dropped, {} errors), {} clients",
@@ -53,17 +55,49 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             s.errors,
             report.clients
         );
+        if !report.faults.is_empty() {
+            anyhow::bail!("the service had faults: {}", report.faults.join("; "));
+        }
         anyhow::Ok(())
-    })
+    });
+    // Threads stuck in a read (a silent camera) are not waited for.
+    rt.shutdown_background();
+    res
 }
 
-/// SIGTERM or SIGINT.
-async fn shutdown_signal() {
-    use tokio::signal::unix::{signal, SignalKind};
-    let mut term = signal(SignalKind::terminate()).expect("SIGTERM handler");
-    let mut int = signal(SignalKind::interrupt()).expect("SIGINT handler");
-    tokio::select! {
-        _ = term.recv() => eprintln!("harrier serve: SIGTERM"),
-        _ = int.recv() => eprintln!("harrier serve: SIGINT"),
+/// SIGTERM and SIGINT.
+struct Signals {
+    term: tokio::signal::unix::Signal,
+    int: tokio::signal::unix::Signal,
+}
+
+impl Signals {
+    fn new() -> Result<Self> {
+        use tokio::signal::unix::{signal, SignalKind};
+        Ok(Signals {
+            term: signal(SignalKind::terminate()).context("SIGTERM handler")?,
+            int: signal(SignalKind::interrupt()).context("SIGINT handler")?,
+        })
+    }
+
+    async fn next(&mut self) -> &'static str {
+        tokio::select! {
+            _ = self.term.recv() => "SIGTERM",
+            _ = self.int.recv() => "SIGINT",
+        }
+    }
+
+    /// Completes at the first signal (a graceful stop); a second one ends the process at
+    /// once, removing the socket file first.
+    async fn first_then_force(mut self, socket: PathBuf) {
+        eprintln!("harrier serve: {}", self.next().await);
+        tokio::spawn(async move {
+            let sig = self.next().await;
+            eprintln!("harrier serve: {sig} again; exiting now");
+            if !socket.as_os_str().is_empty() {
+                let _ = std::fs::remove_file(&socket);
+            }
+            std::process::exit(1);
+        });
     }
 }

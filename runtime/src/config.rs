@@ -57,8 +57,17 @@ pub struct Listen {
     pub tcp: Option<SocketAddr>,
     /// Frames queued per client before that client's frames are dropped (and counted).
     pub client_queue: usize,
-    /// Seconds to wait at shutdown for clients to read what they were sent.
+    /// Seconds from the stop signal to the exit, at most: the frames in flight, the
+    /// clients reading what they were sent (sources or cores that do not stop are left).
     pub shutdown_grace_s: f64,
+    /// Clients connected at once, at most (more are told BUSY and closed).
+    pub max_clients: usize,
+    /// Seconds a new connection has to send its Hello.
+    pub hello_timeout_s: f64,
+    /// Seconds a client has to finish a message once its first byte has arrived.
+    pub message_timeout_s: f64,
+    /// Seconds a write to a client may take; a client that does not read is dropped.
+    pub write_timeout_s: f64,
 }
 
 impl Default for Listen {
@@ -69,6 +78,10 @@ impl Default for Listen {
             tcp: None,
             client_queue: 64,
             shutdown_grace_s: 2.0,
+            max_clients: 64,
+            hello_timeout_s: 5.0,
+            message_timeout_s: 5.0,
+            write_timeout_s: 5.0,
         }
     }
 }
@@ -144,6 +157,26 @@ pub struct CameraConfig {
     pub limit: Option<u64>,
 }
 
+/// The largest `service.client_queue`.
+pub const MAX_CLIENT_QUEUE: usize = 4096;
+/// The largest `service.max_clients`.
+pub const MAX_CLIENTS: usize = 4096;
+/// The slowest camera `fps` (one frame in 1000 s).
+pub const MIN_FPS: f64 = 0.001;
+/// The fastest camera `fps`.
+pub const MAX_FPS: f64 = 100_000.0;
+
+/// `lo <= v <= hi` (and not NaN), or an error naming the key.
+fn in_range(name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    if v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid(format!(
+            "{name} = {v}: expected a number from {lo} to {hi}"
+        )))
+    }
+}
+
 /// Why the configuration is unusable.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -215,10 +248,44 @@ impl ServiceConfig {
                 )));
             }
         }
-        if self.service.client_queue == 0 {
-            return Err(ConfigError::Invalid(
-                "service.client_queue must be at least 1".into(),
-            ));
+        let s = &self.service;
+        in_range(
+            "service.client_queue",
+            s.client_queue as f64,
+            1.0,
+            MAX_CLIENT_QUEUE as f64,
+        )?;
+        in_range(
+            "service.max_clients",
+            s.max_clients as f64,
+            1.0,
+            MAX_CLIENTS as f64,
+        )?;
+        in_range("service.shutdown_grace_s", s.shutdown_grace_s, 0.0, 60.0)?;
+        for (name, v) in [
+            ("service.hello_timeout_s", s.hello_timeout_s),
+            ("service.message_timeout_s", s.message_timeout_s),
+            ("service.write_timeout_s", s.write_timeout_s),
+        ] {
+            in_range(name, v, 0.001, 3600.0)?;
+        }
+        if self.pipeline.max_corners as usize > crate::protocol::MAX_FRAME_CORNERS {
+            return Err(ConfigError::Invalid(format!(
+                "pipeline.max_corners = {}: a Frame message carries at most {} corners",
+                self.pipeline.max_corners,
+                crate::protocol::MAX_FRAME_CORNERS
+            )));
+        }
+        if let Some(d) = self.pipeline.queue_depth {
+            in_range("pipeline.queue_depth", d as f64, 1.0, 4096.0)?;
+        }
+        if let Some(c) = self.pipeline.cores {
+            in_range("pipeline.cores", c as f64, 1.0, 256.0)?;
+        }
+        for (i, c) in self.cameras.iter().enumerate() {
+            if let Some(f) = c.fps {
+                in_range(&format!("camera {i} fps"), f, MIN_FPS, MAX_FPS)?;
+            }
         }
         Ok(())
     }

@@ -46,6 +46,20 @@ pub enum FrameError {
         /// Largest side.
         max: u32,
     },
+    /// Not a regular file (a device, a FIFO, a folder).
+    #[error("{path} is not a regular file")]
+    NotAFile {
+        /// The path.
+        path: String,
+    },
+    /// Larger than any image of a legal frame size can be.
+    #[error("{path} is larger than {max} bytes, more than any image the pipeline takes")]
+    TooLarge {
+        /// The file.
+        path: String,
+        /// The limit.
+        max: u64,
+    },
     /// The pixel buffer does not match the size.
     #[error("{got} bytes for a {width}x{height} frame (expected {expected})")]
     Length {
@@ -98,18 +112,59 @@ impl Frame {
 
     /// Reads a PNG, JPEG or PGM/PPM file; colour is converted to luma
     /// (ITU-R 601-2: L = (299 R + 587 G + 114 B) / 1000, as the `image` crate does).
+    /// Bounded: at most [`MAX_IMAGE_FILE`] bytes are read, and the size in the header is
+    /// checked before anything is decoded.
     pub fn load(path: &Path) -> Result<Self, FrameError> {
+        use std::io::Read;
         let name = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| FrameError::Io {
+        let io = |source| FrameError::Io {
             path: name.clone(),
             source,
-        })?;
-        let img = image::load_from_memory(&bytes).map_err(|e| FrameError::Decode {
-            path: name,
+        };
+        let f = std::fs::File::open(path).map_err(io)?;
+        if !f.metadata().map_err(io)?.is_file() {
+            return Err(FrameError::NotAFile { path: name });
+        }
+        let mut bytes = Vec::new();
+        f.take(MAX_IMAGE_FILE + 1)
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
+        if bytes.len() as u64 > MAX_IMAGE_FILE {
+            return Err(FrameError::TooLarge {
+                path: name,
+                max: MAX_IMAGE_FILE,
+            });
+        }
+        let decode_err = |e: image::ImageError| FrameError::Decode {
+            path: name.clone(),
             reason: e.to_string(),
-        })?;
+        };
+        let reader = || {
+            image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
+                .with_guessed_format()
+                .map_err(io)
+        };
+        let (width, height) = reader()?.into_dimensions().map_err(decode_err)?;
+        Frame {
+            width,
+            height,
+            pixels: Vec::new(),
+        }
+        .check_size()?;
+        let mut limits = image::Limits::default();
+        limits.max_image_width = Some(spec::MAX_SIDE);
+        limits.max_image_height = Some(spec::MAX_SIDE);
+        limits.max_alloc = Some(MAX_DECODE_ALLOC);
+        let mut r = reader()?;
+        r.limits(limits);
+        let img = r.decode().map_err(decode_err)?;
         let luma = img.to_luma8();
         let (width, height) = luma.dimensions();
         Frame::new(width, height, luma.into_raw())
     }
 }
+
+/// The largest image file read (a 2048x2048 16-bit RGB PNG stored uncompressed is ~25 MB).
+pub const MAX_IMAGE_FILE: u64 = 64 << 20;
+/// The most the image decoder may allocate for one frame.
+const MAX_DECODE_ALLOC: u64 = 128 << 20;

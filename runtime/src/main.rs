@@ -70,7 +70,7 @@ struct DetectArgs {
     #[arg(long, allow_hyphen_values = true, default_value_t = spec::DEFAULT_THRESHOLD.to_string())]
     threshold: String,
     /// Harris k, a real number in [0, 0.25).
-    #[arg(long, default_value_t = 0.04)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 0.04)]
     k: f64,
     /// At most this many corners (the rest set `overflow`).
     #[arg(long, default_value_t = spec::DEFAULT_MAX_CORNERS)]

@@ -44,11 +44,28 @@ pub fn spawn_feeds(
         .collect()
 }
 
+/// The longest a feeder sleeps before it looks at `stop` again (a slow camera must not
+/// hold up a shutdown).
+const STOP_POLL: Duration = Duration::from_millis(20);
+
 fn run_feed(feed: Feed, submit: Submitter, stop: Arc<AtomicBool>) -> u64 {
-    let period = feed
-        .fps
-        .filter(|f| *f > 0.0)
-        .map(|f| Duration::from_secs_f64(1.0 / f));
+    let period = match feed.fps.filter(|f| *f > 0.0) {
+        None => None,
+        Some(f) => match Duration::try_from_secs_f64(1.0 / f) {
+            Ok(p) => Some(p),
+            Err(_) => {
+                // An error record, not a panic: the run says why this camera has no frames.
+                let _ = submit.submit(Job {
+                    camera: feed.camera,
+                    seq: 0,
+                    source: format!("camera{}", feed.camera),
+                    capture: std::time::SystemTime::now(),
+                    input: FrameInput::Failed(format!("fps {f} is out of range")),
+                });
+                return 1;
+            }
+        },
+    };
     let start = Instant::now();
     let mut seq = 0u64;
     for item in feed.source.frames {
@@ -56,10 +73,17 @@ fn run_feed(feed: Feed, submit: Submitter, stop: Arc<AtomicBool>) -> u64 {
             break;
         }
         if let Some(p) = period {
-            let due = start + p * seq as u32;
-            let now = Instant::now();
-            if due > now {
-                std::thread::sleep(due - now);
+            let due = p
+                .checked_mul(seq.min(u32::MAX as u64) as u32)
+                .and_then(|d| start.checked_add(d));
+            loop {
+                let now = Instant::now();
+                match due {
+                    Some(due) if due <= now => break,
+                    _ if stop.load(Ordering::Relaxed) => return seq,
+                    Some(due) => std::thread::sleep((due - now).min(STOP_POLL)),
+                    None => std::thread::sleep(STOP_POLL),
+                }
             }
         }
         let job = match item {

@@ -19,8 +19,17 @@ use crate::scheduler::Stats;
 pub const VERSION: u16 = 1;
 /// The four bytes that open a Hello.
 pub const MAGIC: [u8; 4] = *b"HRRR";
-/// The largest message body (type byte and payload), in bytes.
+/// The largest message body (type byte and payload), in bytes, either way.
 pub const MAX_MESSAGE: usize = 1 << 20;
+/// The longest `note` of a Frame message, in bytes.
+pub const MAX_NOTE: usize = 1024;
+/// The bytes of a Frame body besides its corners and its note's text.
+const FRAME_FIXED: usize = 1 + 4 + 8 + 8 + 2 + 2 + 4 + 2 + 1 + 1 + 4 * 4 + 4 + 2;
+/// The most corners one Frame message carries (87 291): a frame with more goes out as an
+/// `error` frame saying so, so that no message is ever larger than [`MAX_MESSAGE`].
+pub const MAX_FRAME_CORNERS: usize = (MAX_MESSAGE - FRAME_FIXED - MAX_NOTE) / 12;
+/// The most camera ids one Subscribe may name.
+pub const MAX_SUBSCRIBE: usize = 1024;
 
 /// Message type bytes.
 pub mod kind {
@@ -60,6 +69,13 @@ pub mod code {
     pub const TOO_LARGE: u16 = 5;
     /// A core was taken out of the pool (informational).
     pub const CORE_RETIRED: u16 = 6;
+    /// The server has as many clients as it takes (`service.max_clients`; it disconnects).
+    pub const BUSY: u16 = 7;
+    /// The client took too long: no Hello, or a message not finished, within its deadline
+    /// (the server disconnects).
+    pub const TIMEOUT: u16 = 8;
+    /// A part of the service failed (a camera's feeder, the distributor): it stops.
+    pub const FAULT: u16 = 9;
 }
 
 /// What became of a frame, on the wire.
@@ -136,8 +152,19 @@ impl FrameMsg {
             Outcome::Dropped(why) => (WireOutcome::Dropped, why.name().to_string(), 0, 0),
             Outcome::Error(e) => (WireOutcome::Error, e.clone(), 0, 0),
         };
+        let corners = r.corners();
+        let (outcome, corners, note) = if corners.len() > MAX_FRAME_CORNERS {
+            let why = format!(
+                "too-many-corners: {} corners, more than the {MAX_FRAME_CORNERS} one message carries \
+                 (raise the threshold or lower max_corners)",
+                corners.len()
+            );
+            (WireOutcome::Error, &[][..], why)
+        } else {
+            (outcome, corners, note)
+        };
         let mut note = note;
-        truncate_str(&mut note, 1024);
+        truncate_str(&mut note, MAX_NOTE);
         FrameMsg {
             camera: r.camera,
             seq: r.seq,
@@ -152,8 +179,7 @@ impl FrameMsg {
             queued_us: us(r.timings.queued),
             core_us: us(r.timings.on_core),
             total_us: us(r.timings.total),
-            corners: r
-                .corners()
+            corners: corners
                 .iter()
                 .map(|c| (c.x as f32, c.y as f32, c.score as f32))
                 .collect(),
@@ -316,6 +342,16 @@ pub enum ProtocolError {
     /// A field value out of range.
     #[error("field {0} out of range")]
     Range(&'static str),
+    /// A list longer than the protocol allows.
+    #[error("{what}: {count} entries, at most {max} allowed")]
+    TooMany {
+        /// The list.
+        what: &'static str,
+        /// Entries it claims.
+        count: usize,
+        /// The limit.
+        max: usize,
+    },
 }
 
 // ---- encoding ----
@@ -515,6 +551,13 @@ pub fn decode_body(body: &[u8]) -> Result<Message, ProtocolError> {
         }
         kind::SUBSCRIBE => {
             let n = r.u16()? as usize;
+            if n > MAX_SUBSCRIBE {
+                return Err(ProtocolError::TooMany {
+                    what: "subscribe",
+                    count: n,
+                    max: MAX_SUBSCRIBE,
+                });
+            }
             let mut cameras = Vec::with_capacity(n.min(r.b.len() / 4));
             for _ in 0..n {
                 cameras.push(r.u32()?);
@@ -665,21 +708,81 @@ pub fn decode_framed(buf: &[u8]) -> Result<Option<(Message, usize)>, ProtocolErr
     Ok(Some((decode_body(&buf[4..4 + n])?, 4 + n)))
 }
 
-/// Reads one message from an async reader: `Ok(None)` at a clean end of stream.
+/// Reads one message from an async reader: `Ok(None)` at a clean end of stream. Not
+/// cancel-safe (bytes read before a cancellation are lost); keep a [`MessageReader`] for that.
 pub async fn read_message<Rd: tokio::io::AsyncRead + Unpin>(
     r: &mut Rd,
 ) -> Result<Option<Message>, ReadError> {
-    use tokio::io::AsyncReadExt;
-    let mut len = [0u8; 4];
-    match r.read_exact(&mut len).await {
-        Ok(_) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Ok(None),
-        Err(e) => return Err(ReadError::Io(e)),
+    MessageReader::default().next(r).await
+}
+
+/// Reads messages from a stream into a buffer that grows with the bytes that have arrived
+/// (never by what a length prefix claims), so a peer that announces 1 MiB and sends 1 byte
+/// costs 1 byte. Cancel-safe: what was read stays buffered for the next call.
+#[derive(Debug, Default)]
+pub struct MessageReader {
+    buf: Vec<u8>,
+}
+
+impl MessageReader {
+    /// The next whole message in the buffer, if there is one (no I/O).
+    pub fn try_next(&mut self) -> Result<Option<Message>, ProtocolError> {
+        match decode_framed(&self.buf)? {
+            Some((m, used)) => {
+                self.buf.drain(..used);
+                if self.buf.capacity() > 64 * 1024 && self.buf.len() < 1024 {
+                    self.buf.shrink_to(1024);
+                }
+                Ok(Some(m))
+            }
+            None => Ok(None),
+        }
     }
-    let n = check_length(u32::from_le_bytes(len))?;
-    let mut body = vec![0u8; n];
-    r.read_exact(&mut body).await?;
-    Ok(Some(decode_body(&body)?))
+
+    /// Bytes of an incomplete message held.
+    pub fn buffered(&self) -> usize {
+        self.buf.len()
+    }
+
+    /// Reads what has arrived (at most the rest of the current message, 64 KiB at a time).
+    /// `Ok(false)` at the end of the stream.
+    pub async fn fill<Rd: tokio::io::AsyncRead + Unpin>(
+        &mut self,
+        r: &mut Rd,
+    ) -> Result<bool, ReadError> {
+        use tokio::io::AsyncReadExt;
+        let want = if self.buf.len() < 4 {
+            4 - self.buf.len()
+        } else {
+            let n = check_length(u32::from_le_bytes(self.buf[..4].try_into().expect("4")))?;
+            (4 + n).saturating_sub(self.buf.len()).max(1)
+        };
+        // Room for what is due (more only by the Vec's growth): the buffer is never much
+        // larger than what arrived. `read_buf` is cancel-safe.
+        self.buf.reserve(want.min(64 * 1024));
+        let got = r.read_buf(&mut self.buf).await?;
+        Ok(got > 0)
+    }
+
+    /// The next message, reading as needed: `Ok(None)` at a clean end of stream (one that
+    /// does not cut a message).
+    pub async fn next<Rd: tokio::io::AsyncRead + Unpin>(
+        &mut self,
+        r: &mut Rd,
+    ) -> Result<Option<Message>, ReadError> {
+        loop {
+            if let Some(m) = self.try_next()? {
+                return Ok(Some(m));
+            }
+            if !self.fill(r).await? {
+                return if self.buf.is_empty() {
+                    Ok(None)
+                } else {
+                    Err(ReadError::Io(std::io::ErrorKind::UnexpectedEof.into()))
+                };
+            }
+        }
+    }
 }
 
 /// Writes one message.
@@ -811,6 +914,150 @@ mod tests {
         let n_at = 1 + 4 + 8 + 8 + 2 + 2 + 4 + 2 + 1 + 1 + 4 * 4;
         b[n_at..n_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(decode_body(&b).is_err());
+    }
+
+    fn text() -> impl Strategy<Value = String> {
+        proptest::string::string_regex("(.|\\PC){0,40}").expect("regex")
+    }
+
+    /// Every message type, with any field values the protocol allows.
+    fn message() -> impl Strategy<Value = Message> {
+        let camera = (any::<u32>(), any::<u32>(), any::<u32>(), text()).prop_map(
+            |(id, width, height, name)| CameraInfo {
+                id,
+                width,
+                height,
+                name,
+            },
+        );
+        let frame = (
+            (
+                any::<u32>(),
+                any::<u64>(),
+                any::<u64>(),
+                any::<u16>(),
+                any::<u16>(),
+            ),
+            (
+                any::<u32>(),
+                any::<u16>(),
+                0u8..3,
+                any::<u8>(),
+                any::<u32>(),
+            ),
+            (any::<u32>(), any::<u32>(), any::<u32>()),
+            proptest::collection::vec((any::<f32>(), any::<f32>(), any::<f32>()), 0..50),
+            text(),
+        )
+            .prop_map(
+                |(
+                    (camera, seq, capture_ns, width, height),
+                    (threshold, status, o, core, detected),
+                    (queued_us, core_us, total_us),
+                    corners,
+                    note,
+                )| {
+                    Message::Frame(FrameMsg {
+                        camera,
+                        seq,
+                        capture_ns,
+                        width,
+                        height,
+                        threshold,
+                        status,
+                        outcome: [
+                            WireOutcome::Corners,
+                            WireOutcome::Dropped,
+                            WireOutcome::Error,
+                        ][o as usize],
+                        core,
+                        detected,
+                        queued_us,
+                        core_us,
+                        total_us,
+                        corners,
+                        note,
+                    })
+                },
+            );
+        let core = (any::<u16>(), any::<u64>(), any::<u32>(), any::<bool>()).prop_map(
+            |(id, frames, failures, retired)| CoreStatsMsg {
+                id,
+                frames,
+                failures,
+                retired,
+            },
+        );
+        let stats = (
+            proptest::array::uniform7(any::<u64>()),
+            proptest::collection::vec(core, 0..8),
+        )
+            .prop_map(|(v, cores)| {
+                Message::Stats(StatsMsg {
+                    submitted: v[0],
+                    completed: v[1],
+                    dropped_queue: v[2],
+                    dropped_consumer: v[3],
+                    errors: v[4],
+                    client_dropped: v[5],
+                    client_sent: v[6],
+                    cores,
+                })
+            });
+        prop_oneof![
+            (any::<u16>(), text()).prop_map(|(version, client)| Message::Hello { version, client }),
+            proptest::collection::vec(any::<u32>(), 0..40)
+                .prop_map(|cameras| Message::Subscribe { cameras }),
+            Just(Message::StatsRequest),
+            Just(Message::Bye),
+            (
+                any::<u16>(),
+                text(),
+                proptest::collection::vec(camera, 0..5)
+            )
+                .prop_map(|(version, server, cameras)| Message::Welcome {
+                    version,
+                    server,
+                    cameras
+                }),
+            frame,
+            stats,
+            (any::<u64>(), any::<u64>())
+                .prop_map(|(dropped, total)| Message::Lagged { dropped, total }),
+            (any::<u16>(), text()).prop_map(|(code, message)| Message::Error { code, message }),
+            text().prop_map(|reason| Message::Shutdown { reason }),
+        ]
+    }
+
+    /// Compares as bytes: NaN scores are legal on the wire and NaN != NaN.
+    fn same(a: &Message, b: &Message) -> bool {
+        encode(a) == encode(b)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(1000))]
+        #[test]
+        fn valid_messages_round_trip(m in message(), junk in proptest::collection::vec(any::<u8>(), 0..8)) {
+            let b = encode(&m);
+            let (d, used) = decode_framed(&b).unwrap().unwrap();
+            prop_assert_eq!(used, b.len());
+            prop_assert!(same(&d, &m), "{:?} became {:?}", m, d);
+            if !matches!(m, Message::Frame(ref f) if f.corners.iter().any(|c| c.0.is_nan() || c.1.is_nan() || c.2.is_nan())) {
+                prop_assert_eq!(&d, &m);
+            }
+            // Streamed in pieces with more bytes after it: the same message, the rest kept.
+            let mut stream = b.clone();
+            stream.extend_from_slice(&junk);
+            let rt = tokio::runtime::Builder::new_current_thread().build().unwrap();
+            let mut rd = MessageReader::default();
+            let got = rt.block_on(rd.next(&mut &stream[..])).unwrap().unwrap();
+            prop_assert!(same(&got, &m));
+            prop_assert!(rd.buffered() <= junk.len());
+            // Every strict prefix is incomplete, never an error.
+            for cut in [0, 1, 3, 4, b.len() / 2, b.len() - 1] {
+                prop_assert_eq!(decode_framed(&b[..cut.min(b.len() - 1)]), Ok(None));
+            }
+        }
     }
 
     proptest! {

@@ -32,6 +32,8 @@ struct Inner {
     q: VecDeque<FrameResult>,
     /// Entries of `q` that still hold corners (dropped records are small and not counted).
     full: usize,
+    /// No entry before this index holds corners (drop-oldest looks from here: O(1) a push).
+    scan: usize,
     closed: bool,
     receiver_gone: bool,
     dropped: u64,
@@ -55,6 +57,7 @@ impl ResultQueue {
             inner: Mutex::new(Inner {
                 q: VecDeque::new(),
                 full: 0,
+                scan: 0,
                 closed: false,
                 receiver_gone: false,
                 dropped: 0,
@@ -86,11 +89,18 @@ impl ResultQueue {
                 }
                 Policy::DropOldest => {
                     if g.full >= self.cap {
-                        if let Some(old) =
-                            g.q.iter_mut()
-                                .find(|e| matches!(e.outcome, Outcome::Corners(_)))
-                        {
+                        let from = g.scan.min(g.q.len());
+                        let at =
+                            g.q.range(from..)
+                                .position(|e| matches!(e.outcome, Outcome::Corners(_)))
+                                .map(|i| from + i);
+                        if let Some(i) = at {
+                            // The record stays (in order, counted); its corners and its
+                            // pixels go, so the queue holds at most `cap` frames' worth.
+                            let old = &mut g.q[i];
                             old.outcome = Outcome::Dropped(DropReason::SlowConsumer);
+                            old.frame = None;
+                            g.scan = i + 1;
                             g.full -= 1;
                             g.dropped += 1;
                             dropped = 1;
@@ -121,6 +131,7 @@ impl ResultQueue {
 
     fn pop(&self, g: &mut Inner) -> Option<FrameResult> {
         let r = g.q.pop_front()?;
+        g.scan = g.scan.saturating_sub(1);
         if matches!(r.outcome, Outcome::Corners(_)) {
             g.full -= 1;
             self.space.notify_one();
@@ -170,6 +181,7 @@ impl ResultQueue {
         g.receiver_gone = true;
         g.q.clear();
         g.full = 0;
+        g.scan = 0;
         drop(g);
         self.space.notify_all();
     }

@@ -448,7 +448,24 @@ impl Scheduler {
         backend: &dyn Backend,
         cfg: SchedulerConfig,
     ) -> Result<(Submitter, Results, Handle), BackendError> {
-        let cores = backend.open(cfg.cores.max(1))?;
+        let mut cores = backend.open(cfg.cores.max(1))?;
+        // The registers are checked once, here: a frame that cannot run because of them
+        // would otherwise fail on every core in turn and retire them all.
+        let probe = Config::new(64, 64)
+            .with_threshold(cfg.settings.threshold)
+            .with_k(cfg.settings.k)
+            .with_max_corners(cfg.settings.max_corners);
+        if let Some(c) = cores.first_mut() {
+            c.check(&probe).map_err(|e| BackendError::Settings {
+                backend: backend.name(),
+                message: match e {
+                    CoreError::BadFrame { message, .. } | CoreError::Device { message, .. } => {
+                        message
+                    }
+                    e => e.to_string(),
+                },
+            })?;
+        }
         Ok(Self::start_with(cores, cfg))
     }
 

@@ -5,7 +5,12 @@
 //!   Lagged message), never the others.
 //! - A malformed message gets an Error message, then that client alone is disconnected.
 //! - Shutdown (the future passed to [`run`], e.g. SIGTERM): the sources stop, the frames in
-//!   flight finish and are sent, every client gets a Shutdown message, the socket is removed.
+//!   flight finish and are sent, every client gets a Shutdown message, the socket is removed;
+//!   all of it within `service.shutdown_grace_s` whatever the sources and cores are doing.
+//! - Hostile clients are bounded: `service.max_clients` at once, a deadline for Hello and for
+//!   each message once it has begun, buffers that grow only with the bytes received, a
+//!   bounded control queue (at most one Stats reply pending), and a write deadline after
+//!   which a client that does not read is dropped.
 
 use std::collections::{HashMap, HashSet};
 use std::future::Future;
@@ -16,12 +21,15 @@ use std::time::Duration;
 
 use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, UnixListener};
-use tokio::sync::{mpsc, watch};
+use tokio::sync::{mpsc, watch, Semaphore};
+use tokio::time::Instant;
 
 use crate::backend::{self, OpenOptions};
 use crate::config::ServiceConfig;
 use crate::pipeline::{self, Feed};
-use crate::protocol::{self, code, CameraInfo, FrameMsg, Message, ReadError, StatsMsg};
+use crate::protocol::{
+    self, code, CameraInfo, FrameMsg, Message, MessageReader, ReadError, StatsMsg,
+};
 use crate::scheduler::{Handle, Scheduler, SchedulerConfig, Stats};
 use crate::source;
 
@@ -54,50 +62,52 @@ pub struct ServiceReport {
     pub stats: Stats,
     /// Clients served.
     pub clients: u64,
+    /// What went wrong inside the service (a feeder or the distributor died, the sources
+    /// did not stop within the grace); empty after a clean run.
+    pub faults: Vec<String>,
 }
 
+/// Control messages queued per client, at most (a client that lets more pile up is not
+/// reading, and is dropped).
+const CONTROL_QUEUE: usize = 16;
+/// The longest client name logged (the rest is cut, control characters escaped).
+const MAX_LOGGED_NAME: usize = 64;
+
 /// The bound sockets (bind first, then [`run`]: a test learns the TCP port this way).
+/// Dropping them removes the socket file (if it is still the one bound).
 #[derive(Debug)]
 pub struct Listeners {
-    unix: Option<(UnixListener, PathBuf)>,
+    unix: Option<(UnixListener, SocketFile)>,
     tcp: Option<TcpListener>,
 }
 
+/// A bound socket's file, removed on drop if it is still that socket (same inode).
+#[derive(Debug)]
+struct SocketFile {
+    path: PathBuf,
+    ino: Option<(u64, u64)>,
+}
+
+impl Drop for SocketFile {
+    fn drop(&mut self) {
+        use std::os::unix::fs::MetadataExt;
+        if let Ok(m) = std::fs::symlink_metadata(&self.path) {
+            if Some((m.dev(), m.ino())) == self.ino {
+                let _ = std::fs::remove_file(&self.path);
+            }
+        }
+    }
+}
+
 impl Listeners {
-    /// Binds what the configuration asks for. A stale socket file is replaced.
+    /// Binds what the configuration asks for. A stale socket file is replaced; anything
+    /// else at the path (a file, a symlink, a live socket) is refused.
     pub async fn bind(cfg: &ServiceConfig) -> Result<Listeners, ServiceError> {
         let mut l = Listeners {
             unix: None,
             tcp: None,
         };
-        let path = &cfg.service.socket;
-        if !path.as_os_str().is_empty() {
-            let what = path.display().to_string();
-            let err = |source| ServiceError::Listen {
-                what: what.clone(),
-                source,
-            };
-            if let Some(dir) = path.parent() {
-                if !dir.as_os_str().is_empty() && !dir.exists() {
-                    std::fs::create_dir_all(dir).map_err(err)?;
-                }
-            }
-            if std::fs::symlink_metadata(path).is_ok() {
-                // Refuse to take over a socket someone is still serving on.
-                if std::os::unix::net::UnixStream::connect(path).is_ok() {
-                    return Err(err(std::io::Error::new(
-                        std::io::ErrorKind::AddrInUse,
-                        "another server is listening there",
-                    )));
-                }
-                std::fs::remove_file(path).map_err(err)?;
-            }
-            let ul = UnixListener::bind(path).map_err(err)?;
-            use std::os::unix::fs::PermissionsExt;
-            std::fs::set_permissions(path, std::fs::Permissions::from_mode(cfg.socket_mode()?))
-                .map_err(err)?;
-            l.unix = Some((ul, path.clone()));
-        }
+        // TCP first: a failure there leaves no socket file behind.
         if let Some(addr) = cfg.service.tcp {
             l.tcp = Some(
                 TcpListener::bind(addr)
@@ -107,6 +117,54 @@ impl Listeners {
                         source,
                     })?,
             );
+        }
+        let path = &cfg.service.socket;
+        if !path.as_os_str().is_empty() {
+            let what = path.display().to_string();
+            let err = |source| ServiceError::Listen {
+                what: what.clone(),
+                source,
+            };
+            let refuse =
+                |why: &str| err(std::io::Error::new(std::io::ErrorKind::AlreadyExists, why));
+            if let Some(dir) = path.parent() {
+                if !dir.as_os_str().is_empty() && !dir.exists() {
+                    std::fs::create_dir_all(dir).map_err(err)?;
+                }
+            }
+            if let Ok(m) = std::fs::symlink_metadata(path) {
+                use std::os::unix::fs::FileTypeExt;
+                if !m.file_type().is_socket() {
+                    return Err(refuse(
+                        "the path exists and is not a socket; refusing to replace it",
+                    ));
+                }
+                // Refuse to take over a socket someone is still serving on.
+                if std::os::unix::net::UnixStream::connect(path).is_ok() {
+                    return Err(err(std::io::Error::new(
+                        std::io::ErrorKind::AddrInUse,
+                        "another server is listening there",
+                    )));
+                }
+                std::fs::remove_file(path).map_err(err)?;
+            }
+            let mode = cfg.socket_mode()?;
+            // The socket is created with its final mode (no window in which anyone may
+            // connect): the umask is narrowed around the bind.
+            use nix::sys::stat::{umask, Mode};
+            let old = umask(Mode::from_bits_truncate(0o777 & !mode));
+            let bound = UnixListener::bind(path);
+            umask(old);
+            let ul = bound.map_err(err)?;
+            use std::os::unix::fs::{MetadataExt, PermissionsExt};
+            let file = SocketFile {
+                path: path.clone(),
+                ino: std::fs::symlink_metadata(path)
+                    .ok()
+                    .map(|m| (m.dev(), m.ino())),
+            };
+            std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).map_err(err)?;
+            l.unix = Some((ul, file));
         }
         if l.unix.is_none() && l.tcp.is_none() {
             return Err(ServiceError::Config(crate::config::ConfigError::Invalid(
@@ -128,16 +186,33 @@ enum Outgoing {
 
 struct ClientSlot {
     frames: mpsc::Sender<Outgoing>,
-    control: mpsc::UnboundedSender<Message>,
+    control: mpsc::Sender<Message>,
+    /// A Stats reply is queued and not yet written (at most one is).
+    stats_pending: Arc<AtomicBool>,
     /// `None` until the client subscribes; an empty set is every camera.
     subs: Mutex<Option<HashSet<u32>>>,
     counts: Arc<ClientCounts>,
+}
+
+impl ClientSlot {
+    /// Queues a control message; `false` if the queue is full (the client is not reading).
+    fn tell(&self, m: Message) -> bool {
+        self.control.try_send(m).is_ok()
+    }
 }
 
 #[derive(Default)]
 struct ClientCounts {
     dropped: AtomicU64,
     sent: AtomicU64,
+}
+
+/// The deadlines of [`crate::config::Listen`].
+#[derive(Debug, Clone, Copy)]
+struct Deadlines {
+    hello: Duration,
+    message: Duration,
+    write: Duration,
 }
 
 struct Shared {
@@ -147,15 +222,17 @@ struct Shared {
     client_queue: usize,
     next_id: AtomicU64,
     stopping: AtomicBool,
+    /// One permit per client connected (Unix and TCP together).
+    permits: Arc<Semaphore>,
+    max_clients: usize,
+    deadlines: Deadlines,
 }
 
 impl Shared {
-    fn stats_for(&self, c: &ClientSlot) -> StatsMsg {
-        StatsMsg::new(
-            &self.handle.stats(),
-            c.counts.sent.load(Ordering::Relaxed),
-            c.counts.dropped.load(Ordering::Relaxed),
-        )
+    fn tell_all(&self, m: &Message) {
+        for c in self.clients.lock().expect("clients").values() {
+            let _ = c.tell(m.clone());
+        }
     }
 }
 
@@ -215,28 +292,44 @@ pub async fn run(
     sc.adaptive = cfg.adaptive();
     let (submit, results, handle) = Scheduler::start(backend.as_ref(), sc)?;
     let stop = Arc::new(AtomicBool::new(false));
-    let feeders = pipeline::spawn_feeds(feeds, submit, stop.clone());
+    let ids: Vec<u32> = feeds.iter().map(|f| f.camera).collect();
+    let mut feeders: Vec<Option<(u32, std::thread::JoinHandle<u64>)>> = ids
+        .into_iter()
+        .zip(pipeline::spawn_feeds(feeds, submit, stop.clone()))
+        .map(Some)
+        .collect();
     log::info!(
         "serving {} cameras on {} x{cores}",
         cameras.len(),
         backend.name()
     );
 
+    let svc = &cfg.service;
     let shared = Arc::new(Shared {
         clients: Mutex::new(HashMap::new()),
         cameras,
         handle,
-        client_queue: cfg.service.client_queue,
+        client_queue: svc.client_queue,
         next_id: AtomicU64::new(0),
         stopping: AtomicBool::new(false),
+        permits: Arc::new(Semaphore::new(svc.max_clients)),
+        max_clients: svc.max_clients,
+        deadlines: Deadlines {
+            hello: Duration::from_secs_f64(svc.hello_timeout_s),
+            message: Duration::from_secs_f64(svc.message_timeout_s),
+            write: Duration::from_secs_f64(svc.write_timeout_s),
+        },
     });
 
     // Accept loops stop when `accepting` turns false.
     let (accept_tx, accept_rx) = watch::channel(true);
     let mut tasks = tokio::task::JoinSet::new();
     let Listeners { unix, tcp } = listeners;
-    let socket_path = unix.as_ref().map(|(_, p)| p.clone());
-    if let Some((ul, _)) = unix {
+    let (unix, socket_file) = match unix {
+        Some((ul, f)) => (Some(ul), Some(f)),
+        None => (None, None),
+    };
+    if let Some(ul) = unix {
         tasks.spawn(accept_clients(ul, shared.clone(), accept_rx.clone()));
     }
     if let Some(tl) = tcp {
@@ -244,7 +337,7 @@ pub async fn run(
     }
 
     // The distributor: every result to every subscribed client.
-    let dist = {
+    let mut dist = {
         let sh = shared.clone();
         tokio::spawn(async move {
             let mut retired = 0usize;
@@ -290,57 +383,121 @@ pub async fn run(
                                 .join("; ")
                         ),
                     };
-                    for c in sh.clients.lock().expect("clients").values() {
-                        let _ = c.control.send(msg.clone());
-                    }
+                    sh.tell_all(&msg);
                 }
             }
         })
     };
 
-    shutdown.await;
-    log::info!("shutting down: finishing the frames in flight");
-    stop.store(true, Ordering::Relaxed);
-    let _ = tokio::task::spawn_blocking(move || {
-        for f in feeders {
-            let _ = f.join();
+    // Serve until the signal, watching the feeders and the distributor meanwhile.
+    let mut faults = Vec::new();
+    let mut dist_done = false;
+    tokio::pin!(shutdown);
+    let mut tick = tokio::time::interval(Duration::from_millis(200));
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            r = &mut dist, if !dist_done => {
+                dist_done = true;
+                if let Err(e) = r {
+                    let why = format!("the distributor died ({}); no more frames can be served", panic_text(e));
+                    fault(&shared, &mut faults, why);
+                    break;
+                }
+            }
+            _ = tick.tick() => {
+                for f in feeders.iter_mut() {
+                    if f.as_ref().is_some_and(|(_, h)| h.is_finished()) {
+                        let (cam, h) = f.take().expect("feeder");
+                        if let Err(e) = h.join() {
+                            let why = format!("camera {cam} stopped: its feeder panicked ({})", panic_text(e));
+                            fault(&shared, &mut faults, why);
+                        }
+                    }
+                }
+            }
         }
-    })
-    .await;
-    // The scheduler drains once the feeders have dropped their submitters.
-    let _ = dist.await;
-    shared.stopping.store(true, Ordering::Relaxed);
-    let clients: Vec<Arc<ClientSlot>> = shared
-        .clients
-        .lock()
-        .expect("clients")
-        .values()
-        .cloned()
-        .collect();
-    for c in &clients {
-        let _ = c.control.send(Message::Shutdown {
-            reason: "the service is stopping".into(),
-        });
     }
-    drop(clients);
+
+    // Shutdown: everything below is bounded by the grace.
+    let grace = Duration::from_secs_f64(cfg.service.shutdown_grace_s);
+    let deadline = Instant::now() + grace;
+    log::info!("shutting down: finishing the frames in flight (grace {grace:?})");
+    stop.store(true, Ordering::Relaxed);
+    // The scheduler drains once the feeders have dropped their submitters; a feeder stuck
+    // in a read (a silent FIFO, a camera) is left behind, and so is what it holds.
+    if !dist_done && tokio::time::timeout_at(deadline, &mut dist).await.is_err() {
+        let why = format!(
+            "the sources or cores did not stop within the grace of {grace:?}; \
+             the frames in flight are abandoned"
+        );
+        log::warn!("{why}");
+        faults.push(why);
+        dist.abort();
+    }
+    for (cam, h) in feeders.into_iter().flatten() {
+        if h.is_finished() {
+            if let Err(e) = h.join() {
+                fault(
+                    &shared,
+                    &mut faults,
+                    format!(
+                        "camera {cam} stopped: its feeder panicked ({})",
+                        panic_text(e)
+                    ),
+                );
+            }
+        }
+    }
+    shared.stopping.store(true, Ordering::Relaxed);
+    shared.tell_all(&Message::Shutdown {
+        reason: "the service is stopping".into(),
+    });
     let _ = accept_tx.send(false);
-    let grace = Duration::from_secs_f64(cfg.service.shutdown_grace_s.max(0.0));
     let served = shared.next_id.load(Ordering::Relaxed);
-    if tokio::time::timeout(grace, async { while tasks.join_next().await.is_some() {} })
-        .await
-        .is_err()
+    if tokio::time::timeout_at(deadline, async {
+        while tasks.join_next().await.is_some() {}
+    })
+    .await
+    .is_err()
     {
         log::warn!("some clients did not finish reading in {grace:?}; closing them");
         tasks.abort_all();
     }
-    if let Some(p) = socket_path {
-        let _ = std::fs::remove_file(p);
-    }
+    drop(socket_file);
     let stats = shared.handle.stats();
     Ok(ServiceReport {
         stats,
         clients: served,
+        faults,
     })
+}
+
+/// Logs a fault, tells every client, records it for the report.
+fn fault(sh: &Shared, faults: &mut Vec<String>, why: String) {
+    log::error!("{why}");
+    sh.tell_all(&Message::Error {
+        code: code::FAULT,
+        message: why.clone(),
+    });
+    faults.push(why);
+}
+
+fn panic_text(e: impl std::any::Any) -> String {
+    let e: Box<dyn std::any::Any> = Box::new(e);
+    // A JoinError or a thread's panic payload: whatever text it carries.
+    if let Some(j) = e.downcast_ref::<tokio::task::JoinError>() {
+        return j.to_string();
+    }
+    if let Some(b) = e.downcast_ref::<Box<dyn std::any::Any + Send>>() {
+        if let Some(s) = b.downcast_ref::<&str>() {
+            return (*s).to_string();
+        }
+        if let Some(s) = b.downcast_ref::<String>() {
+            return s.clone();
+        }
+    }
+    "a panic".into()
 }
 
 fn synthetic_size(spec: &str) -> Option<(u32, u32)> {
@@ -352,12 +509,17 @@ fn synthetic_size(spec: &str) -> Option<(u32, u32)> {
 trait Listener: Send + 'static {
     type Stream: AsyncRead + AsyncWrite + Send + 'static;
     fn accept_stream(&self) -> impl Future<Output = std::io::Result<Self::Stream>> + Send;
+    /// Writes what fits without waiting (a refusal to a client over the limit).
+    fn try_write(s: &Self::Stream, b: &[u8]);
 }
 
 impl Listener for UnixListener {
     type Stream = tokio::net::UnixStream;
     async fn accept_stream(&self) -> std::io::Result<Self::Stream> {
         self.accept().await.map(|(s, _)| s)
+    }
+    fn try_write(s: &Self::Stream, b: &[u8]) {
+        let _ = s.try_write(b);
     }
 }
 
@@ -368,25 +530,79 @@ impl Listener for TcpListener {
         let _ = s.set_nodelay(true); // frame messages are small and latency matters
         Ok(s)
     }
+    fn try_write(s: &Self::Stream, b: &[u8]) {
+        let _ = s.try_write(b);
+    }
 }
 
 /// Takes clients until `stop` changes, then waits for the ones it took to finish.
+/// Finished clients are reaped as they end; accept errors (out of file descriptors, say)
+/// back off, with one log line per burst.
 async fn accept_clients<L: Listener>(
     listener: L,
     sh: Arc<Shared>,
     mut stop: watch::Receiver<bool>,
 ) {
     let mut conns = tokio::task::JoinSet::new();
+    let mut errors = 0u64;
+    let mut backoff = Duration::from_millis(10);
     loop {
         tokio::select! {
             _ = stop.changed() => break,
+            Some(_) = conns.join_next(), if !conns.is_empty() => {}
             a = listener.accept_stream() => match a {
-                Ok(s) => { conns.spawn(client(s, sh.clone(), stop.clone())); }
-                Err(e) => log::warn!("accept: {e}"),
+                Ok(s) => {
+                    if errors > 0 {
+                        log::warn!("accept works again after {errors} errors");
+                        errors = 0;
+                        backoff = Duration::from_millis(10);
+                    }
+                    match sh.permits.clone().try_acquire_owned() {
+                        Ok(permit) => {
+                            let (sh, stop) = (sh.clone(), stop.clone());
+                            conns.spawn(async move {
+                                client(s, sh, stop).await;
+                                drop(permit);
+                            });
+                        }
+                        Err(_) => {
+                            log::debug!("a client over the limit of {} refused", sh.max_clients);
+                            L::try_write(&s, &protocol::encode(&Message::Error {
+                                code: code::BUSY,
+                                message: format!("the server has its {} clients; try later", sh.max_clients),
+                            }));
+                        }
+                    }
+                }
+                Err(e) => {
+                    if errors == 0 {
+                        log::warn!("accept: {e}; backing off (further errors not logged until it works)");
+                    }
+                    errors += 1;
+                    tokio::select! {
+                        _ = stop.changed() => break,
+                        _ = tokio::time::sleep(backoff) => {}
+                    }
+                    backoff = (backoff * 2).min(Duration::from_secs(1));
+                }
             },
         }
     }
     while conns.join_next().await.is_some() {}
+}
+
+/// A client's name as logged: cut and escaped.
+fn printable(name: &str) -> String {
+    let mut s: String = name
+        .chars()
+        .take(MAX_LOGGED_NAME)
+        .collect::<String>()
+        .escape_debug()
+        .collect();
+    if name.chars().count() > MAX_LOGGED_NAME {
+        s.push_str("...");
+    }
+    s
 }
 
 async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
@@ -397,35 +613,80 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
     let id = sh.next_id.fetch_add(1, Ordering::Relaxed);
     let (mut rd, wr) = tokio::io::split(stream);
     let (ftx, frx) = mpsc::channel(sh.client_queue);
-    let (ctx, crx) = mpsc::unbounded_channel();
+    let (ctx, crx) = mpsc::channel(CONTROL_QUEUE);
     let slot = Arc::new(ClientSlot {
         frames: ftx,
-        control: ctx.clone(),
+        control: ctx,
+        stats_pending: Arc::new(AtomicBool::new(false)),
         subs: Mutex::new(None),
         counts: Arc::new(ClientCounts::default()),
     });
-    let writer = tokio::spawn(writer(wr, frx, crx, slot.counts.clone()));
+    let mut writer = tokio::spawn(writer(
+        wr,
+        frx,
+        crx,
+        Writing {
+            sh: sh.clone(),
+            counts: slot.counts.clone(),
+            stats_pending: slot.stats_pending.clone(),
+            deadline: sh.deadlines.write,
+            id,
+        },
+    ));
     let fatal = |code: u16, message: String| {
         log::info!("client {id}: {message}; disconnecting it");
-        let _ = ctx.send(Message::Error { code, message });
+        let _ = slot.tell(Message::Error { code, message });
     };
+    let connected = Instant::now();
+    let mut reader = MessageReader::default();
+    // When the message now arriving began (its deadline runs from there).
+    let mut begun: Option<Instant> = None;
     let mut hello = false;
+    let mut writer_done = false;
     loop {
-        let read = tokio::select! {
-            r = protocol::read_message(&mut rd) => r,
-            _ = stop.wait_for(|v| !*v) => break,
-        };
-        let msg = match read {
-            Ok(Some(m)) => m,
-            Ok(None) => break,
-            Err(ReadError::Io(_)) => break,
-            Err(ReadError::Protocol(e)) => {
-                let c = if matches!(e, protocol::ProtocolError::Length(_)) {
-                    code::TOO_LARGE
+        let msg = match reader.try_next() {
+            Ok(Some(m)) => {
+                begun = (reader.buffered() > 0).then(Instant::now);
+                m
+            }
+            Ok(None) => {
+                let deadline = if !hello {
+                    Some((connected + sh.deadlines.hello, "no Hello"))
                 } else {
-                    code::MALFORMED
+                    begun.map(|b| (b + sh.deadlines.message, "a message not finished"))
                 };
-                fatal(c, e.to_string());
+                let expired = async {
+                    match deadline {
+                        Some((d, _)) => tokio::time::sleep_until(d).await,
+                        None => std::future::pending().await,
+                    }
+                };
+                tokio::select! {
+                    r = reader.fill(&mut rd) => match r {
+                        Ok(true) => {
+                            if begun.is_none() {
+                                begun = Some(Instant::now());
+                            }
+                            continue;
+                        }
+                        Ok(false) | Err(ReadError::Io(_)) => break,
+                        Err(ReadError::Protocol(e)) => {
+                            fatal(error_code(&e), e.to_string());
+                            break;
+                        }
+                    },
+                    _ = expired => {
+                        let (_, what) = deadline.expect("a deadline");
+                        let t = if hello { sh.deadlines.message } else { sh.deadlines.hello };
+                        fatal(code::TIMEOUT, format!("{what} within {t:?}"));
+                        break;
+                    }
+                    _ = stop.wait_for(|v| !*v) => break,
+                    _ = &mut writer, if !writer_done => { writer_done = true; break; }
+                }
+            }
+            Err(e) => {
+                fatal(error_code(&e), e.to_string());
                 break;
             }
         };
@@ -441,20 +702,27 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                     );
                     break;
                 }
-                log::info!("client {id} ({client}) connected");
+                log::info!("client {id} ({}) connected", printable(&client));
                 hello = true;
-                let _ = ctx.send(Message::Welcome {
+                let _ = slot.tell(Message::Welcome {
                     version: protocol::VERSION,
                     server: format!("harrier {}", env!("CARGO_PKG_VERSION")),
                     cameras: sh.cameras.clone(),
                 });
                 if sh.stopping.load(Ordering::Relaxed) {
-                    let _ = ctx.send(Message::Shutdown {
+                    let _ = slot.tell(Message::Shutdown {
                         reason: "the service is stopping".into(),
                     });
                     break;
                 }
                 sh.clients.lock().expect("clients").insert(id, slot.clone());
+            }
+            Message::Hello { .. } => {
+                fatal(
+                    code::UNEXPECTED,
+                    "a second Hello; one per connection".into(),
+                );
+                break;
             }
             _ if !hello => {
                 fatal(code::UNEXPECTED, "the first message must be Hello".into());
@@ -468,10 +736,19 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                     .filter(|c| !known.contains(c))
                     .collect();
                 if !unknown.is_empty() {
-                    let _ = ctx.send(Message::Error {
+                    let shown: Vec<u32> = unknown.iter().copied().take(8).collect();
+                    let more = if unknown.len() > shown.len() {
+                        format!(" and {} more", unknown.len() - shown.len())
+                    } else {
+                        String::new()
+                    };
+                    if !slot.tell(Message::Error {
                         code: code::UNKNOWN_CAMERA,
-                        message: format!("no such camera: {unknown:?}"),
-                    });
+                        message: format!("no such camera: {shown:?}{more}"),
+                    }) {
+                        log::info!("client {id}: its control queue is full (it does not read); disconnecting it");
+                        break;
+                    }
                 }
                 let set: HashSet<u32> = cameras.into_iter().filter(|c| known.contains(c)).collect();
                 let all = set.is_empty() && unknown.is_empty();
@@ -480,7 +757,13 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                 }
             }
             Message::StatsRequest => {
-                let _ = ctx.send(Message::Stats(sh.stats_for(&slot)));
+                // At most one reply pending: the writer fills in the counters when it writes.
+                if !slot.stats_pending.swap(true, Ordering::AcqRel)
+                    && !slot.tell(Message::Stats(StatsMsg::default()))
+                {
+                    log::info!("client {id}: its control queue is full (it does not read); disconnecting it");
+                    break;
+                }
             }
             Message::Bye => break,
             other => {
@@ -496,16 +779,52 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
         }
     }
     sh.clients.lock().expect("clients").remove(&id);
-    drop(ctx);
+    // The writer ends once the slot (the channels' senders) is gone: what is queued first.
     drop(slot);
-    let _ = writer.await;
+    if !writer_done {
+        let _ = writer.await;
+    }
+}
+
+fn error_code(e: &protocol::ProtocolError) -> u16 {
+    match e {
+        protocol::ProtocolError::Length(_) | protocol::ProtocolError::TooMany { .. } => {
+            code::TOO_LARGE
+        }
+        _ => code::MALFORMED,
+    }
+}
+
+/// What a client's writer needs besides its channels (not the slot: the channels close
+/// when the slot goes, and that ends the writer).
+struct Writing {
+    sh: Arc<Shared>,
+    counts: Arc<ClientCounts>,
+    stats_pending: Arc<AtomicBool>,
+    deadline: Duration,
+    id: u64,
+}
+
+/// Writes within the deadline; `false` if the client is gone or does not read.
+async fn put<W: AsyncWrite + Unpin>(wr: &mut W, b: &[u8], w: &Writing) -> bool {
+    match tokio::time::timeout(w.deadline, wr.write_all(b)).await {
+        Ok(r) => r.is_ok(),
+        Err(_) => {
+            log::info!(
+                "client {}: a write took longer than {:?} (it does not read); dropping it",
+                w.id,
+                w.deadline
+            );
+            false
+        }
+    }
 }
 
 async fn writer<W: AsyncWrite + Send + Unpin>(
     mut wr: W,
     mut frames: mpsc::Receiver<Outgoing>,
-    mut control: mpsc::UnboundedReceiver<Message>,
-    slot: Arc<ClientCounts>,
+    mut control: mpsc::Receiver<Message>,
+    w: Writing,
 ) {
     let mut reported = 0u64;
     let mut ok = true;
@@ -516,35 +835,47 @@ async fn writer<W: AsyncWrite + Send + Unpin>(
         tokio::select! {
             biased;
             m = control.recv() => match m {
-                Some(m) => {
-                    let last = matches!(m, Message::Shutdown { .. } | Message::Error { code: code::MALFORMED | code::VERSION | code::UNEXPECTED | code::TOO_LARGE, .. });
+                Some(mut m) => {
+                    let last = matches!(m, Message::Shutdown { .. } | Message::Error { code: code::MALFORMED | code::VERSION | code::UNEXPECTED | code::TOO_LARGE | code::TIMEOUT | code::BUSY, .. });
                     if last {
                         // Frames already queued go out before the goodbye.
                         while let Ok(Outgoing::Frame(b)) = frames.try_recv() {
-                            if wr.write_all(&b).await.is_err() { break 'outer; }
-                            slot.sent.fetch_add(1, Ordering::Relaxed);
+                            if !put(&mut wr, &b, &w).await { break 'outer; }
+                            w.counts.sent.fetch_add(1, Ordering::Relaxed);
                         }
                         frames_open = false;
                     }
-                    ok = wr.write_all(&protocol::encode(&m)).await.is_ok();
+                    if let Message::Stats(st) = &mut m {
+                        // The counters as of now, not as of the request.
+                        w.stats_pending.store(false, Ordering::Release);
+                        *st = StatsMsg::new(
+                            &w.sh.handle.stats(),
+                            w.counts.sent.load(Ordering::Relaxed),
+                            w.counts.dropped.load(Ordering::Relaxed),
+                        );
+                    }
+                    ok = put(&mut wr, &protocol::encode(&m), &w).await;
                 }
                 None => break,
             },
             f = frames.recv(), if frames_open => match f {
                 Some(Outgoing::Frame(b)) => {
-                    let d = slot.dropped.load(Ordering::Relaxed);
+                    let d = w.counts.dropped.load(Ordering::Relaxed);
                     if d > reported {
                         let lag = Message::Lagged { dropped: d - reported, total: d };
                         reported = d;
-                        if wr.write_all(&protocol::encode(&lag)).await.is_err() { break; }
+                        if !put(&mut wr, &protocol::encode(&lag), &w).await { break; }
                     }
-                    ok = wr.write_all(&b).await.is_ok();
-                    slot.sent.fetch_add(1, Ordering::Relaxed);
+                    ok = put(&mut wr, &b, &w).await;
+                    w.counts.sent.fetch_add(1, Ordering::Relaxed);
                 }
                 None => frames_open = false,
             },
         }
     }
-    let _ = wr.flush().await;
-    let _ = wr.shutdown().await;
+    let _ = tokio::time::timeout(w.deadline, async {
+        let _ = wr.flush().await;
+        let _ = wr.shutdown().await;
+    })
+    .await;
 }

@@ -51,6 +51,8 @@ pub struct Source {
     pub len: Option<usize>,
     /// The frames.
     pub frames: Frames,
+    /// What was left out and why (dangling symlinks in a folder, say), for the summary.
+    pub notes: Vec<String>,
 }
 
 impl std::fmt::Debug for Source {
@@ -58,6 +60,7 @@ impl std::fmt::Debug for Source {
         f.debug_struct("Source")
             .field("description", &self.description)
             .field("len", &self.len)
+            .field("notes", &self.notes)
             .finish()
     }
 }
@@ -169,21 +172,49 @@ pub fn open(spec: &str, raw: Option<(u32, u32)>) -> Result<Source, SourceError> 
             path: dir.display().to_string(),
             source,
         })?;
-        let mut files: Vec<PathBuf> = rd
+        let (mut files, mut dangling): (Vec<PathBuf>, Vec<PathBuf>) = rd
             .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.is_file() && is_image(p))
-            .collect();
+            .filter(|p| is_image(p) && (p.is_file() || !p.exists()))
+            .partition(|p| p.is_file());
         files.sort();
+        dangling.sort();
         if files.is_empty() {
             return Err(SourceError::Empty(dir.display().to_string()));
         }
-        return Ok(files_source(format!("folder {}", dir.display()), files));
+        let mut s = files_source(format!("folder {}", dir.display()), files);
+        if !dangling.is_empty() {
+            let names: Vec<String> = dangling
+                .iter()
+                .take(5)
+                .map(|p| p.display().to_string())
+                .collect();
+            s.notes.push(format!(
+                "{} skipped {} dangling symlink(s): {}{}",
+                dir.display(),
+                dangling.len(),
+                names.join(", "),
+                if dangling.len() > names.len() {
+                    ", ..."
+                } else {
+                    ""
+                }
+            ));
+        }
+        return Ok(s);
     }
     if path.is_file() {
         return Ok(files_source(
             format!("file {spec}"),
             vec![path.to_path_buf()],
         ));
+    }
+    if path.exists() {
+        return Err(SourceError::Spec {
+            spec: spec.into(),
+            reason: "not a regular file, folder or glob (a device or a FIFO? give --raw WxH \
+                     to read raw 8-bit frames from it)"
+                .into(),
+        });
     }
     Err(SourceError::NotFound(spec.into()))
 }
@@ -216,6 +247,7 @@ pub fn files_source(description: String, files: Vec<PathBuf>) -> Source {
                 capture: SystemTime::now(),
             })
         })),
+        notes: Vec::new(),
     }
 }
 
@@ -270,6 +302,7 @@ pub fn raw_reader(name: String, mut r: Box<dyn Read + Send>, w: u32, h: u32) -> 
         description: desc,
         len: None,
         frames: Box::new(frames),
+        notes: Vec::new(),
     }
 }
 
@@ -364,6 +397,7 @@ fn synthetic(spec: &str, rest: &str) -> Result<Source, SourceError> {
         description: format!("synthetic {rest}"),
         len: (count > 0).then_some(count as usize),
         frames: Box::new(frames),
+        notes: Vec::new(),
     })
 }
 

@@ -107,5 +107,6 @@ pub fn open(dev: &str) -> Result<Source, SourceError> {
         ),
         len: None,
         frames: Box::new(rx.into_iter()),
+        notes: Vec::new(),
     })
 }

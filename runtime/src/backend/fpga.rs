@@ -128,6 +128,11 @@ impl FpgaCore {
                 core: self.id,
                 ms: timeout.as_millis() as u64,
             },
+            // The registers do not fit the buffers: the configuration's fault, not the core's.
+            e @ DriverError::BufferTooSmall { .. } => CoreError::BadFrame {
+                core: self.id,
+                message: e.to_string(),
+            },
             e => CoreError::Device {
                 core: self.id,
                 message: e.to_string(),
@@ -182,5 +187,13 @@ impl Core for FpgaCore {
 
     fn reset(&mut self) -> Result<(), CoreError> {
         self.core.recover().map_err(|e| self.err(e))
+    }
+
+    fn check(&mut self, cfg: &Config) -> Result<(), CoreError> {
+        cfg.validate().map_err(|e| CoreError::BadFrame {
+            core: self.id,
+            message: e.to_string(),
+        })?;
+        self.core.configure(cfg).map_err(|e| self.err(e))
     }
 }

@@ -110,6 +110,14 @@ pub enum BackendError {
         /// Cores asked for.
         requested: usize,
     },
+    /// The cores cannot run with the configured registers.
+    #[error("backend {backend} cannot run this configuration: {message}")]
+    Settings {
+        /// The backend.
+        backend: &'static str,
+        /// Why.
+        message: String,
+    },
     /// Opening the device failed.
     #[error("backend {backend}: {message}")]
     Open {
@@ -135,6 +143,12 @@ pub trait Core: Send + Debug {
     ) -> Result<Detection, CoreError>;
     /// Puts the core back into a known state after an error.
     fn reset(&mut self) -> Result<(), CoreError> {
+        Ok(())
+    }
+    /// Checks, once before the first frame, that the core takes these registers (a
+    /// `max_corners` its output buffer cannot hold, say): a configuration error is the
+    /// run's fault, reported at the start, never a core failure.
+    fn check(&mut self, _cfg: &Config) -> Result<(), CoreError> {
         Ok(())
     }
 }
