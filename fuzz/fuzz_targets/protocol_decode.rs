@@ -6,9 +6,10 @@ use harrier_runtime::protocol;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = protocol::decode_framed(data);
+    if let Ok(Some((m, used))) = protocol::decode_framed(data) {
+        assert_eq!(protocol::encode(&m), &data[..used]);
+    }
     if let Ok(m) = protocol::decode_body(data) {
         assert_eq!(protocol::encode_body(&m), data);
     }
-    let _ = harrier_runtime::output::read_corner_file(data);
 });

@@ -21,7 +21,7 @@ use std::path::Path;
 
 use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
 
-use crate::protocol::{self, CameraInfo, Message, ReadError};
+use crate::protocol::{self, CameraInfo, Message, MessageReader, ReadError};
 
 type Rd = Box<dyn AsyncRead + Send + Unpin>;
 type Wr = Box<dyn AsyncWrite + Send + Unpin>;
@@ -51,6 +51,7 @@ pub enum ClientError {
 /// A connection to `harrier serve`.
 pub struct Client {
     rd: Rd,
+    reader: MessageReader,
     wr: Wr,
     /// The server's name.
     pub server: String,
@@ -95,11 +96,13 @@ impl Client {
             },
         )
         .await?;
-        match protocol::read_message(&mut rd).await? {
+        let mut reader = MessageReader::default();
+        match reader.next(&mut rd).await? {
             Some(Message::Welcome {
                 server, cameras, ..
             }) => Ok(Client {
                 rd,
+                reader,
                 wr,
                 server,
                 cameras,
@@ -137,9 +140,10 @@ impl Client {
         Ok(())
     }
 
-    /// The next message; `None` when the server has closed the connection.
+    /// The next message; `None` when the server has closed the connection. Cancel-safe
+    /// (under a timeout, say): nothing read is lost.
     pub async fn next(&mut self) -> Result<Option<Message>, ClientError> {
-        Ok(protocol::read_message(&mut self.rd).await?)
+        Ok(self.reader.next(&mut self.rd).await?)
     }
 
     /// Says goodbye and closes.

@@ -2,8 +2,10 @@
 
 mod backends;
 mod cli;
+mod hostile;
 mod scheduler;
 mod service;
+mod soak;
 mod vo;
 
 use std::path::PathBuf;

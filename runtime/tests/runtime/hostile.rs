@@ -1,0 +1,904 @@
+//! The service and the runner under hostile and careless use (issue 10): each test is one
+//! finding, through the public interface (a real socket; the real binary where the process
+//! matters). Memory is read from /proc VmRSS with generous margins; hostile load is
+//! bounded and on loopback only.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+use harrier_runtime::client::Client;
+use harrier_runtime::config::ServiceConfig;
+use harrier_runtime::protocol::{self, code, Message};
+use harrier_runtime::service::{self, Listeners, ServiceReport};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::UnixStream;
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+
+use crate::harrier;
+
+const CAMERA: &str = "[[camera]]\nsource = \"synthetic:squares:64x48:0\"\nfps = 50\n";
+
+fn config(socket: &Path, service: &str, rest: &str) -> ServiceConfig {
+    ServiceConfig::parse(&format!(
+        "[service]\nsocket = \"{}\"\n{service}\n[pipeline]\nbackend = \"sim\"\ncores = 1\n{rest}",
+        socket.display()
+    ))
+    .unwrap()
+}
+
+async fn start(cfg: ServiceConfig) -> (oneshot::Sender<()>, JoinHandle<ServiceReport>) {
+    let l = Listeners::bind(&cfg).await.unwrap();
+    let (tx, rx) = oneshot::channel::<()>();
+    let h = tokio::spawn(async move {
+        service::run(cfg, l, async {
+            let _ = rx.await;
+        })
+        .await
+        .unwrap()
+    });
+    (tx, h)
+}
+
+/// This process's resident memory, bytes.
+pub fn rss(pid: &str) -> u64 {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let kb: u64 = s
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap();
+    kb * 1024
+}
+
+const MB: u64 = 1 << 20;
+
+/// The next message within 20 s (a test never waits forever).
+async fn recv(s: &mut UnixStream) -> Option<Message> {
+    tokio::time::timeout(Duration::from_secs(20), protocol::read_message(s))
+        .await
+        .expect("a message in time")
+        .ok()
+        .flatten()
+}
+
+/// Reads to the end within 20 s: the server closed the connection.
+async fn closed(s: &mut UnixStream) {
+    let mut sink = Vec::new();
+    let r = tokio::time::timeout(Duration::from_secs(20), s.read_to_end(&mut sink)).await;
+    assert!(r.is_ok(), "the server closes the connection");
+}
+
+async fn hello(sock: &Path, name: &str) -> UnixStream {
+    let mut s = UnixStream::connect(sock).await.unwrap();
+    s.write_all(&protocol::encode(&Message::Hello {
+        version: protocol::VERSION,
+        client: name.into(),
+    }))
+    .await
+    .unwrap();
+    assert!(matches!(recv(&mut s).await, Some(Message::Welcome { .. })));
+    s
+}
+
+fn expect_error(m: Option<Message>, want: u16) -> String {
+    match m {
+        Some(Message::Error { code, message }) if code == want => message,
+        other => panic!("expected error {want}, got {other:?}"),
+    }
+}
+
+// ---- High 1: limits, deadlines, buffers, accept errors ----
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_connection_that_never_says_hello_is_closed_at_its_deadline() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("h.sock");
+    let (stop, server) = start(config(&sock, "hello_timeout_s = 0.5", CAMERA)).await;
+    let mut s = UnixStream::connect(&sock).await.unwrap();
+    let msg = expect_error(recv(&mut s).await, code::TIMEOUT);
+    assert!(msg.contains("no Hello"), "{msg}");
+    closed(&mut s).await;
+    // A slow-loris Hello (one byte at a time) is cut at the same deadline.
+    let mut s = UnixStream::connect(&sock).await.unwrap();
+    let hello = protocol::encode(&Message::Hello {
+        version: protocol::VERSION,
+        client: "loris".into(),
+    });
+    let t = Instant::now();
+    for b in &hello[..hello.len() - 1] {
+        if s.write_all(&[*b]).await.is_err() || t.elapsed() > Duration::from_secs(5) {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    expect_error(recv(&mut s).await, code::TIMEOUT);
+    stop.send(()).unwrap();
+    server.await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_message_begun_must_be_finished_in_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("m.sock");
+    let (stop, server) = start(config(&sock, "message_timeout_s = 0.5", CAMERA)).await;
+    let mut s = hello(&sock, "half").await;
+    // A StatsRequest's header and no body.
+    s.write_all(&1u32.to_le_bytes()).await.unwrap();
+    loop {
+        match recv(&mut s).await {
+            Some(Message::Error { code: c, message }) => {
+                assert_eq!(c, code::TIMEOUT, "{message}");
+                break;
+            }
+            Some(_) => {}
+            None => panic!("closed without an error"),
+        }
+    }
+    closed(&mut s).await;
+    stop.send(()).unwrap();
+    server.await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clients_beyond_max_clients_are_told_busy() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("b.sock");
+    let (stop, server) = start(config(&sock, "max_clients = 3", CAMERA)).await;
+    let mut held = Vec::new();
+    for i in 0..3 {
+        held.push(hello(&sock, &format!("c{i}")).await);
+    }
+    let mut s = UnixStream::connect(&sock).await.unwrap();
+    let msg = expect_error(recv(&mut s).await, code::BUSY);
+    assert!(msg.contains('3'), "{msg}");
+    closed(&mut s).await;
+    // One leaves: there is room again.
+    drop(held.pop());
+    let mut ok = false;
+    for _ in 0..100 {
+        let mut s = UnixStream::connect(&sock).await.unwrap();
+        s.write_all(&protocol::encode(&Message::Hello {
+            version: protocol::VERSION,
+            client: "again".into(),
+        }))
+        .await
+        .unwrap();
+        if let Some(Message::Welcome { .. }) = recv(&mut s).await {
+            ok = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(ok, "a freed slot is reused");
+    stop.send(()).unwrap();
+    server.await.unwrap();
+}
+
+fn client_rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+/// Stops a `serve` child: SIGTERM, then it must exit cleanly with the socket gone.
+fn stop_serve(mut child: Served, sock: &Path) {
+    sigterm(&child);
+    let exit = wait_exit(&mut child, Duration::from_secs(20));
+    assert!(exit.is_some_and(|(st, _)| st.success()), "{exit:?}");
+    assert!(!sock.exists());
+}
+
+#[test]
+fn announced_lengths_cost_nothing_until_the_bytes_arrive() {
+    let dir = tempfile::tempdir().unwrap();
+    let conf = format!("max_clients = 200\nmessage_timeout_s = 60\n{CAMERA}");
+    let (child, sock, _log) = serve(dir.path(), &conf, "");
+    let pid = child.id().to_string();
+    let before = rss(&pid);
+    let grown = client_rt().block_on(async {
+        // 150 clients each announce a message of MAX_MESSAGE bytes and send 1 byte of it.
+        let mut held = Vec::new();
+        for i in 0..150 {
+            let mut s = hello(&sock, &format!("l{i}")).await;
+            s.write_all(&(protocol::MAX_MESSAGE as u32).to_le_bytes())
+                .await
+                .unwrap();
+            s.write_all(&[protocol::kind::SUBSCRIBE]).await.unwrap();
+            held.push(s);
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        rss(&pid).saturating_sub(before)
+    });
+    // Allocating the announced length would be 150 MiB.
+    assert!(
+        grown < 40 * MB,
+        "the server's RSS grew by {} MiB",
+        grown / MB
+    );
+    stop_serve(child, &sock);
+}
+
+/// A `harrier serve` child, killed if a test fails before it stops it.
+pub struct Served(pub Child);
+
+impl std::ops::Deref for Served {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Served {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.0
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// `harrier serve` with a config, stderr to a file.
+fn serve(dir: &Path, conf: &str, shell_prefix: &str) -> (Served, PathBuf, PathBuf) {
+    let sock = dir.join("s.sock");
+    let cfg = dir.join("harrier.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[service]\nsocket = \"{}\"\n{conf}\n[pipeline]\ncores = 1\n",
+            sock.display()
+        ),
+    )
+    .unwrap();
+    let log = dir.join("stderr.log");
+    let child = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "{shell_prefix} exec \"$0\" serve --config \"$1\" 2>\"$2\""
+        ))
+        .arg(env!("CARGO_BIN_EXE_harrier"))
+        .arg(&cfg)
+        .arg(&log)
+        .env("RUST_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let child = Served(child);
+    for _ in 0..400 {
+        if sock.exists() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    assert!(sock.exists(), "harrier serve started");
+    (child, sock, log)
+}
+
+fn sigterm(child: &Child) {
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
+}
+
+/// Waits for the child to exit, at most `limit`; kills it if it has not.
+fn wait_exit(child: &mut Child, limit: Duration) -> Option<(std::process::ExitStatus, Duration)> {
+    let t = Instant::now();
+    while t.elapsed() < limit {
+        if let Some(st) = child.try_wait().unwrap() {
+            return Some((st, t.elapsed()));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    None
+}
+
+#[test]
+fn out_of_file_descriptors_the_accept_loop_backs_off_and_logs_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut child, sock, log) = serve(dir.path(), CAMERA, "ulimit -n 32;");
+    // More connections than descriptors: accept fails with EMFILE.
+    let mut held = Vec::new();
+    for _ in 0..60 {
+        if let Ok(s) = std::os::unix::net::UnixStream::connect(&sock) {
+            held.push(s);
+        }
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let size = std::fs::metadata(&log).unwrap().len();
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    let lines = text.lines().filter(|l| l.contains("accept")).count();
+    drop(held);
+    sigterm(&child);
+    let exit = wait_exit(&mut child, Duration::from_secs(20));
+    assert!(size < 64 * 1024, "the log grew to {size} bytes in 2 s");
+    assert!(
+        (1..=4).contains(&lines),
+        "{lines} accept lines:\n{}",
+        &text[..text.len().min(2000)]
+    );
+    assert!(exit.is_some_and(|(st, _)| st.success()));
+    assert!(!sock.exists());
+}
+
+// ---- High 2: the control channel ----
+
+#[test]
+fn a_client_that_asks_and_never_reads_is_bounded_and_dropped() {
+    let dir = tempfile::tempdir().unwrap();
+    let (child, sock, _log) = serve(dir.path(), &format!("write_timeout_s = 1\n{CAMERA}"), "");
+    let pid = child.id().to_string();
+    let before = rss(&pid);
+    let grown = client_rt().block_on(async {
+        let mut s = hello(&sock, "asker").await;
+        // Up to 400 000 StatsRequests (2 MB), never reading a reply (~100 bytes each).
+        let req = protocol::encode(&Message::StatsRequest);
+        let batch: Vec<u8> = req
+            .iter()
+            .copied()
+            .cycle()
+            .take(req.len() * 10_000)
+            .collect();
+        let t = Instant::now();
+        for _ in 0..40 {
+            match tokio::time::timeout(Duration::from_secs(5), s.write_all(&batch)).await {
+                Ok(Ok(())) => {}
+                _ => break, // the server stopped reading us, or dropped us: both bounded
+            }
+            if t.elapsed() > Duration::from_secs(30) {
+                break;
+            }
+        }
+        // Not reading for longer than the write deadline: it is dropped (after what was
+        // written, the end).
+        tokio::time::sleep(Duration::from_millis(2500)).await;
+        let grown = rss(&pid).saturating_sub(before);
+        closed(&mut s).await;
+        grown
+    });
+    assert!(
+        grown < 30 * MB,
+        "the server's RSS grew by {} MiB",
+        grown / MB
+    );
+    stop_serve(child, &sock);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_subscribe_naming_too_many_cameras_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("u.sock");
+    let (stop, server) = start(config(&sock, "", CAMERA)).await;
+    let mut s = hello(&sock, "many").await;
+    s.write_all(&protocol::encode(&Message::Subscribe {
+        cameras: (100..100 + 2 * protocol::MAX_SUBSCRIBE as u32).collect(),
+    }))
+    .await
+    .unwrap();
+    expect_error(recv(&mut s).await, code::TOO_LARGE);
+    closed(&mut s).await;
+    // Within the cap, unknown ids are named in a short message, not all of them.
+    let mut s = hello(&sock, "some").await;
+    s.write_all(&protocol::encode(&Message::Subscribe {
+        cameras: (100..1000).collect(),
+    }))
+    .await
+    .unwrap();
+    let msg = expect_error(recv(&mut s).await, code::UNKNOWN_CAMERA);
+    assert!(msg.len() < 200, "{msg}");
+    stop.send(()).unwrap();
+    server.await.unwrap();
+}
+
+// ---- High 3: connections are reaped ----
+
+#[test]
+fn connect_close_cycles_leave_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let (child, sock, _log) = serve(dir.path(), CAMERA, "");
+    let pid = child.id().to_string();
+    let rt = client_rt();
+    let cycle = |n: usize| {
+        rt.block_on(async {
+            for _ in 0..n {
+                let mut s = UnixStream::connect(&sock).await.unwrap();
+                s.shutdown().await.unwrap();
+                let mut b = Vec::new();
+                let _ = tokio::time::timeout(Duration::from_secs(20), s.read_to_end(&mut b)).await;
+            }
+        })
+    };
+    cycle(3000);
+    let before = rss(&pid);
+    cycle(20_000);
+    std::thread::sleep(Duration::from_millis(300));
+    let grown = rss(&pid).saturating_sub(before);
+    // Finished tasks kept until shutdown cost ~740 B each: 14 MiB here.
+    assert!(
+        grown < 6 * MB,
+        "the server's RSS grew by {} KiB",
+        grown / 1024
+    );
+    stop_serve(child, &sock);
+}
+
+// ---- High 4: shutdown has a bound ----
+
+fn fifo(dir: &Path) -> PathBuf {
+    let p = dir.join("camera.fifo");
+    nix::unistd::mkfifo(&p, nix::sys::stat::Mode::from_bits_truncate(0o600)).unwrap();
+    p
+}
+
+#[test]
+fn sigterm_ends_serve_within_the_grace_while_a_camera_is_silent() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = fifo(dir.path());
+    // A writer that opens the FIFO and sends nothing (the camera is silent).
+    let _w = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!("exec 3>'{}'; sleep 60", f.display()))
+        .spawn()
+        .unwrap();
+    let conf = format!(
+        "shutdown_grace_s = 1\n[[camera]]\nsource = \"{}\"\nraw = \"64x48\"\n",
+        f.display()
+    );
+    let (mut child, sock, _log) = serve(dir.path(), &conf, "");
+    std::thread::sleep(Duration::from_millis(300));
+    sigterm(&child);
+    let exit = wait_exit(&mut child, Duration::from_secs(15));
+    let mut w = _w;
+    let _ = w.kill();
+    let _ = w.wait();
+    let (st, took) = exit.expect("serve exits after SIGTERM");
+    // Grace 1 s; 8 s of margin for a loaded machine, still under systemd's 10 s.
+    assert!(took < Duration::from_secs(9), "took {took:?}");
+    assert!(!st.success(), "the abandoned camera is reported as a fault");
+    assert!(!sock.exists(), "the socket is removed");
+}
+
+#[test]
+fn a_second_sigterm_ends_serve_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = fifo(dir.path());
+    let mut w = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!("exec 3>'{}'; sleep 60", f.display()))
+        .spawn()
+        .unwrap();
+    // A long grace: only the second signal can end it soon.
+    let conf = format!(
+        "shutdown_grace_s = 50\n[[camera]]\nsource = \"{}\"\nraw = \"64x48\"\n",
+        f.display()
+    );
+    let (mut child, sock, _log) = serve(dir.path(), &conf, "");
+    std::thread::sleep(Duration::from_millis(300));
+    sigterm(&child);
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(child.try_wait().unwrap().is_none(), "still in its grace");
+    sigterm(&child);
+    let exit = wait_exit(&mut child, Duration::from_secs(10));
+    let _ = w.kill();
+    let _ = w.wait();
+    assert!(exit.is_some(), "the second SIGTERM ends it");
+    assert!(!sock.exists(), "the socket is removed");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_slow_camera_does_not_hold_up_the_shutdown() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("w.sock");
+    let cam = "[[camera]]\nsource = \"synthetic:squares:64x48:0\"\nfps = 0.05\n";
+    let (stop, server) = start(config(&sock, "shutdown_grace_s = 1", cam)).await;
+    let mut c = Client::connect_unix(&sock, "slow-cam").await.unwrap();
+    c.subscribe(&[]).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let t = Instant::now();
+    stop.send(()).unwrap();
+    let r = tokio::time::timeout(Duration::from_secs(15), server)
+        .await
+        .expect("the service stops")
+        .unwrap();
+    // A 0.05 fps camera sleeps 20 s between frames; the stop must not wait for it.
+    assert!(t.elapsed() < Duration::from_secs(8), "{:?}", t.elapsed());
+    assert_eq!(r.stats.accounted(), r.stats.submitted);
+    assert!(!sock.exists());
+}
+
+// ---- Medium 5: the socket path ----
+
+#[test]
+fn serve_refuses_to_replace_a_file_or_a_symlink_at_the_socket_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let precious = dir.path().join("precious.txt");
+    std::fs::write(&precious, "keep me").unwrap();
+    let link = dir.path().join("link.sock");
+    std::os::unix::fs::symlink(&precious, &link).unwrap();
+    let cfg = dir.path().join("harrier.toml");
+    std::fs::write(&cfg, format!("[service]\nsocket = \"\"\n{CAMERA}")).unwrap();
+    for p in [&precious, &link] {
+        let out = harrier()
+            .args(["serve", "--config"])
+            .arg(&cfg)
+            .arg("--socket")
+            .arg(p)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert!(err.contains("not a socket"), "{err}");
+    }
+    assert_eq!(std::fs::read_to_string(&precious).unwrap(), "keep me");
+    assert!(std::fs::symlink_metadata(&link)
+        .unwrap()
+        .file_type()
+        .is_symlink());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_tcp_bind_leaves_no_socket_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("t.sock");
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let cfg = config(
+        &sock,
+        &format!("tcp = \"{}\"", taken.local_addr().unwrap()),
+        CAMERA,
+    );
+    assert!(Listeners::bind(&cfg).await.is_err());
+    assert!(!sock.exists(), "no stale socket");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_socket_has_its_mode_and_a_stale_socket_is_replaced() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("p.sock");
+    drop(std::os::unix::net::UnixListener::bind(&sock).unwrap()); // stale: nobody listens
+    let (stop, server) = start(config(&sock, "socket_mode = \"0600\"", CAMERA)).await;
+    assert_eq!(
+        std::fs::metadata(&sock).unwrap().permissions().mode() & 0o777,
+        0o600
+    );
+    stop.send(()).unwrap();
+    server.await.unwrap();
+}
+
+// ---- Medium 6: a configuration error is not a core failure ----
+
+#[test]
+fn run_refuses_a_configuration_the_cores_cannot_take_at_the_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.jsonl");
+    let r = harrier()
+        .args([
+            "run",
+            "--backend",
+            "fpga",
+            "--device-model",
+            "--max-corners",
+            "100000",
+            "--input",
+            "synthetic:squares:64x48:4",
+            "--no-progress",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("cannot run this configuration"), "{err}");
+    assert!(!err.contains("taken out of the pool"), "{err}");
+}
+
+// ---- Medium 7: no message larger than the limit ----
+
+#[test]
+fn messages_stay_within_the_limit() {
+    // The service refuses a cap its messages cannot carry.
+    let e = ServiceConfig::parse(&format!(
+        "[pipeline]\nthreshold = 0\nmax_corners = 4294967295\n{CAMERA}"
+    ))
+    .unwrap_err();
+    assert!(e.to_string().contains("max_corners"), "{e}");
+    // So does a corner file.
+    let dir = tempfile::tempdir().unwrap();
+    let r = harrier()
+        .args([
+            "run",
+            "--format",
+            "bin",
+            "--threshold",
+            "0",
+            "--max-corners",
+            "4294967295",
+            "--input",
+            "synthetic:noise:64x48:1",
+            "--no-progress",
+            "--out",
+        ])
+        .arg(dir.path().join("o.bin"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("at most"), "{err}");
+    // The largest Frame message fits.
+    let f = protocol::FrameMsg {
+        camera: 0,
+        seq: 0,
+        capture_ns: 0,
+        width: 2048,
+        height: 2048,
+        threshold: 0,
+        status: 0,
+        outcome: protocol::WireOutcome::Corners,
+        core: 0,
+        detected: 0,
+        queued_us: 0,
+        core_us: 0,
+        total_us: 0,
+        corners: vec![(1.0, 2.0, 3.0); protocol::MAX_FRAME_CORNERS],
+        note: "n".repeat(protocol::MAX_NOTE),
+    };
+    let b = protocol::encode(&Message::Frame(f));
+    assert!(b.len() - 4 <= protocol::MAX_MESSAGE);
+    assert!(protocol::decode_framed(&b).unwrap().is_some());
+}
+
+// ---- Medium 8: image size before decoding; bounded reads ----
+
+fn crc32(b: &[u8]) -> u32 {
+    let mut c = !0u32;
+    for &x in b {
+        c ^= x as u32;
+        for _ in 0..8 {
+            c = if c & 1 != 0 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+        }
+    }
+    !c
+}
+
+/// A PNG that declares `w`x`h` and holds no pixels.
+fn png_header_only(w: u32, h: u32) -> Vec<u8> {
+    let mut v = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut chunk = |kind: &[u8], data: &[u8]| {
+        v.extend_from_slice(&(data.len() as u32).to_be_bytes());
+        let mut c = kind.to_vec();
+        c.extend_from_slice(data);
+        v.extend_from_slice(&c);
+        v.extend_from_slice(&crc32(&c).to_be_bytes());
+    };
+    let mut ihdr = Vec::new();
+    ihdr.extend_from_slice(&w.to_be_bytes());
+    ihdr.extend_from_slice(&h.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
+    chunk(b"IHDR", &ihdr);
+    chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00]); // an empty zlib stream: no pixels at all
+    chunk(b"IEND", &[]);
+    v
+}
+
+#[test]
+fn a_huge_declared_image_is_refused_from_its_header() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("huge.png");
+    std::fs::write(&p, png_header_only(20000, 20000)).unwrap();
+    let out = harrier().arg("detect").arg(&p).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("20000x20000"), "{err}");
+}
+
+#[test]
+fn detect_of_an_endless_device_is_a_clear_error() {
+    // Bounded even if it were to read: 2 GB of address space.
+    let out = std::process::Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 2000000; exec \"$0\" detect /dev/zero")
+        .arg(env!("CARGO_BIN_EXE_harrier"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("not a regular file"), "{err}");
+}
+
+// ---- Low ----
+
+#[test]
+fn config_values_that_would_panic_are_refused_when_read() {
+    for (service, camera, key) in [
+        ("client_queue = 9223372036854775807", "", "client_queue"),
+        ("shutdown_grace_s = inf", "", "shutdown_grace_s"),
+        ("shutdown_grace_s = nan", "", "shutdown_grace_s"),
+        ("max_clients = 0", "", "max_clients"),
+        ("hello_timeout_s = -1", "", "hello_timeout_s"),
+        ("", "fps = 1e-300", "fps"),
+        ("", "fps = inf", "fps"),
+    ] {
+        let text =
+            format!("[service]\n{service}\n[[camera]]\nsource = \"synthetic:noise\"\n{camera}\n");
+        let e = ServiceConfig::parse(&text).expect_err(&text).to_string();
+        assert!(e.contains(key), "{text}: {e}");
+    }
+}
+
+#[test]
+fn a_feeder_that_cannot_pace_reports_it_instead_of_dying_silently() {
+    use harrier_runtime::backend::SoftwareBackend;
+    use harrier_runtime::pipeline::{self, Feed};
+    use harrier_runtime::result::Outcome;
+    use harrier_runtime::scheduler::SchedulerConfig;
+    let feed = Feed {
+        camera: 0,
+        source: harrier_runtime::source::open("synthetic:squares:64x48:3", None).unwrap(),
+        limit: None,
+        fps: Some(1e-300),
+    };
+    let run = pipeline::start(
+        &SoftwareBackend::sim(),
+        SchedulerConfig::with_cores(1),
+        vec![feed],
+    )
+    .unwrap();
+    let (results, finish) = run.split();
+    let out: Vec<_> = results.collect();
+    let stats = finish.join();
+    assert_eq!(out.len(), 1, "{out:?}");
+    assert!(matches!(&out[0].outcome, Outcome::Error(e) if e.contains("fps")));
+    assert_eq!(stats.errors, 1);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_hello_is_named_as_such() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("2.sock");
+    let (stop, server) = start(config(&sock, "", CAMERA)).await;
+    let mut s = hello(&sock, "twice").await;
+    s.write_all(&protocol::encode(&Message::Hello {
+        version: protocol::VERSION,
+        client: "twice".into(),
+    }))
+    .await
+    .unwrap();
+    let msg = expect_error(recv(&mut s).await, code::UNEXPECTED);
+    assert!(msg.contains("second Hello"), "{msg}");
+    stop.send(()).unwrap();
+    server.await.unwrap();
+}
+
+#[test]
+fn a_long_hostile_client_name_is_cut_and_escaped_in_the_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut child, sock, log) = serve(dir.path(), CAMERA, "");
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let name = format!("\x1b[31mred{}", "n".repeat(60_000));
+    rt.block_on(async {
+        let c = Client::connect_unix(&sock, &name).await.unwrap();
+        c.bye().await.unwrap();
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    sigterm(&child);
+    assert!(wait_exit(&mut child, Duration::from_secs(20)).is_some());
+    let text = std::fs::read_to_string(&log).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.contains("connected"))
+        .expect("the connect line");
+    assert!(line.len() < 300, "{} bytes", line.len());
+    assert!(!line.contains('\x1b'), "control characters are escaped");
+    assert!(line.contains("\\u{1b}[31mred"), "{line}");
+}
+
+#[test]
+fn cli_input_errors_say_what_is_wrong() {
+    // A negative k is a value, not a flag.
+    let img = crate::data().join("images/scipy_ascent.png");
+    let out = harrier()
+        .arg("detect")
+        .arg(&img)
+        .args(["--k", "-0.1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("invalid k -0.1"), "{err}");
+    // A device is not "no such file".
+    let dir = tempfile::tempdir().unwrap();
+    let out = harrier()
+        .args(["run", "--input", "/dev/zero", "--no-progress", "--out"])
+        .arg(dir.path().join("o.jsonl"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("not a regular file, folder or glob"), "{err}");
+}
+
+#[test]
+fn dangling_symlinks_in_a_folder_are_named_in_the_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir.path().join("seq");
+    std::fs::create_dir(&seq).unwrap();
+    std::fs::copy(
+        crate::data().join("images/scipy_ascent.png"),
+        seq.join("000.png"),
+    )
+    .unwrap();
+    std::os::unix::fs::symlink(dir.path().join("gone.png"), seq.join("001.png")).unwrap();
+    let out = harrier()
+        .args(["run", "--no-progress", "--input"])
+        .arg(&seq)
+        .arg("--out")
+        .arg(dir.path().join("o.jsonl"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("1 dangling symlink") && err.contains("001.png"),
+        "{err}"
+    );
+    let _ = std::io::stderr().flush();
+}
+
+// ---- Medium 9: drop-oldest with keep_frames ----
+
+#[test]
+fn dropped_frames_give_back_their_pixels() {
+    use harrier_runtime::backend::SoftwareBackend;
+    use harrier_runtime::queue::Policy;
+    use harrier_runtime::result::Outcome;
+    use harrier_runtime::scheduler::{Job, Scheduler, SchedulerConfig};
+    let mut cfg = SchedulerConfig::with_cores(1);
+    cfg.policy = Policy::DropOldest;
+    cfg.keep_frames = true;
+    cfg.output_depth = 4;
+    let (submit, results, handle) = Scheduler::start(&SoftwareBackend::sim(), cfg).unwrap();
+    // A stalled consumer: nothing is read until every frame is in. Each frame is let
+    // through the core before the next (counters, not timing), so all reach the output.
+    let n = 100;
+    for seq in 0..n {
+        submit
+            .submit(Job::new(0, seq, crate::square(64, 64, (seq % 4) as u32)))
+            .unwrap();
+        let t = Instant::now();
+        while handle.stats().accounted() < seq + 1 && t.elapsed() < Duration::from_secs(20) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    drop(submit);
+    let out: Vec<_> = results.collect();
+    handle.join();
+    assert_eq!(out.len() as u64, n);
+    let with_pixels = out.iter().filter(|r| r.frame.is_some()).count();
+    assert!(
+        with_pixels <= 4 + 1,
+        "{with_pixels} frames kept their pixels"
+    );
+    assert!(out
+        .iter()
+        .filter(|r| matches!(r.outcome, Outcome::Dropped(_)))
+        .all(|r| r.frame.is_none()));
+}
