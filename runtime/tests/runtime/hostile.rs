@@ -160,12 +160,15 @@ async fn clients_beyond_max_clients_are_told_busy() {
     let mut ok = false;
     for _ in 0..100 {
         let mut s = UnixStream::connect(&sock).await.unwrap();
-        s.write_all(&protocol::encode(&Message::Hello {
+        let hello = protocol::encode(&Message::Hello {
             version: protocol::VERSION,
             client: "again".into(),
-        }))
-        .await
-        .unwrap();
+        });
+        // Until the server has seen the leaver go, it refuses (and closes): try again.
+        if s.write_all(&hello).await.is_err() {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+            continue;
+        }
         if let Some(Message::Welcome { .. }) = recv(&mut s).await {
             ok = true;
             break;
