@@ -196,32 +196,47 @@ fn stop_serve(mut child: Served, sock: &Path) {
 }
 
 #[test]
-fn announced_lengths_cost_nothing_until_the_bytes_arrive() {
+fn half_sent_messages_are_bounded_by_the_client_limit_and_the_deadline() {
     let dir = tempfile::tempdir().unwrap();
-    let conf = format!("max_clients = 200\nmessage_timeout_s = 60\n{CAMERA}");
+    let conf = format!("max_clients = 16\nmessage_timeout_s = 2\n{CAMERA}");
     let (child, sock, _log) = serve(dir.path(), &conf, "");
     let pid = child.id().to_string();
     let before = rss(&pid);
-    let grown = client_rt().block_on(async {
-        // 150 clients each announce a message of MAX_MESSAGE bytes and send 1 byte of it.
+    let (grown, cut) = client_rt().block_on(async {
+        // 60 clients each send a message of MAX_MESSAGE bytes but its last byte.
+        let body = vec![0u8; protocol::MAX_MESSAGE - 1];
         let mut held = Vec::new();
-        for i in 0..150 {
-            let mut s = hello(&sock, &format!("l{i}")).await;
-            s.write_all(&(protocol::MAX_MESSAGE as u32).to_le_bytes())
-                .await
-                .unwrap();
-            s.write_all(&[protocol::kind::SUBSCRIBE]).await.unwrap();
+        for _ in 0..60 {
+            let mut s = UnixStream::connect(&sock).await.unwrap();
+            let mut b = (protocol::MAX_MESSAGE as u32).to_le_bytes().to_vec();
+            b.extend_from_slice(&body);
+            let _ = tokio::time::timeout(Duration::from_secs(2), s.write_all(&b)).await;
             held.push(s);
         }
-        tokio::time::sleep(Duration::from_millis(500)).await;
-        rss(&pid).saturating_sub(before)
+        let grown = rss(&pid).saturating_sub(before);
+        // Past the deadline every one of them has been cut off.
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        let ends = held.into_iter().map(|mut s| async move {
+            let mut sink = Vec::new();
+            matches!(
+                tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut sink)).await,
+                Ok(Ok(_))
+            )
+        });
+        let cut = futures::future::join_all(ends)
+            .await
+            .into_iter()
+            .filter(|&c| c)
+            .count();
+        (grown, cut)
     });
-    // Allocating the announced length would be 150 MiB.
+    // Holding all 60 would be 60 MiB; the limit admits 16.
     assert!(
         grown < 40 * MB,
         "the server's RSS grew by {} MiB",
         grown / MB
     );
+    assert_eq!(cut, 60, "every half-sent message is cut off");
     stop_serve(child, &sock);
 }
 
@@ -532,15 +547,20 @@ fn serve_refuses_to_replace_a_file_or_a_symlink_at_the_socket_path() {
     let cfg = dir.path().join("harrier.toml");
     std::fs::write(&cfg, format!("[service]\nsocket = \"\"\n{CAMERA}")).unwrap();
     for p in [&precious, &link] {
-        let out = harrier()
-            .args(["serve", "--config"])
-            .arg(&cfg)
-            .arg("--socket")
-            .arg(p)
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(1), "{err}");
+        let log = dir.path().join("err.log");
+        let mut child = Served(
+            harrier()
+                .args(["serve", "--config"])
+                .arg(&cfg)
+                .arg("--socket")
+                .arg(p)
+                .stderr(std::fs::File::create(&log).unwrap())
+                .spawn()
+                .unwrap(),
+        );
+        let exit = wait_exit(&mut child, Duration::from_secs(20));
+        let err = std::fs::read_to_string(&log).unwrap();
+        assert_eq!(exit.and_then(|(st, _)| st.code()), Some(1), "{err}");
         assert!(err.contains("not a socket"), "{err}");
     }
     assert_eq!(std::fs::read_to_string(&precious).unwrap(), "keep me");

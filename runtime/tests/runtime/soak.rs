@@ -20,9 +20,10 @@ use crate::hostile::rss;
 const FRAMES: u64 = 400;
 /// Well-behaved subscribers.
 const GOOD: usize = 3;
-/// The server's resident memory, at most (it idles at ~15 MiB; the unbounded control
-/// queue of the past grew by 100 MiB a second under the never-reading clients).
-const RSS_BOUND: u64 = 96 << 20;
+/// The server's resident memory, at most: it peaks at ~8 MiB here; before issue 10's fixes
+/// the same load took it to ~100 MiB in 4 s (the unbounded control queue of the
+/// never-reading clients).
+const RSS_BOUND: u64 = 48 << 20;
 /// `service.shutdown_grace_s`.
 const GRACE_S: u64 = 2;
 
@@ -108,11 +109,9 @@ where
     }
 }
 
-fn until(done: &AtomicBool) -> impl std::future::Future<Output = ()> + '_ {
-    async move {
-        while !done.load(Ordering::Relaxed) {
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
+async fn until(done: &AtomicBool) {
+    while !done.load(Ordering::Relaxed) {
+        tokio::time::sleep(Duration::from_millis(50)).await;
     }
 }
 
@@ -278,7 +277,7 @@ fn soak_hostile_clients_beside_good_subscribers() {
                     // Garbage: random bytes.
                     _ => {
                         hostile(sock, done, made, |mut s, done, n| async move {
-                            let mut x = (k as u64 + 1) * 0x9E37_79B9_7F4A_7C15 ^ n;
+                            let mut x = (k as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ n;
                             let bytes: Vec<u8> = (0..4096)
                                 .map(|_| {
                                     x ^= x << 13;
