@@ -20,8 +20,8 @@ cargo test -p harrier-driver --features rtl --test driver rtl
 step "the runtime's rtl backend: the behavioural suite and harrier detect --backend rtl"
 cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime
 
-step "the fuzz target still compiles (running it needs nightly: fuzz/Cargo.toml)"
-cargo check --manifest-path fuzz/Cargo.toml
+step "the decoders fuzzed (protocol, corner files), 25 s each from fuzz/corpus"
+bash fuzz/run.sh 25
 
 for s in hw/run-tests.sh driver/run-arm-tests.sh bitstreams/check.sh; do
   step "$s"

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what the build and the tests need, when it is missing: the RTL tools (Verilator,
 # Icarus Verilog, Yosys), the device-tree compiler, the ARM cross toolchain and qemu-user
-# (Debian packages), and the Rust pieces (rustfmt, clippy, the Zynq's armv7 target).
+# (Debian packages), and the Rust pieces (rustfmt, clippy, the Zynq's armv7 target, the
+# nightly toolchain the fuzzers build on).
 set -euo pipefail
 
 pkgs=()
@@ -28,4 +29,7 @@ if command -v rustup >/dev/null 2>&1; then
   done
   rustup target list --installed | grep -q '^armv7-unknown-linux-gnueabihf$' \
     || rustup target add armv7-unknown-linux-gnueabihf
+  # The fuzzers (fuzz/run.sh) build on nightly (SanitizerCoverage).
+  rustup run nightly rustc --version >/dev/null 2>&1 \
+    || rustup toolchain install nightly --profile minimal >/dev/null
 fi
