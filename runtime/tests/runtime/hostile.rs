@@ -216,12 +216,13 @@ fn half_sent_messages_are_bounded_by_the_client_limit_and_the_deadline() {
         let grown = rss(&pid).saturating_sub(before);
         // Past the deadline every one of them has been cut off.
         tokio::time::sleep(Duration::from_secs(3)).await;
+        // Closed: the end of the stream, or a reset (the server closed with our unread
+        // bytes in its buffer); not a timeout.
         let ends = held.into_iter().map(|mut s| async move {
             let mut sink = Vec::new();
-            matches!(
-                tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut sink)).await,
-                Ok(Ok(_))
-            )
+            tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut sink))
+                .await
+                .is_ok()
         });
         let cut = futures::future::join_all(ends)
             .await
