@@ -7,10 +7,9 @@ use harrier_sim::{agreement, spec, Config};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let dir = args
-        .first()
-        .cloned()
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../data/images").to_string());
+    let dir = args.first().cloned().unwrap_or_else(|| {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../data/images").to_string()
+    });
     let threshold: u32 = args
         .get(1)
         .map(|t| t.parse().expect("threshold"))

@@ -467,7 +467,7 @@ fn sigterm_ends_serve_within_the_grace_while_a_camera_is_silent() {
     // A writer that opens the FIFO and sends nothing (the camera is silent).
     let _w = std::process::Command::new("sh")
         .arg("-c")
-        .arg(format!("exec 3>'{}'; sleep 60", f.display()))
+        .arg(format!("exec 3>'{}'; exec sleep 60", f.display()))
         .spawn()
         .unwrap();
     let conf = format!(
@@ -494,7 +494,7 @@ fn a_second_sigterm_ends_serve_at_once() {
     let f = fifo(dir.path());
     let mut w = std::process::Command::new("sh")
         .arg("-c")
-        .arg(format!("exec 3>'{}'; sleep 60", f.display()))
+        .arg(format!("exec 3>'{}'; exec sleep 60", f.display()))
         .spawn()
         .unwrap();
     // A long grace: only the second signal can end it soon.
