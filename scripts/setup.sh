@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Installs what the build and the tests need, when it is missing: the RTL tools (Verilator,
 # Icarus Verilog, Yosys), the device-tree compiler, the ARM cross toolchain and qemu-user
-# (Debian packages), and the Rust pieces (rustfmt, clippy, the Zynq's armv7 target).
-# With --qemu, also what bitstreams/qemu/run.sh needs (the emulated Zynq, the kernel
-# source and its build tools, an armhf busybox, libclang for the v4l2 bindings).
+# (Debian packages), and the Rust pieces (rustfmt, clippy, the Zynq's armv7 target, the
+# nightly toolchain the fuzzers build on), and the Python tools of the RTL checks and the
+# OpenCV comparisons (PyPI). With --qemu, also what bitstreams/qemu/run.sh needs (the
+# emulated Zynq, the kernel source and its build tools, an armhf busybox, libclang for the
+# v4l2 bindings).
 set -euo pipefail
 
 SUDO=""
@@ -45,6 +47,9 @@ if command -v rustup >/dev/null 2>&1; then
   done
   rustup target list --installed | grep -q '^armv7-unknown-linux-gnueabihf$' \
     || rustup target add armv7-unknown-linux-gnueabihf
+  # The fuzzers (fuzz/run.sh) build on nightly (SanitizerCoverage).
+  rustup run nightly rustc --version >/dev/null 2>&1 \
+    || rustup toolchain install nightly --profile minimal >/dev/null
 fi
 
 # Python packages: SymbiYosys with Yosys 0.71 and the Boolector solver (hw/formal),
