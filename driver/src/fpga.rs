@@ -459,6 +459,12 @@ pub fn check_no_users(
     Ok(())
 }
 
+/// The file the run-time overlay's FPGA-region fragment names (`firmware-name` in
+/// bitstreams/harrier-overlay.dtso). A mainline kernel's FPGA manager has no `firmware`
+/// attribute: there the PL is programmed by `of-fpga-region` from this file, in the firmware
+/// folder, while the overlay is applied.
+pub const OVERLAY_FIRMWARE: &str = "harrier.bin";
+
 /// What `harrier load` does with an overlay.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct OverlayPlan {
@@ -485,9 +491,55 @@ pub fn reload(
     if fs.is_dir(&overlay.configfs.join("device-tree/overlays")) || overlay.dtbo.is_some() {
         remove_overlay_in(fs, &overlay.configfs, &overlay.name)?;
     }
-    let report = load(paths, bitstream)?;
-    if let Some(dtbo) = &overlay.dtbo {
-        apply_overlay_in(fs, &overlay.configfs, &overlay.name, dtbo)?;
+    if paths.manager_dir().join("firmware").exists() {
+        // linux-xlnx: the manager takes the bitstream itself, the overlay follows
+        let report = load(paths, bitstream)?;
+        if let Some(dtbo) = &overlay.dtbo {
+            apply_overlay_in(fs, &overlay.configfs, &overlay.name, dtbo)?;
+        }
+        return Ok(report);
     }
-    Ok(report)
+    load_through_region(fs, paths, overlay, bitstream)
+}
+
+/// The mainline way ([`OVERLAY_FIRMWARE`]): the bitstream goes to the firmware folder under
+/// the name the overlay asks for, and applying the overlay programs the PL; the kernel
+/// refuses the whole overlay (no device appears) when programming fails.
+fn load_through_region(
+    fs: &dyn OverlayFs,
+    paths: &FpgaPaths,
+    overlay: &OverlayPlan,
+    bitstream: &Path,
+) -> Result<LoadReport> {
+    let manager = paths.manager_dir();
+    if !manager.is_dir() {
+        return Err(DriverError::NotFound {
+            kind: "FPGA manager",
+            name: paths.manager.clone(),
+            root: paths.sysfs_root.join("class/fpga_manager"),
+        });
+    }
+    let Some(dtbo) = &overlay.dtbo else {
+        return Err(bad(
+            &manager,
+            "this kernel's FPGA manager has no `firmware` attribute (mainline): the PL is \
+             programmed by applying the overlay, whose FPGA-region fragment loads harrier.bin; \
+             give the overlay (--overlay)",
+        ));
+    };
+    let (bin, bit_header) = prepare(bitstream)?;
+    let firmware = paths.firmware_dir.join(OVERLAY_FIRMWARE);
+    std::fs::write(&firmware, &bin).map_err(|e| DriverError::io(&firmware, e))?;
+    apply_overlay_in(fs, &overlay.configfs, &overlay.name, dtbo)?;
+    let st = read_attr(&manager.join("state"))?;
+    if st != "operating" {
+        return Err(DriverError::FpgaState { manager, state: st });
+    }
+    Ok(LoadReport {
+        manager,
+        firmware,
+        bytes: bin.len(),
+        bit_header,
+        state: st,
+    })
 }

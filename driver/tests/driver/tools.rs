@@ -310,3 +310,60 @@ fn the_sync_word_must_be_where_the_kernel_looks() {
         }
     }
 }
+
+#[test]
+fn on_mainline_the_overlay_programs_the_pl_from_the_firmware_it_names() {
+    // A mainline FPGA manager has no `firmware` attribute: `harrier load` puts the bitstream
+    // where the overlay's FPGA-region fragment looks and applies the overlay.
+    let m = Manifest::model(1);
+    let fs = FakeSys::new();
+    fs.add_manifest(&m);
+    let mgr = fs.sys().join("class/fpga_manager/fpga0");
+    std::fs::remove_file(mgr.join("firmware")).unwrap();
+    std::fs::remove_file(mgr.join("flags")).unwrap();
+    let cfg = FakeConfigfs::new(true);
+    let cfgfs = fs.dir.path().join("config");
+    std::fs::create_dir_all(cfgfs.join("device-tree/overlays")).unwrap();
+    let dtbo = fs.dir.path().join("harrier.dtbo");
+    std::fs::write(&dtbo, [0xD0, 0x0D, 0xFE, 0xED, 0, 0, 0, 8]).unwrap();
+    let (bit, data) = fake_bit("7z020clg400");
+    let bit_path = fs.dir.path().join("harrier_z7020.bit");
+    std::fs::write(&bit_path, &bit).unwrap();
+    let mut plan = fpga::OverlayPlan {
+        configfs: cfgfs.clone(),
+        name: "harrier".into(),
+        dtbo: None,
+    };
+    match fpga::reload(&cfg, &paths(&fs), &fs.dev(), &plan, Some(&m), &bit_path) {
+        Err(e) => assert!(e.to_string().contains("--overlay"), "{e}"),
+        Ok(r) => panic!("loaded without an overlay on mainline: {r:?}"),
+    }
+    plan.dtbo = Some(dtbo);
+    let r = fpga::reload(&cfg, &paths(&fs), &fs.dev(), &plan, Some(&m), &bit_path).unwrap();
+    assert_eq!(r.firmware, fs.firmware().join(fpga::OVERLAY_FIRMWARE));
+    assert_eq!(
+        std::fs::read(&r.firmware).unwrap(),
+        fpga::bit_to_bin(&data).unwrap()
+    );
+    assert_eq!(cfg.applied_count(), 1);
+    assert!(
+        !mgr.join("firmware").exists(),
+        "no linux-xlnx attribute was made up"
+    );
+    // A region that could not program the PL leaves the manager short of `operating`.
+    std::fs::write(mgr.join("state"), "write init error\n").unwrap();
+    match fpga::reload(&cfg, &paths(&fs), &fs.dev(), &plan, Some(&m), &bit_path) {
+        Err(e @ DriverError::FpgaState { .. }) => assert!(e.to_string().contains("error"), "{e}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn the_overlay_names_the_firmware_the_driver_writes() {
+    let dtso = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../bitstreams/harrier-overlay.dtso"),
+    )
+    .unwrap();
+    let want = format!("firmware-name = \"{}\";", fpga::OVERLAY_FIRMWARE);
+    assert!(dtso.contains(&want), "harrier-overlay.dtso lacks {want}");
+}
