@@ -101,29 +101,53 @@ module harris_core_props #(
     end
 
     // ---------------------------------------------------------------- framing
-    // Input transfers completed (TLAST accepted) against end-of-frame records delivered: a
-    // record never comes before its transfer ends, and each transfer gets exactly one.
-    wire s_fire = s_axis_tvalid && s_axis_tready;
-    reg [7:0] tlasts, eofs;
+    // Input transfers against end-of-frame records delivered, in order (SPEC.md §6): a
+    // transfer gets one record, after its TLAST, or one ABORTED record (status bit 4) from a
+    // SOFT_RESET, which may come before that TLAST. Written with ENABLE = 1 the rest of the
+    // transfer is dropped up to its TLAST: no second record, so records never outnumber
+    // transfers started. Written with ENABLE = 0 (quiesce, the DMA is reset next) the beats
+    // inside the core are discarded and nothing more is dropped: the open transfer counts
+    // as ended there, and its later beats (after ENABLE) as a new one. A discarded transfer
+    // may get no record; every check is an upper bound, so that only makes it weaker.
+    wire s_fire   = s_axis_tvalid && s_axis_tready;
+    // CONTROL written (the AXI-Lite slave takes address and data together)
+    wire ctrl_wr  = s_axil_awvalid && s_axil_awready && s_axil_wvalid && s_axil_wready
+                 && (s_axil_awaddr & 12'hffc) == 12'h010 && s_axil_wstrb[0];
+    wire sr_taken = ctrl_wr && s_axil_wdata[2];
+    wire sr_quiet = sr_taken && !s_axil_wdata[0];  // with ENABLE = 0
+    wire aborted  = m_axis_tdata[36];              // EOF beat 2: status bit 4 (record byte 12)
+    reg        in_xfer;           // a transfer is open (a beat taken, not yet its TLAST)
+    wire       xfer_open = (in_xfer || s_fire) && !(s_fire && s_axis_tlast);
+    reg [7:0]  starts, tlasts, eofs, aborts, resets;
     reg [15:0] corners;   // corner records delivered since the last end-of-frame record
     reg [63:0] beat0;     // the current record's first beat
     always @(posedge clk)
         if (rst) begin
+            in_xfer <= 1'b0;
+            starts  <= 8'd0;
             tlasts  <= 8'd0;
             eofs    <= 8'd0;
+            aborts  <= 8'd0;
+            resets  <= 8'd0;
             corners <= 16'd0;
         end else begin
-            if (s_fire && s_axis_tlast) tlasts <= tlasts + 8'd1;
+            if (s_fire && !in_xfer) starts <= starts + 8'd1;
+            in_xfer <= xfer_open && !sr_quiet;
+            tlasts  <= tlasts + {7'd0, s_fire && s_axis_tlast} + {7'd0, xfer_open && sr_quiet};
+            if (sr_taken) resets <= resets + 8'd1;
             if (m_fire && !second) beat0 <= m_axis_tdata;
             if (m_fire && eof_beat) begin
                 eofs    <= eofs + 8'd1;
                 corners <= 16'd0;
+                if (aborted) aborts <= aborts + 8'd1;
             end else if (m_fire && second) corners <= corners + 16'd1;
         end
     wire [7:0] pending = tlasts - eofs;
     always @(*) if (!rst) begin
         if (m_fire && eof_beat) begin
-            assert (pending != 8'd0);                       // an EOF only for a transfer ended
+            assert (starts != eofs);                        // a record only for a transfer started
+            if (!aborted) assert (pending != 8'd0);         // an EOF only for a transfer ended
+            if (aborted) assert (resets != aborts);         // ABORTED only from a SOFT_RESET
             assert (beat0[63:32] == {16'd0, corners});      // its count: no record lost (FIFO)
         end
     end
