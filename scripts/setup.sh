@@ -30,7 +30,8 @@ if command -v rustup >/dev/null 2>&1; then
     || rustup target add armv7-unknown-linux-gnueabihf
 fi
 
-# scripts/speed-vs-opencv.py times the model beside OpenCV's Harris (issue 12).
+# scripts/speed-vs-opencv.py times the model beside OpenCV's Harris (issue 12); the test
+# sim-backend/tests/opencv_style.rs checks the Rust OpenCV-style baseline against it (issue 11).
 if ! python3 -c "import cv2, numpy" >/dev/null 2>&1; then
   echo "setup: installing opencv-python-headless, numpy (pip)"
   python3 -m pip install -q opencv-python-headless numpy 2>/dev/null \

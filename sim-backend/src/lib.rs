@@ -25,6 +25,7 @@ pub mod agreement;
 pub mod config;
 pub mod fast;
 pub mod model;
+pub mod opencv_style;
 pub mod record;
 pub mod reference;
 pub mod regs;
