@@ -1,7 +1,15 @@
 //! The runtime's own cost: frames through the scheduler on a backend that answers at once
 //! (`null`), so that what is measured is the queues, the dispatcher, the reordering and the
 //! buffers: the budget is 50 µs a frame, so that one ARM core keeps five hardware cores
-//! fed at 325 fps each (1625 frames/s, 615 µs a frame).
+//! fed at 325 fps each (1625 frames/s, 615 µs a frame) (`harrier bench --runtime-cost`).
+//!
+//! The benchmark harness against CPU Harris (`harrier bench --input ... --backends ...`)
+//! is in [`harness`], its report in [`report`].
+
+pub mod harness;
+pub mod opencv;
+pub mod report;
+pub mod warp;
 
 use std::time::{Duration, Instant};
 

@@ -1,26 +1,78 @@
-//! `harrier bench`: the runtime's own cost per frame.
+//! `harrier bench`: the benchmark harness against CPU Harris (`--input ... --backends ...`,
+//! or `--quick`), and the runtime's own cost per frame (`--runtime-cost`, also what a bare
+//! `harrier bench` measures, as before).
 
-use anyhow::{bail, Result};
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use harrier_runtime::backend::{self, BackendKind, OpenOptions};
-use harrier_runtime::bench::measure;
-use harrier_runtime::source::parse_size;
+use harrier_runtime::bench::harness::{self, Options};
+use harrier_runtime::bench::{measure, report};
+use harrier_runtime::frame::Frame;
+use harrier_runtime::scheduler::{FrameInput, Settings};
+use harrier_runtime::source::{self, parse_size, Pattern};
+use harrier_sim::{spec, Config};
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
-    /// The backend (`null` answers at once: the figure is the runtime's own cost).
+    /// The runtime's own cost per frame (the default when no --input and no --quick).
+    #[arg(long)]
+    pub runtime_cost: bool,
+    /// Frames to bench, as `harrier run --input` takes them (images, folders, KITTI, globs,
+    /// raw video with --raw, synthetic:...). Repeatable.
+    #[arg(long)]
+    pub input: Vec<String>,
+    /// The inputs are raw 8-bit frames of this size, `WxH`.
+    #[arg(long)]
+    pub raw: Option<String>,
+    /// At most this many frames per input.
+    #[arg(long)]
+    pub limit: Option<u64>,
+    /// Comma-separated: sim, cpu, fpga (with --device-model without a board), rtl (built
+    /// with --features rtl), opencv-style.
+    #[arg(long, default_value = "sim,cpu,opencv-style")]
+    pub backends: String,
+    /// Threads for the second throughput row (the first is at 1); default: the machine's.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Write the results as JSON here (`-`: stdout).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write a Markdown report with SVG plots into this folder.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Two small frames (the first two inputs, centre-cropped to 256x192; synthetic ones
+    /// without --input), one warp of each kind, three shifts: for CI.
+    #[arg(long)]
+    pub quick: bool,
+    /// Score threshold in score units (hw/SPEC.md §4).
+    #[arg(long, allow_hyphen_values = true, default_value_t = spec::DEFAULT_THRESHOLD.to_string())]
+    pub threshold: String,
+    /// Harris k, a real number in [0, 0.25).
+    #[arg(long, default_value_t = 0.04)]
+    pub k: f64,
+    /// opencv-style: a corner where R > QUALITY · max R (OpenCV's usual 0.01).
+    #[arg(long, default_value_t = 0.01)]
+    pub opencv_quality: f64,
+    /// Never draw a progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+    /// --runtime-cost: the backend (`null` answers at once: the figure is the runtime's own cost).
     #[arg(long, value_enum, default_value = "null")]
     pub backend: BackendKind,
-    /// Cores.
+    /// --runtime-cost: cores.
     #[arg(long, default_value_t = 5)]
     pub cores: usize,
-    /// Cameras (frames are spread over them).
+    /// --runtime-cost: cameras (frames are spread over them).
     #[arg(long, default_value_t = 1)]
     pub cameras: u32,
-    /// Frames.
+    /// --runtime-cost: frames.
     #[arg(long, default_value_t = 20_000)]
     pub frames: u64,
-    /// Frame size.
+    /// --runtime-cost: frame size.
     #[arg(long, default_value = "640x480")]
     pub size: String,
     /// fpga: the device model.
@@ -29,6 +81,170 @@ pub struct BenchArgs {
 }
 
 pub fn bench(a: &BenchArgs) -> Result<()> {
+    if a.runtime_cost || (a.input.is_empty() && !a.quick) {
+        return runtime_cost(a);
+    }
+    let list = harness::parse_list(&a.backends)?;
+    let threshold = crate::parse_threshold(&a.threshold)?;
+    let Some(k) = Config::k_from_f64(a.k) else {
+        bail!("invalid k {}: expected a real number in [0, 0.25)", a.k);
+    };
+    if !(a.opencv_quality > 0.0 && a.opencv_quality < 1.0) {
+        bail!(
+            "invalid --opencv-quality {}: expected a share in (0, 1)",
+            a.opencv_quality
+        );
+    }
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if threads == 0 {
+        bail!("invalid --threads 0: at least one thread is needed");
+    }
+    let frames = load(a)?;
+    let opts = Options {
+        threads,
+        quick: a.quick,
+        settings: Settings {
+            threshold,
+            k,
+            max_corners: spec::DEFAULT_MAX_CORNERS,
+        },
+        quality: a.opencv_quality,
+        device_model: a.device_model,
+    };
+    let pb = if a.no_progress || a.quick {
+        ProgressBar::hidden()
+    } else {
+        let pb = ProgressBar::with_draw_target(
+            Some(harness::steps(&list, threads)),
+            ProgressDrawTarget::stderr(),
+        );
+        pb.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} {msg}",
+            )
+            .expect("template"),
+        );
+        pb
+    };
+    let r = harness::run(&frames, &list, &opts, &pb)?;
+    pb.finish_and_clear();
+    // The table goes to stderr when the JSON takes stdout.
+    let to_stdout = a.json.as_ref().is_none_or(|p| p.as_os_str() != "-");
+    print_table(&r, to_stdout);
+    if let Some(path) = &a.json {
+        let text = serde_json::to_string_pretty(&r)? + "\n";
+        if path.as_os_str() == "-" {
+            std::io::stdout().lock().write_all(text.as_bytes())?;
+        } else {
+            std::fs::write(path, text)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+    }
+    if let Some(dir) = &a.report {
+        let cmd = std::iter::once("harrier".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" ");
+        report::write(&r, &frames[0], dir, &cmd)?;
+        eprintln!(
+            "harrier bench: report in {}",
+            dir.join("README.md").display()
+        );
+    }
+    Ok(())
+}
+
+/// The frames, as `harrier run` opens its inputs (quick: two, cropped small).
+fn load(a: &BenchArgs) -> Result<Vec<Frame>> {
+    let raw = match &a.raw {
+        Some(s) => {
+            Some(parse_size(s).with_context(|| format!("invalid --raw '{s}': expected WxH"))?)
+        }
+        None => None,
+    };
+    let mut frames = Vec::new();
+    for spec in &a.input {
+        let src = source::open(spec, raw)?;
+        let limit = if a.quick { Some(2) } else { a.limit };
+        for sf in src.frames.take(limit.map_or(usize::MAX, |l| l as usize)) {
+            let sf = sf?;
+            frames.push(match sf.input {
+                FrameInput::Ready(f) => f,
+                FrameInput::File(p) => Frame::load(&p)?,
+                FrameInput::Failed(e) => bail!("{}: {e}", sf.source),
+            });
+        }
+    }
+    if a.quick {
+        if frames.is_empty() {
+            frames = vec![
+                source::pattern_frame(Pattern::Squares, 256, 192, 0),
+                source::pattern_frame(Pattern::Checker, 256, 192, 3),
+            ];
+        }
+        frames.truncate(2);
+        frames = frames.iter().map(|f| crop(f, 256, 192)).collect();
+    }
+    if frames.is_empty() {
+        bail!("no frames in the inputs");
+    }
+    Ok(frames)
+}
+
+fn crop(f: &Frame, w: u32, h: u32) -> Frame {
+    let (w, h) = (w.min(f.width), h.min(f.height));
+    let (x0, y0) = ((f.width - w) / 2, (f.height - h) / 2);
+    let mut px = Vec::with_capacity((w * h) as usize);
+    for y in y0..y0 + h {
+        let row = (y * f.width + x0) as usize;
+        px.extend_from_slice(&f.pixels[row..row + w as usize]);
+    }
+    Frame {
+        width: w,
+        height: h,
+        pixels: px,
+    }
+}
+
+fn print_table(r: &harness::Report, to_stdout: bool) {
+    let mut out: Box<dyn Write> = if to_stdout {
+        Box::new(std::io::stdout().lock())
+    } else {
+        Box::new(std::io::stderr().lock())
+    };
+    let _ = writeln!(
+        out,
+        "{:<14} {:>3} {:>6} {:>9} {:>8} {:>8} {:>8} {:>6} {:>6} {:>7} {:>6} {:>7}",
+        "backend",
+        "thr",
+        "frames",
+        "frames/s",
+        "Mpix/s",
+        "p50 ms",
+        "p99 ms",
+        "prec",
+        "recall",
+        "sub rms",
+        "repeat",
+        "shift"
+    );
+    for b in &r.backends {
+        let _ = writeln!(
+            out,
+            "{:<14} {:>3} {:>6} {:>9.1} {:>8.2} {:>8.2} {:>8.2} {:>6.3} {:>6.3} {:>7.4} {:>6.3} {:>7.4}",
+            b.name, b.threads, b.frames, b.fps, b.mpix_s, b.latency_ms_p50, b.latency_ms_p99,
+            b.precision, b.recall, b.subpixel_rms,
+            b.repeatability.get("mean").copied().unwrap_or(f64::NAN), b.shift_error_px
+        );
+    }
+    for p in &r.projections {
+        let _ = writeln!(out, "{} (not measured): {}", p.name, p.arithmetic);
+    }
+}
+
+fn runtime_cost(a: &BenchArgs) -> Result<()> {
     let Some((w, h)) = parse_size(&a.size) else {
         bail!("invalid --size '{}': expected WxH", a.size);
     };
