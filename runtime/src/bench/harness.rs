@@ -609,3 +609,30 @@ pub fn run(frames: &[Frame], list: &[Which], o: &Options, pb: &ProgressBar) -> R
 pub fn steps(list: &[Which], threads: usize) -> u64 {
     list.len() as u64 * (4 + if threads > 1 { 2 } else { 1 })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matching_is_one_to_one_nearest_and_bounded() {
+        let a = [(10.0, 10.0), (10.4, 10.0), (50.0, 50.0)];
+        let b = [(10.3, 10.0), (11.2, 10.0), (52.0, 50.0)];
+        let m = match_points(&a, &b, 1.0);
+        // (10,10) takes (10.3,10); (10.4,10) the next one, 0.8 away; (50,50) none.
+        assert_eq!(m.len(), 2);
+        assert_eq!((m[0].0, m[0].1), (0, 0));
+        assert_eq!((m[1].0, m[1].1), (1, 1));
+        assert!((m[1].2 - 0.8).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_list_parses_and_refuses_unknown_names() {
+        assert_eq!(
+            parse_list("sim, opencv-style,sim").unwrap(),
+            [Which::Kind(BackendKind::Sim), Which::OpencvStyle]
+        );
+        assert!(parse_list("sim,gpu").is_err());
+        assert!(parse_list(",").is_err());
+    }
+}
