@@ -23,7 +23,7 @@ cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime
 step "the fuzz target still compiles (running it needs nightly: fuzz/Cargo.toml)"
 cargo check --manifest-path fuzz/Cargo.toml
 
-for s in hw/run-tests.sh driver/run-arm-tests.sh bitstreams/check.sh; do
+for s in hw/run-tests.sh driver/run-arm-tests.sh runtime/run-bench-arm.sh bitstreams/check.sh; do
   step "$s"
   bash "$s"
 done

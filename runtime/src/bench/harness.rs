@@ -194,11 +194,14 @@ pub struct Projection {
     pub arithmetic: String,
 }
 
+/// One point of a precision/recall curve: (threshold, precision, recall).
+pub type PrPoint = (u32, f64, f64);
+
 /// Plot data the JSON does not carry.
 #[derive(Debug, Clone, Default)]
 pub struct Extra {
     /// Per backend: (threshold, precision, recall).
-    pub pr_curve: Vec<(String, Vec<(u32, f64, f64)>)>,
+    pub pr_curve: Vec<(String, Vec<PrPoint>)>,
     /// Per backend: every matched corner's shift error, px.
     pub shift_errors: Vec<(String, Vec<f64>)>,
     /// The first frame's corners, per backend.

@@ -276,7 +276,7 @@ pub fn write(r: &Report, first: &Frame, dir: &Path, command: &str) -> Result<()>
             b.shift_error_p95_px, fmt(b.cycles_per_frame, 0)
         )?;
     }
-    writeln!(md, "\nPrecision and recall are against the float reference (`cpu`) at the same threshold and k, matched within 1 px (and at the same integer pixel); `opencv-style` thresholds at {} of its largest response, so its figures compare a different detector with the reference. Repeatability: corners mapped through the warp and matched within 1.5 px, over min(corners in both). `cycles/frame`: sim, the model's count; rtl, the Verilated core's; fpga, the CYCLES register.\n", r.settings.get("opencv_quality").map(|v| v.to_string()).unwrap_or_default())?;
+    writeln!(md, "\nPrecision and recall are against the float reference (`cpu`) at the same threshold and k, matched within 1 px (and at the same integer pixel); `opencv-style` thresholds at {} of its largest response, so its figures compare a different detector with the reference; its frames/s are those of the baseline's plain Rust (written to be read against OpenCV's source, not for speed), not OpenCV's own (`scripts/speed-vs-opencv.py` times OpenCV). Repeatability: corners mapped through the warp and matched within 1.5 px, over min(corners in both). `cycles/frame`: sim, the model's count; rtl, the Verilated core's; fpga, the CYCLES register.\n", r.settings.get("opencv_quality").map(|v| v.to_string()).unwrap_or_default())?;
     if !r.projections.is_empty() {
         writeln!(md, "## PROJECTION (not measured)\n")?;
         writeln!(md, "Frames/s that {} cores at the PL clock would give, from a cycle count: frames/s = cores x f / cycles. No board ran these.\n", super::harness::PL_CORES)?;
