@@ -1,5 +1,5 @@
 //! `harrier bench --report DIR`: a Markdown page with SVG plots (plotters, its SVG backend
-//! only: no fonts or system libraries) and the first frame's corners per backend (PNG).
+//! only: no fonts or system libraries) and the first frame's corners per backend (JPEG).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -297,9 +297,10 @@ pub fn write(r: &Report, first: &Frame, dir: &Path, command: &str) -> Result<()>
     writeln!(md, "![throughput](throughput.svg)\n\n![precision and recall against threshold](pr_threshold.svg)\n\n![repeatability](repeatability.svg)\n\n![sub-pixel error](subpixel_hist.svg)\n")?;
     writeln!(md, "## The first frame's corners\n")?;
     for (name, det) in &r.extra.first_frame {
-        let file = format!("corners_{name}.png");
+        // JPEG: a photo-sized overlay per backend stays small enough to commit.
+        let file = format!("corners_{name}.jpg");
         overlay::render(first, det)
-            .save_with_format(dir.join(&file), image::ImageFormat::Png)
+            .save_with_format(dir.join(&file), image::ImageFormat::Jpeg)
             .with_context(|| format!("cannot write {file}"))?;
         writeln!(
             md,
