@@ -134,8 +134,8 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
         "pr_threshold.svg",
         "repeatability.svg",
         "subpixel_hist.svg",
-        "corners_sim.png",
-        "corners_opencv-style.png",
+        "corners_sim.jpg",
+        "corners_opencv-style.jpg",
     ] {
         assert!(report.join(f).is_file(), "report/{f}");
     }
