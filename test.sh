@@ -18,7 +18,7 @@ step "the driver against the Verilated core behind the device model"
 cargo test -p harrier-driver --features rtl --test driver rtl
 
 step "the runtime's rtl backend: the behavioural suite and harrier detect --backend rtl"
-cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime
+cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime --test bench_cli
 
 step "the fuzz target still compiles (running it needs nightly: fuzz/Cargo.toml)"
 cargo check --manifest-path fuzz/Cargo.toml

@@ -176,3 +176,45 @@ fn the_runtime_cost_mode_stays() {
         "{text}"
     );
 }
+
+/// The rtl row: the Verilated core's own cycle count (no stalls: W·H + W + 41, SPEC §6) and
+/// the model's corners, bit for bit, so the same quality figures.
+#[cfg(feature = "rtl")]
+#[test]
+fn rtl_reports_its_simulated_cycles() {
+    let out = harrier(&[
+        "bench",
+        "--quick",
+        "--input",
+        &image("skimage_camera.png"),
+        "--backends",
+        "sim,rtl",
+        "--threads",
+        "1",
+        "--json",
+        "-",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = v["backends"].as_array().unwrap();
+    let (sim, rtl) = (&rows[0], &rows[1]);
+    assert_eq!(rtl["name"], "rtl");
+    assert_eq!(rtl["cycles_per_frame"], (256 * 192 + 256 + 41) as f64);
+    for f in [
+        "precision",
+        "recall",
+        "subpixel_rms",
+        "repeatability",
+        "shift_error_px",
+    ] {
+        assert_eq!(sim[f], rtl[f], "{f}");
+    }
+    let p = v["projections"].as_array().unwrap();
+    assert!(p
+        .iter()
+        .any(|p| p["from"] == "rtl" && p["projected"] == true));
+}
