@@ -111,6 +111,11 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
                     r["recall"].as_f64().unwrap() > 0.99 && rms < 0.05,
                     "{name}: {r}"
                 );
+                // The same integer maximum, including fits clamped at +0.5 px.
+                assert!(
+                    r["recall_same_pixel"].as_f64().unwrap() > 0.99,
+                    "{name}: {r}"
+                );
                 assert!(
                     r["cycles_per_frame"].as_f64().unwrap() > 256.0 * 192.0,
                     "{name}: cycles"
