@@ -18,7 +18,7 @@ step "the driver against the Verilated core behind the device model"
 cargo test -p harrier-driver --features rtl --test driver rtl
 
 step "the runtime's rtl backend: the behavioural suite and harrier detect --backend rtl"
-cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime
+cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime --test bench_cli
 
 step "harrier-sim for armv7 under qemu-arm (the fast path's portable build against the oracle)"
 cargo test -p harrier-sim --target armv7-unknown-linux-gnueabihf
@@ -26,7 +26,7 @@ cargo test -p harrier-sim --target armv7-unknown-linux-gnueabihf
 step "the decoders fuzzed (protocol, corner files), 25 s each from fuzz/corpus"
 bash fuzz/run.sh 25
 
-for s in hw/run-tests.sh driver/run-arm-tests.sh bitstreams/check.sh bitstreams/qemu/run.sh; do
+for s in hw/run-tests.sh driver/run-arm-tests.sh runtime/run-bench-arm.sh bitstreams/check.sh bitstreams/qemu/run.sh; do
   step "$s"
   bash "$s"
 done

@@ -26,6 +26,7 @@ pub mod config;
 pub mod fast;
 pub mod kernel;
 pub mod model;
+pub mod opencv_style;
 pub mod record;
 pub mod reference;
 pub mod regs;
