@@ -182,7 +182,7 @@ fn the_runtime_cost_mode_stays() {
     );
 }
 
-/// The rtl row: the Verilated core's own cycle count (no stalls: W·H + W + 41, SPEC §6) and
+/// The rtl row: the Verilated core's own cycle count (no stalls: W·H + W + PIPE_LATENCY, SPEC §6) and
 /// the model's corners, bit for bit, so the same quality figures.
 #[cfg(feature = "rtl")]
 #[test]
@@ -208,7 +208,8 @@ fn rtl_reports_its_simulated_cycles() {
     let rows = v["backends"].as_array().unwrap();
     let (sim, rtl) = (&rows[0], &rows[1]);
     assert_eq!(rtl["name"], "rtl");
-    assert_eq!(rtl["cycles_per_frame"], (256 * 192 + 256 + 41) as f64);
+    let ideal = 256 * 192 + harrier_sim::spec::tail_cycles(256);
+    assert_eq!(rtl["cycles_per_frame"], ideal as f64);
     for f in [
         "precision",
         "recall",
