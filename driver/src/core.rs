@@ -56,6 +56,9 @@ pub struct CoreStats {
     pub spurious_interrupts: u64,
     /// Completions found by the final status check after an interrupt never came.
     pub missed_interrupts: u64,
+    /// Transfers the core still held after a recovery (the abandoned frame up to its
+    /// ABORTED end-of-frame record), drained and discarded before the next frame.
+    pub stale_transfers: u64,
 }
 
 /// One frame's result with the details.
@@ -69,6 +72,8 @@ pub struct FrameReport {
     pub s2mm_bytes: usize,
     /// Wall time from arming the DMA to the records.
     pub elapsed: Duration,
+    /// The frame was closed early by a SOFT_RESET (status ABORTED): its corners are a prefix.
+    pub aborted: bool,
 }
 
 /// One Harris core with its DMA: owned once (a second opener of its devices gets
@@ -95,6 +100,10 @@ struct Hw {
     core_irq: Box<dyn Interrupt>,
     options: CoreOptions,
     stats: CoreStats,
+    /// The core may hold records S2MM has not taken (up to an end-of-frame record).
+    owed: bool,
+    /// FRAMES when S2MM had taken every end-of-frame record made.
+    mark: u32,
 }
 
 /// The result of one status check while waiting.
@@ -139,6 +148,8 @@ impl Core {
                 core_irq: core_dev.irq,
                 options,
                 stats: CoreStats::default(),
+                owed: false,
+                mark: 0,
             },
             input,
             output,
@@ -146,6 +157,7 @@ impl Core {
             needs_recovery: false,
             poisoned: None,
         };
+        core.hw.mark = core.hw.harris.counters().frames;
         core.reset()?;
         Ok(core)
     }
@@ -267,7 +279,7 @@ impl Core {
 
     fn quiesce(&mut self) -> Result<()> {
         self.needs_recovery = true;
-        self.hw.quiesce().map_err(|e| self.poison(e))
+        self.hw.quiesce(false).map_err(|e| self.poison(e))
     }
 
     /// After a failed DMA reset: the buffers stay poisoned for the life of this `Core`.
@@ -295,6 +307,9 @@ impl Core {
     fn restart(&mut self) -> Result<()> {
         let irq = self.hw.options.wait == WaitMode::Interrupt;
         self.hw.dma.start(irq, self.hw.options.reset_timeout)?;
+        if self.hw.owed {
+            self.drain()?;
+        }
         if let Some(cfg) = self.config {
             self.hw.harris.configure(&cfg)?;
         }
@@ -302,6 +317,62 @@ impl Core {
         self.hw.harris.enable(irq);
         self.hw.drain_interrupts()?;
         self.needs_recovery = false;
+        Ok(())
+    }
+
+    /// Takes what the core still holds for S2MM into the output buffer and drops it, so
+    /// that the next frame's transfer starts with the next frame: at most one transfer,
+    /// closed by the ABORTED end-of-frame record of the frame a SOFT_RESET abandoned. A
+    /// core with nothing queued sends nothing: after `reset_timeout` the armed S2MM is
+    /// reset with no stream in flight, and started again.
+    fn drain(&mut self) -> Result<()> {
+        let cap = self.output.size().min(self.hw.dma.max_transfer());
+        let lease = self.output.lend_for_write(0, cap)?;
+        let mut took = self.hw.dma.arm_s2mm(&lease).map(|_| false);
+        if took.is_ok() {
+            let deadline = Instant::now() + self.hw.options.reset_timeout;
+            took = wait_until(None, deadline, &mut self.hw.stats, &mut self.hw.dma, |d| {
+                d.check_errors()?;
+                Ok(if d.status(Channel::S2mm).done() {
+                    Progress::Done
+                } else {
+                    Progress::Nothing
+                })
+            });
+        }
+        let bytes = match took {
+            Ok(true) => self.hw.dma.s2mm_bytes().min(cap),
+            _ => 0,
+        };
+        if bytes == 0 {
+            let irq = self.hw.options.wait == WaitMode::Interrupt;
+            let t = self.hw.options.reset_timeout;
+            if let Err(e) = self.hw.dma.reset(t) {
+                drop(lease);
+                return Err(self.poison(e));
+            }
+            self.hw.dma.start(irq, t)?;
+        }
+        lease.reclaim(bytes)?;
+        self.hw.dma.ack(Channel::S2mm);
+        if bytes > 0 {
+            let mut raw = vec![0u8; bytes];
+            self.output.read(0, &mut raw)?;
+            self.hw.stats.stale_transfers += 1;
+            match decode_frame(&raw) {
+                Ok(r) => log::info!(
+                    "{}: dropped the {} records of abandoned frame {} (status {:#x})",
+                    self.name,
+                    r.corners.len() + 1,
+                    r.end.frame,
+                    r.end.status
+                ),
+                Err(e) => log::warn!("{}: dropped {bytes} stale bytes: {e}", self.name),
+            }
+        }
+        self.hw.owed = false;
+        self.hw.mark = self.hw.harris.counters().frames;
+        self.hw.harris.clear_done();
         Ok(())
     }
 
@@ -360,6 +431,7 @@ impl Core {
         self.hw.drain_interrupts()?;
         self.hw.harris.clear_done();
         let frame_no = self.hw.harris.counters().frames;
+        self.hw.mark = frame_no;
         let t0 = Instant::now();
         let deadline = t0 + self.hw.options.timeout;
 
@@ -367,6 +439,7 @@ impl Core {
         let out_lease = self.output.lend_for_write(0, out_cap)?;
         // S2MM first, so that the records have somewhere to go; LENGTH last on each.
         let mut waited = self.hw.dma.arm_s2mm(&out_lease);
+        let armed = waited.is_ok();
         if waited.is_ok() {
             waited = self.hw.dma.start_mm2s(&in_lease);
         }
@@ -379,7 +452,7 @@ impl Core {
         if waited.is_err() {
             // Stop the DMA before the CPU takes the buffers back.
             self.needs_recovery = true;
-            if let Err(e) = self.hw.quiesce() {
+            if let Err(e) = self.hw.quiesce(armed) {
                 self.poisoned = Some(e.to_string());
                 let e = DriverError::Poisoned {
                     core: self.name.clone(),
@@ -448,6 +521,7 @@ impl Core {
             return Err(e);
         }
         Ok(FrameReport {
+            aborted: records.end.aborted(),
             records,
             counters,
             s2mm_bytes: bytes,
@@ -473,8 +547,36 @@ impl Drop for Core {
 }
 
 impl Hw {
-    fn quiesce(&mut self) -> Result<()> {
-        self.harris.soft_reset();
+    /// SOFT_RESET of the core, then a soft reset of the DMA. The core keeps what it has
+    /// queued for S2MM and closes a frame in flight with an ABORTED end-of-frame record
+    /// (SPEC.md §6). While the transfer armed for this frame can still take it, it is
+    /// drained up to that TLAST before the DMA reset: PG021 says a DMA stopped or reset
+    /// with a stream coming "potentially terminates" it (S2MM data integrity not
+    /// guaranteed), which could cut it mid-record and leave the rest to start the next
+    /// transfer. What S2MM could not take (halted by an error) is drained after the
+    /// restart, by [`Core::drain`].
+    fn quiesce(&mut self, s2mm_armed: bool) -> Result<()> {
+        let busy = self.harris.soft_reset();
+        let s2 = self.dma.status(Channel::S2mm);
+        let took_tlast = s2mm_armed && s2.idle() && s2.error().is_none();
+        self.owed |= busy || (self.harris.counters().frames != self.mark && !took_tlast);
+        if self.owed && s2mm_armed && !s2.halted() && !s2.idle() && s2.error().is_none() {
+            let deadline = Instant::now() + self.options.reset_timeout;
+            let taken = wait_until(None, deadline, &mut self.stats, &mut self.dma, |d| {
+                let s = d.status(Channel::S2mm);
+                Ok(if s.idle() || s.error().is_some() {
+                    Progress::Done
+                } else {
+                    Progress::Nothing
+                })
+            })?;
+            let s = self.dma.status(Channel::S2mm);
+            self.owed = !(taken && s.idle() && s.error().is_none());
+        }
+        if !self.owed {
+            self.mark = self.harris.counters().frames;
+        }
+        self.harris.clear_done();
         self.dma.reset(self.options.reset_timeout)
     }
 

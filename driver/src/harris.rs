@@ -56,7 +56,7 @@ impl CoreStatus {
     }
     /// The last frame's flags, as in the end-of-frame record (`harrier_sim::record::flags`).
     pub fn flags(self) -> u16 {
-        ((self.0 >> bits::STATUS_FLAGS_SHIFT) & 0xF) as u16
+        ((self.0 >> bits::STATUS_FLAGS_SHIFT) as u16) & harrier_sim::record::flags::ALL
     }
 }
 
@@ -207,13 +207,16 @@ impl HarrisCore {
         r.write(offset::STATUS, bits::STATUS_DONE);
     }
 
-    /// Abandons the frame in flight and empties the pipeline (CONTROL.SOFT_RESET); leaves
-    /// the core disabled.
-    pub fn soft_reset(&mut self) {
+    /// Abandons the frame in flight and empties the pipeline (CONTROL.SOFT_RESET, ENABLE
+    /// clear); leaves the core disabled. Returns true if a frame was in flight: it is
+    /// closed by an ABORTED end-of-frame record, queued behind the records already made,
+    /// that goes out on S2MM like any other (SPEC.md §6). STATUS.DONE is left as it is.
+    pub fn soft_reset(&mut self) -> bool {
         let r = self.regs();
+        let busy = CoreStatus(r.read(offset::STATUS)).busy();
         r.write(offset::CONTROL, bits::CONTROL_SOFT_RESET);
         r.write(offset::CONTROL, 0);
-        r.write(offset::STATUS, bits::STATUS_DONE);
+        busy
     }
 
     /// Zeroes FRAMES and SIZE_ERRORS.

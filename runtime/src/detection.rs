@@ -37,6 +37,8 @@ pub struct FrameInfo {
     pub long_frame: bool,
     /// The registers were illegal.
     pub bad_config: bool,
+    /// Closed early by the core's SOFT_RESET (a prefix of the corners).
+    pub aborted: bool,
 }
 
 impl FrameInfo {
@@ -52,6 +54,7 @@ impl FrameInfo {
             short_frame: end.status & flags::SHORT_FRAME != 0,
             long_frame: end.status & flags::LONG_FRAME != 0,
             bad_config: end.status & flags::BAD_CONFIG != 0,
+            aborted: end.status & flags::ABORTED != 0,
         }
     }
 }
@@ -81,5 +84,25 @@ impl Detection {
             s.push_str(&format!("{},{},{}\n", c.x, c.y, c.score));
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_aborted_record_says_so_in_json() {
+        let end = EndOfFrame {
+            frame: 3,
+            corners: 2,
+            cycles: 9,
+            status: flags::ABORTED | flags::SHORT_FRAME,
+        };
+        let info = FrameInfo::from_end(&end, 2);
+        assert!(info.aborted && info.short_frame && !info.overflow);
+        let v = serde_json::to_value(info).unwrap();
+        assert_eq!(v["aborted"], true);
+        assert_eq!(v["status"], 0x12);
     }
 }

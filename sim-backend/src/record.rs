@@ -96,6 +96,11 @@ impl EndOfFrame {
     pub fn overflow(&self) -> bool {
         self.status & flags::OVERFLOW != 0
     }
+
+    /// True if the frame was closed early by SOFT_RESET (its corners are a prefix).
+    pub fn aborted(&self) -> bool {
+        self.status & flags::ABORTED != 0
+    }
 }
 
 /// One decoded record.

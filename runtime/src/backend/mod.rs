@@ -231,6 +231,7 @@ pub fn detect_cpu(frame: &Frame, cfg: &Config, frame_number: u32) -> Detection {
             short_frame: false,
             long_frame: false,
             bad_config: false,
+            aborted: false,
         },
     }
 }
@@ -253,6 +254,7 @@ pub fn detect_null(frame: &Frame, _cfg: &Config, frame_number: u32) -> Detection
             short_frame: false,
             long_frame: false,
             bad_config: false,
+            aborted: false,
         },
     }
 }
