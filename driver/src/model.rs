@@ -87,6 +87,16 @@ pub trait CoreEmulator: Send {
     fn stream(&mut self, data: &[u8]) -> Option<Vec<u8>>;
     /// The level of the core's interrupt output.
     fn irq(&mut self) -> bool;
+    /// Beats of an input transfer cut before its TLAST (an MM2S error): the frame stays in
+    /// flight until more input or a SOFT_RESET.
+    fn feed(&mut self, data: &[u8]) {
+        let _ = data;
+    }
+    /// Output the core made outside [`CoreEmulator::stream`], up to its TLAST: the
+    /// records of a frame a SOFT_RESET closed, ending with its ABORTED end-of-frame record.
+    fn take_output(&mut self) -> Option<Vec<u8>> {
+        None
+    }
     /// Arms a fault for the next frame; false if this emulation cannot do it.
     fn inject(&mut self, fault: CoreFault) -> bool {
         let _ = fault;
@@ -101,6 +111,11 @@ pub struct SimCore<E = SimEngine> {
     regs: [u32; 16],
     hang_next: bool,
     overflow_next: bool,
+    /// The frame in flight (BUSY): beats accepted, and whether its TLAST is still to come.
+    in_flight: Option<(usize, bool)>,
+    /// A SOFT_RESET with ENABLE set: the rest of the input transfer is dropped.
+    drop_next: bool,
+    out: Option<Vec<u8>>,
 }
 
 impl Default for SimCore<SimEngine> {
@@ -121,6 +136,9 @@ impl<E: FrameEngine> SimCore<E> {
             regs,
             hang_next: false,
             overflow_next: false,
+            in_flight: None,
+            drop_next: false,
+            out: None,
         }
     }
 
@@ -158,10 +176,29 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
         };
         if r.offset == hoff::CONTROL {
             if value & hbits::CONTROL_SOFT_RESET != 0 {
-                let st = self.get(hoff::STATUS) & !hbits::STATUS_BUSY;
-                self.set(hoff::STATUS, st);
                 self.hang_next = false;
                 self.overflow_next = false;
+                // Between frames nothing happens; a frame in flight is closed by an ABORTED
+                // end-of-frame record (SPEC.md §6; it made no corner records here).
+                if let Some((beats, open)) = self.in_flight.take() {
+                    self.drop_next = open && value & hbits::CONTROL_ENABLE != 0;
+                    let frame = self.get(hoff::FRAMES);
+                    let end = harrier_sim::record::EndOfFrame {
+                        frame,
+                        corners: 0,
+                        cycles: beats as u32,
+                        status: flags::ABORTED,
+                    };
+                    self.set(hoff::FRAMES, frame.wrapping_add(1));
+                    self.set(hoff::CORNERS, 0);
+                    self.set(hoff::DETECTED, 0);
+                    self.set(hoff::CYCLES, end.cycles);
+                    self.set(
+                        hoff::STATUS,
+                        hbits::STATUS_DONE | ((flags::ABORTED as u32) << hbits::STATUS_FLAGS_SHIFT),
+                    );
+                    self.out = Some(end.encode().to_vec());
+                }
             }
             if value & hbits::CONTROL_CLEAR_COUNTERS != 0 {
                 self.set(hoff::FRAMES, 0);
@@ -185,11 +222,15 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
     }
 
     fn stream(&mut self, data: &[u8]) -> Option<Vec<u8>> {
+        if std::mem::take(&mut self.drop_next) {
+            return Some(Vec::new());
+        }
         let mut cfg = self.latched_config();
         let frame = self.get(hoff::FRAMES);
         if std::mem::take(&mut self.hang_next) {
             let st = self.get(hoff::STATUS) | hbits::STATUS_BUSY;
             self.set(hoff::STATUS, st);
+            self.in_flight = Some((data.len(), false));
             return None;
         }
         if std::mem::take(&mut self.overflow_next) {
@@ -215,6 +256,19 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
     fn irq(&mut self) -> bool {
         self.get(hoff::STATUS) & hbits::STATUS_DONE != 0
             && self.get(hoff::CONTROL) & hbits::CONTROL_IRQ_EN != 0
+    }
+
+    fn feed(&mut self, data: &[u8]) {
+        if std::mem::take(&mut self.drop_next) {
+            return;
+        }
+        let st = self.get(hoff::STATUS) | hbits::STATUS_BUSY;
+        self.set(hoff::STATUS, st);
+        self.in_flight = Some((data.len(), true));
+    }
+
+    fn take_output(&mut self) -> Option<Vec<u8>> {
+        self.out.take()
     }
 
     fn inject(&mut self, fault: CoreFault) -> bool {
@@ -361,7 +415,11 @@ struct CoreState {
     mm2s: Chan,
     s2mm: Chan,
     s2mm_capacity: Option<usize>,
-    pending_out: Option<Vec<u8>>,
+    /// The core's output not yet taken by S2MM, one transfer (up to TLAST) each: it
+    /// stays in the core across a DMA reset.
+    pending_out: VecDeque<Vec<u8>>,
+    /// Output made by a register write (SOFT_RESET) is on the stream until then.
+    out_due: Option<Instant>,
     stalled_in: Option<Vec<u8>>,
     scheduled: Option<(Instant, Channel)>,
     core: Box<dyn CoreEmulator>,
@@ -387,6 +445,9 @@ impl fmt::Debug for CoreState {
 
 const LOG_CAP: usize = 4096;
 
+/// Model time for records a register write made to reach S2MM.
+const OUT_LATENCY: Duration = Duration::from_micros(100);
+
 impl CoreState {
     fn log(&mut self, device: Device, write: bool, offset: usize, value: u32) {
         if self.log.len() == LOG_CAP {
@@ -401,10 +462,17 @@ impl CoreState {
     }
 
     fn dma_reset(&mut self) {
+        if self.out_due.take().is_some() && self.s2mm_capacity.is_some() {
+            // The reset terminates the stream S2MM is taking (PG021): the beats it took
+            // are lost, the rest starts the next transfer.
+            if let Some(out) = self.pending_out.front_mut() {
+                let taken = (out.len() / 2) & !7;
+                out.drain(..taken);
+            }
+        }
         self.mm2s = Chan::reset();
         self.s2mm = Chan::reset();
         self.s2mm_capacity = None;
-        self.pending_out = None;
         self.stalled_in = None;
         self.scheduled = None;
     }
@@ -504,6 +572,10 @@ impl CoreState {
     /// Lets model time pass: a scheduled MM2S transfer happens once it is due, a stalled
     /// one once the core is ready.
     fn advance(&mut self, ddr: &Mutex<Ddr>) {
+        if self.out_due.is_some_and(|at| Instant::now() >= at) {
+            self.out_due = None;
+            self.deliver(ddr);
+        }
         if let Some((at, _)) = self.scheduled {
             if Instant::now() >= at {
                 self.scheduled = None;
@@ -517,11 +589,6 @@ impl CoreState {
     }
 
     fn run_mm2s(&mut self, ddr: &Mutex<Ddr>) {
-        if let Some((Channel::Mm2s, fault)) = self.dma_fault {
-            self.dma_fault = None;
-            self.mm2s.error(fault.bit());
-            return;
-        }
         let addr = self.mm2s.addr as u64 | (self.mm2s.addr_msb as u64) << 32;
         let len = self.mm2s.length as usize;
         let data = {
@@ -539,6 +606,16 @@ impl CoreState {
                 }
             }
         };
+        if let Some((Channel::Mm2s, fault)) = self.dma_fault {
+            // The error comes mid-transfer: the core has taken the first beats (fewer than
+            // the rows any corner needs) and its frame stays in flight, with no TLAST.
+            self.dma_fault = None;
+            if let Some(data) = data.filter(|_| self.core.ready()) {
+                self.core.feed(&data[..(data.len() / 2).min(64)]);
+            }
+            self.mm2s.error(fault.bit());
+            return;
+        }
         match data {
             None => self.mm2s.error(dbits::SR_DMA_DEC_ERR),
             Some(data) if self.core.ready() => self.feed(&data, ddr),
@@ -549,21 +626,42 @@ impl CoreState {
     fn feed(&mut self, data: &[u8], ddr: &Mutex<Ddr>) {
         self.mm2s.complete();
         if let Some(out) = self.core.stream(data) {
-            self.pending_out = Some(out);
+            self.queue_output(out, ddr);
+        }
+    }
+
+    fn queue_output(&mut self, out: Vec<u8>, ddr: &Mutex<Ddr>) {
+        if !out.is_empty() {
+            self.pending_out.push_back(out);
             self.deliver(ddr);
         }
     }
 
+    fn write_core(&mut self, off: usize, value: u32, ddr: &Mutex<Ddr>) {
+        self.core.write32(off as u32, value);
+        if let Some(out) = self.core.take_output() {
+            self.out_due = Some(Instant::now() + OUT_LATENCY);
+            self.queue_output(out, ddr);
+        }
+    }
+
     fn deliver(&mut self, ddr: &Mutex<Ddr>) {
-        let (Some(cap), Some(mut out)) = (self.s2mm_capacity, self.pending_out.take()) else {
+        let Some(cap) = self.s2mm_capacity.filter(|_| self.out_due.is_none()) else {
+            return;
+        };
+        if let Some((Channel::S2mm, fault)) = self.dma_fault {
+            // S2MM halts on the error without taking the stream: it stays in the core.
+            if !self.pending_out.is_empty() {
+                self.s2mm_capacity = None;
+                self.dma_fault = None;
+                self.s2mm.error(fault.bit());
+            }
+            return;
+        }
+        let Some(mut out) = self.pending_out.pop_front() else {
             return;
         };
         self.s2mm_capacity = None;
-        if let Some((Channel::S2mm, fault)) = self.dma_fault {
-            self.dma_fault = None;
-            self.s2mm.error(fault.bit());
-            return;
-        }
         if let Some(missing) = self.short.take() {
             out.truncate(out.len().saturating_sub(missing));
         }
@@ -739,7 +837,8 @@ impl DeviceModel {
                         mm2s: Chan::reset(),
                         s2mm: Chan::reset(),
                         s2mm_capacity: None,
-                        pending_out: None,
+                        pending_out: VecDeque::new(),
+                        out_due: None,
                         stalled_in: None,
                         scheduled: None,
                         core: make(i),
@@ -1010,7 +1109,7 @@ impl RegisterWindow for ModelWindow {
             st.log(self.device, true, offset, value);
             match self.device {
                 Device::Dma => st.write_dma(offset, value, ddr),
-                Device::Core => st.core.write32(offset as u32, value),
+                Device::Core => st.write_core(offset, value, ddr),
             }
         })
     }

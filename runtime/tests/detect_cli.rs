@@ -102,7 +102,10 @@ fn json_matches_the_model_and_csv_matches_json() {
     assert_eq!(corners.len(), 100);
     assert_eq!(v["overflow"], true);
     assert_eq!(v["frame"]["overflow"], true);
-    assert_eq!(v["frame"]["aborted"], false, "the field is there, and false");
+    assert_eq!(
+        v["frame"]["aborted"], false,
+        "the field is there, and false"
+    );
     assert_eq!(v["frame"]["detected"].as_u64(), Some(model.detected as u64));
     for (c, m) in corners.iter().zip(&model.corners) {
         assert_eq!(c["x"].as_f64().unwrap(), m.x_subpixel());
