@@ -17,8 +17,11 @@ fn cfg() -> Config {
 }
 
 /// Runs a good frame, injects `fault`, checks the error with `check`, then checks that
-/// two more frames are correct and the frame numbers carry on.
-fn fault_then_recover(mode: WaitMode, fault: Fault, check: impl Fn(&DriverError)) {
+/// two more frames are correct and the frame numbers carry on. The faulty frame has an
+/// end-of-frame record either way (the core finished it, or a SOFT_RESET closed it as
+/// ABORTED); `stale` is the number of transfers the core still held after the recovery
+/// (what S2MM could not take before its reset), drained and dropped by the driver.
+fn fault_then_recover(mode: WaitMode, fault: Fault, stale: u64, check: impl Fn(&DriverError)) {
     let mut opts = fast();
     opts.wait = mode;
     let (mut core, m) = one_core(opts, &cfg());
@@ -39,14 +42,24 @@ fn fault_then_recover(mode: WaitMode, fault: Fault, check: impl Fn(&DriverError)
         "{fault:?}: took {took:?}"
     );
     assert_eq!(core.stats().recoveries, 1, "{fault:?}: recovered once");
+    assert_eq!(
+        core.counters().frames,
+        2,
+        "{fault:?}: the faulty frame has its record"
+    );
+    assert_eq!(core.stats().stale_transfers, stale, "{fault:?}");
 
     // The next frames are correct. The counters are kept across a recovery, so the
     // frame number is FRAMES at the start (a frame the core finished counts).
     for _ in 0..2 {
         let frames = core.counters().frames;
-        let got = core.run_frame(&px).unwrap();
-        assert_eq!(got.corners, want(frames).corners, "{fault:?}");
-        assert_eq!(got.end.frame, frames, "{fault:?}");
+        let got = core.run_frame_report(&px).unwrap();
+        let want = want(frames);
+        assert_eq!(got.records.corners, want.corners, "{fault:?}");
+        assert_eq!(got.records.end.frame, frames, "{fault:?}");
+        assert_eq!(got.records.end.status, want.end.status, "{fault:?}");
+        assert_eq!(got.s2mm_bytes, want.bytes().len(), "{fault:?}");
+        assert!(!got.aborted, "{fault:?}");
     }
     assert!(m.violations().is_empty(), "{:?}", m.violations());
     drop(core);
@@ -55,18 +68,26 @@ fn fault_then_recover(mode: WaitMode, fault: Fault, check: impl Fn(&DriverError)
 
 fn dma_error(channel: Channel, fault: DmaFault) {
     for mode in [WaitMode::Interrupt, WaitMode::Poll] {
-        fault_then_recover(mode, Fault::DmaError { channel, fault }, |e| match e {
-            DriverError::Dma {
-                channel: c,
-                fault: f,
-                status,
-                ..
-            } => {
-                assert_eq!((*c, *f), (channel, fault), "{e}");
-                assert_ne!(status & fault.bit(), 0);
-            }
-            other => panic!("expected a DMA error, got {other}"),
-        });
+        // An S2MM error halts S2MM before it takes the frame's records: they wait in
+        // the core for the drain after the restart.
+        let stale = u64::from(channel == Channel::S2mm);
+        fault_then_recover(
+            mode,
+            Fault::DmaError { channel, fault },
+            stale,
+            |e| match e {
+                DriverError::Dma {
+                    channel: c,
+                    fault: f,
+                    status,
+                    ..
+                } => {
+                    assert_eq!((*c, *f), (channel, fault), "{e}");
+                    assert_ne!(status & fault.bit(), 0);
+                }
+                other => panic!("expected a DMA error, got {other}"),
+            },
+        );
     }
 }
 
@@ -95,7 +116,7 @@ fn dma_internal_error() {
 #[test]
 fn a_core_that_never_finishes_times_out() {
     for mode in [WaitMode::Interrupt, WaitMode::Poll] {
-        fault_then_recover(mode, Fault::CoreHang, |e| match e {
+        fault_then_recover(mode, Fault::CoreHang, 0, |e| match e {
             DriverError::Timeout {
                 core_status,
                 timeout,
@@ -117,6 +138,7 @@ fn a_short_s2mm_transfer_is_rejected_by_the_decoder() {
             Fault::ShortS2mm {
                 missing_bytes: missing,
             },
+            0,
             |e| match e {
                 DriverError::Records { source, bytes, .. } => {
                     assert_ne!(bytes % 16 == 0, want == "Length");
