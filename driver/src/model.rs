@@ -113,8 +113,9 @@ pub struct SimCore<E = SimEngine> {
     overflow_next: bool,
     /// The frame in flight (BUSY): beats accepted, and whether its TLAST is still to come.
     in_flight: Option<(usize, bool)>,
-    /// A SOFT_RESET with ENABLE set: the rest of the input transfer is dropped.
-    drop_next: bool,
+    /// After a SOFT_RESET with ENABLE set, the rest of the input transfer is dropped up
+    /// to its TLAST, then the ABORTED record goes out: the beats of the frame so far.
+    drop_next: Option<usize>,
     out: Option<Vec<u8>>,
 }
 
@@ -137,7 +138,7 @@ impl<E: FrameEngine> SimCore<E> {
             hang_next: false,
             overflow_next: false,
             in_flight: None,
-            drop_next: false,
+            drop_next: None,
             out: None,
         }
     }
@@ -148,6 +149,27 @@ impl<E: FrameEngine> SimCore<E> {
 
     fn set(&mut self, off: u32, v: u32) {
         self.regs[(off / 4) as usize] = v;
+    }
+
+    /// Closes the frame in flight with an ABORTED end-of-frame record (it made no corner
+    /// records here) and returns its bytes.
+    fn close_aborted(&mut self, beats: usize) -> Vec<u8> {
+        let frame = self.get(hoff::FRAMES);
+        let end = harrier_sim::record::EndOfFrame {
+            frame,
+            corners: 0,
+            cycles: beats as u32,
+            status: flags::ABORTED,
+        };
+        self.set(hoff::FRAMES, frame.wrapping_add(1));
+        self.set(hoff::CORNERS, 0);
+        self.set(hoff::DETECTED, 0);
+        self.set(hoff::CYCLES, end.cycles);
+        self.set(
+            hoff::STATUS,
+            hbits::STATUS_DONE | ((flags::ABORTED as u32) << hbits::STATUS_FLAGS_SHIFT),
+        );
+        end.encode().to_vec()
     }
 
     /// The configuration a frame starting now latches.
@@ -181,23 +203,11 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
                 // Between frames nothing happens; a frame in flight is closed by an ABORTED
                 // end-of-frame record (SPEC.md §6; it made no corner records here).
                 if let Some((beats, open)) = self.in_flight.take() {
-                    self.drop_next = open && value & hbits::CONTROL_ENABLE != 0;
-                    let frame = self.get(hoff::FRAMES);
-                    let end = harrier_sim::record::EndOfFrame {
-                        frame,
-                        corners: 0,
-                        cycles: beats as u32,
-                        status: flags::ABORTED,
-                    };
-                    self.set(hoff::FRAMES, frame.wrapping_add(1));
-                    self.set(hoff::CORNERS, 0);
-                    self.set(hoff::DETECTED, 0);
-                    self.set(hoff::CYCLES, end.cycles);
-                    self.set(
-                        hoff::STATUS,
-                        hbits::STATUS_DONE | ((flags::ABORTED as u32) << hbits::STATUS_FLAGS_SHIFT),
-                    );
-                    self.out = Some(end.encode().to_vec());
+                    if open && value & hbits::CONTROL_ENABLE != 0 {
+                        self.drop_next = Some(beats);
+                    } else {
+                        self.out = Some(self.close_aborted(beats));
+                    }
                 }
             }
             if value & hbits::CONTROL_CLEAR_COUNTERS != 0 {
@@ -222,8 +232,8 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
     }
 
     fn stream(&mut self, data: &[u8]) -> Option<Vec<u8>> {
-        if std::mem::take(&mut self.drop_next) {
-            return Some(Vec::new());
+        if let Some(beats) = self.drop_next.take() {
+            return Some(self.close_aborted(beats + data.len()));
         }
         let mut cfg = self.latched_config();
         let frame = self.get(hoff::FRAMES);
@@ -259,7 +269,8 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
     }
 
     fn feed(&mut self, data: &[u8]) {
-        if std::mem::take(&mut self.drop_next) {
+        if let Some(beats) = &mut self.drop_next {
+            *beats += data.len();
             return;
         }
         let st = self.get(hoff::STATUS) | hbits::STATUS_BUSY;

@@ -15,6 +15,8 @@ enum Req {
     Read(u32),
     Write(u32, u32),
     Stream(Vec<u8>),
+    Feed(Vec<u8>),
+    TakeOutput,
     Irq,
     Stop,
 }
@@ -54,14 +56,32 @@ impl RtlEmulator {
                         return;
                     }
                 };
+                // What m_axis sent outside a stream: the records a SOFT_RESET closed.
+                let mut held: Option<Vec<u8>> = None;
                 while let Ok(req) = req_rx.recv() {
                     let resp = match req {
                         // A bus error would be an RTL bug; the model reads it as 0.
                         Req::Read(off) => Resp::Value(core.read_reg(off).unwrap_or(0)),
                         Req::Write(off, v) => {
+                            let soft = off == offset::CONTROL && v & bits::CONTROL_SOFT_RESET != 0;
+                            let busy = soft
+                                && core.read_reg(offset::STATUS).unwrap_or(0) & bits::STATUS_BUSY
+                                    != 0;
                             let _ = core.write_reg(off, v);
+                            // The RTL decides what comes out (an ABORTED end-of-frame record
+                            // behind the queued records); m_axis is taken up to its TLAST.
+                            if busy {
+                                held = core.read_output().ok();
+                            }
                             Resp::Done
                         }
+                        // A transfer cut before TLAST. feed_beats drops what m_axis sends
+                        // meanwhile: the model feeds fewer beats than any corner needs.
+                        Req::Feed(data) => {
+                            let _ = core.feed_beats(&data, false);
+                            Resp::Done
+                        }
+                        Req::TakeOutput => Resp::Output(held.take()),
                         // No output within the bridge's cycle budget: the core never
                         // finishes this frame (as far as the DMA can tell).
                         Req::Stream(data) => {
@@ -120,6 +140,17 @@ impl CoreEmulator for RtlEmulator {
         match self.ask(Req::Stream(data.to_vec())) {
             Resp::Output(o) => o,
             _ => unreachable!("a stream answers its output"),
+        }
+    }
+
+    fn feed(&mut self, data: &[u8]) {
+        self.ask(Req::Feed(data.to_vec()));
+    }
+
+    fn take_output(&mut self) -> Option<Vec<u8>> {
+        match self.ask(Req::TakeOutput) {
+            Resp::Output(o) => o,
+            _ => unreachable!("a take answers its output"),
         }
     }
 
