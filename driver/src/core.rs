@@ -259,6 +259,7 @@ impl Core {
         self.check_poison()?;
         self.quiesce()?;
         self.hw.harris.clear_counters();
+        self.hw.mark = 0;
         self.restart()
     }
 
@@ -531,10 +532,18 @@ impl Core {
 }
 
 impl Drop for Core {
-    /// Leaves the hardware quiet: the core disabled with its interrupt off, the DMA soft
+    /// Leaves the hardware quiet: anything the core still holds for S2MM drained, the core
+    /// disabled with its interrupt off, the DMA soft
     /// reset (clearing RS alone leaves an armed S2MM undefined, PG021), then halted. The
     /// devices are then unmapped and unlocked as their handles drop.
     fn drop(&mut self) {
+        // A failed recovery may have left records in the core: drain them, so that the
+        // next opener's first transfer is its own.
+        if self.hw.owed && self.poisoned.is_none() {
+            if let Err(e) = self.recover() {
+                log::warn!("{}: drain at close: {e}", self.name);
+            }
+        }
         self.hw.harris.disable();
         if let Err(e) = self.hw.dma.reset(self.hw.options.reset_timeout) {
             log::error!(
