@@ -157,14 +157,15 @@ module harris_core #(
     reg  [1:0]  state;
     reg  [15:0] w, h, k;
     reg  [15:0] wm1, hm1, hp1;    // w - 1, h - 1, h + 1: equality tests only on the slot path
-    reg         feeding, room;    // y < h; the FIFO has room (registered, so that ce is one
-                                  // level of logic from registers)
+    reg         feeding, room;    // y < h and the input has not ended early (the rest is
+                                  // padding); the FIFO has room (registered, so that ce is
+                                  // one LUT from registers)
     reg  [31:0] thr, maxc, frame_no;
     reg  [15:0] x, y;             // next slot
-    reg         pad, dropping, fin_issued, eof_seen;
+    reg         dropping, fin_issued, eof_seen;
     reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
     reg  [31:0] emitted, detected, cyc;
-    reg  [FAW:0] fifo_count;
+    wire [FAW:0] fifo_count;      // records pushed (written or about to be) and not popped
 
     localparam [FAW:0] FIFO_FULL = FIFO_DEPTH[FAW:0];
     localparam [15:0] MAX_W16 = MAX_WIDTH[15:0];
@@ -172,17 +173,17 @@ module harris_core #(
     // room: one cycle old, so one fewer free entry (only output backpressure notices)
     localparam integer FIFO_ROOM_I = FIFO_DEPTH - 3;
     localparam [FAW:0] FIFO_ROOM = FIFO_ROOM_I[FAW:0];
-    wire src_ok     = feeding ? (pad || in_valid) : 1'b1;
+    wire src_ok     = !feeding || in_valid;
     wire ce /*verilator public_flat_rd*/;
     assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
-    wire take       = ce && feeding && !pad;
+    wire take       = ce && feeding;
     wire row_end    = x == wm1;
     wire last_pix   = row_end && (y == hm1);
     wire drop_take  = dropping && in_valid;
     assign in_ready = take || drop_take || (state == S_BAD);
 
     wire fin_slot = (x == 16'd0) && (y == hp1) && !fin_issued;
-    wire [7:0] pix = (feeding && !pad) ? in_data : 8'd0;
+    wire [7:0] pix = feeding ? in_data : 8'd0;
     wire [TAG_W-1:0] tag0 = {!fin_issued, fin_slot, y, x};
 
     wire bad_cfg = (cfg_width < 16'd16) || (cfg_width > MAX_W16) || (cfg_height < 16'd16)
@@ -231,7 +232,7 @@ module harris_core #(
     );
     wire signed [15:0] off_x, off_y;
     harris_fit fit (
-        .clk(clk), .ce(ce), .win(n_win), .corner(n_corner && tag5[33]),
+        .clk(clk), .rst(crst), .ce(ce), .win(n_win), .corner(n_corner && tag5[33]),
         .off_x(off_x), .off_y(off_y)
     );
     localparam integer FIT_LATENCY = 23;  // harris_fit's stages
@@ -262,15 +263,14 @@ module harris_core #(
     wire push_corner = ce && r_corner && (emitted < maxc);
     wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_FULL);
     // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
-    wire in_open     = (state == S_BAD) || (state == S_RUN && ((feeding && !pad) || dropping));
+    wire in_open     = (state == S_BAD) || (state == S_RUN && (feeding || dropping));
     wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
     wire abort_drop  = in_open && !(in_valid && in_last && in_ready) && ctrl_enable;
 
     always @(posedge clk) begin
         if (rst) begin
             state      <= S_IDLE;
-            pad        <= 1'b0;
-            dropping   <= 1'b0;
+                dropping   <= 1'b0;
             fin_issued <= 1'b0;
             eof_seen   <= 1'b0;
             x          <= 16'd0;
@@ -286,8 +286,6 @@ module harris_core #(
             maxc       <= 32'd0;
             frame_no   <= 32'd0;
             fflags     <= 5'd0;
-            emitted    <= 32'd0;
-            detected   <= 32'd0;
             cyc        <= 32'd0;
         end else begin
             if (state != S_IDLE) cyc <= cyc + 32'd1;
@@ -305,12 +303,9 @@ module harris_core #(
                     frame_no   <= cnt_frames;
                     x          <= 16'd0;
                     y          <= 16'd0;
-                    pad        <= 1'b0;
-                    dropping   <= 1'b0;
+                                dropping   <= 1'b0;
                     fin_issued <= 1'b0;
                     eof_seen   <= 1'b0;
-                    emitted    <= 32'd0;
-                    detected   <= 32'd0;
                     cyc        <= 32'd0;
                     fflags     <= bad_cfg ? 5'b01000 : 5'b00000;
                     state      <= bad_cfg ? S_BAD : S_RUN;
@@ -330,15 +325,13 @@ module harris_core #(
                         end
                         if (fin_slot) fin_issued <= 1'b1;
                         if (take && in_last && !last_pix) begin
-                            pad       <= 1'b1;
+                            feeding   <= 1'b0;  // the rest of the frame is padding
                             fflags[1] <= 1'b1;  // SHORT_FRAME
                         end
                         if (take && !in_last && last_pix) begin
                             dropping  <= 1'b1;
                             fflags[2] <= 1'b1;  // LONG_FRAME
                         end
-                        if (r_corner) detected <= detected + 32'd1;
-                        if (push_corner) emitted <= emitted + 32'd1;
                         if (r_fin) eof_seen <= 1'b1;
                     end
                     if (drop_take && in_last) dropping <= 1'b0;
@@ -351,6 +344,19 @@ module harris_core #(
                 dropping  <= abort_drop;
                 fflags[4] <= 1'b1;  // ABORTED
             end
+        end
+    end
+
+    // the frame's corner counts, apart from the state machine so that their enables are
+    // one LUT after ce (ce implies S_RUN)
+    wire start = (state == S_IDLE) && ctrl_enable && in_valid;
+    always @(posedge clk) begin
+        if (rst || start) begin
+            emitted  <= 32'd0;
+            detected <= 32'd0;
+        end else begin
+            if (ce && r_corner) detected <= detected + 32'd1;
+            if (push_corner) emitted <= emitted + 32'd1;
         end
     end
 
@@ -382,32 +388,34 @@ module harris_core #(
     wire unused_k = &{1'b0, k[15:14], fflags[0]};
 
     // ------------------------------------------------------------------ record FIFO
+    // push comes late in the cycle (it follows ce, which has thousands of loads), so it only
+    // enables the write and the write pointer: the count is the difference of the pointers
     reg  [128:0] fifo_mem [0:FIFO_DEPTH-1];
-    reg  [FAW-1:0] wr_ptr, rd_ptr;
+    reg  [FAW:0] wr_ptr, rd_ptr;
     wire push = push_corner || push_eof;
     wire [128:0] push_word = push_eof ? {1'b1, eof_rec} : {1'b0, corner_rec};
-    wire [128:0] head = fifo_mem[rd_ptr];
+    wire [128:0] head = fifo_mem[rd_ptr[FAW-1:0]];
+    assign fifo_count = wr_ptr - rd_ptr;
+    wire readable = wr_ptr != rd_ptr;
 
     reg         out_valid, out_last, hi_valid, hi_last;
     reg  [63:0] out_data, hi_data;
     wire out_free = !out_valid || m_axis_tready;
-    wire pop = out_free && !hi_valid && (fifo_count != 0);
+    wire pop = out_free && !hi_valid && readable;
 
     always @(posedge clk) begin
-        if (push) fifo_mem[wr_ptr] <= push_word;
+        if (push) fifo_mem[wr_ptr[FAW-1:0]] <= push_word;
     end
     always @(posedge clk) begin
         if (rst) begin
-            wr_ptr     <= {FAW{1'b0}};
-            rd_ptr     <= {FAW{1'b0}};
-            fifo_count <= {(FAW+1){1'b0}};
+            wr_ptr     <= {(FAW+1){1'b0}};
+            rd_ptr     <= {(FAW+1){1'b0}};
             room       <= 1'b1;
             out_valid  <= 1'b0;
             hi_valid   <= 1'b0;
         end else begin
             if (push) wr_ptr <= wr_ptr + 1'b1;
             if (pop) rd_ptr <= rd_ptr + 1'b1;
-            fifo_count <= fifo_count + {{FAW{1'b0}}, push} - {{FAW{1'b0}}, pop};
             room       <= fifo_count <= FIFO_ROOM;
             if (out_free) begin
                 if (hi_valid) begin
@@ -415,7 +423,7 @@ module harris_core #(
                     out_last  <= hi_last;
                     out_valid <= 1'b1;
                     hi_valid  <= 1'b0;
-                end else if (fifo_count != 0) begin
+                end else if (readable) begin
                     out_data  <= head[63:0];
                     out_last  <= 1'b0;
                     out_valid <= 1'b1;

@@ -14,6 +14,7 @@
 // and a P register.
 module harris_fit (
     input  wire                clk,
+    input  wire                rst,   // clears the corner flag that selects the divider's input
     input  wire                ce,
     input  wire [9*32-1:0]     win,   // f(u, v), index (v+1)*3 + (u+1), 32 bits each, signed
     input  wire                corner,  // this slot's window is a corner's (>= 3 slots apart)
@@ -30,6 +31,9 @@ module harris_fit (
     // ---- stage 0: clamp from below at -f0; bitlen(f0) of each byte
     wire signed [31:0] f0 = $signed(win[4*32 +: 32]);  // f(0, 0)
     wire signed [31:0] nf0 = -f0;
+    // w > -f0 as w > ~f0 (= -f0 - 1): the compare does not wait for the negation; equal
+    // for every f0 but -2^31, and a corner's f0 is above the threshold (>= 0)
+    wire signed [31:0] nf0m1 = ~f0;
     wire        [31:0] fpos = f0[31] ? 32'd0 : f0;
     reg  signed [31:0] h [0:8];
     reg  [3:0]         blb [0:3];  // bitlen of byte j of f0 (0 ..= 8)
@@ -45,7 +49,7 @@ module harris_fit (
     always @(posedge clk) begin
         if (ce) begin
             for (i = 0; i < 9; i = i + 1)
-                h[i] <= ($signed(win[i*32 +: 32]) > nf0 || i == 4) ? $signed(win[i*32 +: 32]) : nf0;
+                h[i] <= ($signed(win[i*32 +: 32]) > nf0m1 || i == 4) ? $signed(win[i*32 +: 32]) : nf0;
             for (i = 0; i < 4; i = i + 1) blb[i] <= bitlen8(fpos[i*8 +: 8]);
         end
     end
@@ -188,11 +192,15 @@ module harris_fit (
     always @(posedge clk) begin
         if (ce) begin
             cf      <= {cf[9:0], corner};
-            cf11    <= cf[10];
             num_y11 <= num_y;
             den11   <= den;
             zero11  <= !dxpos10;
         end
+    end
+    // cf11 a flip-flop with a reset, not the end of cf's SRL: it selects 90 bits
+    always @(posedge clk) begin
+        if (rst) cf11 <= 1'b0;
+        else if (ce) cf11 <= cf[10];
     end
     wire signed [44:0] d_num = cf11 ? num_y11 : num_x;
     wire signed [44:0] d_den = cf11 ? den11 : den;

@@ -167,7 +167,10 @@ module harris_nms #(
     endgenerate
 
     // centre row at stage 9: s 6 slots behind stage 5, L 7..8, Rt 4..5; the centre
-    pipe_shift #(.WIDTH(32), .DEPTH(6)) tag_d8 (.clk(clk), .ce(ce), .din(tag2), .dout(tag8));
+    // a pipe_delay, so that tag8 leaves a flip-flop (it starts two carry chains)
+    pipe_delay #(.WIDTH(32), .DEPTH(6), .RST_BITS(0)) tag_d8 (
+        .clk(clk), .rst(rst), .ce(ce), .din(tag2), .dout(tag8)
+    );
     localparam integer LIM_I = MARGIN + 1;
     localparam signed [17:0] OFF18 = OFFSET[17:0];
     localparam signed [17:0] LIM18 = LIM_I[17:0];

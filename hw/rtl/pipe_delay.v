@@ -5,8 +5,9 @@
 // pipe_delay: a clock-enabled shift register that carries side information (pixel
 // position tags, valid flags, record payloads) alongside a datapath of fixed latency, so
 // every stage of the Harris pipeline stays aligned with the slot it belongs to.
-// Only the top RST_BITS bits (the control bits: live, fin, valid) are reset; the others
-// are payload, left without reset so that the delay maps to SRL16E/SRLC32E.
+// Only the top RST_BITS bits (the control bits: live, fin, valid) are reset in every stage;
+// the others are payload, left without reset so that the delay maps to SRL16E/SRLC32E,
+// except the last stage, a reset flip-flop so that dout leaves a register, not an SRL.
 module pipe_delay #(
     parameter integer WIDTH    = 8,     // bits carried; >= 1
     parameter integer DEPTH    = 1,     // latency in enabled cycles; >= 1
@@ -25,11 +26,10 @@ module pipe_delay #(
         end
     end
 
-    integer i;
-    wire unused_rst = rst;  // with RST_BITS = 0 nothing is reset
     generate
         if (RST_BITS > 0) begin : g_ctrl
             reg [RST_BITS-1:0] c [0:DEPTH-1];
+            integer i;
             always @(posedge clk) begin
                 if (rst) begin
                     for (i = 0; i < DEPTH; i = i + 1) c[i] <= {RST_BITS{1'b0}};
@@ -41,15 +41,30 @@ module pipe_delay #(
             assign dout[WIDTH-1 -: RST_BITS] = c[DEPTH-1];
         end
         if (RST_BITS < WIDTH) begin : g_pay
+            // stages 1 .. DEPTH-1 in shift registers; the last one a flip-flop with a reset,
+            // which Yosys does not fold into the SRL: an SRL's clock-to-out (1.47 ns against
+            // a flip-flop's 0.30) would otherwise start the logic that reads dout
             localparam integer PW = WIDTH - RST_BITS;
-            reg [PW-1:0] p [0:DEPTH-1];
-            always @(posedge clk) begin
-                if (ce) begin
-                    p[0] <= din[PW-1:0];
-                    for (i = 1; i < DEPTH; i = i + 1) p[i] <= p[i-1];
+            wire [PW-1:0] last_in;
+            if (DEPTH > 1) begin : g_srl
+                reg [PW-1:0] p [0:DEPTH-2];
+                integer i;
+                always @(posedge clk) begin
+                    if (ce) begin
+                        p[0] <= din[PW-1:0];
+                        for (i = 1; i < DEPTH - 1; i = i + 1) p[i] <= p[i-1];
+                    end
                 end
+                assign last_in = p[DEPTH-2];
+            end else begin : g_one
+                assign last_in = din[PW-1:0];
             end
-            assign dout[PW-1:0] = p[DEPTH-1];
+            reg [PW-1:0] q;
+            always @(posedge clk) begin
+                if (rst) q <= {PW{1'b0}};
+                else if (ce) q <= last_in;
+            end
+            assign dout[PW-1:0] = q;
         end
     endgenerate
 endmodule

@@ -11,7 +11,8 @@ module tb_harris_fit;
     wire signed [15:0] ox, oy;
     integer exp_x, exp_y, errs, n;
     reg corner = 1'b0;
-    harris_fit dut (.clk(clk), .ce(1'b1), .win(win), .corner(corner), .off_x(ox), .off_y(oy));
+    reg rst = 1'b1;
+    harris_fit dut (.clk(clk), .rst(rst), .ce(1'b1), .win(win), .corner(corner), .off_x(ox), .off_y(oy));
 
     task check;
         begin
@@ -32,7 +33,9 @@ module tb_harris_fit;
         errs = 0;
         n = 0;
         win = 288'd0;
-        repeat (12) @(posedge clk);  // no corner flags in the pipeline yet
+        @(posedge clk);
+        #1 rst = 1'b0;
+        repeat (11) @(posedge clk);  // no corner flags in the pipeline yet
         #1;
 `include "cases.vh"
         if (errs == 0) $display("tb_harris_fit: PASS (%0d cases)", n);
