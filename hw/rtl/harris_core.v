@@ -165,9 +165,9 @@ module harris_core #(
     reg         dropping, fin_issued, eof_seen;
     reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
     reg  [31:0] emitted, detected, cyc;
-    wire [FAW:0] fifo_count;      // records pushed (written or about to be) and not popped
+    wire [FAW:0] fifo_count;      // records pushed and not popped
+    wire         fifo_full;       // fifo_count == FIFO_DEPTH
 
-    localparam [FAW:0] FIFO_FULL = FIFO_DEPTH[FAW:0];
     localparam [15:0] MAX_W16 = MAX_WIDTH[15:0];
     localparam [15:0] MAX_H16 = MAX_HEIGHT[15:0];
     // room: one cycle old, so one fewer free entry (only output backpressure notices)
@@ -260,8 +260,9 @@ module harris_core #(
     wire [15:0]  eof_status = {11'd0, fflags[4:1], overflow};
     wire [127:0] eof_rec    = {8'hEF, 8'd1, eof_status, eof_cycles, emitted, frame_no};
 
-    wire push_corner = ce && r_corner && (emitted < maxc);
-    wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_FULL);
+    wire can_emit    = emitted < maxc;
+    wire push_corner = ce && r_corner && can_emit;
+    wire push_eof    = (state == S_RUN) && eof_seen && !dropping && !fifo_full;
     // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
     wire in_open     = (state == S_BAD) || (state == S_RUN && (feeding || dropping));
     wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
@@ -347,16 +348,15 @@ module harris_core #(
         end
     end
 
-    // the frame's corner counts, apart from the state machine so that their enables are
-    // one LUT after ce (ce implies S_RUN)
-    wire start = (state == S_IDLE) && ctrl_enable && in_valid;
+    // the frame's corner counts, apart from the state machine so that their enable is one
+    // LUT after ce; cleared with the end-of-frame record (ce is low then), ready for the next
     always @(posedge clk) begin
-        if (rst || start) begin
+        if (rst || push_eof) begin
             emitted  <= 32'd0;
             detected <= 32'd0;
-        end else begin
-            if (ce && r_corner) detected <= detected + 32'd1;
-            if (push_corner) emitted <= emitted + 32'd1;
+        end else if (ce && r_corner) begin
+            detected <= detected + 32'd1;
+            emitted  <= emitted + {31'd0, can_emit};
         end
     end
 
@@ -396,6 +396,8 @@ module harris_core #(
     wire [128:0] push_word = push_eof ? {1'b1, eof_rec} : {1'b0, corner_rec};
     wire [128:0] head = fifo_mem[rd_ptr[FAW-1:0]];
     assign fifo_count = wr_ptr - rd_ptr;
+    // full (count = FIFO_DEPTH) without the subtraction: the pointers differ in the top bit only
+    assign fifo_full = (wr_ptr ^ rd_ptr) == {1'b1, {FAW{1'b0}}};
     wire readable = wr_ptr != rd_ptr;
 
     reg         out_valid, out_last, hi_valid, hi_last;
