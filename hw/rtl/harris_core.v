@@ -165,9 +165,9 @@ module harris_core #(
     reg         dropping, fin_issued, eof_seen;
     reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
     reg  [31:0] emitted, detected, cyc;
-    wire [FAW:0] fifo_count;      // records pushed and not popped
-    wire         fifo_full;       // fifo_count == FIFO_DEPTH
+    reg  [FAW:0] fifo_count;
 
+    localparam [FAW:0] FIFO_FULL = FIFO_DEPTH[FAW:0];
     localparam [15:0] MAX_W16 = MAX_WIDTH[15:0];
     localparam [15:0] MAX_H16 = MAX_HEIGHT[15:0];
     // room: one cycle old, so one fewer free entry (only output backpressure notices)
@@ -260,9 +260,8 @@ module harris_core #(
     wire [15:0]  eof_status = {11'd0, fflags[4:1], overflow};
     wire [127:0] eof_rec    = {8'hEF, 8'd1, eof_status, eof_cycles, emitted, frame_no};
 
-    wire can_emit    = emitted < maxc;
-    wire push_corner = ce && r_corner && can_emit;
-    wire push_eof    = (state == S_RUN) && eof_seen && !dropping && !fifo_full;
+    wire push_corner = ce && r_corner && (emitted < maxc);
+    wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_FULL);
     // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
     wire in_open     = (state == S_BAD) || (state == S_RUN && (feeding || dropping));
     wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
@@ -287,6 +286,8 @@ module harris_core #(
             maxc       <= 32'd0;
             frame_no   <= 32'd0;
             fflags     <= 5'd0;
+            emitted    <= 32'd0;
+            detected   <= 32'd0;
             cyc        <= 32'd0;
         end else begin
             if (state != S_IDLE) cyc <= cyc + 32'd1;
@@ -307,6 +308,8 @@ module harris_core #(
                                 dropping   <= 1'b0;
                     fin_issued <= 1'b0;
                     eof_seen   <= 1'b0;
+                    emitted    <= 32'd0;
+                    detected   <= 32'd0;
                     cyc        <= 32'd0;
                     fflags     <= bad_cfg ? 5'b01000 : 5'b00000;
                     state      <= bad_cfg ? S_BAD : S_RUN;
@@ -333,6 +336,8 @@ module harris_core #(
                             dropping  <= 1'b1;
                             fflags[2] <= 1'b1;  // LONG_FRAME
                         end
+                        if (r_corner) detected <= detected + 32'd1;
+                        if (push_corner) emitted <= emitted + 32'd1;
                         if (r_fin) eof_seen <= 1'b1;
                     end
                     if (drop_take && in_last) dropping <= 1'b0;
@@ -345,18 +350,6 @@ module harris_core #(
                 dropping  <= abort_drop;
                 fflags[4] <= 1'b1;  // ABORTED
             end
-        end
-    end
-
-    // the frame's corner counts, apart from the state machine so that their enable is one
-    // LUT after ce; cleared with the end-of-frame record (ce is low then), ready for the next
-    always @(posedge clk) begin
-        if (rst || push_eof) begin
-            emitted  <= 32'd0;
-            detected <= 32'd0;
-        end else if (ce && r_corner) begin
-            detected <= detected + 32'd1;
-            emitted  <= emitted + {31'd0, can_emit};
         end
     end
 
@@ -388,36 +381,32 @@ module harris_core #(
     wire unused_k = &{1'b0, k[15:14], fflags[0]};
 
     // ------------------------------------------------------------------ record FIFO
-    // push comes late in the cycle (it follows ce, which has thousands of loads), so it only
-    // enables the write and the write pointer: the count is the difference of the pointers
     reg  [128:0] fifo_mem [0:FIFO_DEPTH-1];
-    reg  [FAW:0] wr_ptr, rd_ptr;
+    reg  [FAW-1:0] wr_ptr, rd_ptr;
     wire push = push_corner || push_eof;
     wire [128:0] push_word = push_eof ? {1'b1, eof_rec} : {1'b0, corner_rec};
-    wire [128:0] head = fifo_mem[rd_ptr[FAW-1:0]];
-    assign fifo_count = wr_ptr - rd_ptr;
-    // full (count = FIFO_DEPTH) without the subtraction: the pointers differ in the top bit only
-    assign fifo_full = (wr_ptr ^ rd_ptr) == {1'b1, {FAW{1'b0}}};
-    wire readable = wr_ptr != rd_ptr;
+    wire [128:0] head = fifo_mem[rd_ptr];
 
     reg         out_valid, out_last, hi_valid, hi_last;
     reg  [63:0] out_data, hi_data;
     wire out_free = !out_valid || m_axis_tready;
-    wire pop = out_free && !hi_valid && readable;
+    wire pop = out_free && !hi_valid && (fifo_count != 0);
 
     always @(posedge clk) begin
-        if (push) fifo_mem[wr_ptr[FAW-1:0]] <= push_word;
+        if (push) fifo_mem[wr_ptr] <= push_word;
     end
     always @(posedge clk) begin
         if (rst) begin
-            wr_ptr     <= {(FAW+1){1'b0}};
-            rd_ptr     <= {(FAW+1){1'b0}};
+            wr_ptr     <= {FAW{1'b0}};
+            rd_ptr     <= {FAW{1'b0}};
+            fifo_count <= {(FAW+1){1'b0}};
             room       <= 1'b1;
             out_valid  <= 1'b0;
             hi_valid   <= 1'b0;
         end else begin
             if (push) wr_ptr <= wr_ptr + 1'b1;
             if (pop) rd_ptr <= rd_ptr + 1'b1;
+            fifo_count <= fifo_count + {{FAW{1'b0}}, push} - {{FAW{1'b0}}, pop};
             room       <= fifo_count <= FIFO_ROOM;
             if (out_free) begin
                 if (hi_valid) begin
@@ -425,7 +414,7 @@ module harris_core #(
                     out_last  <= hi_last;
                     out_valid <= 1'b1;
                     hi_valid  <= 1'b0;
-                end else if (readable) begin
+                end else if (fifo_count != 0) begin
                     out_data  <= head[63:0];
                     out_last  <= 1'b0;
                     out_valid <= 1'b1;
