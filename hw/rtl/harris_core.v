@@ -386,6 +386,8 @@ module harris_core #(
     wire push = push_corner || push_eof;
     wire [128:0] push_word = push_eof ? {1'b1, eof_rec} : {1'b0, corner_rec};
     wire [128:0] head = fifo_mem[rd_ptr];
+    wire [FAW:0] fifo_inc = fifo_count + 1'b1;
+    wire [FAW:0] fifo_dec = fifo_count - 1'b1;
 
     reg         out_valid, out_last, hi_valid, hi_last;
     reg  [63:0] out_data, hi_data;
@@ -406,7 +408,9 @@ module harris_core #(
         end else begin
             if (push) wr_ptr <= wr_ptr + 1'b1;
             if (pop) rd_ptr <= rd_ptr + 1'b1;
-            fifo_count <= fifo_count + {{FAW{1'b0}}, push} - {{FAW{1'b0}}, pop};
+            // count +- 1 are formed from the register, so that push and pop only select
+            if (push && !pop) fifo_count <= fifo_inc;
+            if (pop && !push) fifo_count <= fifo_dec;
             room       <= fifo_count <= FIFO_ROOM;
             if (out_free) begin
                 if (hi_valid) begin
