@@ -157,11 +157,12 @@ module harris_core #(
     reg  [1:0]  state;
     reg  [15:0] w, h, k;
     reg  [15:0] wm1, hm1, hp1;    // w - 1, h - 1, h + 1: equality tests only on the slot path
-    reg         feeding, room;    // y < h; the FIFO has room (registered, so that ce is one
-                                  // level of logic from registers)
+    reg         feeding, room;    // y < h and the input has not ended early (the rest is
+                                  // padding); the FIFO has room (registered, so that ce is
+                                  // one LUT from registers)
     reg  [31:0] thr, maxc, frame_no;
     reg  [15:0] x, y;             // next slot
-    reg         pad, dropping, fin_issued, eof_seen;
+    reg         dropping, fin_issued, eof_seen;
     reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
     reg  [31:0] emitted, detected, cyc;
     reg  [FAW:0] fifo_count;
@@ -172,17 +173,17 @@ module harris_core #(
     // room: one cycle old, so one fewer free entry (only output backpressure notices)
     localparam integer FIFO_ROOM_I = FIFO_DEPTH - 3;
     localparam [FAW:0] FIFO_ROOM = FIFO_ROOM_I[FAW:0];
-    wire src_ok     = feeding ? (pad || in_valid) : 1'b1;
+    wire src_ok     = !feeding || in_valid;
     wire ce /*verilator public_flat_rd*/;
     assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
-    wire take       = ce && feeding && !pad;
+    wire take       = ce && feeding;
     wire row_end    = x == wm1;
     wire last_pix   = row_end && (y == hm1);
     wire drop_take  = dropping && in_valid;
     assign in_ready = take || drop_take || (state == S_BAD);
 
     wire fin_slot = (x == 16'd0) && (y == hp1) && !fin_issued;
-    wire [7:0] pix = (feeding && !pad) ? in_data : 8'd0;
+    wire [7:0] pix = feeding ? in_data : 8'd0;
     wire [TAG_W-1:0] tag0 = {!fin_issued, fin_slot, y, x};
 
     wire bad_cfg = (cfg_width < 16'd16) || (cfg_width > MAX_W16) || (cfg_height < 16'd16)
@@ -231,7 +232,7 @@ module harris_core #(
     );
     wire signed [15:0] off_x, off_y;
     harris_fit fit (
-        .clk(clk), .ce(ce), .win(n_win), .corner(n_corner && tag5[33]),
+        .clk(clk), .rst(crst), .ce(ce), .win(n_win), .corner(n_corner && tag5[33]),
         .off_x(off_x), .off_y(off_y)
     );
     localparam integer FIT_LATENCY = 23;  // harris_fit's stages
@@ -262,15 +263,14 @@ module harris_core #(
     wire push_corner = ce && r_corner && (emitted < maxc);
     wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_FULL);
     // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
-    wire in_open     = (state == S_BAD) || (state == S_RUN && ((feeding && !pad) || dropping));
+    wire in_open     = (state == S_BAD) || (state == S_RUN && (feeding || dropping));
     wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
     wire abort_drop  = in_open && !(in_valid && in_last && in_ready) && ctrl_enable;
 
     always @(posedge clk) begin
         if (rst) begin
             state      <= S_IDLE;
-            pad        <= 1'b0;
-            dropping   <= 1'b0;
+                dropping   <= 1'b0;
             fin_issued <= 1'b0;
             eof_seen   <= 1'b0;
             x          <= 16'd0;
@@ -305,8 +305,7 @@ module harris_core #(
                     frame_no   <= cnt_frames;
                     x          <= 16'd0;
                     y          <= 16'd0;
-                    pad        <= 1'b0;
-                    dropping   <= 1'b0;
+                                dropping   <= 1'b0;
                     fin_issued <= 1'b0;
                     eof_seen   <= 1'b0;
                     emitted    <= 32'd0;
@@ -330,7 +329,7 @@ module harris_core #(
                         end
                         if (fin_slot) fin_issued <= 1'b1;
                         if (take && in_last && !last_pix) begin
-                            pad       <= 1'b1;
+                            feeding   <= 1'b0;  // the rest of the frame is padding
                             fflags[1] <= 1'b1;  // SHORT_FRAME
                         end
                         if (take && !in_last && last_pix) begin
@@ -387,6 +386,8 @@ module harris_core #(
     wire push = push_corner || push_eof;
     wire [128:0] push_word = push_eof ? {1'b1, eof_rec} : {1'b0, corner_rec};
     wire [128:0] head = fifo_mem[rd_ptr];
+    wire [FAW:0] fifo_inc = fifo_count + 1'b1;
+    wire [FAW:0] fifo_dec = fifo_count - 1'b1;
 
     reg         out_valid, out_last, hi_valid, hi_last;
     reg  [63:0] out_data, hi_data;
@@ -407,7 +408,9 @@ module harris_core #(
         end else begin
             if (push) wr_ptr <= wr_ptr + 1'b1;
             if (pop) rd_ptr <= rd_ptr + 1'b1;
-            fifo_count <= fifo_count + {{FAW{1'b0}}, push} - {{FAW{1'b0}}, pop};
+            // count +- 1 are formed from the register, so that push and pop only select
+            if (push && !pop) fifo_count <= fifo_inc;
+            if (pop && !push) fifo_count <= fifo_dec;
             room       <= fifo_count <= FIFO_ROOM;
             if (out_free) begin
                 if (hi_valid) begin
