@@ -109,16 +109,17 @@ module harris_fit (
         end
     endfunction
     /* verilator lint_on UNUSEDSIGNAL */
+    integer j;  // this block's own loop variable (one integer per clocked block: Yosys 0.71)
     always @(posedge clk) begin
         if (ce) begin
-            for (i = 0; i < 5; i = i + 1) begin
-                mag3[i] <= v2[i][36] ? -v2[i] : v2[i];
-                neg3[i] <= v2[i][36];
-                rnd4[i] <= mag3[i] + half3;
-                neg4[i] <= neg3[i];
-                sh5[i]  <= shr20(rnd4[i], s4);
-                neg5[i] <= neg4[i];
-                r6[i]   <= neg5[i] ? -$signed(sh5[i]) : $signed(sh5[i]);
+            for (j = 0; j < 5; j = j + 1) begin
+                mag3[j] <= v2[j][36] ? -v2[j] : v2[j];
+                neg3[j] <= v2[j][36];
+                rnd4[j] <= mag3[j] + half3;
+                neg4[j] <= neg3[j];
+                sh5[j]  <= shr20(rnd4[j], s4);
+                neg5[j] <= neg4[j];
+                r6[j]   <= neg5[j] ? -$signed(sh5[j]) : $signed(sh5[j]);
             end
             half3 <= (37'd1 << s2) >> 1;
             s3 <= s2;

@@ -2,7 +2,8 @@
 # Static timing of harris_core for the Zynq-7000 -1 at 166.67 MHz (6.0 ns): Yosys 0.23
 # synth_xilinx (flattened, as Vivado synthesises) and hw/synth/xc7_sta.py, whose delay model
 # is documented in its header. Fails when any register-to-register path exceeds the period.
-#   usage: timing.sh [NETLIST.json]     (a netlist from synth.sh's SYNTH_JSON, or synthesise)
+#   usage: timing.sh [NETLIST.json [xc7_sta.py options]]   (a netlist from synth.sh's
+#          SYNTH_JSON, or synthesise; e.g. --no-fail to print without failing)
 #          timing.sh --self-test        (the checker against two designs with known answers)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -25,8 +26,9 @@ if [[ "${1:-}" == "--self-test" ]]; then
 fi
 
 net="${1:-}"
+shift || true
 if [[ -z "$net" ]]; then
     net="$work/harris_core.json"
     SYNTH_JSON="$net" "$here/synth.sh" harris_core "$work/synth_harris_core.log" >/dev/null
 fi
-python3 "$here/xc7_sta.py" "$net" harris_core --period "$period" --paths 5
+python3 "$here/xc7_sta.py" "$net" harris_core --period "$period" --paths 5 "$@"
