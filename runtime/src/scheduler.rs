@@ -13,8 +13,12 @@
 //! - **Accounting**: every submitted frame comes out once: corners, a `dropped` record (the
 //!   drop-oldest policy) or an `error` record.
 //! - **Failures**: a core that fails a frame is reset and the frame retried on it once; if it
-//!   fails again the core is taken out of the pool (reported in [`Stats`] and the log) and
-//!   the frame goes to another core. Only when no core is left do frames get error records.
+//!   fails again the core becomes *suspect* (kept out of the pool, not yet retired) and the
+//!   frame goes to another core. If that core fails it the same way, the frame is at fault:
+//!   it gets an error record and both cores go back to the pool ([`CoreStats::cleared`]).
+//!   Otherwise the suspect is taken out of the pool (reported in [`Stats`] and the log). With
+//!   no other core to ask, a core that fails twice is retired at once. Only when no core is
+//!   left do frames get error records.
 //!
 //! ```
 //! use harrier_runtime::backend::SoftwareBackend;
@@ -199,6 +203,9 @@ pub struct CoreStats {
     pub frames: u64,
     /// Frames it failed (each after a reset and a retry).
     pub failures: u64,
+    /// Of those, frames that failed the same way on another core too: the frame's fault,
+    /// not the core's (the core went back to the pool).
+    pub cleared: u64,
     /// Resets it had.
     pub resets: u64,
     /// Time on frames.
@@ -281,6 +288,8 @@ struct Ticketed {
     meta: Meta,
     input: FrameInput,
     failed_on: Vec<usize>,
+    /// How it failed on `failed_on[0]` ([`failure_kind`]).
+    failure: Option<String>,
 }
 
 #[derive(Debug)]
@@ -349,6 +358,7 @@ impl Submitter {
             },
             input: job.input,
             failed_on: Vec::new(),
+            failure: None,
         };
         match &self.steal {
             None => self.tx.send(t).map_err(|_| Closed),
@@ -504,6 +514,7 @@ impl Scheduler {
                 tx: Some(wtx),
                 busy: false,
                 join: Some(join),
+                suspect: None,
             });
         }
         let mut d = Dispatcher {
@@ -616,6 +627,7 @@ fn worker(
                     meta: t.meta,
                     input: FrameInput::Ready(frame),
                     failed_on: t.failed_on,
+                    failure: t.failure,
                 };
                 let _ = events.send(Event::Failed {
                     core: id,
@@ -623,7 +635,9 @@ fn worker(
                     error,
                     resets,
                 });
-                return;
+                // The core stays open: the dispatcher retires it (closing this channel)
+                // or, if the frame was at fault, gives it frames again.
+                continue;
             }
         };
         send_done(&events, id, t.meta, started, size, outcome, kept);
@@ -652,11 +666,32 @@ fn send_done(
     });
 }
 
+/// How a core failed, without the core's id: two cores that fail a frame alike give the
+/// same string.
+fn failure_kind(e: &CoreError) -> String {
+    match e {
+        CoreError::Timeout { ms, .. } => format!("timed out after {ms} ms"),
+        CoreError::BadFrame { core, message } | CoreError::Device { core, message } => {
+            message.replace(&format!("core {core}"), "core N")
+        }
+    }
+}
+
 #[derive(Debug)]
 struct Slot {
     tx: Option<Sender<Ticketed>>,
     busy: bool,
     join: Option<JoinHandle<()>>,
+    /// Out of the pool while another core runs the frame it failed.
+    suspect: Option<Suspect>,
+}
+
+/// A core that failed a frame twice, waiting for another core's verdict on that frame.
+#[derive(Debug)]
+struct Suspect {
+    camera: u32,
+    ticket: u64,
+    error: String,
 }
 
 #[derive(Debug, Default)]
@@ -685,8 +720,13 @@ impl Dispatcher {
         self.slots[i].tx.is_some()
     }
 
-    fn any_alive(&self) -> bool {
-        (0..self.slots.len()).any(|i| self.alive(i))
+    /// Alive and in the pool (not suspect).
+    fn usable(&self, i: usize) -> bool {
+        self.alive(i) && self.slots[i].suspect.is_none()
+    }
+
+    fn any_usable(&self) -> bool {
+        (0..self.slots.len()).any(|i| self.usable(i))
     }
 
     /// The core for a frame now, if one is free.
@@ -698,21 +738,25 @@ impl Dispatcher {
                 // every core is used (and a sick one is found) even when one could do all.
                 let c = (0..n)
                     .map(|k| (self.next_core + k) % n)
-                    .find(|&i| self.alive(i) && !self.slots[i].busy && !failed_on.contains(&i))?;
+                    .find(|&i| self.usable(i) && !self.slots[i].busy && !failed_on.contains(&i))?;
                 self.next_core = (c + 1) % n;
                 Some(c)
             }
             Assignment::PerCamera => {
-                let mut c = *self
+                let home = *self
                     .camera_core
                     .entry(camera)
                     .or_insert(camera as usize % n);
-                if self.slots[c].tx.is_none() {
-                    // Its core is gone: move the camera to the next live one.
+                let mut c = home;
+                if !self.usable(c) || failed_on.contains(&c) {
+                    // Its core is gone (the camera moves for good) or suspect, or failed
+                    // this frame (this frame goes to the next live one).
                     c = (1..=n)
-                        .map(|k| (c + k) % n)
-                        .find(|&i| self.slots[i].tx.is_some())?;
-                    self.camera_core.insert(camera, c);
+                        .map(|k| (home + k) % n)
+                        .find(|&i| self.usable(i) && !failed_on.contains(&i))?;
+                    if !self.alive(home) {
+                        self.camera_core.insert(camera, c);
+                    }
                 }
                 (!self.slots[c].busy).then_some(c)
             }
@@ -721,7 +765,7 @@ impl Dispatcher {
 
     /// A frame no live core can take.
     fn hopeless(&self, t: &Ticketed) -> bool {
-        !(0..self.slots.len()).any(|i| self.alive(i) && !t.failed_on.contains(&i))
+        !(0..self.slots.len()).any(|i| self.usable(i) && !t.failed_on.contains(&i))
     }
 
     fn dispatch_held(&mut self) {
@@ -765,8 +809,8 @@ impl Dispatcher {
         }
         match self.assignment {
             Assignment::Pool => {
-                !self.any_alive()
-                    || (0..self.slots.len()).any(|i| self.alive(i) && !self.slots[i].busy)
+                !self.any_usable()
+                    || (0..self.slots.len()).any(|i| self.usable(i) && !self.slots[i].busy)
             }
             Assignment::PerCamera => true,
         }
@@ -791,6 +835,16 @@ impl Dispatcher {
                     s.cores[core].frames += 1;
                     s.cores[core].busy += on_core;
                 }
+                // Another core's verdict on a frame a suspect failed: corners convict the
+                // suspect; a refusal (an error record) is the frame's fault.
+                let cleared = matches!(outcome, Outcome::Error(_));
+                if let Some(j) = self.suspect_for(meta.camera, meta.ticket) {
+                    if cleared {
+                        self.clear(j);
+                    } else {
+                        self.retire_suspect(j, "another core ran the frame it failed");
+                    }
+                }
                 let queued = started.saturating_duration_since(meta.submitted);
                 let (ticket, sub, mut r) = meta.result(outcome);
                 r.width = width;
@@ -809,26 +863,95 @@ impl Dispatcher {
             } => {
                 self.slots[core].busy = false;
                 self.inflight -= 1;
-                self.slots[core].tx = None;
-                if let Some(j) = self.slots[core].join.take() {
-                    let _ = j.join();
-                }
-                log::error!(
-                    "core {core} failed twice ({error}); taken out of the pool, {} left",
-                    (0..self.slots.len()).filter(|&i| self.alive(i)).count()
-                );
                 {
                     let mut s = self.stats.lock().expect("stats lock");
                     s.cores[core].failures += 1;
                     s.cores[core].resets = resets;
-                    s.cores[core].retired = Some(error.to_string());
+                }
+                let kind = failure_kind(&error);
+                if let Some(j) = self.suspect_for(job.meta.camera, job.meta.ticket) {
+                    if job.failure.as_deref() == Some(kind.as_str()) {
+                        // Two cores, one failure: the frame's fault.
+                        log::warn!(
+                            "cores {j} and {core} failed frame {} of camera {} the same way \
+                             ({kind}); an error record for the frame, both cores stay",
+                            job.meta.seq,
+                            job.meta.camera
+                        );
+                        self.clear(j);
+                        self.stats.lock().expect("stats lock").cores[core].cleared += 1;
+                        let why = format!("failed the same way on two cores: {error}");
+                        let (ticket, sub, r) = job.meta.result(Outcome::Error(why));
+                        self.complete(ticket, sub, r);
+                        return;
+                    }
+                    // A different failure: no evidence against the frame.
+                    self.retire_suspect(j, "another core failed the frame differently");
                 }
                 job.failed_on.push(core);
+                job.failure = Some(kind);
+                let other = (0..self.slots.len()).any(|i| i != core && self.usable(i));
+                if other {
+                    log::warn!(
+                        "core {core} failed twice ({error}); suspect, out of the pool while \
+                         another core runs the frame"
+                    );
+                    self.slots[core].suspect = Some(Suspect {
+                        camera: job.meta.camera,
+                        ticket: job.meta.ticket,
+                        error: error.to_string(),
+                    });
+                } else {
+                    self.retire(core, error.to_string());
+                }
                 self.held.push_front(job);
             }
             Event::Dropped { meta, reason } => {
                 let (ticket, sub, r) = meta.result(Outcome::Dropped(reason));
                 self.complete(ticket, sub, r);
+            }
+        }
+    }
+
+    /// The suspect core waiting on this frame, if any.
+    fn suspect_for(&self, camera: u32, ticket: u64) -> Option<usize> {
+        self.slots.iter().position(|s| {
+            s.suspect
+                .as_ref()
+                .is_some_and(|x| x.camera == camera && x.ticket == ticket)
+        })
+    }
+
+    /// The frame was at fault: the suspect goes back to the pool.
+    fn clear(&mut self, core: usize) {
+        self.slots[core].suspect = None;
+        self.stats.lock().expect("stats lock").cores[core].cleared += 1;
+    }
+
+    fn retire_suspect(&mut self, core: usize, why: &str) {
+        let s = self.slots[core].suspect.take().expect("a suspect");
+        log::warn!("core {core}: {why}");
+        self.retire(core, s.error);
+    }
+
+    /// Takes a core out of the pool for good (its worker ends). With no core left in the
+    /// pool, suspects cannot be cleared by anyone: they go too.
+    fn retire(&mut self, core: usize, why: String) {
+        self.slots[core].tx = None;
+        if let Some(j) = self.slots[core].join.take() {
+            let _ = j.join();
+        }
+        log::error!(
+            "core {core} failed twice ({why}); taken out of the pool, {} left",
+            (0..self.slots.len()).filter(|&i| self.usable(i)).count()
+        );
+        self.stats.lock().expect("stats lock").cores[core].retired = Some(why);
+        if !self.any_usable() {
+            let left: Vec<usize> = (0..self.slots.len())
+                .filter(|&i| self.slots[i].suspect.is_some())
+                .collect();
+            for i in left {
+                self.retire_suspect(i, "no core left to clear it");
             }
         }
     }

@@ -25,6 +25,9 @@ struct Slow {
     id: usize,
     /// Fails every frame from this many frames on (usize::MAX: never).
     fail_from: usize,
+    /// A frame number that fails on every core (the frame's fault), with a message that
+    /// names the core.
+    poison: Option<u32>,
     done: Arc<AtomicUsize>,
 }
 
@@ -40,6 +43,12 @@ impl Core for Slow {
                 message: "injected".into(),
             });
         }
+        if Some(n) == self.poison {
+            return Err(CoreError::Device {
+                core: self.id,
+                message: format!("frame {n} wedges core {}", self.id),
+            });
+        }
         // Uneven times, so that frames finish out of order.
         std::thread::sleep(Duration::from_micros(
             200 + 700 * ((n as u64 * 7 + self.id as u64) % 3),
@@ -51,6 +60,7 @@ impl Core for Slow {
 #[derive(Debug)]
 struct SlowBackend {
     failing: Option<usize>,
+    poison: Option<u32>,
 }
 
 impl Backend for SlowBackend {
@@ -70,6 +80,7 @@ impl Backend for SlowBackend {
                     } else {
                         usize::MAX
                     },
+                    poison: self.poison,
                     done: Arc::new(AtomicUsize::new(0)),
                 }) as Box<dyn Core>
             })
@@ -111,8 +122,14 @@ fn results_come_in_order_per_camera_from_a_pool_and_per_camera() {
     for assignment in [Assignment::Pool, Assignment::PerCamera] {
         let mut cfg = SchedulerConfig::with_cores(3);
         cfg.assignment = assignment;
-        let (submit, results, handle) =
-            Scheduler::start(&SlowBackend { failing: None }, cfg).unwrap();
+        let (submit, results, handle) = Scheduler::start(
+            &SlowBackend {
+                failing: None,
+                poison: None,
+            },
+            cfg,
+        )
+        .unwrap();
         let f = feed(submit, 3, 12);
         let out: Vec<_> = results.collect();
         f.join().unwrap();
@@ -186,7 +203,10 @@ fn a_slow_consumer_with_block_loses_nothing() {
 #[test]
 fn a_failing_core_is_retried_then_taken_out_and_the_others_go_on() {
     let (submit, results, handle) = Scheduler::start(
-        &SlowBackend { failing: Some(1) },
+        &SlowBackend {
+            failing: Some(1),
+            poison: None,
+        },
         SchedulerConfig::with_cores(3),
     )
     .unwrap();
@@ -205,12 +225,126 @@ fn a_failing_core_is_retried_then_taken_out_and_the_others_go_on() {
     assert!(c1.retired.as_deref().unwrap().contains("injected"));
     assert_eq!(c1.failures, 1);
     assert_eq!(c1.resets, 1, "reset once before it was retired");
+    assert!(s.cores.iter().all(|c| c.cleared == 0), "{s:?}");
+}
+
+/// The corners of `n` frames of `feed`'s camera 0, from the software model on one core.
+fn reference(n: u64) -> Vec<FrameResult> {
+    let (submit, results, handle) =
+        Scheduler::start(&SoftwareBackend::sim(), SchedulerConfig::with_cores(1)).unwrap();
+    let f = feed(submit, 1, n);
+    let out: Vec<_> = results.collect();
+    f.join().unwrap();
+    handle.join();
+    out
+}
+
+#[test]
+fn a_frame_that_fails_the_same_way_on_two_cores_gets_an_error_and_no_core_is_retired() {
+    let want = reference(20);
+    for assignment in [Assignment::Pool, Assignment::PerCamera] {
+        let mut cfg = SchedulerConfig::with_cores(3);
+        cfg.assignment = assignment;
+        let backend = SlowBackend {
+            failing: None,
+            poison: Some(5),
+        };
+        let (submit, results, handle) = Scheduler::start(&backend, cfg).unwrap();
+        let f = feed(submit, 1, 20);
+        let out: Vec<_> = results.collect();
+        f.join().unwrap();
+        check_accounting(&out, 1, 20);
+        for (r, w) in out.iter().zip(&want) {
+            if r.seq == 5 {
+                let Outcome::Error(e) = &r.outcome else {
+                    panic!("{assignment:?}: frame 5 has no error record: {r:?}");
+                };
+                assert!(e.contains("failed the same way on two cores"), "{e}");
+                assert!(e.contains("frame 5 wedges core"), "{e}");
+            } else {
+                assert_eq!(r.corners(), w.corners(), "{assignment:?} frame {}", r.seq);
+                assert_eq!(r.corners().len(), 4);
+            }
+        }
+        let s = handle.join();
+        assert_eq!((s.completed, s.errors), (19, 1), "{assignment:?} {s:?}");
+        assert_eq!(s.active_cores(), 3, "no core retired: {s:?}");
+        let failures: u64 = s.cores.iter().map(|c| c.failures).sum();
+        let cleared: u64 = s.cores.iter().map(|c| c.cleared).sum();
+        assert_eq!(
+            (failures, cleared),
+            (2, 2),
+            "two cores, each cleared: {s:?}"
+        );
+        assert!(s.cores.iter().all(|c| c.cleared == c.failures), "{s:?}");
+    }
+}
+
+#[test]
+fn a_core_that_fails_every_frame_beside_a_bad_frame_is_still_retired() {
+    let want = reference(30);
+    let backend = SlowBackend {
+        failing: Some(1),
+        poison: Some(7),
+    };
+    let (submit, results, handle) =
+        Scheduler::start(&backend, SchedulerConfig::with_cores(3)).unwrap();
+    let f = feed(submit, 1, 30);
+    let out: Vec<_> = results.collect();
+    f.join().unwrap();
+    check_accounting(&out, 1, 30);
+    for (r, w) in out.iter().zip(&want) {
+        if r.seq == 7 {
+            assert!(matches!(&r.outcome, Outcome::Error(e) if e.contains("the same way")));
+        } else {
+            assert_eq!(r.corners(), w.corners(), "frame {}", r.seq);
+            assert_eq!(r.corners().len(), 4);
+        }
+    }
+    let s = handle.join();
+    assert_eq!((s.completed, s.errors), (29, 1), "{s:?}");
+    assert_eq!(s.accounted(), 30);
+    assert!(s.cores[1].retired.is_some(), "{s:?}");
+    assert_eq!(s.cores[1].cleared, 0, "{s:?}");
+    assert!(
+        s.cores[1].frames <= 2,
+        "it fails from its third run on: {s:?}"
+    );
+    assert!(
+        s.cores[0].retired.is_none() && s.cores[2].retired.is_none(),
+        "{s:?}"
+    );
+    assert_eq!(s.cores[0].cleared + s.cores[2].cleared, 2, "{s:?}");
+}
+
+#[test]
+fn a_bad_frame_on_a_single_core_retires_it_as_before() {
+    let backend = SlowBackend {
+        failing: None,
+        poison: Some(2),
+    };
+    let (submit, results, handle) =
+        Scheduler::start(&backend, SchedulerConfig::with_cores(1)).unwrap();
+    let f = feed(submit, 1, 5);
+    let out: Vec<_> = results.collect();
+    f.join().unwrap();
+    check_accounting(&out, 1, 5);
+    let s = handle.join();
+    assert_eq!(
+        (s.completed, s.errors, s.active_cores()),
+        (2, 3, 0),
+        "{s:?}"
+    );
+    assert_eq!(s.cores[0].cleared, 0);
 }
 
 #[test]
 fn when_every_core_has_failed_frames_get_error_records() {
     let (submit, results, handle) = Scheduler::start(
-        &SlowBackend { failing: Some(0) },
+        &SlowBackend {
+            failing: Some(0),
+            poison: None,
+        },
         SchedulerConfig::with_cores(1),
     )
     .unwrap();
