@@ -299,6 +299,13 @@ fn summary(s: &Stats, elapsed: std::time::Duration, backend: &str, cores: usize)
                 c.id, c.frames
             );
         }
+        if c.cleared > 0 {
+            eprintln!(
+                "harrier run: core {} failed {} frame(s) that failed the same way on another \
+                 core: the frames' fault, the core stayed in the pool",
+                c.id, c.cleared
+            );
+        }
     }
 }
 
