@@ -44,13 +44,17 @@ async fn start(cfg: ServiceConfig) -> (oneshot::Sender<()>, JoinHandle<ServiceRe
 
 /// This process's resident memory, bytes.
 pub fn rss(pid: &str) -> u64 {
-    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    try_rss(pid).expect("VmRSS of a live process")
+}
+
+/// The same, `None` once the process has gone (an unreaped zombie has no VmRSS).
+pub fn try_rss(pid: &str) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let kb: u64 = s
         .lines()
         .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .unwrap();
-    kb * 1024
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())?;
+    Some(kb * 1024)
 }
 
 const MB: u64 = 1 << 20;

@@ -14,7 +14,7 @@ use harrier_runtime::protocol::{self, Message};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::UnixStream;
 
-use crate::hostile::rss;
+use crate::hostile::try_rss;
 
 /// Frames the camera gives (100 fps: 4 s).
 const FRAMES: u64 = 400;
@@ -165,8 +165,9 @@ fn soak_hostile_clients_beside_good_subscribers() {
         let (peak, sampling, pid) = (peak.clone(), sampling.clone(), pid.clone());
         std::thread::spawn(move || {
             while sampling.load(Ordering::Relaxed) {
-                if Path::new(&format!("/proc/{pid}/status")).exists() {
-                    peak.fetch_max(rss(&pid), Ordering::Relaxed);
+                // The server may have exited (a zombie has no VmRSS): skip, not panic.
+                if let Some(r) = try_rss(&pid) {
+                    peak.fetch_max(r, Ordering::Relaxed);
                 }
                 std::thread::sleep(Duration::from_millis(50));
             }
