@@ -54,6 +54,7 @@ pub fn detect(frame: &Frame, cfg: &Config, quality: f64, frame_number: u32) -> D
             short_frame: false,
             long_frame: false,
             bad_config: false,
+            aborted: false,
         },
     }
 }
