@@ -57,6 +57,24 @@ impl FrameInfo {
             aborted: end.status & flags::ABORTED != 0,
         }
     }
+
+    /// For a detector with no pipeline and so no end-of-frame record (cpu, opencv-style,
+    /// null): no cycles, OVERFLOW the only flag that can be set.
+    pub fn software(frame: u32, corners: u32, detected: u32) -> Self {
+        let overflow = detected > corners;
+        FrameInfo {
+            frame,
+            corners,
+            detected,
+            cycles: None,
+            status: if overflow { flags::OVERFLOW } else { 0 },
+            overflow,
+            short_frame: false,
+            long_frame: false,
+            bad_config: false,
+            aborted: false,
+        }
+    }
 }
 
 /// The result of one frame.

@@ -231,22 +231,7 @@ pub fn detect_cpu(frame: &Frame, cfg: &Config, frame_number: u32) -> Detection {
             })
             .collect(),
         overflow,
-        frame: FrameInfo {
-            frame: frame_number,
-            corners: keep as u32,
-            detected,
-            cycles: None,
-            status: if overflow {
-                harrier_sim::record::flags::OVERFLOW
-            } else {
-                0
-            },
-            overflow,
-            short_frame: false,
-            long_frame: false,
-            bad_config: false,
-            aborted: false,
-        },
+        frame: FrameInfo::software(frame_number, keep as u32, detected),
     }
 }
 
@@ -258,18 +243,7 @@ pub fn detect_null(frame: &Frame, _cfg: &Config, frame_number: u32) -> Detection
         backend: BackendKind::Null.name().into(),
         corners: Vec::new(),
         overflow: false,
-        frame: FrameInfo {
-            frame: frame_number,
-            corners: 0,
-            detected: 0,
-            cycles: None,
-            status: 0,
-            overflow: false,
-            short_frame: false,
-            long_frame: false,
-            bad_config: false,
-            aborted: false,
-        },
+        frame: FrameInfo::software(frame_number, 0, 0),
     }
 }
 

@@ -40,22 +40,7 @@ pub fn detect(frame: &Frame, cfg: &Config, quality: f64, frame_number: u32) -> D
             })
             .collect(),
         overflow,
-        frame: FrameInfo {
-            frame: frame_number,
-            corners: keep as u32,
-            detected: all.len() as u32,
-            cycles: None,
-            status: if overflow {
-                harrier_sim::record::flags::OVERFLOW
-            } else {
-                0
-            },
-            overflow,
-            short_frame: false,
-            long_frame: false,
-            bad_config: false,
-            aborted: false,
-        },
+        frame: FrameInfo::software(frame_number, keep as u32, all.len() as u32),
     }
 }
 
