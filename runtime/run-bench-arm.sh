@@ -17,7 +17,9 @@ qemu-arm -L /usr/arm-linux-gnueabihf "$bin" bench --quick \
     --input data/images/skimage_camera.png --input data/images/sporco_sail.png \
     --backends sim,cpu,opencv-style,fpga --device-model --threads 2 \
     --json "$out/bench.json" --report "$out/report"
-python3 - "$out/bench.json" <<'PY'
+# the model's cycles for the quick mode's 256x192 crops: W·H + W + PIPE_LATENCY (SPEC §6)
+latency=$(sed -n 's/^pub const PIPE_LATENCY: u32 = \([0-9]*\);/\1/p' sim-backend/src/spec.rs)
+python3 - "$out/bench.json" "$((256 * 192 + 256 + latency))" <<'PY'
 import json, sys
 v = json.load(open(sys.argv[1]))
 assert v["machine"]["arch"] == "arm", v["machine"]
@@ -30,7 +32,7 @@ for b in ["sim", "cpu", "opencv-style", "fpga"]:
             assert f in r, (b, f)
         assert r["frames"] == 2 and r["fps"] > 0 and 0 <= r["recall"] <= 1, r
 # The model's answers on the Cortex-A9 are the x86 ones: all of the float reference's corners.
-assert rows[("sim", 1)]["recall"] > 0.99 and rows[("sim", 1)]["cycles_per_frame"] == 49449
+assert rows[("sim", 1)]["recall"] > 0.99 and rows[("sim", 1)]["cycles_per_frame"] == int(sys.argv[2])
 assert all(p["projected"] and p["name"].startswith("PROJECTION") for p in v["projections"])
 print("run-bench-arm: harrier bench --quick under qemu-arm: %d rows, JSON fields as issue 11" % len(rows))
 PY
