@@ -14,11 +14,13 @@
 //!   drop-oldest policy) or an `error` record.
 //! - **Failures**: a core that fails a frame is reset and the frame retried on it once; if it
 //!   fails again the core becomes *suspect* (kept out of the pool, not yet retired) and the
-//!   frame goes to another core. If that core fails it the same way, the frame is at fault:
-//!   it gets an error record and both cores go back to the pool ([`CoreStats::cleared`]).
-//!   Otherwise the suspect is taken out of the pool (reported in [`Stats`] and the log). With
-//!   no other core to ask, a core that fails twice is retired at once. Only when no core is
-//!   left do frames get error records.
+//!   frame goes to another core. If a core fails it the same way as an earlier one, the
+//!   frame is at fault: it gets an error record and those cores go back to the pool
+//!   ([`CoreStats::cleared`]), a suspect that failed it another way is retired. If a core
+//!   runs it, its suspects are taken out of the pool (reported in [`Stats`] and the log); a
+//!   failure unlike every earlier one makes that core a suspect too. With no other core to
+//!   ask, a core that fails twice is retired at once. Only when no core is left do frames get
+//!   error records.
 //!
 //! ```
 //! use harrier_runtime::backend::SoftwareBackend;
@@ -288,8 +290,6 @@ struct Ticketed {
     meta: Meta,
     input: FrameInput,
     failed_on: Vec<usize>,
-    /// How it failed on `failed_on[0]` ([`failure_kind`]).
-    failure: Option<String>,
 }
 
 #[derive(Debug)]
@@ -358,7 +358,6 @@ impl Submitter {
             },
             input: job.input,
             failed_on: Vec::new(),
-            failure: None,
         };
         match &self.steal {
             None => self.tx.send(t).map_err(|_| Closed),
@@ -627,7 +626,6 @@ fn worker(
                     meta: t.meta,
                     input: FrameInput::Ready(frame),
                     failed_on: t.failed_on,
-                    failure: t.failure,
                 };
                 let _ = events.send(Event::Failed {
                     core: id,
@@ -692,6 +690,8 @@ struct Suspect {
     camera: u32,
     ticket: u64,
     error: String,
+    /// How it failed ([`failure_kind`]): another core failing the frame so convicts the frame.
+    kind: String,
 }
 
 #[derive(Debug, Default)]
@@ -838,10 +838,10 @@ impl Dispatcher {
                 // Another core's verdict on a frame a suspect failed: corners convict the
                 // suspect; a refusal (an error record) is the frame's fault.
                 let cleared = matches!(outcome, Outcome::Error(_));
-                if let Some(j) = self.suspect_for(meta.camera, meta.ticket) {
+                for j in self.suspects_for(meta.camera, meta.ticket) {
                     if cleared {
                         self.clear(j);
-                    } else {
+                    } else if self.slots[j].suspect.is_some() {
                         self.retire_suspect(j, "another core ran the frame it failed");
                     }
                 }
@@ -869,27 +869,41 @@ impl Dispatcher {
                     s.cores[core].resets = resets;
                 }
                 let kind = failure_kind(&error);
-                if let Some(j) = self.suspect_for(job.meta.camera, job.meta.ticket) {
-                    if job.failure.as_deref() == Some(kind.as_str()) {
-                        // Two cores, one failure: the frame's fault.
-                        log::warn!(
-                            "cores {j} and {core} failed frame {} of camera {} the same way \
-                             ({kind}); an error record for the frame, both cores stay",
-                            job.meta.seq,
-                            job.meta.camera
-                        );
-                        self.clear(j);
-                        self.stats.lock().expect("stats lock").cores[core].cleared += 1;
-                        let why = format!("failed the same way on two cores: {error}");
-                        let (ticket, sub, r) = job.meta.result(Outcome::Error(why));
-                        self.complete(ticket, sub, r);
-                        return;
+                // Every core that failed this frame before waits as a suspect (with its own
+                // failure). One that failed it the same way convicts the frame, whichever
+                // order the cores came in: the frame gets an error record, those cores go
+                // back, and a suspect that failed it differently is retired (its failure was
+                // its own). A failure unlike every earlier one is no verdict yet: this core
+                // waits too, and the frame goes on to another.
+                let suspects = self.suspects_for(job.meta.camera, job.meta.ticket);
+                let same = |s: &Slot| s.suspect.as_ref().is_some_and(|x| x.kind == kind);
+                if let Some(&j) = suspects.iter().find(|&&j| same(&self.slots[j])) {
+                    log::warn!(
+                        "cores {j} and {core} failed frame {} of camera {} the same way \
+                         ({kind}); an error record for the frame, both cores stay",
+                        job.meta.seq,
+                        job.meta.camera
+                    );
+                    let (agree, differ): (Vec<usize>, Vec<usize>) =
+                        suspects.into_iter().partition(|&i| same(&self.slots[i]));
+                    for i in agree {
+                        self.clear(i);
                     }
-                    // A different failure: no evidence against the frame.
-                    self.retire_suspect(j, "another core failed the frame differently");
+                    for i in differ {
+                        if self.slots[i].suspect.is_some() {
+                            self.retire_suspect(
+                                i,
+                                "it failed a frame that two other cores failed the same other way",
+                            );
+                        }
+                    }
+                    self.stats.lock().expect("stats lock").cores[core].cleared += 1;
+                    let why = format!("failed the same way on two cores: {error}");
+                    let (ticket, sub, r) = job.meta.result(Outcome::Error(why));
+                    self.complete(ticket, sub, r);
+                    return;
                 }
                 job.failed_on.push(core);
-                job.failure = Some(kind);
                 let other = (0..self.slots.len()).any(|i| i != core && self.usable(i));
                 if other {
                     log::warn!(
@@ -900,6 +914,7 @@ impl Dispatcher {
                         camera: job.meta.camera,
                         ticket: job.meta.ticket,
                         error: error.to_string(),
+                        kind,
                     });
                 } else {
                     self.retire(core, error.to_string());
@@ -913,13 +928,16 @@ impl Dispatcher {
         }
     }
 
-    /// The suspect core waiting on this frame, if any.
-    fn suspect_for(&self, camera: u32, ticket: u64) -> Option<usize> {
-        self.slots.iter().position(|s| {
-            s.suspect
-                .as_ref()
-                .is_some_and(|x| x.camera == camera && x.ticket == ticket)
-        })
+    /// The suspect cores waiting on this frame.
+    fn suspects_for(&self, camera: u32, ticket: u64) -> Vec<usize> {
+        (0..self.slots.len())
+            .filter(|&i| {
+                self.slots[i]
+                    .suspect
+                    .as_ref()
+                    .is_some_and(|x| x.camera == camera && x.ticket == ticket)
+            })
+            .collect()
     }
 
     /// The frame was at fault: the suspect goes back to the pool.

@@ -295,7 +295,10 @@ fn a_core_that_fails_every_frame_beside_a_bad_frame_is_still_retired() {
     check_accounting(&out, 1, 30);
     for (r, w) in out.iter().zip(&want) {
         if r.seq == 7 {
-            assert!(matches!(&r.outcome, Outcome::Error(e) if e.contains("the same way")));
+            assert!(
+                matches!(&r.outcome, Outcome::Error(e) if e.contains("the same way")),
+                "{r:?}"
+            );
         } else {
             assert_eq!(r.corners(), w.corners(), "frame {}", r.seq);
             assert_eq!(r.corners().len(), 4);
