@@ -36,8 +36,9 @@ tmp="$out.tmp"
 rm -rf "$tmp"
 # Start from the last kernel built from the same source, if any: kbuild then recompiles
 # only what the changed options touch (a full build is ~25 min on 2 busy cores).
+# (none, or none from this source: the pipeline fails, which set -e would make fatal)
 seed=$(ls -dt "$cache"/kernel-*/.done 2>/dev/null | while read -r d; do
-    d=${d%/.done}; [ "$(cat "$d/.source" 2>/dev/null)" = "$src" ] && echo "$d" && break; done)
+    d=${d%/.done}; [ "$(cat "$d/.source" 2>/dev/null)" = "$src" ] && echo "$d" && break; done) || seed=""
 if [ -n "$seed" ]; then cp -a "$seed" "$tmp" && rm -f "$tmp/.done"; else mkdir -p "$tmp"; fi
 echo "$src" > "$tmp/.source"
 k=(make -s -C "$src" O="$tmp" ARCH=arm CROSS_COMPILE=arm-linux-gnueabihf- -j"$(nproc)")
