@@ -1,15 +1,24 @@
 `default_nettype none
 // Properties of harris_core on its ports (hw/SPEC.md §6, §8), for any register writes and
 // any input: the AXI-Lite and s_axis masters follow the AXI rules (assumed), and m_axis
-// must (asserted). With FRAME_PROPS the framing rules too; with LIVE_BOUND > 0 and the
-// output always ready, every frame ends within LIVE_BOUND cycles of its TLAST.
+// must (asserted), and the framing rules. With LIVE_BOUND > 0 and the output always
+// ready, every frame ends within LIVE_BOUND cycles of its TLAST; with LIVE_FRAME > 0 (and
+// fairness: input valid, output ready, ENABLE kept, every transfer ends within MAX_WIDTH * MAX_HEIGHT
+// beats) every frame started gets its end-of-frame record within LIVE_FRAME cycles of its
+// first beat; with QUIESCE_BOUND > 0, a SOFT_RESET written with ENABLE = 0 while the core
+// is busy is followed by an end-of-frame record within QUIESCE_BOUND cycles, whatever the
+// master does next. The last two use internal taps (tap_*), which only
+// harris_core_live.sby drives (`connect` after flattening).
 module harris_core_props #(
     parameter integer MAX_WIDTH  = 16,
     parameter integer MAX_HEIGHT = 16,
     parameter integer FIFO_DEPTH = 4,
     parameter integer NMS_LOG    = 1,
     parameter integer SOFT_RESET = 0,  // 1: the master may write CONTROL.SOFT_RESET
-    parameter integer LIVE_BOUND = 0   // cycles from a TLAST accepted to its end-of-frame record
+    parameter integer LIVE_BOUND = 0,  // cycles from a TLAST accepted to its end-of-frame record
+    parameter integer LIVE_FRAME = 0,  // cycles from a frame's first beat to its end-of-frame record
+    parameter integer QUIESCE_BOUND = 0, // cycles from SOFT_RESET with ENABLE = 0 to a record
+    parameter integer CORNER_GAP = 0   // 3: assume the (cut) NMS output's corners 3 slots apart
 ) (
     input wire        clk,
     input wire        rst,
@@ -161,6 +170,83 @@ module harris_core_props #(
     generate if (LIVE_BOUND > 0) begin : live
         always @(*) assume (m_axis_tready);
         always @(*) if (!rst) assert (waited < LIVE_BOUND);
+    end endgenerate
+
+    // ---------------------------------------------------------------- internal taps
+    // harris_core_live.sby drives these from the flattened core (`connect -set`), as
+    // Yosys 0.71 resolves no hierarchical references; other jobs leave them unused
+    wire tap_ce;      // dut.ce: the datapath advances one slot
+    wire tap_corner;  // dut.n_corner: the NMS output (cut to a free value there)
+    wire [1:0] tap_state;  // dut.state: S_IDLE = 0, else a frame is in the core
+    wire tap_busy = tap_state != 2'd0;
+
+    // harris_nms's corners are at least 3 slots apart (proved on harris_nms alone:
+    // harris_nms_props.sby); with the NMS output cut to a free value, assumed here
+    generate if (CORNER_GAP > 0) begin : gap
+        reg [1:0] prev_c;  // corner flags of the last two slots
+        always @(posedge clk)
+            if (rst) prev_c <= 2'b00;
+            else if (tap_ce) prev_c <= {prev_c[0], tap_corner};
+        always @(*) if (!rst && tap_ce && tap_corner) assume (prev_c == 2'b00);
+    end endgenerate
+
+    // bounded liveness of a whole frame: any one frame start (picked by a free choice)
+    // gets its end-of-frame record (the next one after the records owed to earlier
+    // starts: one record per start, in order, without SOFT_RESET) within LIVE_FRAME cycles
+    generate if (LIVE_FRAME > 0) begin : frame_live
+        always @(*) assume (s_axis_tvalid && m_axis_tready);
+        // and the host leaves ENABLE set (cleared, no beat is taken and the frame waits)
+        always @(*) if (ctrl_wr) assume (s_axil_wdata[0]);
+        reg [15:0] beats;  // beats of the open transfer before this one
+        always @(posedge clk)
+            if (rst || (s_fire && s_axis_tlast)) beats <= 16'd0;
+            else if (s_fire) beats <= beats + 16'd1;
+        always @(*) if (!rst && beats == MAX_WIDTH * MAX_HEIGHT - 1) assume (s_axis_tlast);
+        (* anyseq *) reg pick;
+        reg        watching, done;
+        reg [7:0]  target;
+        reg [15:0] age;
+        always @(posedge clk)
+            if (rst) begin
+                watching <= 1'b0;
+                done     <= 1'b0;
+                age      <= 16'd0;
+            end else begin
+                if (!watching && s_fire && !in_xfer && pick) begin
+                    watching <= 1'b1;
+                    target   <= starts;   // this start is number `starts`: record number `starts`
+                end
+                if (watching && !done) age <= age + 16'd1;
+                if (watching && !done && m_fire && eof_beat && eofs == target) done <= 1'b1;
+            end
+        always @(*) if (!rst && watching && !done) frame_ends: assert (age < LIVE_FRAME);
+        always @(posedge clk) if (past_valid && !rst) begin
+            frame_rec: cover (done && age > 16'd300);         // a legal 16x16 frame ends
+        end
+    end endgenerate
+
+    // SOFT_RESET with ENABLE = 0 (the driver's quiesce) while a frame is in the core: its
+    // ABORTED end-of-frame record comes within QUIESCE_BOUND cycles (the output ready),
+    // whatever the master does after but a SOFT_RESET with ENABLE = 1 (no TLAST is needed: a
+    // disabled core takes none)
+    generate if (QUIESCE_BOUND > 0) begin : quiesce
+        always @(*) assume (m_axis_tready);
+        reg        owed;
+        reg [15:0] qwait;
+        always @(posedge clk)
+            if (rst || (m_fire && eof_beat)) begin
+                owed  <= 1'b0;
+                qwait <= 16'd0;
+            end else begin
+                if (sr_quiet && tap_busy) owed <= 1'b1;
+                if (owed) qwait <= qwait + 16'd1;
+            end
+        // no second SOFT_RESET with ENABLE = 1 meanwhile (that one drops to a TLAST, SPEC §6)
+        always @(*) if (owed) assume (!(soft_reset_wr && s_axil_wdata[0]));
+        always @(*) if (!rst) quiesce_ends: assert (qwait < QUIESCE_BOUND);
+        always @(posedge clk) if (past_valid && !rst) begin
+            quiesce_rec: cover (owed && m_fire && eof_beat && aborted);  // the record comes
+        end
     end endgenerate
 
     // ---------------------------------------------------------------- covers

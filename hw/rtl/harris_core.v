@@ -176,6 +176,12 @@ module harris_core #(
     wire src_ok     = !feeding || in_valid;
     wire ce /*verilator public_flat_rd*/;
     assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
+    // The same enable for the datapath's ~7,000 registers, from a copy of room stored
+    // inverted (Yosys merges identical registers and LUTs, keep or not): the control
+    // logic's ce stays a small net, so the record FIFO's paths do not carry the datapath's
+    // routing delay. Vivado would replicate by itself; this holds for every tool.
+    reg  room_n;
+    wire ce_dp      = (state == S_RUN) && !eof_seen && src_ok && !room_n;
     wire take       = ce && feeding;
     wire row_end    = x == wm1;
     wire last_pix   = row_end && (y == hm1);
@@ -198,25 +204,25 @@ module harris_core #(
     wire [TAG_W-1:0]   tag4 /*verilator public_flat_rd*/;
     wire [TAG_W-1:0]   tag2, tag5;
     harris_deriv #(.MAX_WIDTH(MAX_WIDTH), .AW(AW), .TAG_W(TAG_W)) deriv (
-        .clk(clk), .rst(crst), .ce(ce), .pix(pix), .tag_in(tag0),
+        .clk(clk), .rst(crst), .ce(ce_dp), .pix(pix), .tag_in(tag0),
         .ix(ix), .iy(iy), .tag_out(tag1)
     );
     wire [35:0] vxx, vyy;
     wire signed [35:0] vxy;
     harris_products #(.MAX_WIDTH(MAX_WIDTH), .AW(AW), .TAG_W(TAG_W)) products (
-        .clk(clk), .rst(crst), .ce(ce), .ix(ix), .iy(iy), .tag_in(tag1),
+        .clk(clk), .rst(crst), .ce(ce_dp), .ix(ix), .iy(iy), .tag_in(tag1),
         .vxx(vxx), .vyy(vyy), .vxy(vxy), .tag_out(tag2)
     );
     wire [23:0] sxx /*verilator public_flat_rd*/;
     wire [23:0] syy /*verilator public_flat_rd*/;
     wire signed [24:0] sxy /*verilator public_flat_rd*/;
     harris_smooth #(.TAG_W(TAG_W)) smooth (
-        .clk(clk), .rst(crst), .ce(ce), .vxx(vxx), .vyy(vyy), .vxy(vxy), .tag_in(tag2),
+        .clk(clk), .rst(crst), .ce(ce_dp), .vxx(vxx), .vyy(vyy), .vxy(vxy), .tag_in(tag2),
         .sxx(sxx), .syy(syy), .sxy(sxy), .tag_out(tag3)
     );
     wire signed [31:0] score /*verilator public_flat_rd*/;
     harris_score #(.TAG_W(TAG_W)) scorer (
-        .clk(clk), .rst(crst), .ce(ce), .height(h), .k(k[13:0]),
+        .clk(clk), .rst(crst), .ce(ce_dp), .height(h), .k(k[13:0]),
         .sxx(sxx), .syy(syy), .sxy(sxy), .tag_in(tag3),
         .score(score), .tag_out(tag4)
     );
@@ -225,14 +231,14 @@ module harris_core #(
     wire signed [31:0] n_score;
     wire [9*32-1:0]    n_win;
     harris_nms #(.MAX_WIDTH(MAX_WIDTH), .AW(AW), .TAG_W(TAG_W), .NMS_LOG(NMS_LOG)) nms (
-        .clk(clk), .rst(crst), .ce(ce), .width(w), .height(h), .threshold(thr),
+        .clk(clk), .rst(crst), .ce(ce_dp), .width(w), .height(h), .threshold(thr),
         .score(score), .tag_in(tag4),
         .corner(n_corner), .cx(n_cx), .cy(n_cy), .cscore(n_score),
         .win3(n_win), .tag_out(tag5)
     );
     wire signed [15:0] off_x, off_y;
     harris_fit fit (
-        .clk(clk), .rst(crst), .ce(ce), .win(n_win), .corner(n_corner && tag5[33]),
+        .clk(clk), .rst(crst), .ce(ce_dp), .win(n_win), .corner(n_corner && tag5[33]),
         .off_x(off_x), .off_y(off_y)
     );
     localparam integer FIT_LATENCY = 23;  // harris_fit's stages
@@ -240,11 +246,11 @@ module harris_core #(
     wire [PAY_W-1:0] pay;
     // the control bits (corner, fin, live) reset; the record fields in shift registers
     pipe_delay #(.WIDTH(3), .DEPTH(FIT_LATENCY)) pay_c (
-        .clk(clk), .rst(crst), .ce(ce),
+        .clk(clk), .rst(crst), .ce(ce_dp),
         .din({n_corner && tag5[33], tag5[33:32]}), .dout({pay[PAY_W-1], pay[1:0]})
     );
     pipe_shift #(.WIDTH(PAY_W-3), .DEPTH(FIT_LATENCY)) pay_d (
-        .clk(clk), .ce(ce), .din({n_cx, n_cy, n_score}), .dout(pay[PAY_W-2:2])
+        .clk(clk), .ce(ce_dp), .din({n_cx, n_cy, n_score}), .dout(pay[PAY_W-2:2])
     );
     wire        r_corner = pay[PAY_W-1];
     wire [15:0] r_cx     = pay[PAY_W-2 -: 16];
@@ -260,7 +266,11 @@ module harris_core #(
     wire [15:0]  eof_status = {11'd0, fflags[4:1], overflow};
     wire [127:0] eof_rec    = {8'hEF, 8'd1, eof_status, eof_cycles, emitted, frame_no};
 
-    wire push_corner = ce && r_corner && (emitted < maxc);
+    // emitted < maxc, one cycle old: corner records are >= 3 slots apart and none comes
+    // in a frame's first cycles, so the compare's carry chain is off the push path
+    reg  below_max;
+    always @(posedge clk) below_max <= emitted < maxc;
+    wire push_corner = ce && r_corner && below_max;
     wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_FULL);
     // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
     wire in_open     = (state == S_BAD) || (state == S_RUN && (feeding || dropping));
@@ -403,6 +413,7 @@ module harris_core #(
             rd_ptr     <= {FAW{1'b0}};
             fifo_count <= {(FAW+1){1'b0}};
             room       <= 1'b1;
+            room_n     <= 1'b0;
             out_valid  <= 1'b0;
             hi_valid   <= 1'b0;
         end else begin
@@ -412,6 +423,7 @@ module harris_core #(
             if (push && !pop) fifo_count <= fifo_inc;
             if (pop && !push) fifo_count <= fifo_dec;
             room       <= fifo_count <= FIFO_ROOM;
+            room_n     <= fifo_count > FIFO_ROOM;
             if (out_free) begin
                 if (hi_valid) begin
                     out_data  <= hi_data;

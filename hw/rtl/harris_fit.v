@@ -10,11 +10,15 @@
 // itself) divides the corner's y while its own x is not needed. Latency 23 enabled cycles
 // from a corner's window to both offsets (harris_core delays the record by as many).
 // Every stage is at most one carry chain (or one shift, or one multiply) between
-// registers, for timing closure. DSP use: six multiplies of <= 20x20 bits, each with an M
-// and a P register.
+// registers, for timing closure. DSP use: seven multiplies of <= 21x18 bits, each with
+// an M and a P register.
+//
+// Widths are those of SPEC.md §5's bounds at a corner (f <= f0 by the NMS, f0 > 0):
+// |N| <= 6 f0, |D| <= 12 f0, |Q| <= 4 f0 (< 2^35), after rounding |n|, |q| < 2^17,
+// |d| < 2^18, |num| < 2^38, |den| < 2^40. Other slots compute garbage, never used.
 module harris_fit (
     input  wire                clk,
-    input  wire                rst,   // clears the corner flag that selects the divider's input
+    input  wire                rst,   // clears the corner flags that time the divider's inputs
     input  wire                ce,
     input  wire [9*32-1:0]     win,   // f(u, v), index (v+1)*3 + (u+1), 32 bits each, signed
     input  wire                corner,  // this slot's window is a corner's (>= 3 slots apart)
@@ -24,18 +28,22 @@ module harris_fit (
     localparam integer FIT_BITS = 14;  // harrier_sim::model::FIT_BITS
     localparam [4:0] FB = FIT_BITS[4:0];
 
-    function signed [36:0] e(input signed [31:0] a);
-        e = {{5{a[31]}}, a};
-    endfunction
+    // corner flags beside stages 0..11 (cf[k]: stage k's registers hold a corner's slot);
+    // from stage 2 on, a stage that holds a corner's operands keeps them for the slots
+    // after it (its load is cf[k-1]): the next corner comes 3 slots later at the earliest
+    reg [11:0] cf;
+    always @(posedge clk) begin
+        if (rst) cf <= 12'd0;
+        else if (ce) cf <= {cf[10:0], corner};
+    end
 
-    // ---- stage 0: clamp from below at -f0; bitlen(f0) of each byte
+    // ---- stage 0: g = max(f, -f0) + f0 = max(f + f0, 0) in [0, 2 f0]: every kernel of
+    // §5 sums to 0, so the sums of g are those of the clamped h; one add, and its sign
+    // clears the register (a synchronous reset, no LUT); g(0, 0) = 2 f0 needs none
     wire signed [31:0] f0 = $signed(win[4*32 +: 32]);  // f(0, 0)
-    wire signed [31:0] nf0 = -f0;
-    // w > -f0 as w > ~f0 (= -f0 - 1): the compare does not wait for the negation; equal
-    // for every f0 but -2^31, and a corner's f0 is above the threshold (>= 0)
-    wire signed [31:0] nf0m1 = ~f0;
     wire        [31:0] fpos = f0[31] ? 32'd0 : f0;
-    reg  signed [31:0] h [0:8];
+    reg  [31:0]        gr [0:8];   // [4] unused
+    reg  [30:0]        f0r;
     reg  [3:0]         blb [0:3];  // bitlen of byte j of f0 (0 ..= 8)
     function [3:0] bitlen8(input [7:0] v);
         integer b;
@@ -45,11 +53,19 @@ module harris_fit (
                 if (v[b]) bitlen8 = b[3:0] + 4'd1;
         end
     endfunction
+    wire [32:0] fs [0:8];          // f + f0 (33 bits, signed)
+    genvar gi;
+    generate
+        for (gi = 0; gi < 9; gi = gi + 1) begin : g_s
+            assign fs[gi] = $signed({win[gi*32+31], win[gi*32 +: 32]}) + $signed({f0[31], f0});
+        end
+    endgenerate
     integer i;
     always @(posedge clk) begin
         if (ce) begin
             for (i = 0; i < 9; i = i + 1)
-                h[i] <= ($signed(win[i*32 +: 32]) > nf0m1 || i == 4) ? $signed(win[i*32 +: 32]) : nf0;
+                gr[i] <= fs[i][32] ? 32'd0 : fs[i][31:0];
+            f0r <= f0[30:0];
             for (i = 0; i < 4; i = i + 1) blb[i] <= bitlen8(fpos[i*8 +: 8]);
         end
     end
@@ -58,157 +74,192 @@ module harris_fit (
                    : (blb[2] != 4'd0) ? 5'd16 + {1'b0, blb[2]}
                    : (blb[1] != 4'd0) ? 5'd8 + {1'b0, blb[1]}
                    : {1'b0, blb[0]};
+    // g, zero-extended to the 36 bits of the sums (|D| < 2^35)
+    wire [35:0] g [0:8];
+    generate
+        for (gi = 0; gi < 9; gi = gi + 1) begin : g_g
+            if (gi == 4) begin : g_c
+                assign g[gi] = {4'd0, f0r, 1'b0};  // 2 f0
+            end else begin : g_n
+                assign g[gi] = {4'd0, gr[gi]};
+            end
+        end
+    endgenerate
+    wire unused_g4 = &{1'b0, gr[4], fs[4]};
 
     // ---- stage 1: column sums (u = -1, 0, 1), row sums (v), the diagonal pairs; the shift
-    // h index (v+1)*3 + (u+1)
-    reg signed [36:0] cm1, c0, cp1, rm1, r0, rp1, qa, qb;
-    reg  [4:0]        s1;
+    // g index (v+1)*3 + (u+1); all below 3·2^32, so 36 bits carry them and the stage-2
+    // differences (mod 2^36: every result is within +-2^35)
+    reg [35:0] cm1, c0, cp1, rm1, r0, rp1, qa, qb;
+    reg [4:0]  s1;
     always @(posedge clk) begin
         if (ce) begin
-            cm1 <= e(h[0]) + e(h[3]) + e(h[6]);
-            c0  <= e(h[1]) + e(h[4]) + e(h[7]);
-            cp1 <= e(h[2]) + e(h[5]) + e(h[8]);
-            rm1 <= e(h[0]) + e(h[1]) + e(h[2]);
-            r0  <= e(h[3]) + e(h[4]) + e(h[5]);
-            rp1 <= e(h[6]) + e(h[7]) + e(h[8]);
-            qa  <= e(h[8]) + e(h[0]);
-            qb  <= e(h[2]) + e(h[6]);
+            cm1 <= g[0] + g[3] + g[6];
+            c0  <= g[1] + g[4] + g[7];
+            cp1 <= g[2] + g[5] + g[8];
+            rm1 <= g[0] + g[1] + g[2];
+            r0  <= g[3] + g[4] + g[5];
+            rp1 <= g[6] + g[7] + g[8];
+            qa  <= g[8] + g[0];
+            qb  <= g[2] + g[6];
             s1  <= (bl1 > FB) ? bl1 - FB : 5'd0;
         end
     end
 
     // ---- stage 2: the five exact sums Nx, Ny, Dx, Dy, Q (SPEC.md §5), in the order
-    // v[0..4] = nx, ny, dx, dy, q
-    reg signed [36:0] v2 [0:4];
-    reg  [4:0]        s2;
+    // v[0..4] = nx, ny, dx, dy, q, held for the three slots of the rounding lanes; the
+    // rounding constants of rsym by s:
+    // rsym(v, s) = (v + 2^(s-1) - [v < 0]) >> s (arithmetic), so kp = 2^(s-1), kn = kp - 1
+    // (both 0 for s = 0, the identity)
+    reg signed [35:0] v2 [0:4];
+    reg [16:0] kp2, kn2;           // s <= 31 - 14 = 17
+    reg [4:0]  s2;
+    integer k;
     always @(posedge clk) begin
-        if (ce) begin
+        if (ce && cf[1]) begin
             v2[0] <= cp1 - cm1;
             v2[1] <= rp1 - rm1;
-            v2[2] <= (c0 <<< 1) - cm1 - cp1;
-            v2[3] <= (r0 <<< 1) - rm1 - rp1;
+            v2[2] <= (c0 << 1) - cm1 - cp1;
+            v2[3] <= (r0 << 1) - rm1 - rp1;
             v2[4] <= qa - qb;
-            s2    <= s1;
+            for (k = 0; k < 17; k = k + 1) begin
+                kp2[k] <= {27'd0, s1} == k + 1;
+                kn2[k] <= {27'd0, s1} > k + 1;
+            end
+            s2 <= s1;
         end
     end
 
-    // ---- stages 3..6: rsym by s (identity for s = 0): magnitude, + half, >> s, sign
-    reg  [36:0] mag3 [0:4];
-    reg  [36:0] rnd4 [0:4];
-    reg  [19:0] sh5  [0:4];
-    reg  signed [19:0] r6 [0:4];
-    reg  [4:0]  neg3, neg4, neg5;
-    reg  [36:0] half3;
-    reg  [4:0]  s3, s4;
-    /* verilator lint_off UNUSEDSIGNAL */  // the sum >> s is < 2^19 by the bounds of §5
-    function [19:0] shr20(input [36:0] v, input [4:0] sh);
-        reg [36:0] r;
+    // ---- stages 3..5: rsym at corner rate, two lanes over the corner's three slots:
+    // lane A rounds q, nx, ny, lane B dx, dy (phase 0, 1, 2 = cf[2], cf[3], cf[4] at
+    // stage 3). Stage 3 selects the lane's operand, stage 4 adds kp or kn (the select
+    // folds into the adder's LUTs), stage 5 shifts by s (19 bits kept: |d| < 2^18).
+    reg signed [35:0] ma3, mb3, ta4, tb4;
+    reg [16:0]        kp3, kn3;
+    reg [4:0]         s3, s4;
+    reg signed [18:0] ra5, rb5;
+    /* verilator lint_off UNUSEDSIGNAL */  // (v + k) >> s is < 2^18 by the bounds of §5
+    function signed [18:0] sra19(input signed [35:0] v, input [4:0] sh);
+        reg signed [35:0] r;
         begin
-            r = v >> sh;
-            shr20 = r[19:0];
+            r = v >>> sh;
+            sra19 = r[18:0];
         end
     endfunction
     /* verilator lint_on UNUSEDSIGNAL */
-    integer j;  // this block's own loop variable (one integer per clocked block: Yosys 0.71)
     always @(posedge clk) begin
         if (ce) begin
-            for (j = 0; j < 5; j = j + 1) begin
-                mag3[j] <= v2[j][36] ? -v2[j] : v2[j];
-                neg3[j] <= v2[j][36];
-                rnd4[j] <= mag3[j] + half3;
-                neg4[j] <= neg3[j];
-                sh5[j]  <= shr20(rnd4[j], s4);
-                neg5[j] <= neg4[j];
-                r6[j]   <= neg5[j] ? -$signed(sh5[j]) : $signed(sh5[j]);
-            end
-            half3 <= (37'd1 << s2) >> 1;
-            s3 <= s2;
-            s4 <= s3;
+            ma3 <= cf[2] ? v2[4] : cf[3] ? v2[0] : v2[1];
+            mb3 <= cf[2] ? v2[2] : v2[3];
+            kp3 <= kp2;
+            kn3 <= kn2;
+            s3  <= s2;
+            ta4 <= ma3 + $signed({19'd0, ma3[35] ? kn3 : kp3});
+            tb4 <= mb3 + $signed({19'd0, mb3[35] ? kn3 : kp3});
+            s4  <= s3;
+            ra5 <= sra19(ta4, s4);
+            rb5 <= sra19(tb4, s4);
         end
     end
-    // at SPEC.md §5's widths (|n|, |q| < 2^17, |d| < 2^18), so that d·n, q·n and q·q are
-    // one DSP48E1 each (25x18); d·d (19x19) is split by hand into two (dy = dyh·2^9 + dyl),
-    // so that no DSP-to-DSP cascade without a register sits on a path
-    wire signed [17:0] nx2 = r6[0][17:0], ny2 = r6[1][17:0], q2 = r6[4][17:0];
-    wire signed [18:0] dx2 = r6[2][18:0], dy2 = r6[3][18:0];
-    wire unused_s = &{1'b0, s3, r6[0][19:18], r6[1][19:18], r6[4][19:18], r6[2][19], r6[3][19]};
 
-    // ---- stages 7, 8: the six products (DSP M and P registers)
-    wire signed [9:0] dyh = dy2[18:9];
-    wire signed [9:0] dyl = {1'b0, dy2[8:0]};
-    reg signed [39:0] m_dynx, m_qny, m_dxny, m_qnx, m_qq;
-    reg signed [39:0] p_dynx, p_qny, p_dxny, p_qnx, p_qq;
+    // ---- stages 6, 7: the lanes' results held: phase 0 (q, dx) with 3q and 9q, so that
+    // 6·q·n = 2·(3q)·n and 9·q² = (9q)·q are one multiply each, and dx > 0; phase 1
+    // (nx, dy); phase 2 (ny) is lane A's register itself in the slot of the products
+    wire signed [17:0] qa5 = ra5[17:0];
+    reg signed [17:0] q6, nx7;
+    reg signed [18:0] dx6, dy7;
+    reg signed [19:0] q3_6;        // |3q| < 2^18
+    reg signed [20:0] q9_6;        // |9q| < 2^20
+    reg               dxpos6;
+    always @(posedge clk) begin
+        if (ce && cf[5]) begin
+            q6     <= qa5;
+            dx6    <= rb5;
+            q3_6   <= {{2{qa5[17]}}, qa5} + {qa5[17], qa5, 1'b0};
+            q9_6   <= {{3{qa5[17]}}, qa5} + {qa5, 3'b000};
+            dxpos6 <= !rb5[18] && rb5 != 19'sd0;
+        end
+        if (ce && cf[6]) begin
+            nx7 <= ra5[17:0];
+            dy7 <= rb5;
+        end
+    end
+    wire signed [17:0] ny7 = ra5[17:0];
+    wire unused_ra5 = &{1'b0, ra5[18]};
+
+    // ---- stages 8, 9: the seven products (DSP M and P registers); d·d (19x19) is split
+    // by hand into two (dy = dyh·2^9 + dyl), so that no DSP-to-DSP cascade without a
+    // register sits on a path
+    wire signed [9:0] dyh = dy7[18:9];
+    wire signed [9:0] dyl = {1'b0, dy7[8:0]};
+    reg signed [36:0] m_dynx, m_dxny, p_dynx, p_dxny;
+    reg signed [37:0] m_q3ny, m_q3nx, p_q3ny, p_q3nx;
     reg signed [28:0] m_dxdyh, m_dxdyl, p_dxdyh, p_dxdyl;
-    reg               dxpos_m, dxpos8;
+    reg signed [38:0] m_q9q, p_q9q;
+    reg               dxpos8, dxpos9;
     always @(posedge clk) begin
         if (ce) begin
-            m_dynx <= dy2 * nx2;
-            m_qny  <= q2 * ny2;
-            m_dxny <= dx2 * ny2;
-            m_qnx  <= q2 * nx2;
-            m_dxdyh <= dx2 * dyh;
-            m_dxdyl <= dx2 * dyl;
-            m_qq   <= q2 * q2;
-            dxpos_m <= dx2 > 19'sd0;
-            p_dynx <= m_dynx;
-            p_qny  <= m_qny;
-            p_dxny <= m_dxny;
-            p_qnx  <= m_qnx;
+            m_dynx  <= dy7 * nx7;
+            m_q3ny  <= q3_6 * ny7;
+            m_dxny  <= dx6 * ny7;
+            m_q3nx  <= q3_6 * nx7;
+            m_dxdyh <= dx6 * dyh;
+            m_dxdyl <= dx6 * dyl;
+            m_q9q   <= q9_6 * q6;
+            dxpos8  <= dxpos6;
+            p_dynx  <= m_dynx;
+            p_q3ny  <= m_q3ny;
+            p_dxny  <= m_dxny;
+            p_q3nx  <= m_q3nx;
             p_dxdyh <= m_dxdyh;
             p_dxdyl <= m_dxdyl;
-            p_qq   <= m_qq;
-            dxpos8 <= dxpos_m;
+            p_q9q   <= m_q9q;
+            dxpos9  <= dxpos8;
         end
     end
 
-    // ---- stages 9, 10: numerators and denominator, one adder each
-    function signed [44:0] x45(input signed [39:0] a);
-        x45 = {{5{a[39]}}, a};
-    endfunction
-    reg signed [44:0] a_x, b_x, a_y, b_y, a_d, b_d;
-    reg signed [44:0] num_x, num_y, den;
-    reg               dxpos9, dxpos10;
+    // ---- stage 10: the numerators 8·dy·nx + 2·(3q)·ny, 8·dx·ny + 2·(3q)·nx (< 2^38) and
+    // dx·dy; num_y and dx > 0 held for the slot after the corner's (the y division)
+    reg signed [39:0] num_x10, num_y10;
+    reg signed [37:0] dd10;         // |dx·dy| < 2^36
+    reg signed [38:0] q9q10;
+    reg               dxpos10;
     always @(posedge clk) begin
         if (ce) begin
-            a_x <= x45(p_dynx) <<< 3;
-            b_x <= (x45(p_qny) <<< 2) + (x45(p_qny) <<< 1);
-            a_y <= x45(p_dxny) <<< 3;
-            b_y <= (x45(p_qnx) <<< 2) + (x45(p_qnx) <<< 1);
-            a_d <= ({{16{p_dxdyh[28]}}, p_dxdyh} <<< 13) + ({{16{p_dxdyl[28]}}, p_dxdyl} <<< 4);
-            b_d <= (x45(p_qq) <<< 3) + x45(p_qq);
-            dxpos9 <= dxpos8;
-            num_x <= a_x + b_x;
-            num_y <= a_y + b_y;
-            den   <= a_d - b_d;
+            num_x10 <= ({{3{p_dynx[36]}}, p_dynx} <<< 3) + ({{2{p_q3ny[37]}}, p_q3ny} <<< 1);
+            dd10    <= ({{9{p_dxdyh[28]}}, p_dxdyh} <<< 9) + {{9{p_dxdyl[28]}}, p_dxdyl};
+            q9q10   <= p_q9q;
+        end
+        if (ce && cf[9]) begin
+            num_y10 <= ({{3{p_dxny[36]}}, p_dxny} <<< 3) + ({{2{p_q3nx[37]}}, p_q3nx} <<< 1);
             dxpos10 <= dxpos9;
         end
     end
 
-    // ---- stages 11..22: the shared divider, x in the corner's slot, y in the next one
-    // (the no-maximum case, Dx' <= 0 or den <= 0, is decided in its first stage)
-    reg  [10:0]        cf;          // corner flags beside stages 0..10
-    reg                cf11;        // the slot before the divider's was a corner
-    reg  signed [44:0] num_y11, den11;
-    reg                zero11;
+    // ---- stage 11: den = 16·dx·dy - 9q² (held for both divisions) and |num|: x's in the
+    // corner's slot, y's in the next (cf[11]: the slot before was the corner's)
+    reg signed [40:0] den11;
+    reg [37:0]        nmag11;
+    reg               neg11, dxpos11;
+    wire signed [39:0] nsel = cf[11] ? num_y10 : num_x10;
+    wire        [39:0] nabs = (nsel ^ {40{nsel[39]}}) + {39'd0, nsel[39]};
+    wire unused_nabs = &{1'b0, nabs[39:38]};
     always @(posedge clk) begin
         if (ce) begin
-            cf      <= {cf[9:0], corner};
-            num_y11 <= num_y;
-            den11   <= den;
-            zero11  <= !dxpos10;
+            nmag11 <= nabs[37:0];
+            neg11  <= nsel[39];
+        end
+        if (ce && cf[10]) begin
+            den11   <= ({{3{dd10[37]}}, dd10} <<< 4) - {{2{q9q10[38]}}, q9q10};
+            dxpos11 <= dxpos10;
         end
     end
-    // cf11 a flip-flop with a reset, not the end of cf's SRL: it selects 90 bits
-    always @(posedge clk) begin
-        if (rst) cf11 <= 1'b0;
-        else if (ce) cf11 <= cf[10];
-    end
-    wire signed [44:0] d_num = cf11 ? num_y11 : num_x;
-    wire signed [44:0] d_den = cf11 ? den11 : den;
-    wire               d_zero = cf11 ? zero11 : !dxpos10;
+
+    // ---- stages 12..21: the shared divider (the no-maximum case, Dx' <= 0 or den <= 0,
+    // is decided in its first stage)
     wire signed [15:0] q;
-    harris_qdiv #(.NW(45), .DW(45)) div (
-        .clk(clk), .ce(ce), .num(d_num), .den(d_den), .zero(d_zero), .off(q)
+    harris_qdiv #(.NW(38), .DW(41)) div (
+        .clk(clk), .ce(ce), .nmag(nmag11), .neg(neg11), .den(den11), .zero(!dxpos11), .off(q)
     );
     assign off_y = q;
     always @(posedge clk) begin

@@ -5,6 +5,10 @@
                              sigma = R/2 (every tap non-zero), scaled to TW-bit signed,
                              as a Verilog literal for conv_factored's U and V
   area.py core ROWS OUT      replaces OUT's harris_core row by the one in ROWS
+  area.py nms ROWS SKIPPED OUT
+                             replaces OUT's nms_* rows by those in ROWS, then writes
+                             area_fit.json and area.svg from the merged rows (the NMS
+                             skipped list from SKIPPED) and prints the tables
   area.py report ROWS SKIPPED OUT [--quick]
                              ROWS: one JSON row a line (area.sh); writes OUT (area.json,
                              a list of rows), OUT's area_fit.json (log-log growth
@@ -115,10 +119,20 @@ def svg(ser, path):
         f.write("\n".join(parts) + "\n")
 
 
-def report(rows_path, skipped_path, out, quick):
+def report(rows_path, skipped_path, out, quick, merge=False):
     rows = load(rows_path)
     skipped = load(skipped_path)
     keep = ["design", "n", "coeffs"] + RES
+    if merge:  # the committed rows of the other designs, then the new NMS ones
+        if not rows:
+            sys.exit(f"area: no NMS row synthesised, {out} left as it was")
+        with open(out) as f:
+            rows = [r for r in json.load(f) if not r["design"].startswith("nms_")] + rows
+        fit_path = os.path.join(os.path.dirname(out) or ".", "area_fit.json")
+        if os.path.exists(fit_path):
+            with open(fit_path) as f:
+                skipped = [s_ for s_ in json.load(f).get("skipped", [])
+                           if not s_["design"].startswith("nms_")] + skipped
     with open(out, "w") as f:
         json.dump([{k: r[k] for k in keep} for r in rows], f, indent=1)
         f.write("\n")
@@ -139,7 +153,7 @@ def report(rows_path, skipped_path, out, quick):
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['design']} | {r['n'] if r['n'] is not None else '-'} | {r['coeffs'] or '-'} "
-              f"| {r['lut']} | {r['ff']} | {r['dsp']} | {r['bram18']} | {r['bram36']} | {r['seconds']} |")
+              f"| {r['lut']} | {r['ff']} | {r['dsp']} | {r['bram18']} | {r['bram36']} | {r.get('seconds', '-')} |")
     print()
     print("| factored / naive | N | taps | LUT | FF | DSP | BRAM36 eq. |")
     print("|---|---|---|---|---|---|---|")
@@ -188,6 +202,8 @@ if __name__ == "__main__":
             json.dump(old + [{k: r[k] for k in keep} for r in new], f, indent=1)
             f.write("\n")
         print(f"area: harris_core row of {sys.argv[3]} replaced: {new[0]}")
+    elif sys.argv[1:2] == ["nms"]:
+        report(sys.argv[2], sys.argv[3], sys.argv[4], False, merge=True)
     elif sys.argv[1:2] == ["report"]:
         report(sys.argv[2], sys.argv[3], sys.argv[4], "--quick" in sys.argv[5:])
     else:

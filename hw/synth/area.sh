@@ -4,22 +4,26 @@
 # against the naive N x N NMS, each synthesised alone with Yosys `synth_xilinx -family xc7`
 # (hw/synth/synth.sh: 2048-column line buffers, 8-bit pixels, 12-bit taps, 32-bit
 # scores), plus harris_core as it is in this tree.
-#   usage: area.sh [--quick] [--resume] [OUT]
-#     full:    conv N = 3 5 7 11 15 21, NMS N = 3 5 7 11; writes OUT (default hw/build/area.json), area_fit.json
+#   usage: area.sh [--quick | --core | --nms] [--resume] [OUT]
+#     full:    conv and NMS N = 3 5 7 11 15 21; writes OUT (default hw/build/area.json), area_fit.json
 #              (log-log growth exponents) and area.svg beside it; prints the tables
 #     --quick: the convolutions at N = 5 7, the NMS at 7, no harris_core; OUT defaults to
 #              $CARGO_TARGET_DIR/area-quick/area.json; fails unless factored < naive where the
 #              paper says so (hw/synth/area.py ORDER)
 #     --resume: keep the rows of an interrupted run and synthesise only the missing ones
 #     --core:  synthesise harris_core only and replace its row in OUT (after RTL changes)
+#     --nms:   synthesise the NMS designs only (the logarithmic and factored forms at every
+#              N first, then nms_naive by growing N) and replace their rows in OUT;
+#              area_fit.json and area.svg are rewritten from the merged rows
 # Logs: $CARGO_TARGET_DIR/area/*.log (CARGO_TARGET_DIR defaults to target-rtl). A
 # synthesis that takes longer than AREA_LIMIT seconds (1200) is recorded as skipped.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
-quick=0 resume=0 core=0
+quick=0 resume=0 core=0 nms=0
 if [[ "${1:-}" == "--quick" ]]; then quick=1; shift; fi
 if [[ "${1:-}" == "--core" ]]; then core=1; shift; fi
+if [[ "${1:-}" == "--nms" ]]; then nms=1; shift; fi
 if [[ "${1:-}" == "--resume" ]]; then resume=1; shift; fi
 logs="${CARGO_TARGET_DIR:-$root/target-rtl}/area"
 [[ $quick == 1 ]] && logs+="-quick"
@@ -27,12 +31,11 @@ mkdir -p "$logs"
 if [[ $quick == 1 ]]; then
     sizes=(5 7); nms_sizes=(7); out="${1:-$logs/area.json}"
 else
-    # nms_naive took 412 s at N = 11 on the 2 shared cores and grows as N^2: N = 15 and
-    # 21 would not end in minutes (hw/AREA.md)
-    sizes=(3 5 7 11 15 21); nms_sizes=(3 5 7 11); out="${1:-$root/hw/build/area.json}"
+    sizes=(3 5 7 11 15 21); nms_sizes=(3 5 7 11 15 21); out="${1:-$root/hw/build/area.json}"
 fi
 mkdir -p "$(dirname "$out")"
 rows="$logs/rows.jsonl" skipped="$logs/skipped.jsonl"
+if [[ $nms == 1 ]]; then rows="$logs/nms.jsonl" skipped="$logs/nms-skipped.jsonl"; fi
 if [[ $resume == 0 ]]; then : >"$rows"; : >"$skipped"; fi
 limit="${AREA_LIMIT:-1200}"  # seconds a synthesis may take (2 shared cores)
 
@@ -48,6 +51,9 @@ row() {
     fi
     t0=$(date +%s)
     if ! line="$(timeout "$limit" "$here/synth.sh" "$top" "$log" "$@" | head -1)" || [[ -z "$line" ]]; then
+        if (( $(date +%s) - t0 < limit )); then
+            echo "area: $design N=$n $coeffs: synthesis failed (see $log)" >&2; exit 1
+        fi
         echo "area: $design N=$n $coeffs: no result within ${limit} s (see $log)" >&2
         printf '{"design": "%s", "n": "%s", "coeffs": "%s", "limit_seconds": %d}\n' \
             "$design" "$n" "$coeffs" "$limit" >>"$skipped"
@@ -67,6 +73,20 @@ if [[ $core == 1 ]]; then
     exec python3 "$here/area.py" core "$rows" "$out"
 fi
 
+nms_rows() {  # the factored forms at every size first: nms_naive grows fastest
+    for n in "${nms_sizes[@]}"; do
+        row nms_logarithmic - nms_factored "$n" "N=$n" LOG=1
+        row nms_factored - nms_factored "$n" "N=$n" LOG=0
+    done
+    for n in "${nms_sizes[@]}"; do
+        row nms_naive - nms_naive "$n" "N=$n"
+    done
+}
+if [[ $nms == 1 ]]; then
+    nms_rows
+    exec python3 "$here/area.py" nms "$rows" "$skipped" "$out"
+fi
+
 for n in "${sizes[@]}"; do
     taps="$(python3 "$here/area.py" taps "$n")"
     for d in conv_factored conv_naive; do
@@ -75,11 +95,7 @@ for n in "${sizes[@]}"; do
     done
 done
 [[ $quick == 1 ]] || row harris_core - harris_core -
-for n in "${nms_sizes[@]}"; do
-    row nms_logarithmic - nms_factored "$n" "N=$n" LOG=1
-    row nms_factored - nms_factored "$n" "N=$n" LOG=0
-    row nms_naive - nms_naive "$n" "N=$n"
-done
+nms_rows
 
 args=("$rows" "$skipped" "$out")
 [[ $quick == 1 ]] && args+=(--quick)

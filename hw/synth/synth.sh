@@ -21,7 +21,8 @@ fi
 yosys -q -l "$log" -p "$script" >/dev/null 2>&1
 # the cell summary of the top after flattening
 last="$(grep -n '=== design hierarchy ===' "$log" | tail -1 | cut -d: -f1 || true)"
-[[ -n "$last" ]] || last="$(grep -n "=== $top ===" "$log" | tail -1 | cut -d: -f1)"
+# flattened, the top keeps its parameterised name ($paramod$...\TOP) when chparam set several
+[[ -n "$last" ]] || last="$(grep -n "^=== .*$top ===\$" "$log" | tail -1 | cut -d: -f1)"
 cells="$(tail -n +"$last" "$log")"
 count() { echo "$cells" | awk -v pat="$1" '$1 ~ pat { s += $2 } END { print s + 0 }'; }
 luts=$(count '^LUT[1-6]$'); ffs=$(count '^FD[RSCPE]+$'); dsps=$(count '^DSP48E1$')

@@ -1,0 +1,239 @@
+`default_nettype none
+// Whole-frame liveness of harris_core in four parts (issue 13), each proved by
+// k-induction (so for every state reachable from the power-up reset), on the core with its
+// datapath's values cut (harris_core_live.sby). How they compose: hw/README.md, "Formal properties".
+//   PART 1, slots: a frame's fin slot is its (W*H + W + 1)-th enabled slot (ce) after it
+//     enters RUN, and no later slot of the frame is a fin slot (any input, any register
+//     writes, SOFT_RESET too, any TREADY). Also ce == ce_dp (room_n == !room).
+//   PART 2, tags: the slot tag's control bits (live, fin) at tag0 come out at pay[1:0]
+//     (r_fin = both) exactly TAG_LAT slots later, and nothing else does (ce_dp = 1: ce_hold
+//     proves that ce = 0 changes no register of these modules, so slots stretch, no more).
+//   PART 3, eof: once the frame has seen r_fin (RUN, eof_seen) and its input has ended (not
+//     dropping), with TREADY high, its end-of-frame record is pushed in that cycle
+//     (EOF_PUSH = 1), any one pushed record's last beat (TLAST) leaves m_axis within EOF_OUT
+//     cycles of its push, and the core is IDLE after the push (any input and register
+//     writes, SOFT_RESET too; the FIFO's no-overflow assumed: harris_core_live fifo).
+//   PART 4, stalls: with TVALID and TREADY high and the host leaving ENABLE set (no CONTROL
+//     write clearing it or setting SOFT_RESET), a running frame (RUN, not eof_seen) never
+//     goes STALL cycles without an enabled slot (any corner pattern, any other writes).
+// Internal signals are tap_* wires that harris_core_live.sby drives with `connect -set`
+// after flattening (Yosys 0.71 resolves no hierarchical references).
+module harris_core_parts #(
+    parameter integer MAX_WIDTH  = 16,
+    parameter integer MAX_HEIGHT = 16,
+    parameter integer FIFO_DEPTH = 4,
+    parameter integer PART       = 1,
+    parameter integer TAG_LAT    = 61,  // deriv 6 + products 8 + smooth 3 + score 11 + NMS 10 + fit 23
+    parameter integer EOF_PUSH   = 1,   // cycles waited for push_eof (1: pushed at once)
+    parameter integer EOF_OUT    = 7,   // cycles from push_eof to its TLAST beat on m_axis
+                                        // (the smallest that is inductive: 6 fails)
+    parameter integer STALL      = 5    // consecutive cycles a running frame may go without ce (4 fails)
+) (
+    input wire        clk,
+    input wire        rst,
+    input wire [7:0]  s_axis_tdata,
+    input wire        s_axis_tvalid,
+    input wire        s_axis_tlast,
+    input wire        m_axis_tready,
+    input wire [11:0] s_axil_awaddr,
+    input wire [2:0]  s_axil_awprot,
+    input wire        s_axil_awvalid,
+    input wire [31:0] s_axil_wdata,
+    input wire [3:0]  s_axil_wstrb,
+    input wire        s_axil_wvalid,
+    input wire        s_axil_bready,
+    input wire [11:0] s_axil_araddr,
+    input wire [2:0]  s_axil_arprot,
+    input wire        s_axil_arvalid,
+    input wire        s_axil_rready
+);
+    localparam integer FAW = $clog2(FIFO_DEPTH);
+    wire        s_axis_tready, m_axis_tvalid, m_axis_tlast;
+    wire [63:0] m_axis_tdata;
+    wire [7:0]  m_axis_tkeep;
+    wire        s_axil_awready, s_axil_wready, s_axil_bvalid, s_axil_arready, s_axil_rvalid;
+    wire [1:0]  s_axil_bresp, s_axil_rresp;
+    wire [31:0] s_axil_rdata;
+    wire        irq;
+    harris_core #(
+        .MAX_WIDTH(MAX_WIDTH), .MAX_HEIGHT(MAX_HEIGHT), .FIFO_DEPTH(FIFO_DEPTH)
+    ) dut (
+        .clk(clk), .rst(rst),
+        .s_axis_tdata(s_axis_tdata), .s_axis_tvalid(s_axis_tvalid),
+        .s_axis_tready(s_axis_tready), .s_axis_tlast(s_axis_tlast),
+        .m_axis_tdata(m_axis_tdata), .m_axis_tkeep(m_axis_tkeep), .m_axis_tvalid(m_axis_tvalid),
+        .m_axis_tready(m_axis_tready), .m_axis_tlast(m_axis_tlast),
+        .s_axil_awaddr(s_axil_awaddr), .s_axil_awprot(s_axil_awprot),
+        .s_axil_awvalid(s_axil_awvalid), .s_axil_awready(s_axil_awready),
+        .s_axil_wdata(s_axil_wdata), .s_axil_wstrb(s_axil_wstrb), .s_axil_wvalid(s_axil_wvalid),
+        .s_axil_wready(s_axil_wready), .s_axil_bresp(s_axil_bresp), .s_axil_bvalid(s_axil_bvalid),
+        .s_axil_bready(s_axil_bready), .s_axil_araddr(s_axil_araddr),
+        .s_axil_arprot(s_axil_arprot), .s_axil_arvalid(s_axil_arvalid),
+        .s_axil_arready(s_axil_arready), .s_axil_rdata(s_axil_rdata), .s_axil_rresp(s_axil_rresp),
+        .s_axil_rvalid(s_axil_rvalid), .s_axil_rready(s_axil_rready), .irq(irq)
+    );
+
+    // one reset at the start; after it, any input and any register writes (the AXI rules
+    // are not needed: nothing here depends on a transfer's data being held)
+    reg past_valid = 1'b0;
+    always @(posedge clk) past_valid <= 1'b1;
+    always @(*) assume (rst == !past_valid);
+
+    // ---------------------------------------------------------------- taps
+    wire [1:0]  tap_state;                 // dut.state: S_IDLE 0, S_RUN 1, S_BAD 2
+    wire        tap_ce, tap_eof_seen, tap_fin_issued, tap_fin_slot, tap_dropping;
+    wire        tap_room, tap_room_n;
+    wire [15:0] tap_x, tap_y, tap_w, tap_h, tap_wm1, tap_hm1, tap_hp1;
+    wire [1:0]  tap_tag0;                  // dut.tag0[33:32]: {live, fin} of the slot entering
+    wire [1:0]  tap_pay;                   // dut.pay[1:0]: {live, fin} leaving the fit's delay
+    wire        tap_crst;                  // dut.crst: the datapath's reset
+    wire        tap_push_eof, tap_pop;
+    wire [FAW:0] tap_fifo_count;
+    wire        tap_hi_valid, tap_out_valid, tap_out_last, tap_hi_last, tap_head_eof;
+    wire        tap_mem_eof0, tap_mem_eof1, tap_mem_eof2, tap_mem_eof3;  // bit 128 (end-of-frame)
+    wire [3:0]  tap_mem_eof = {tap_mem_eof3, tap_mem_eof2, tap_mem_eof1, tap_mem_eof0};  // of the 4 words
+    wire [FAW-1:0] tap_rd_ptr, tap_wr_ptr;
+    wire        tap_push;
+    wire        tap_ctrl_enable, tap_reg_wr, tap_reg_wdata0, tap_reg_wdata2, tap_reg_wstrb0;
+    wire [11:0] tap_reg_waddr;
+
+    localparam [1:0] S_IDLE = 2'd0, S_RUN = 2'd1;
+    localparam [15:0] FIN_INDEX = MAX_WIDTH * MAX_HEIGHT + MAX_WIDTH;  // at 16x16: 272
+
+    generate if (PART == 1) begin : slots
+        // enabled slots since the frame entered RUN (0 while IDLE)
+        reg [15:0] slot;
+        always @(posedge clk)
+            if (rst || tap_state == S_IDLE) slot <= 16'd0;
+            else if (tap_ce) slot <= slot + 16'd1;
+        wire frame = !rst && tap_state == S_RUN && !tap_eof_seen;  // a frame's slots run
+        always @(*) if (!rst) begin
+            ce_copy: assert (tap_room_n == !tap_room);   // ce_dp == ce
+        end
+        always @(*) if (frame) begin
+            // the geometry latched at entry: legal, and the precomputed bounds agree
+            geom: assert (tap_w >= 16 && tap_w <= MAX_WIDTH && tap_h >= 16 && tap_h <= MAX_HEIGHT
+                          && tap_wm1 == tap_w - 16'd1 && tap_hm1 == tap_h - 16'd1
+                          && tap_hp1 == tap_h + 16'd1);
+            col: assert (tap_x <= tap_wm1);
+            if (!tap_fin_issued) begin
+                // the slot counter is the raster position, up to the fin slot (x 0, row h + 1)
+                raster: assert (slot == tap_y * tap_w + tap_x);
+                rows:   assert (tap_y < tap_hp1 || (tap_y == tap_hp1 && tap_x == 16'd0));
+                // bounded liveness in slots: the fin slot is never passed
+                fin_by: assert (slot <= tap_h * tap_w + tap_w);
+            end
+            // the fin slot is slot W*H + W, the (W*H + W + 1)-th; after it none (live = 0)
+            if (tap_ce && tap_fin_slot) fin_at: assert (slot == tap_h * tap_w + tap_w);
+            if (tap_fin_issued) one_fin: assert (!tap_fin_slot);
+        end
+        always @(posedge clk) if (past_valid && !rst) begin
+            // a row ends (the fin slot itself is 272 slots in: BMC that deep does not finish)
+            row_cover: cover (frame && tap_ce && tap_x == tap_wm1 && slot == tap_w - 16'd1);
+        end
+    end endgenerate
+
+    generate if (PART == 2) begin : tags
+        // ce_dp and tag0 are cut to free values (harris_core_live.sby); ce_dp held at 1
+        always @(*) if (!rst) assume (tap_ce);
+        reg [1:0] shadow [0:TAG_LAT-1];  // the reference: TAG_LAT slots of {live, fin}
+        integer i;
+        always @(posedge clk)
+            if (tap_crst) begin
+                for (i = 0; i < TAG_LAT; i = i + 1) shadow[i] <= 2'b00;
+            end else begin
+                shadow[0] <= tap_tag0;
+                for (i = 1; i < TAG_LAT; i = i + 1) shadow[i] <= shadow[i-1];
+            end
+        always @(*) if (!rst) tag_lat: assert (tap_pay == shadow[TAG_LAT-1]);
+        always @(posedge clk) if (past_valid && !rst) begin
+            tag_cover: cover (tap_pay == 2'b11);   // a fin (r_fin) comes out
+        end
+    end endgenerate
+
+    generate if (PART == 3) begin : eof
+        initial if (FIFO_DEPTH != 4) begin
+            $error("harris_core_parts: PART 3 taps the 4 words of FIFO_DEPTH = 4");
+            $finish;
+        end
+        always @(*) assume (m_axis_tready);
+        // cycles the frame has waited for its push (RUN, eof_seen, input ended)
+        reg [7:0] pwait;
+        always @(posedge clk)
+            if (rst || !(tap_state == S_RUN && tap_eof_seen && !tap_dropping) || tap_push_eof)
+                pwait <= 8'd0;
+            else pwait <= pwait + 8'd1;
+        // any one pushed record (a free choice: so every push, as none before need be
+        // picked) is followed: the FIFO words ahead of it, then its own two beats
+        (* anyseq *) reg pick;
+        reg        track;
+        reg [FAW:0] ahead;   // FIFO words before it
+        reg        in_out;   // popped: in the output stage
+        reg [7:0]  owait;
+        wire at_head = track && !in_out && ahead == 0;
+        always @(posedge clk)
+            if (rst) begin
+                track <= 1'b0;
+                in_out <= 1'b0;
+                owait <= 8'd0;
+            end else if (!track) begin
+                if (tap_push_eof && pick) begin
+                    track  <= 1'b1;
+                    ahead  <= tap_fifo_count - {{FAW{1'b0}}, tap_pop};
+                    in_out <= 1'b0;
+                    owait  <= 8'd0;
+                end
+            end else begin
+                owait <= owait + 8'd1;
+                if (!in_out && tap_pop) begin
+                    if (ahead == 0) in_out <= 1'b1;
+                    else ahead <= ahead - 1'b1;
+                end
+                if (in_out && m_axis_tvalid && m_axis_tlast) track <= 1'b0;  // delivered
+            end
+        // the FIFO never overflows: proved by harris_core_live fifo, assumed here
+        always @(*) if (!rst) assume (!(tap_push && !tap_pop && tap_fifo_count == FIFO_DEPTH));
+        always @(*) if (!rst) begin
+            // helpers (proved here too): the FIFO's count (as harris_core_live fifo), the
+            // output stage's pair, the followed record's place
+            count_ok: assert (tap_fifo_count <= FIFO_DEPTH);
+            hi_out:   assert (!tap_hi_valid || (tap_out_valid && !tap_out_last));
+            ptrs:     assert (tap_wr_ptr == tap_rd_ptr + tap_fifo_count[FAW-1:0]);
+            if (track && !in_out) place: assert (ahead < tap_fifo_count);
+            if (at_head) head_eof: assert (tap_head_eof);
+            if (track && !in_out) tracked_eof: assert (tap_mem_eof[tap_rd_ptr + ahead[FAW-1:0]]);
+            if (track && in_out) out_eof: assert (tap_hi_valid ? tap_hi_last
+                                                               : (tap_out_valid && tap_out_last));
+            push_by: assert (pwait < EOF_PUSH);
+            out_by:  assert (!track || owait < EOF_OUT);
+        end
+        // one record per frame: the push ends RUN (a new frame needs a new first beat)
+        always @(posedge clk) if (past_valid && !rst && !$past(rst))
+            if ($past(tap_push_eof)) idle_after: assert (tap_state == S_IDLE);
+        always @(posedge clk) if (past_valid && !rst) begin
+            push_cover: cover (tap_push_eof);                           // an EOF is pushed
+            out_cover:  cover (track && in_out && m_axis_tlast);        // and delivered
+        end
+    end endgenerate
+
+    generate if (PART == 4) begin : stalls
+        always @(*) assume (s_axis_tvalid && m_axis_tready);
+        // the host keeps ENABLE and writes no SOFT_RESET (on the register file's write port)
+        always @(*) if (!rst && tap_reg_wr && (tap_reg_waddr & 12'hffc) == 12'h010 && tap_reg_wstrb0)
+            assume (tap_reg_wdata0 && !tap_reg_wdata2);
+        wire frame = !rst && tap_state == S_RUN && !tap_eof_seen;
+        reg [7:0] stall;
+        always @(posedge clk)
+            if (rst || !frame || tap_ce) stall <= 8'd0;
+            else stall <= stall + 8'd1;
+        always @(*) if (!rst) begin
+            enabled:  assert (tap_state == S_IDLE || tap_ctrl_enable);   // helper
+            count_ok: assert (tap_fifo_count <= FIFO_DEPTH);              // helper
+            hi_out:   assert (!tap_hi_valid || tap_out_valid);            // helper
+            stall_by: assert (stall < STALL);
+        end
+        always @(posedge clk) if (past_valid && !rst) begin
+            run_cover: cover (frame && tap_ce && $past(frame && tap_ce));  // a frame runs
+        end
+    end endgenerate
+endmodule
