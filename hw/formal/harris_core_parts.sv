@@ -22,6 +22,7 @@ module harris_core_parts #(
     parameter integer MAX_WIDTH  = 16,
     parameter integer MAX_HEIGHT = 16,
     parameter integer FIFO_DEPTH = 4,
+    parameter integer NMS_LOG    = 1,
     parameter integer PART       = 1,
     parameter integer TAG_LAT    = 61,  // deriv 6 + products 8 + smooth 3 + score 11 + NMS 10 + fit 23
     parameter integer EOF_PUSH   = 1,   // cycles waited for push_eof (1: pushed at once)
@@ -29,49 +30,10 @@ module harris_core_parts #(
                                         // (the smallest that is inductive: 6 fails)
     parameter integer STALL      = 5    // consecutive cycles a running frame may go without ce (4 fails)
 ) (
-    input wire        clk,
-    input wire        rst,
-    input wire [7:0]  s_axis_tdata,
-    input wire        s_axis_tvalid,
-    input wire        s_axis_tlast,
-    input wire        m_axis_tready,
-    input wire [11:0] s_axil_awaddr,
-    input wire [2:0]  s_axil_awprot,
-    input wire        s_axil_awvalid,
-    input wire [31:0] s_axil_wdata,
-    input wire [3:0]  s_axil_wstrb,
-    input wire        s_axil_wvalid,
-    input wire        s_axil_bready,
-    input wire [11:0] s_axil_araddr,
-    input wire [2:0]  s_axil_arprot,
-    input wire        s_axil_arvalid,
-    input wire        s_axil_rready
+    `include "harris_core_ports.vh"
 );
     localparam integer FAW = $clog2(FIFO_DEPTH);
-    wire        s_axis_tready, m_axis_tvalid, m_axis_tlast;
-    wire [63:0] m_axis_tdata;
-    wire [7:0]  m_axis_tkeep;
-    wire        s_axil_awready, s_axil_wready, s_axil_bvalid, s_axil_arready, s_axil_rvalid;
-    wire [1:0]  s_axil_bresp, s_axil_rresp;
-    wire [31:0] s_axil_rdata;
-    wire        irq;
-    harris_core #(
-        .MAX_WIDTH(MAX_WIDTH), .MAX_HEIGHT(MAX_HEIGHT), .FIFO_DEPTH(FIFO_DEPTH)
-    ) dut (
-        .clk(clk), .rst(rst),
-        .s_axis_tdata(s_axis_tdata), .s_axis_tvalid(s_axis_tvalid),
-        .s_axis_tready(s_axis_tready), .s_axis_tlast(s_axis_tlast),
-        .m_axis_tdata(m_axis_tdata), .m_axis_tkeep(m_axis_tkeep), .m_axis_tvalid(m_axis_tvalid),
-        .m_axis_tready(m_axis_tready), .m_axis_tlast(m_axis_tlast),
-        .s_axil_awaddr(s_axil_awaddr), .s_axil_awprot(s_axil_awprot),
-        .s_axil_awvalid(s_axil_awvalid), .s_axil_awready(s_axil_awready),
-        .s_axil_wdata(s_axil_wdata), .s_axil_wstrb(s_axil_wstrb), .s_axil_wvalid(s_axil_wvalid),
-        .s_axil_wready(s_axil_wready), .s_axil_bresp(s_axil_bresp), .s_axil_bvalid(s_axil_bvalid),
-        .s_axil_bready(s_axil_bready), .s_axil_araddr(s_axil_araddr),
-        .s_axil_arprot(s_axil_arprot), .s_axil_arvalid(s_axil_arvalid),
-        .s_axil_arready(s_axil_arready), .s_axil_rdata(s_axil_rdata), .s_axil_rresp(s_axil_rresp),
-        .s_axil_rvalid(s_axil_rvalid), .s_axil_rready(s_axil_rready), .irq(irq)
-    );
+    `include "harris_core_dut.vh"
 
     // one reset at the start; after it, any input and any register writes (the AXI rules
     // are not needed: nothing here depends on a transfer's data being held)
