@@ -7,9 +7,19 @@ export CARGO_TERM_COLOR=never
 # One target directory for every step (hw/ and driver/ scripts honour it).
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
 
-scripts/setup.sh
+scripts/setup.sh --qemu
 
-step() { printf '\n=== %s\n' "$*"; }
+step() { printf '\n=== %s (at %d s)\n' "$*" "$SECONDS"; }
+
+# The QEMU step's kernel (bitstreams/qemu/build-kernel.sh, cached by its inputs) builds from
+# the start at the lowest priority, on the CPU the steps before it leave idle (most of hw/
+# runs on one core). bitstreams/qemu/run.sh takes the cache's lock, so it waits for this
+# build, and builds again, with its errors on the console, if this one failed. Stopped with
+# its make if a step fails first.
+mkdir -p "$CARGO_TARGET_DIR"
+setsid nice -n 19 bitstreams/qemu/build-kernel.sh >"$CARGO_TARGET_DIR/build-kernel.log" 2>&1 &
+kbuild=$!
+trap 'kill -- -"$kbuild" 2>/dev/null || true' EXIT
 
 step "Rust workspace (harrier-sim, harrier-driver, harrier-runtime, harrier-rtl)"
 cargo test --workspace
@@ -30,3 +40,4 @@ for s in hw/run-tests.sh driver/run-arm-tests.sh runtime/run-bench-arm.sh bitstr
   step "$s"
   bash "$s"
 done
+step "all passed"
