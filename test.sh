@@ -15,10 +15,14 @@ step() { printf '\n=== %s (at %d s)\n' "$*" "$SECONDS"; }
 # the start at the lowest priority, on the CPU the steps before it leave idle (most of hw/
 # runs on one core). bitstreams/qemu/run.sh takes the cache's lock, so it waits for this
 # build, and builds again, with its errors on the console, if this one failed. Stopped with
-# its make if a step fails first.
+# its make if a step fails first. Job control (set -m) gives it a process group of its own
+# to stop, in this session: a new session (setsid) is a new scheduler autogroup, where nice
+# no longer yields to the steps (measured: the steps before hw/ ran 10 min slower).
 mkdir -p "$CARGO_TARGET_DIR"
-setsid nice -n 19 bitstreams/qemu/build-kernel.sh >"$CARGO_TARGET_DIR/build-kernel.log" 2>&1 &
+set -m
+nice -n 19 bitstreams/qemu/build-kernel.sh >"$CARGO_TARGET_DIR/build-kernel.log" 2>&1 &
 kbuild=$!
+set +m
 trap 'kill -- -"$kbuild" 2>/dev/null || true' EXIT
 
 step "Rust workspace (harrier-sim, harrier-driver, harrier-runtime, harrier-rtl)"
