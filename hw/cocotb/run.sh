@@ -14,8 +14,10 @@ mkdir -p "$work"
 rtl="$root/hw/rtl"
 if [[ "${1:-}" == "--mutant" ]]; then
     rm -rf "$work/rtl-mutant"; cp -r "$rtl" "$work/rtl-mutant"; rtl="$work/rtl-mutant"
-    sed -i 's/wire fifo_room  = fifo_count <= FIFO_HI;/wire fifo_room  = 1'"'"'b1;/' "$rtl/harris_core.v"
-    grep -q "fifo_room  = 1'b1" "$rtl/harris_core.v" || { echo "cocotb: mutant did not apply" >&2; exit 1; }
+    before="$(md5sum < "$rtl/harris_core.v")"
+    sed -i -e 's/room       <= fifo_count <= FIFO_ROOM;/room       <= 1'"'"'b1;/' \
+        -e 's/wire room_nx = rst_l || (fifo_count <= FIFO_ROOM);/wire room_nx = 1'"'"'b1;/' "$rtl/harris_core.v"
+    [[ "$(md5sum < "$rtl/harris_core.v")" != "$before" ]] || { echo "cocotb: mutant did not apply" >&2; exit 1; }
 fi
 python3 -c 'import cocotb, cocotbext.axi' 2>/dev/null \
     || { echo "cocotb: python packages cocotb, cocotbext-axi missing (scripts/setup.sh)" >&2; exit 1; }

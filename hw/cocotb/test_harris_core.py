@@ -11,6 +11,7 @@ differs from the model's ideal count (SPEC.md §6). Everything else, byte for by
 
 import os
 import random
+import re
 import subprocess
 
 import cocotb
@@ -19,9 +20,27 @@ from cocotb.triggers import RisingEdge, Timer, with_timeout
 from cocotbext.axi import (AxiLiteBus, AxiLiteMaster, AxiStreamBus, AxiStreamFrame,
                            AxiStreamSink, AxiStreamSource)
 
-REG_CONTROL, REG_STATUS, REG_WIDTH, REG_HEIGHT = 0x010, 0x014, 0x018, 0x01C
-REG_THRESHOLD, REG_K, REG_MAX_CORNERS, REG_FRAMES = 0x020, 0x024, 0x028, 0x02C
-DEFAULT = dict(threshold=5000, k=2621, max_corners=8192)  # the reset values (SPEC.md §8)
+
+def register_map(path):
+    """The localparams of harris_regs.vh (generated from harrier-sim's regs.rs): name -> value."""
+    with open(path) as f:
+        text = f.read()
+    hexes = re.findall(r"localparam \[\d+:0\] (\w+) = \d+'h([0-9a-fA-F]+);", text)
+    regs = {n: int(v, 16) for n, v in hexes}
+    regs.update((n, int(v)) for n, v in re.findall(r"localparam integer (\w+) = (\d+);", text))
+    if "REG_CONTROL" not in regs:
+        raise RuntimeError(f"{path}: no register map found")
+    return regs
+
+
+REGS = register_map(os.path.join(os.environ["RTL"], "harris_regs.vh"))
+REG_CONTROL, REG_STATUS, REG_WIDTH, REG_HEIGHT = (
+    REGS[n] for n in ("REG_CONTROL", "REG_STATUS", "REG_WIDTH", "REG_HEIGHT"))
+REG_THRESHOLD, REG_K, REG_MAX_CORNERS, REG_FRAMES = (
+    REGS[n] for n in ("REG_THRESHOLD", "REG_K", "REG_MAX_CORNERS", "REG_FRAMES"))
+CONTROL_ENABLE = 1 << REGS["CONTROL_ENABLE_LSB"]
+DEFAULT = dict(threshold=REGS["REG_THRESHOLD_RESET"], k=REGS["REG_K_RESET"],
+               max_corners=REGS["REG_MAX_CORNERS_RESET"])  # the reset values (SPEC.md §8)
 EXPECT = os.environ["HARRIER_EXPECT"]
 IMAGES = os.environ["HARRIER_IMAGES"]
 WORK = os.environ["HARRIER_COCOTB_WORK"]
@@ -72,7 +91,7 @@ class Bench:
             await RisingEdge(self.dut.clk)
         self.dut.rst.value = 0
         await RisingEdge(self.dut.clk)
-        await self.write(REG_CONTROL, 1)  # ENABLE
+        await self.write(REG_CONTROL, CONTROL_ENABLE)
 
     async def write(self, addr, value):
         await self.axil.write_dword(addr, value)

@@ -29,6 +29,10 @@ NMS_BUILDS = (0, 1)
 # state elements after proc/memory_map; anything else stateful is an error below
 FF_TYPES = {"$dff", "$dffe", "$sdff", "$sdffe", "$sdffce", "$adff", "$adffe", "$aldff",
             "$aldffe", "$dffsr", "$dffsre", "$ff"}
+# the modules under harris_core that hold state but have no ce: the control side (bus,
+# registers, input skid), which runs every cycle by design. Any other stateful module
+# without a ce input is an error (a datapath enable under another name would escape)
+CONTROL = {"axil_slave", "harris_regs", "axis_skid"}
 BAD_TYPES = {"$mem", "$mem_v2", "$memrd", "$memrd_v2", "$memwr", "$memwr_v2", "$meminit",
              "$meminit_v2", "$dlatch", "$adlatch", "$dlatchsr", "$sr"}
 
@@ -60,9 +64,17 @@ def modules_with_ce(rtl, out):
               "write_json %s\n" % (chp, nms, js), out)
         for name, m in json.load(open(os.path.join(out, js)))["modules"].items():
             p = m["ports"].get("ce")
-            if name == "harris_core" or not p or p["direction"] != "input":
-                continue
             hdl = m["attributes"].get("hdlname", name)
+            if name == "harris_core":
+                continue
+            if not p or p["direction"] != "input":
+                stateful = any(c["type"] in FF_TYPES or c["type"] in BAD_TYPES
+                               for c in m["cells"].values())
+                base = re.sub(r"^\$paramod(\$[0-9a-f]+)?\\", "", name).split("\\")[0]
+                if stateful and base not in CONTROL:
+                    sys.exit("ce_hold: %s holds state but has no `ce` input: name its datapath "
+                             "enable `ce` or list it in CONTROL (ce_hold.py)" % hdl)
+                continue
             params = tuple(sorted((k, int(v, 2))
                                   for k, v in m.get("parameter_default_values", {}).items()))
             found[(hdl, params)] = True

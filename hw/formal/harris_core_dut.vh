@@ -1,5 +1,5 @@
 // harris_core as `dut` on the wrapper's ports (harris_core_ports.vh), its outputs as wires
-// of the same names; the wrapper gives MAX_WIDTH, MAX_HEIGHT, FIFO_DEPTH and NMS_LOG.
+// of the same names; the wrapper gives MAX_WIDTH, MAX_HEIGHT, MIN_SIZE, FIFO_DEPTH and NMS_LOG.
     wire        s_axis_tready, m_axis_tvalid, m_axis_tlast;
     wire [63:0] m_axis_tdata;
     wire [7:0]  m_axis_tkeep;
@@ -8,7 +8,8 @@
     wire [31:0] s_axil_rdata;
     wire        irq;
     harris_core #(
-        .MAX_WIDTH(MAX_WIDTH), .MAX_HEIGHT(MAX_HEIGHT), .FIFO_DEPTH(FIFO_DEPTH), .NMS_LOG(NMS_LOG)
+        .MAX_WIDTH(MAX_WIDTH), .MAX_HEIGHT(MAX_HEIGHT), .MIN_SIZE(MIN_SIZE), .FIFO_DEPTH(FIFO_DEPTH),
+        .NMS_LOG(NMS_LOG)
     ) dut (
         .clk(clk), .rst(rst),
         .s_axis_tdata(s_axis_tdata), .s_axis_tvalid(s_axis_tvalid),

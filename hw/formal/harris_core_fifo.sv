@@ -6,8 +6,11 @@
 // strobes are internal: harris_core_live.sby drives the tap_* wires from the flattened
 // core with `connect` (Yosys 0.71 resolves no hierarchical references).
 module harris_core_fifo #(
-    parameter integer MAX_WIDTH  = 16,
+    // non-square (a width/height swap fails) and short legal frames (2x2 up: the covers
+    // reach a legal frame's end); hw/README.md, "Formal properties"
+    parameter integer MAX_WIDTH  = 32,
     parameter integer MAX_HEIGHT = 16,
+    parameter integer MIN_SIZE   = 2,
     parameter integer FIFO_DEPTH = 4,
     parameter integer NMS_LOG    = 1
 ) (

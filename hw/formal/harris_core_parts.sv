@@ -4,9 +4,10 @@
 // datapath's values cut (harris_core_live.sby). How they compose: hw/README.md, "Formal properties".
 //   PART 1, slots: a frame's fin slot is its (W*H + W + 1)-th enabled slot (ce) after it
 //     enters RUN, and no later slot of the frame is a fin slot (any input, any register
-//     writes, SOFT_RESET too, any TREADY). Also ce == ce_dp (room_n == !room).
+//     writes, SOFT_RESET too, any TREADY). Also ce == ce_dp (the predicted, registered copy).
 //   PART 2, tags: the slot tag's control bits (live, fin) at tag0 come out at pay[1:0]
-//     (r_fin = both) exactly TAG_LAT slots later, and nothing else does (ce_dp = 1: ce_hold
+//     (r_fin = both) exactly TAG_LAT slots later, and nothing else does; the whole tag
+//     ({live, fin, y, x}) at the NMS's output NMS_LAT slots later (ce_dp = 1: ce_hold
 //     proves that ce = 0 changes no register of these modules, so slots stretch, no more).
 //   PART 3, eof: once the frame has seen r_fin (RUN, eof_seen) and its input has ended (not
 //     dropping), with TREADY high, its end-of-frame record is pushed in that cycle
@@ -19,12 +20,16 @@
 // Internal signals are tap_* wires that harris_core_live.sby drives with `connect -set`
 // after flattening (Yosys 0.71 resolves no hierarchical references).
 module harris_core_parts #(
-    parameter integer MAX_WIDTH  = 16,
+    // non-square (a width/height swap fails) and short legal frames (2x2 up: the covers
+    // reach a legal frame's end); hw/README.md, "Formal properties"
+    parameter integer MAX_WIDTH  = 32,
     parameter integer MAX_HEIGHT = 16,
+    parameter integer MIN_SIZE   = 2,
     parameter integer FIFO_DEPTH = 4,
     parameter integer NMS_LOG    = 1,
     parameter integer PART       = 1,
     parameter integer TAG_LAT    = 61,  // deriv 6 + products 8 + smooth 3 + score 11 + NMS 10 + fit 23
+    parameter integer NMS_LAT    = 38,  // the same to the NMS's output (no fit)
     parameter integer EOF_PUSH   = 1,   // cycles waited for push_eof (1: pushed at once)
     parameter integer EOF_OUT    = 7,   // cycles from push_eof to its TLAST beat on m_axis
                                         // (the smallest that is inductive: 6 fails)
@@ -33,6 +38,7 @@ module harris_core_parts #(
     `include "harris_core_ports.vh"
 );
     localparam integer FAW = $clog2(FIFO_DEPTH);
+    `include "harris_regs.vh"
     `include "harris_core_dut.vh"
 
     // one reset at the start; after it, any input and any register writes (the AXI rules
@@ -44,9 +50,12 @@ module harris_core_parts #(
     // ---------------------------------------------------------------- taps
     wire [1:0]  tap_state;                 // dut.state: S_IDLE 0, S_RUN 1, S_BAD 2
     wire        tap_ce, tap_eof_seen, tap_fin_issued, tap_fin_slot, tap_dropping;
-    wire        tap_room, tap_room_n;
-    wire [15:0] tap_x, tap_y, tap_w, tap_h, tap_wm1, tap_hm1, tap_hp1;
-    wire [1:0]  tap_tag0;                  // dut.tag0[33:32]: {live, fin} of the slot entering
+    wire        tap_ce_dp, tap_feeding;
+    wire        tap_bad_w, tap_bad_h, tap_bad_k;  // dut.regs.bad_*: the registered range checks
+    wire [15:0] tap_cfg_width, tap_cfg_height, tap_cfg_k;
+    wire [15:0] tap_x, tap_y, tap_w, tap_h, tap_k, tap_wm1, tap_hm1, tap_hp1;
+    wire [33:0] tap_tag0;                  // dut.tag0: {live, fin, y, x} of the slot entering
+    wire [33:0] tap_tag5;                  // dut.tag5: the NMS's output tag
     wire [1:0]  tap_pay;                   // dut.pay[1:0]: {live, fin} leaving the fit's delay
     wire        tap_crst;                  // dut.crst: the datapath's reset
     wire        tap_push_eof, tap_pop;
@@ -56,11 +65,11 @@ module harris_core_parts #(
     wire [3:0]  tap_mem_eof = {tap_mem_eof3, tap_mem_eof2, tap_mem_eof1, tap_mem_eof0};  // of the 4 words
     wire [FAW-1:0] tap_rd_ptr, tap_wr_ptr;
     wire        tap_push;
-    wire        tap_ctrl_enable, tap_reg_wr, tap_reg_wdata0, tap_reg_wdata2, tap_reg_wstrb0;
+    wire        tap_ctrl_enable, tap_reg_wr, tap_reg_wstrb0;
     wire [11:0] tap_reg_waddr;
+    wire [31:0] tap_reg_wdata;
 
-    localparam [1:0] S_IDLE = 2'd0, S_RUN = 2'd1;
-    localparam [15:0] FIN_INDEX = MAX_WIDTH * MAX_HEIGHT + MAX_WIDTH;  // at 16x16: 272
+    localparam [1:0] S_IDLE = 2'd0, S_RUN = 2'd1, S_BAD = 2'd2;
 
     generate if (PART == 1) begin : slots
         // enabled slots since the frame entered RUN (0 while IDLE)
@@ -70,14 +79,24 @@ module harris_core_parts #(
             else if (tap_ce) slot <= slot + 16'd1;
         wire frame = !rst && tap_state == S_RUN && !tap_eof_seen;  // a frame's slots run
         always @(*) if (!rst) begin
-            ce_copy: assert (tap_room_n == !tap_room);   // ce_dp == ce
+            ce_copy: assert (tap_ce_dp == tap_ce);   // the datapath's enable is the control's
+            // the registered range check agrees with the registers it checks (what geom needs)
+            cfg_w: assert (tap_bad_w == (tap_cfg_width < MIN_SIZE || tap_cfg_width > MAX_WIDTH));
+            cfg_h: assert (tap_bad_h == (tap_cfg_height < MIN_SIZE || tap_cfg_height > MAX_HEIGHT));
+            cfg_k: assert (tap_bad_k == (tap_cfg_k > 16'd16383));
         end
+        // a BAD frame (latched geometry and K kept) had an illegal configuration: so a legal
+        // one, non-square too, runs (W and H swapped in the check fails here or at `geom`)
+        always @(*) if (!rst && tap_state == S_BAD) bad_only: assert (
+            !(tap_w >= MIN_SIZE && tap_w <= MAX_WIDTH && tap_h >= MIN_SIZE && tap_h <= MAX_HEIGHT
+              && tap_k <= 16'd16383));
         always @(*) if (frame) begin
             // the geometry latched at entry: legal, and the precomputed bounds agree
-            geom: assert (tap_w >= 16 && tap_w <= MAX_WIDTH && tap_h >= 16 && tap_h <= MAX_HEIGHT
+            geom: assert (tap_w >= MIN_SIZE && tap_w <= MAX_WIDTH && tap_h >= MIN_SIZE && tap_h <= MAX_HEIGHT
                           && tap_wm1 == tap_w - 16'd1 && tap_hm1 == tap_h - 16'd1
                           && tap_hp1 == tap_h + 16'd1);
             col: assert (tap_x <= tap_wm1);
+            if (tap_feeding) feed_rows: assert (tap_y < tap_h);  // helper: input only in rows < H
             if (!tap_fin_issued) begin
                 // the slot counter is the raster position, up to the fin slot (x 0, row h + 1)
                 raster: assert (slot == tap_y * tap_w + tap_x);
@@ -87,6 +106,8 @@ module harris_core_parts #(
             end
             // the fin slot is slot W*H + W, the (W*H + W + 1)-th; after it none (live = 0)
             if (tap_ce && tap_fin_slot) fin_at: assert (slot == tap_h * tap_w + tap_w);
+            // and the frame's input has ended (harris_core_live records assumes this of r_fin)
+            if (tap_fin_slot) fin_fed: assert (!tap_feeding);
             if (tap_fin_issued) one_fin: assert (!tap_fin_slot);
         end
         always @(posedge clk) if (past_valid && !rst) begin
@@ -98,16 +119,31 @@ module harris_core_parts #(
     generate if (PART == 2) begin : tags
         // ce_dp and tag0 are cut to free values (harris_core_live.sby); ce_dp held at 1
         always @(*) if (!rst) assume (tap_ce);
-        reg [1:0] shadow [0:TAG_LAT-1];  // the reference: TAG_LAT slots of {live, fin}
+        reg [1:0]  shadow [0:TAG_LAT-1];  // the reference: TAG_LAT slots of {live, fin}
+        reg [31:0] xy [0:NMS_LAT-1];      // and NMS_LAT slots of the {y, x} tag (no reset:
+        reg [7:0]  filled;                // compared once NMS_LAT slots in)
         integer i;
         always @(posedge clk)
             if (tap_crst) begin
                 for (i = 0; i < TAG_LAT; i = i + 1) shadow[i] <= 2'b00;
             end else begin
-                shadow[0] <= tap_tag0;
+                shadow[0] <= tap_tag0[33:32];
                 for (i = 1; i < TAG_LAT; i = i + 1) shadow[i] <= shadow[i-1];
             end
-        always @(*) if (!rst) tag_lat: assert (tap_pay == shadow[TAG_LAT-1]);
+        always @(posedge clk) begin
+            xy[0] <= tap_tag0[31:0];
+            for (i = 1; i < NMS_LAT; i = i + 1) xy[i] <= xy[i-1];
+            if (rst) filled <= 8'd0;
+            else if (filled < NMS_LAT) filled <= filled + 8'd1;
+        end
+        always @(*) if (!rst) begin
+            tag_lat: assert (tap_pay == shadow[TAG_LAT-1]);
+            // the NMS's output tag (from which it forms the corner's cx, cy): the slot's own
+            // tag, NMS_LAT slots on; {y, x} for a live slot (a datapath reset clears each
+            // stage's last register: the slots then in flight are not live)
+            nms_ctl: assert (tap_tag5[33:32] == shadow[NMS_LAT-1]);
+            if (filled == NMS_LAT && tap_tag5[33]) nms_xy: assert (tap_tag5[31:0] == xy[NMS_LAT-1]);
+        end
         always @(posedge clk) if (past_valid && !rst) begin
             tag_cover: cover (tap_pay == 2'b11);   // a fin (r_fin) comes out
         end
@@ -181,8 +217,8 @@ module harris_core_parts #(
     generate if (PART == 4) begin : stalls
         always @(*) assume (s_axis_tvalid && m_axis_tready);
         // the host keeps ENABLE and writes no SOFT_RESET (on the register file's write port)
-        always @(*) if (!rst && tap_reg_wr && (tap_reg_waddr & 12'hffc) == 12'h010 && tap_reg_wstrb0)
-            assume (tap_reg_wdata0 && !tap_reg_wdata2);
+        always @(*) if (!rst && tap_reg_wr && (tap_reg_waddr & 12'hffc) == REG_CONTROL && tap_reg_wstrb0)
+            assume (tap_reg_wdata[CONTROL_ENABLE_LSB] && !tap_reg_wdata[CONTROL_SOFT_RESET_LSB]);
         wire frame = !rst && tap_state == S_RUN && !tap_eof_seen;
         reg [7:0] stall;
         always @(posedge clk)

@@ -10,19 +10,26 @@
 // master does next. The last two use internal taps (tap_*), which only
 // harris_core_live.sby drives (`connect` after flattening).
 module harris_core_props #(
-    parameter integer MAX_WIDTH  = 16,
+    // non-square (a width/height swap fails) and short legal frames (2x2 up: the covers
+    // reach a legal frame's end); hw/README.md, "Formal properties"
+    parameter integer MAX_WIDTH  = 32,
     parameter integer MAX_HEIGHT = 16,
+    parameter integer MIN_SIZE   = 2,
     parameter integer FIFO_DEPTH = 4,
     parameter integer NMS_LOG    = 1,
     parameter integer SOFT_RESET = 0,  // 1: the master may write CONTROL.SOFT_RESET
     parameter integer LIVE_BOUND = 0,  // cycles from a TLAST accepted to its end-of-frame record
     parameter integer LIVE_FRAME = 0,  // cycles from a frame's first beat to its end-of-frame record
     parameter integer QUIESCE_BOUND = 0, // cycles from SOFT_RESET with ENABLE = 0 to a record
-    parameter integer CORNER_GAP = 0   // 3: assume the (cut) NMS output's corners 3 slots apart
+    parameter integer CORNER_GAP = 0,  // 3: assume the (cut) NMS output's corners 3 slots apart
+    parameter integer PAY_CUT    = 0   // 1: the fit delay's output (r_corner, r_fin) is cut
+                                       // (harris_core_live records): assume r_fin only after
+                                       // the frame's input, cover corner and legal EOF records
 ) (
     `include "harris_core_ports.vh"
 );
     `include "harris_core_dut.vh"
+    `include "harris_regs.vh"  // the register map, generated from regs.rs
 
     // one reset at the start (ARESET may drop TVALID; that is not what is checked here)
     reg past_valid = 1'b0;
@@ -43,8 +50,8 @@ module harris_core_props #(
             assume (s_axil_arvalid && s_axil_araddr == $past(s_axil_araddr));
     end
     // CONTROL.SOFT_RESET written (the AXI-Lite slave takes address and data together)
-    wire soft_reset_wr = s_axil_awvalid && s_axil_wvalid && (s_axil_awaddr & 12'hffc) == 12'h010
-                      && s_axil_wstrb[0] && s_axil_wdata[2];
+    wire soft_reset_wr = s_axil_awvalid && s_axil_wvalid && (s_axil_awaddr & 12'hffc) == REG_CONTROL
+                      && s_axil_wstrb[0] && s_axil_wdata[CONTROL_SOFT_RESET_LSB];
     always @(*) if (SOFT_RESET == 0) assume (!soft_reset_wr);
 
     // ---------------------------------------------------------------- m_axis (asserted)
@@ -81,9 +88,9 @@ module harris_core_props #(
     wire s_fire   = s_axis_tvalid && s_axis_tready;
     // CONTROL written (the AXI-Lite slave takes address and data together)
     wire ctrl_wr  = s_axil_awvalid && s_axil_awready && s_axil_wvalid && s_axil_wready
-                 && (s_axil_awaddr & 12'hffc) == 12'h010 && s_axil_wstrb[0];
-    wire sr_taken = ctrl_wr && s_axil_wdata[2];
-    wire sr_quiet = sr_taken && !s_axil_wdata[0];  // with ENABLE = 0
+                 && (s_axil_awaddr & 12'hffc) == REG_CONTROL && s_axil_wstrb[0];
+    wire sr_taken = ctrl_wr && s_axil_wdata[CONTROL_SOFT_RESET_LSB];
+    wire sr_quiet = sr_taken && !s_axil_wdata[CONTROL_ENABLE_LSB];  // with ENABLE = 0
     wire aborted  = m_axis_tdata[36];              // EOF beat 2: status bit 4 (record byte 12)
     reg        in_xfer;           // a transfer is open (a beat taken, not yet its TLAST)
     wire       xfer_open = (in_xfer || s_fire) && !(s_fire && s_axis_tlast);
@@ -156,7 +163,7 @@ module harris_core_props #(
     generate if (LIVE_FRAME > 0) begin : frame_live
         always @(*) assume (s_axis_tvalid && m_axis_tready);
         // and the host leaves ENABLE set (cleared, no beat is taken and the frame waits)
-        always @(*) if (ctrl_wr) assume (s_axil_wdata[0]);
+        always @(*) if (ctrl_wr) assume (s_axil_wdata[CONTROL_ENABLE_LSB]);
         reg [15:0] beats;  // beats of the open transfer before this one
         always @(posedge clk)
             if (rst || (s_fire && s_axis_tlast)) beats <= 16'd0;
@@ -202,10 +209,29 @@ module harris_core_props #(
                 if (owed) qwait <= qwait + 16'd1;
             end
         // no second SOFT_RESET with ENABLE = 1 meanwhile (that one drops to a TLAST, SPEC §6)
-        always @(*) if (owed) assume (!(soft_reset_wr && s_axil_wdata[0]));
+        always @(*) if (owed) assume (!(soft_reset_wr && s_axil_wdata[CONTROL_ENABLE_LSB]));
         always @(*) if (!rst) quiesce_ends: assert (qwait < QUIESCE_BOUND);
         always @(posedge clk) if (past_valid && !rst) begin
             quiesce_rec: cover (owed && m_fire && eof_beat && aborted);  // the record comes
+        end
+    end endgenerate
+
+    // with the fit delay's output cut to free values (any corner pattern: the FIFO's
+    // no-overflow holds for any, harris_core_live fifo), r_fin only once the frame's input
+    // has ended (`feeding` low): its fin slot comes W + 1 slots after the last pixel (part 1,
+    // `fin_fed`) and reaches r_fin 61 slots on, in the same frame (part 2). So records come
+    // a few cycles after a short legal frame's input, not 61 slots later, and BMC reaches
+    // corner records and legal end-of-frame records with the framing checks above
+    wire       tap_feeding;  // dut.feeding
+    wire [1:0] tap_pay;      // dut.pay[1:0]: {live, fin}
+    generate if (PAY_CUT > 0) begin : pay_cut
+        always @(*) if (!rst && tap_ce && tap_pay == 2'b11) assume (!tap_feeding);
+        // a legal frame's end-of-frame record: no BAD, LONG, SHORT, ABORTED (status bits 4:1)
+        wire legal_eof = m_fire && eof_beat && m_axis_tdata[36:33] == 4'd0;
+        always @(posedge clk) if (past_valid && !rst) begin
+            corner_out: cover (m_fire && second && m_axis_tdata[63:56] == 8'hC1);
+            legal_end:  cover (legal_eof);
+            legal_corners: cover (legal_eof && beat0[63:32] == 32'd2);  // with 2 corners counted
         end
     end endgenerate
 

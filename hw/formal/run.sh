@@ -10,19 +10,22 @@
 #   hw/formal/run.sh --deep          # also whole 16x16 frames in one BMC (depth 360; does not
 #                                    # finish here; the CI set proves it in parts: README)
 #   hw/formal/run.sh --mutants       # plant each bug of mutants.txt in a copy: each must FAIL
+#   hw/formal/run.sh sby:task ...    # only these jobs (e.g. harris_core_live:records), and
+#                                    # with --mutants only their planted bugs
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 work="${CARGO_TARGET_DIR:-$root/target-rtl}/formal"
 mkdir -p "$work"
 
-soft_reset=0 mutants=0 deep=0
+soft_reset=0 mutants=0 deep=0 only=()
 for a in "$@"; do
     case "$a" in
         --soft-reset) soft_reset=1 ;;
         --mutants) mutants=1 ;;
         --deep) deep=1 ;;
-        *) echo "usage: $0 [--soft-reset] [--mutants] [--deep]" >&2; exit 2 ;;
+        *:*) only+=("${a/:/ }") ;;
+        *) echo "usage: $0 [--soft-reset] [--mutants] [--deep] [sby:task ...]" >&2; exit 2 ;;
     esac
 done
 
@@ -79,11 +82,13 @@ jobs=(
     "harris_core_live quiesce" "harris_core_live quiesce_cover"
     "harris_core_live slots" "harris_core_live slots_cover"
     "harris_core_live tags" "harris_core_live tags_cover"
+    "harris_core_live records" "harris_core_live records_cover"
     "harris_core_live stalls" "harris_core_live stalls_cover"
     "harris_core_live eof" "harris_core_live eof_cover"
 )
 [[ $soft_reset == 1 ]] && jobs+=("harris_core soft_reset")
 [[ $deep == 1 ]] && jobs+=("harris_core_live frame" "harris_core_live frame_cover")
+[[ ${#only[@]} -gt 0 ]] && jobs=("${only[@]}")
 
 fail=0
 echo "formal: sby jobs (logs in $work)"
@@ -96,6 +101,8 @@ if [[ $mutants == 1 ]]; then
     echo "formal: planted bugs (each must FAIL)"
     while IFS=$'\t' read -r sby task file expr why; do
         [[ -z "$sby" || "$sby" == \#* ]] && continue
+        # with jobs named, only their planted bugs
+        [[ ${#only[@]} -eq 0 || " ${only[*]/%/,} " == *" $sby $task,"* ]] || continue
         m="$work/mutant"
         rm -rf "$m"; mkdir -p "$m"
         cp -r "$here/../rtl" "$here" "$m/"

@@ -17,6 +17,7 @@ module axis_skid #(
     input  wire                  s_axis_tlast,
     output wire [DATA_WIDTH-1:0] m_axis_tdata,
     output wire                  m_axis_tvalid,
+    output wire                  m_axis_tvalid_next,  // m_axis_tvalid of the next cycle
     input  wire                  m_axis_tready,
     output wire                  m_axis_tlast
 );
@@ -84,6 +85,7 @@ module axis_skid #(
     assign s_axis_tready = s_ready_reg;
     assign m_axis_tdata  = m_data_reg;
     assign m_axis_tvalid = m_valid_reg;
+    assign m_axis_tvalid_next = !rst && m_valid_next;
     assign m_axis_tlast  = m_last_reg;
 endmodule
 

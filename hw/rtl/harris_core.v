@@ -25,7 +25,9 @@ module harris_core #(
     parameter integer SMOOTH_SIZE = 5,     // smoothing kernel side; this build: 5 (binomial)
     parameter integer NMS_SIZE    = 5,     // NMS window side; this build: 5
     parameter integer NMS_LOG     = 1,     // 1: logarithmic NMS, 0: factored (linear)
-    parameter integer FIFO_DEPTH  = 32     // output records buffered; power of 2, >= 4
+    parameter integer FIFO_DEPTH  = 32,    // output records buffered; power of 2, >= 4
+    parameter integer MIN_SIZE    = 16     // smallest legal WIDTH, HEIGHT (SPEC: 16); formal
+                                           // builds only set it lower (short legal frames)
 ) (
     input  wire        clk,
     input  wire        rst,            // synchronous, active high
@@ -86,7 +88,17 @@ module harris_core #(
             $error("harris_core: FIFO_DEPTH must be a power of 2, >= 4 (instance %m)");
             $finish;
         end
+        if (MIN_SIZE < 1 || MIN_SIZE > 16) begin
+            $error("harris_core: MIN_SIZE must be in 1..16 (instance %m)");
+            $finish;
+        end
     end
+
+    // The reset, registered here (from the block design's reset register, it would otherwise
+    // reach ~600 loads straight from the port): the core leaves reset one cycle after rst
+    // falls. Vivado replicates it to at most max_fanout loads a copy; set at configuration.
+    (* max_fanout = 400 *) reg rst_l = 1'b1;
+    always @(posedge clk) rst_l <= rst;
 
     // ------------------------------------------------------------------ registers
     wire        reg_wr, reg_rd;
@@ -100,9 +112,10 @@ module harris_core #(
     reg  [31:0] cnt_frames, cnt_corners, cnt_detected, cnt_cycles, cnt_size_errors;
     wire        st_busy;
     wire        done_set;
+    wire        bad_cfg;   // WIDTH, HEIGHT or K out of range: checked and registered in harris_regs
 
     axil_slave #(.ADDR_WIDTH(12)) axil (
-        .clk(clk), .rst(rst),
+        .clk(clk), .rst(rst_l),
         .s_axil_awaddr(s_axil_awaddr), .s_axil_awprot(s_axil_awprot),
         .s_axil_awvalid(s_axil_awvalid), .s_axil_awready(s_axil_awready),
         .s_axil_wdata(s_axil_wdata), .s_axil_wstrb(s_axil_wstrb),
@@ -117,14 +130,14 @@ module harris_core #(
     );
     wire unused_rd = &{1'b0, reg_rd, ctrl_irq_en};  // irq is formed in harris_regs
 
-    harris_regs #(.CAPS_VALUE(CAPS_VALUE), .MAX_SIZE_VALUE(MAX_SIZE_VALUE)) regs (
-        .clk(clk), .rst(rst),
+    harris_regs #(.CAPS_VALUE(CAPS_VALUE), .MAX_SIZE_VALUE(MAX_SIZE_VALUE), .MIN_SIZE(MIN_SIZE)) regs (
+        .clk(clk), .rst(rst_l),
         .reg_wr(reg_wr), .reg_waddr(reg_waddr), .reg_wdata(reg_wdata), .reg_wstrb(reg_wstrb),
         .reg_raddr(reg_raddr), .reg_rdata(reg_rdata),
         .ctrl_enable(ctrl_enable), .ctrl_irq_en(ctrl_irq_en),
         .soft_reset(soft_reset), .clear_counters(clear_counters),
         .cfg_width(cfg_width), .cfg_height(cfg_height), .cfg_threshold(cfg_threshold),
-        .cfg_k(cfg_k), .cfg_max_corners(cfg_max_corners), .irq(irq),
+        .cfg_k(cfg_k), .cfg_max_corners(cfg_max_corners), .cfg_bad(bad_cfg), .irq(irq),
         .st_busy(st_busy), .st_done_set(done_set), .st_flags(st_flags),
         .cnt_frames(cnt_frames), .cnt_corners(cnt_corners), .cnt_detected(cnt_detected),
         .cnt_cycles(cnt_cycles), .cnt_size_errors(cnt_size_errors)
@@ -134,29 +147,30 @@ module harris_core #(
     // FIFO and the output keep the stream protocol: the frame in flight is closed by an
     // ABORTED end-of-frame record behind the records already queued, and its input is
     // dropped up to TLAST (SPEC.md §6).
-    wire crst = rst || soft_reset;
+    wire crst = rst_l || soft_reset;
 
     // ------------------------------------------------------------------ input
     wire [7:0] in_data;
-    wire       in_valid, in_last;
+    wire       in_valid, in_last, in_valid_nx;
     wire       in_ready;
     wire       skid_s_ready;
     // SOFT_RESET with ENABLE clear (the driver's quiesce, its DMA reset next) discards the
     // beats already taken: no drop to a TLAST that a disabled core could never take
     axis_skid #(.DATA_WIDTH(8)) in_skid (
-        .clk(clk), .rst(rst || (soft_reset && !ctrl_enable)),
+        .clk(clk), .rst(rst_l || (soft_reset && !ctrl_enable)),
         .s_axis_tdata(s_axis_tdata), .s_axis_tvalid(s_axis_tvalid && ctrl_enable),
         .s_axis_tready(skid_s_ready), .s_axis_tlast(s_axis_tlast),
-        .m_axis_tdata(in_data), .m_axis_tvalid(in_valid),
+        .m_axis_tdata(in_data), .m_axis_tvalid(in_valid), .m_axis_tvalid_next(in_valid_nx),
         .m_axis_tready(in_ready), .m_axis_tlast(in_last)
     );
     assign s_axis_tready = skid_s_ready && ctrl_enable;
 
     // ------------------------------------------------------------------ frame control
     localparam [1:0] S_IDLE = 2'd0, S_RUN = 2'd1, S_BAD = 2'd2;
-    reg  [1:0]  state;
+    reg  [1:0]  state, state_nx;
     reg  [15:0] w, h, k;
     reg  [15:0] wm1, hm1, hp1;    // w - 1, h - 1, h + 1: equality tests only on the slot path
+    reg         feeding_nx, eof_seen_nx;
     reg         feeding, room;    // y < h and the input has not ended early (the rest is
                                   // padding); the FIFO has room (registered, so that ce is
                                   // one LUT from registers)
@@ -168,20 +182,18 @@ module harris_core #(
     reg  [FAW:0] fifo_count;
 
     localparam [FAW:0] FIFO_FULL = FIFO_DEPTH[FAW:0];
-    localparam [15:0] MAX_W16 = MAX_WIDTH[15:0];
-    localparam [15:0] MAX_H16 = MAX_HEIGHT[15:0];
     // room: one cycle old, so one fewer free entry (only output backpressure notices)
     localparam integer FIFO_ROOM_I = FIFO_DEPTH - 3;
     localparam [FAW:0] FIFO_ROOM = FIFO_ROOM_I[FAW:0];
     wire src_ok     = !feeding || in_valid;
     wire ce /*verilator public_flat_rd*/;
     assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
-    // The same enable for the datapath's ~7,000 registers, from a copy of room stored
-    // inverted (Yosys merges identical registers and LUTs, keep or not): the control
-    // logic's ce stays a small net, so the record FIFO's paths do not carry the datapath's
-    // routing delay. Vivado would replicate by itself; this holds for every tool.
-    reg  room_n;
-    wire ce_dp      = (state == S_RUN) && !eof_seen && src_ok && !room_n;
+    // The same enable for the datapath's ~6,500 CE/EN/WE pins, predicted: a register loaded
+    // with next cycle's ce (ce_nx, from the control registers' next values), so that no LUT
+    // sits between a register and those pins. Vivado replicates it to loads of at most
+    // max_fanout each (Yosys merges identical registers, so copies are Vivado's to make;
+    // hw/synth/xc7_sta.py costs the net as replicated). The control logic keeps its own ce.
+    (* max_fanout = 400 *) reg ce_dp;
     wire take       = ce && feeding;
     wire row_end    = x == wm1;
     wire last_pix   = row_end && (y == hm1);
@@ -192,8 +204,6 @@ module harris_core #(
     wire [7:0] pix = feeding ? in_data : 8'd0;
     wire [TAG_W-1:0] tag0 = {!fin_issued, fin_slot, y, x};
 
-    wire bad_cfg = (cfg_width < 16'd16) || (cfg_width > MAX_W16) || (cfg_height < 16'd16)
-                 || (cfg_height > MAX_H16) || (cfg_k > 16'd16383);
 
     // ------------------------------------------------------------------ datapath
     // Stage outputs are marked public for the co-simulation taps (Verilator only).
@@ -277,12 +287,53 @@ module harris_core #(
     wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
     wire abort_drop  = in_open && !(in_valid && in_last && in_ready) && ctrl_enable;
 
+    // the control registers that ce is formed from, as next-state functions (ce_nx)
+    always @(*) begin
+        state_nx    = state;
+        eof_seen_nx = eof_seen;
+        feeding_nx  = feeding;
+        case (state)
+            S_IDLE: if (ctrl_enable && in_valid) begin
+                feeding_nx  = 1'b1;
+                eof_seen_nx = 1'b0;
+                state_nx    = bad_cfg ? S_BAD : S_RUN;
+            end
+            S_BAD: if (in_valid && in_last) begin
+                eof_seen_nx = 1'b1;
+                state_nx    = S_RUN;
+            end
+            default: begin  // S_RUN
+                if (ce) begin
+                    if (row_end && y == hm1) feeding_nx = 1'b0;
+                    if (take && in_last && !last_pix) feeding_nx = 1'b0;  // the rest is padding
+                    if (r_fin) eof_seen_nx = 1'b1;
+                end
+                if (push_eof) state_nx = S_IDLE;
+            end
+        endcase
+        if (abort) begin
+            state_nx    = S_RUN;
+            eof_seen_nx = 1'b1;
+        end
+        if (rst_l) begin
+            state_nx    = S_IDLE;
+            eof_seen_nx = 1'b0;
+            feeding_nx  = 1'b0;
+        end
+    end
+    wire room_nx = rst_l || (fifo_count <= FIFO_ROOM);
+    wire ce_nx   = (state_nx == S_RUN) && !eof_seen_nx && (!feeding_nx || in_valid_nx) && room_nx;
     always @(posedge clk) begin
-        if (rst) begin
-            state      <= S_IDLE;
+        state    <= state_nx;
+        eof_seen <= eof_seen_nx;
+        feeding  <= feeding_nx;
+        ce_dp    <= ce_nx;
+    end
+
+    always @(posedge clk) begin
+        if (rst_l) begin
                 dropping   <= 1'b0;
             fin_issued <= 1'b0;
-            eof_seen   <= 1'b0;
             x          <= 16'd0;
             y          <= 16'd0;
             w          <= 16'd16;
@@ -290,7 +341,6 @@ module harris_core #(
             wm1        <= 16'd15;
             hm1        <= 16'd15;
             hp1        <= 16'd17;
-            feeding    <= 1'b0;
             k          <= 16'd0;
             thr        <= 32'd0;
             maxc       <= 32'd0;
@@ -308,7 +358,6 @@ module harris_core #(
                     wm1        <= cfg_width - 16'd1;
                     hm1        <= cfg_height - 16'd1;
                     hp1        <= cfg_height + 16'd1;
-                    feeding    <= 1'b1;
                     k          <= cfg_k;
                     thr        <= cfg_threshold;
                     maxc       <= cfg_max_corners;
@@ -317,29 +366,22 @@ module harris_core #(
                     y          <= 16'd0;
                                 dropping   <= 1'b0;
                     fin_issued <= 1'b0;
-                    eof_seen   <= 1'b0;
                     emitted    <= 32'd0;
                     detected   <= 32'd0;
                     cyc        <= 32'd0;
                     fflags     <= bad_cfg ? 5'b01000 : 5'b00000;
-                    state      <= bad_cfg ? S_BAD : S_RUN;
                 end
-                S_BAD: if (in_valid && in_last) begin
-                    eof_seen <= 1'b1;
-                    state    <= S_RUN;
-                end
+                S_BAD: begin end  // waits for TLAST (state_nx)
                 default: begin  // S_RUN
                     if (ce) begin
                         if (row_end) begin
                             x <= 16'd0;
                             y <= y + 16'd1;
-                            if (y == hm1) feeding <= 1'b0;
                         end else begin
                             x <= x + 16'd1;
                         end
                         if (fin_slot) fin_issued <= 1'b1;
                         if (take && in_last && !last_pix) begin
-                            feeding   <= 1'b0;  // the rest of the frame is padding
                             fflags[1] <= 1'b1;  // SHORT_FRAME
                         end
                         if (take && !in_last && last_pix) begin
@@ -348,15 +390,11 @@ module harris_core #(
                         end
                         if (r_corner) detected <= detected + 32'd1;
                         if (push_corner) emitted <= emitted + 32'd1;
-                        if (r_fin) eof_seen <= 1'b1;
                     end
                     if (drop_take && in_last) dropping <= 1'b0;
-                    if (push_eof) state <= S_IDLE;
                 end
             endcase
             if (abort) begin
-                state     <= S_RUN;
-                eof_seen  <= 1'b1;
                 dropping  <= abort_drop;
                 fflags[4] <= 1'b1;  // ABORTED
             end
@@ -365,7 +403,7 @@ module harris_core #(
 
     // counters and last-frame status, updated with the end-of-frame record
     always @(posedge clk) begin
-        if (rst) begin
+        if (rst_l) begin
             st_flags        <= 5'd0;
             cnt_frames      <= 32'd0;
             cnt_corners     <= 32'd0;
@@ -408,12 +446,11 @@ module harris_core #(
         if (push) fifo_mem[wr_ptr] <= push_word;
     end
     always @(posedge clk) begin
-        if (rst) begin
+        if (rst_l) begin
             wr_ptr     <= {FAW{1'b0}};
             rd_ptr     <= {FAW{1'b0}};
             fifo_count <= {(FAW+1){1'b0}};
             room       <= 1'b1;
-            room_n     <= 1'b0;
             out_valid  <= 1'b0;
             hi_valid   <= 1'b0;
         end else begin
@@ -423,7 +460,6 @@ module harris_core #(
             if (push && !pop) fifo_count <= fifo_inc;
             if (pop && !push) fifo_count <= fifo_dec;
             room       <= fifo_count <= FIFO_ROOM;
-            room_n     <= fifo_count > FIFO_ROOM;
             if (out_free) begin
                 if (hi_valid) begin
                     out_data  <= hi_data;

@@ -64,7 +64,8 @@ module harris_fit (
     always @(posedge clk) begin
         if (ce) begin
             for (i = 0; i < 9; i = i + 1)
-                gr[i] <= fs[i][32] ? 32'd0 : fs[i][31:0];
+                // the clamp as a mask in the data path, not a reset: ce stays off R pins
+                gr[i] <= fs[i][31:0] & {32{!fs[i][32]}};
             f0r <= f0[30:0];
             for (i = 0; i < 4; i = i + 1) blb[i] <= bitlen8(fpos[i*8 +: 8]);
         end

@@ -14,7 +14,8 @@
 // Unmapped offsets read 0 and ignore writes; writes to read-only registers are ignored.
 module harris_regs #(
     parameter [31:0] CAPS_VALUE     = 32'h18050507,  // CAPS as built
-    parameter [31:0] MAX_SIZE_VALUE = 32'h08000800   // MAX_SIZE as built
+    parameter [31:0] MAX_SIZE_VALUE = 32'h08000800,  // MAX_SIZE as built
+    parameter integer MIN_SIZE      = 16             // smallest legal WIDTH, HEIGHT (harris_core's)
 ) (
     input  wire        clk,
     input  wire        rst,
@@ -35,6 +36,7 @@ module harris_regs #(
     output reg  [31:0] cfg_threshold,
     output reg  [15:0] cfg_k,
     output reg  [31:0] cfg_max_corners,
+    output wire        cfg_bad,         // WIDTH, HEIGHT or K out of range (SPEC.md), registered
     output wire        irq,
     // from the core
     input  wire        st_busy,
@@ -66,6 +68,17 @@ module harris_regs #(
     wire [31:0] m_k = merge({16'd0, cfg_k}, reg_wdata, reg_wstrb);
     wire unused_m = &{1'b0, m_width[31:16], m_height[31:16], m_k[31:16]};
 
+    // the range checks are registered with the values they check (not compared downstream:
+    // that puts a carry chain between the registers and the frame start)
+    localparam [15:0] MAX_W = MAX_SIZE_VALUE[15:0];
+    localparam [15:0] MAX_H = MAX_SIZE_VALUE[31:16];
+    localparam [15:0] MIN_S = MIN_SIZE[15:0];
+    function bad_size(input [15:0] v, input [15:0] max);
+        bad_size = (v < MIN_S) || (v > max);
+    endfunction
+    reg bad_w, bad_h, bad_k;
+    assign cfg_bad = bad_w || bad_h || bad_k;
+
     always @(posedge clk) begin
         soft_reset     <= 1'b0;
         clear_counters <= 1'b0;
@@ -75,6 +88,9 @@ module harris_regs #(
             st_done         <= 1'b0;
             cfg_width       <= REG_WIDTH_RESET[15:0];
             cfg_height      <= REG_HEIGHT_RESET[15:0];
+            bad_w           <= bad_size(REG_WIDTH_RESET[15:0], MAX_W);
+            bad_h           <= bad_size(REG_HEIGHT_RESET[15:0], MAX_H);
+            bad_k           <= REG_K_RESET[15:0] > 16'd16383;
             cfg_threshold   <= REG_THRESHOLD_RESET;
             cfg_k           <= REG_K_RESET[15:0];
             cfg_max_corners <= REG_MAX_CORNERS_RESET;
@@ -90,10 +106,19 @@ module harris_regs #(
                     end
                     REG_STATUS: if (reg_wstrb[0] && reg_wdata[STATUS_DONE_LSB] && !st_done_set)
                         st_done <= 1'b0;
-                    REG_WIDTH:       cfg_width <= m_width[15:0];
-                    REG_HEIGHT:      cfg_height <= m_height[15:0];
+                    REG_WIDTH: begin
+                        cfg_width <= m_width[15:0];
+                        bad_w     <= bad_size(m_width[15:0], MAX_W);
+                    end
+                    REG_HEIGHT: begin
+                        cfg_height <= m_height[15:0];
+                        bad_h      <= bad_size(m_height[15:0], MAX_H);
+                    end
                     REG_THRESHOLD:   cfg_threshold <= merge(cfg_threshold, reg_wdata, reg_wstrb);
-                    REG_K:           cfg_k <= m_k[15:0];
+                    REG_K: begin
+                        cfg_k <= m_k[15:0];
+                        bad_k <= m_k[15:0] > 16'd16383;
+                    end
                     REG_MAX_CORNERS: cfg_max_corners <= merge(cfg_max_corners, reg_wdata, reg_wstrb);
                     default: ;  // read-only or unmapped: ignored
                 endcase

@@ -166,7 +166,8 @@ module harris_score #(
     wire signed [50:0] r = $signed({detq[49], detq}) - $signed({3'd0, ktt});
     wire signed [50:0] q = r >>> 17;
     always @(posedge clk) begin
-        if (ce) score <= in_region ? q[31:0] : 32'sd0;
+        // the mask in the data path, not a reset: ce stays off R pins
+        if (ce) score <= q[31:0] & {32{in_region}};
     end
     wire unused_ok = &{1'b0, q[50:32], tag2[32]};
 

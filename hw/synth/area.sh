@@ -60,10 +60,10 @@ row() {
         return 0
     fi
     t1=$(date +%s)
-    # "top LUT a FF b CARRY4 c DSP48E1 d RAMB36E1 e RAMB18E1 f LUTRAM g"
-    read -r _ _ lut _ ff _ carry _ dsp _ b36 _ b18 _ lram <<<"$line"
-    printf '{"design": "%s", "n": %s, "coeffs": %s, "lut": %d, "ff": %d, "dsp": %d, "bram18": %d, "bram36": %d, "carry4": %d, "lutram": %d, "seconds": %d}\n' \
-        "$design" "$nj" "$cj" "$lut" "$ff" "$dsp" "$b18" "$b36" "$carry" "$lram" $((t1 - t0)) | tee -a "$rows" >&2
+    # "top LUT a FF b CARRY4 c DSP48E1 d RAMB36E1 e RAMB18E1 f LUTRAM g SRL h SLICE_LUT i BRAM36 j"
+    read -r _ _ lut _ ff _ carry _ dsp _ b36 _ b18 _ lram _ srl _ slice _ <<<"$line"
+    printf '{"design": "%s", "n": %s, "coeffs": %s, "lut": %d, "ff": %d, "dsp": %d, "bram18": %d, "bram36": %d, "carry4": %d, "lutram": %d, "srl": %d, "slice_lut": %d, "seconds": %d}\n' \
+        "$design" "$nj" "$cj" "$lut" "$ff" "$dsp" "$b18" "$b36" "$carry" "$lram" "$srl" "$slice" $((t1 - t0)) | tee -a "$rows" >&2
 }
 
 if [[ $core == 1 ]]; then

@@ -5,23 +5,35 @@
     xc7_sta.py net.json TOP [--period 6.0] [--paths 5] [--fanout 10] [--no-fail]
 
 Every register-to-register path (flip-flops, SRLs, LUT RAM, block RAM, DSP48E1 registers) is
-timed; paths from or to the top's ports are not (the core runs out of context behind AXI
-register slices). Exit status 1 when the worst slack is negative, unless --no-fail.
+timed, and so are the paths from and to the top's ports: the core sits behind AXI register
+slices (bitstreams/build_bd.tcl), so an input port is taken as a slice's flip-flop output
+(clock-to-Q, then a routed net) and an output port as a net into a slice's flip-flop through one
+LUT (the slice's ready/valid logic) and its setup. Exit status 1 when the worst path exceeds
+--max-path (default: the period minus the clock uncertainty), unless --no-fail.
 
-The delay model, so that anyone can check a figure by hand:
-- Cell delays are the ones Yosys' own xc7 cell library carries (techlibs/xilinx/cells_sim.v,
-  `specify` blocks and DSP48E1 `required`/`arrival` functions), which were taken from
-  prjxray-db's Artix-7 speed -1 timings: the Zynq-7000 -1 fabric (Z-7010/7020 are Artix-7
-  fabric; Z-7030 and up Kintex-7, faster). Values below in picoseconds, named as in cells_sim.v.
+The delay model is pessimistic on purpose (a margin against Vivado, not a best guess), so that
+anyone can check a figure by hand:
+- Cell delays inside LUTs, carry chains, MUXFs, SRLs, LUT RAM, block RAM and DSP48E1s are the
+  ones Yosys' own xc7 cell library carries (techlibs/xilinx/cells_sim.v, `specify` blocks and
+  DSP48E1 `required`/`arrival` functions), taken from prjxray-db's Artix-7 speed -1 timings:
+  the Zynq-7000 -1 fabric (Z-7010/7020 are Artix-7 fabric). Values in picoseconds.
+- Flip-flop timing is Vivado's usual report figure for a -1 part, not cells_sim.v's (which is
+  faster): clock-to-Q 0.45 ns, CE setup 0.20 ns, synchronous set/reset setup 0.52 ns (the top of
+  the 0.43-0.52 ns Vivado reports).
 - LUT inputs are assigned to pins the way the router does (pin swapping): the latest input gets
   the fastest pin (I5, 127 ps), the next I4 (238 ps), and so on.
 - Routing, which Yosys does not model: every net from one cell to another costs
-  NET_BASE + NET_FANOUT * log2(fanout) (0.35 ns for one load, 1.55 ns for 256 loads, 2.3 ns
-  for 8,000), except the dedicated wires that need no general routing: the carry chain
-  (CO -> CI), LUT outputs into MUXF7/MUXF8, DSP cascades (PCOUT -> PCIN, ACOUT/BCOUT) and a
-  LUT, MUXF or CARRY4 output whose only load is the flip-flop or carry input of its own slice.
-  Placement is unknown, so this is an estimate of a reasonable placement, not a sign-off:
-  Vivado's timing report on a built design is the authority.
+  NET_BASE + NET_FANOUT * log2(fanout): 0.60 ns for one load (Vivado's 0.5-0.8 ns a level in a
+  full device), 1.80 ns for 256 loads. A net of more than MAX_FANOUT (500) loads is costed as an
+  unreplicated high-fanout net really routes, 3.5 ns at 500 loads rising to 6.0 ns at 8,000
+  (HIGH_FANOUT_*): the design has to replicate such a net itself to meet timing. Free: the
+  dedicated wires that need no general routing: the carry chain (CO -> CI), LUT outputs into
+  MUXF7/MUXF8, DSP cascades (PCOUT -> PCIN, ACOUT/BCOUT) and a LUT, MUXF or CARRY4 output whose
+  only load is the flip-flop or carry input of its own slice. A register whose net has a
+  max_fanout attribute is costed as Vivado synthesis builds it: replicated, each copy driving at
+  most max_fanout loads (its D net gains one load a copy).
+  Placement is unknown, so this is an estimate, not a sign-off: Vivado's timing report on a
+  built design is the authority.
 - Clock: the period minus CLOCK_UNCERTAINTY (jitter and skew of a PS FCLK on a global buffer).
 """
 import argparse
@@ -31,8 +43,12 @@ import math
 import re
 import sys
 
-NET_BASE = 0.35          # ns, one load, an average hop
+NET_BASE = 0.60          # ns, one load, a hop in a full device
 NET_FANOUT = 0.15        # ns per doubling of the load count
+MAX_FANOUT = 500         # loads; above, an unreplicated high-fanout net:
+HIGH_FANOUT_BASE = 3.5   # ns at MAX_FANOUT loads,
+HIGH_FANOUT_TOP = 6.0    # ns at HIGH_FANOUT_AT loads (log-interpolated, and beyond)
+HIGH_FANOUT_AT = 8000
 CLOCK_UNCERTAINTY = 0.15  # ns
 
 # cells_sim.v, in ps
@@ -54,7 +70,7 @@ CARRY4 = {  # (input pin, output pin) => ps
     ('CYINIT', 'CO3'): 580, ('DI0', 'CO3'): 526, ('DI1', 'CO3'): 507, ('DI2', 'CO3'): 398, ('DI3', 'CO3'): 385,
     ('S0', 'CO3'): 508, ('S1', 'CO3'): 528, ('S2', 'CO3'): 378, ('S3', 'CO3'): 380, ('CI', 'CO3'): 114,
 }
-FF = {'CQ': 303, 'D': 0, 'CE': 109, 'SR': 404}      # SR: R, S, CLR, PRE
+FF = {'CQ': 450, 'D': 0, 'CE': 200, 'SR': 520}      # Vivado's -1 figures; SR: R, S, CLR, PRE
 SRL = {'CQ': 1472, 'CQ31': 1114, 'D': 173, 'CE': 109}
 LUTRAM = {'CQ': 1188, 'DI': 461, 'WE': 654, 'ADDRD': 245}
 BRAM = {'CQ': 2454, 'CQ_REG': 882, 'ADDR': 566, 'WE': 532, 'DI': 737, 'REGCE': 360, 'RSTREG': 342}
@@ -65,6 +81,10 @@ DEDICATED_IN = {('CARRY4', 'CI'), ('MUXF7', 'I0'), ('MUXF7', 'I1'), ('MUXF8', 'I
                 ('DSP48E1', 'BCIN'), ('DSP48E1', 'CARRYCASCIN'), ('DSP48E1', 'MULTSIGNIN')}
 CLOCK_PINS = {'C', 'CLK', 'WCLK', 'CLKARDCLK', 'CLKBWRCLK'}   # global clock buffers: no fanout cost
 SLICE_LOCAL_IN = {('FD', 'D'), ('CARRY4', 'S'), ('CARRY4', 'DI')}
+# A top port meets an AXI register slice's flip-flop: an input launches at its clock-to-Q, an
+# output ends at its setup behind one LUT of the slice's handshake logic (slowest pin; the
+# LUT-to-FF hop inside the slice is free, FF D setup 0).
+PORT_OUT_SETUP = LUT_PINS[-1]   # ps
 
 
 def param(cell, name, default=0):
@@ -130,6 +150,10 @@ DSP_COMB_C_TO_P = 1244 + 329 - 168
 
 
 def net_delay(fanout):
+    if fanout > MAX_FANOUT:
+        span = math.log2(HIGH_FANOUT_AT / MAX_FANOUT)
+        return HIGH_FANOUT_BASE + (HIGH_FANOUT_TOP - HIGH_FANOUT_BASE) * min(
+            1.0, math.log2(fanout / MAX_FANOUT) / span)
     return NET_BASE + NET_FANOUT * math.log2(max(fanout, 1))
 
 
@@ -153,17 +177,50 @@ class Netlist:
                         self.loads[b].append((cn, pn, i))
                     elif dirs.get(pn) == 'output':
                         self.driver[b] = (cn, pn, i)
+        # the top's ports, as pseudo-cells 'port:NAME' (the register slice's flip-flop)
+        self.ports = {}   # pseudo-cell -> direction
+        for pn, p in mod.get('ports', {}).items():
+            pc = f'port:{pn}'
+            self.ports[pc] = p['direction']
+            for i, b in enumerate(p['bits']):
+                if not isinstance(b, int):
+                    continue
+                if p['direction'] == 'output':
+                    self.loads[b].append((pc, 'D', i))
+                elif p['direction'] == 'input':
+                    self.driver[b] = (pc, 'Q', i)
+        # a flip-flop whose net carries max_fanout (Vivado synthesis replicates the register
+        # until no copy drives more): each copy's net has at most that many loads, and the
+        # register's D net one load per copy
+        self.fanout = {b: len(v) for b, v in self.loads.items()}
+        for nn, n in mod['netnames'].items():
+            mf = param({'parameters': n.get('attributes', {})}, 'max_fanout', 0)
+            if not isinstance(mf, int) or mf <= 0:
+                continue
+            for b in n['bits']:
+                drv = self.driver.get(b)
+                if not isinstance(b, int) or not drv or self.kind(drv[0]) != 'FD':
+                    continue
+                copies = -(-len(self.loads[b]) // mf)
+                self.fanout[b] = min(len(self.loads[b]), mf)
+                for d in bits_of(self.cells[drv[0]], 'D'):
+                    self.fanout[d] = self.fanout.get(d, 0) + copies - 1
 
     def kind(self, cn):
+        if cn in self.ports:
+            return 'PORT'
         t = self.cells[cn]['type']
         return 'FD' if t in ('FDRE', 'FDSE', 'FDCE', 'FDPE') else t
+
+    def type(self, cn):
+        return self.cells[cn]['type'] if cn in self.cells else 'PORT'
 
     def wire(self, b, sink_cell, sink_pin):
         """Routing delay of bit b into one sink pin, in ns."""
         sk = self.kind(sink_cell)
         if (sk, sink_pin) in DEDICATED_IN:
             return 0.0
-        fo = len(self.loads[b])
+        fo = self.fanout.get(b, 0)
         drv = self.driver.get(b)
         if fo == 1 and drv and (sk, sink_pin) in SLICE_LOCAL_IN:
             dk = self.kind(drv[0])
@@ -275,10 +332,24 @@ def analyse(net):
             for pn in ('ACIN', 'BCIN'):
                 for b in bits_of(c, pn):
                     ends.append((b, 0.3, cn, pn))
-        elif t in ('IBUF', 'OBUF', 'BUFG', 'BUFGCTRL', 'VCC', 'GND', '$scopeinfo'):
+        elif t == 'IBUF':     # a top input (synth_xilinx's I/O buffer): the slice's flip-flop
+            for o in bits_of(c, 'O'):
+                launch[o] = (FF['CQ'] / 1000.0, cn)
+        elif t == 'OBUF':     # a top output: into the slice's flip-flop
+            setup(c, cn, ['I'], PORT_OUT_SETUP)
+        elif t in ('BUFG', 'BUFGCTRL', 'VCC', 'GND', '$scopeinfo'):
             pass
         else:
             print(f'xc7_sta: unknown cell type {t} ({cn}): not timed', file=sys.stderr)
+
+    for pc, d in net.ports.items():
+        for b, (dc, _, _) in net.driver.items():
+            if dc == pc and b in net.loads:   # an input with loads (clk has none: clock pins)
+                launch[b] = (FF['CQ'] / 1000.0, pc)
+    for b, ls in net.loads.items():
+        for (pc, pn, _) in ls:
+            if pc in net.ports:
+                ends.append((b, PORT_OUT_SETUP / 1000.0, pc, pn))
 
     # Arrival times in topological order (Kahn), bits with no launch and no arcs are
     # constants or ports: they start nothing.
@@ -354,6 +425,8 @@ def trace(pred, b):
 def rtl_lines(net, path):
     out = []
     for cn, _ in path:
+        if cn not in net.cells:
+            continue
         for part in net.cells[cn].get('attributes', {}).get('src', '').split('|'):
             m = re.match(r'(.*?):(\d+)', part)
             if m and 'share/yosys' not in m.group(1) and 'techlibs' not in m.group(1):
@@ -370,13 +443,16 @@ def main():
     ap.add_argument('--period', type=float, default=6.0, help='clock period, ns (default 6.0)')
     ap.add_argument('--paths', type=int, default=5, help='worst paths to print (default 5)')
     ap.add_argument('--fanout', type=int, default=5, help='highest-fanout nets to print')
-    ap.add_argument('--no-fail', action='store_true', help='exit 0 even with negative slack')
+    ap.add_argument('--max-path', type=float, default=None,
+                    help='fail above this path delay, ns (default: the period minus the uncertainty)')
+    ap.add_argument('--no-fail', action='store_true', help='exit 0 even when a path fails')
     a = ap.parse_args()
 
     mod = json.load(open(a.netlist))['modules'][a.top]
     net = Netlist(mod)
     arrival, pred, ends = analyse(net)
     budget = a.period - CLOCK_UNCERTAINTY
+    limit = budget if a.max_path is None else a.max_path
     paths = []
     for (b, su, cn, pn) in ends:
         if b not in arrival:
@@ -390,34 +466,37 @@ def main():
     worst = paths[0][0]
     print(f'xc7_sta {a.top}: {len(paths)} timed endpoints, period {a.period:.2f} ns '
           f'(- {CLOCK_UNCERTAINTY} ns uncertainty), worst path {worst:.2f} ns, '
-          f'WNS {budget - worst:+.2f} ns, Fmax {1000.0 / (worst + CLOCK_UNCERTAINTY):.1f} MHz')
+          f'WNS {budget - worst:+.2f} ns, Fmax {1000.0 / (worst + CLOCK_UNCERTAINTY):.1f} MHz, '
+          f'limit {limit:.2f} ns (pessimistic model: see xc7_sta.py)')
     seen, shown = set(), 0
     for (t, b, cn, pn) in paths:
         path = trace(pred, b)
         lines = rtl_lines(net, path)
-        key = (tuple(lines), net.cells[cn]['type'], pn)   # one line per family of paths
+        key = (tuple(lines), net.type(cn), pn)   # one line per family of paths
         if key in seen:
             continue
         seen.add(key)
         shown += 1
         levels = collections.Counter(
-            ('LUT' if net.cells[c]['type'].startswith('LUT') else net.cells[c]['type']) for c, _ in path)
+            ('LUT' if net.type(c).startswith('LUT') else net.type(c)) for c, _ in path)
         start = path[0][0] if path else '?'
         print(f'{t:6.2f} ns  slack {budget - t:+.2f}  '
-              f'{net.cells[start]["type"] if start in net.cells else "?"} '
+              f'{net.type(start)} '
               f'{net.netname.get(path[0][1], "") if path else ""} -> '
-              f'{net.cells[cn]["type"]}.{pn} {net.netname.get(b, b)}')
+              f'{net.type(cn)}.{pn} {net.netname.get(b, b)}')
         print('          cells: ' + ', '.join(f'{k} {v}' for k, v in levels.most_common()))
         print('          rtl:   ' + ' > '.join(lines[:12]) + (' ...' if len(lines) > 12 else ''))
         if shown >= a.paths:
             break
     if a.fanout:
-        fo = sorted(((len(v), b) for b, v in net.loads.items() if b in net.driver), reverse=True)
+        fo = sorted(((net.fanout[b], b) for b in net.loads if b in net.driver), reverse=True)
         print('highest fanout: ' + ', '.join(f'{net.netname.get(b, b)} {n}' for n, b in fo[:a.fanout]))
-    if worst > budget and not a.no_fail:
-        print(f'xc7_sta: FAIL: {worst:.2f} ns > {budget:.2f} ns')
+    big = sum(1 for b in net.loads if b in net.driver and net.fanout[b] > MAX_FANOUT)
+    print(f'nets above {MAX_FANOUT} loads (costed unreplicated): {big}')
+    if worst > limit and not a.no_fail:
+        print(f'xc7_sta: FAIL: {worst:.2f} ns > {limit:.2f} ns')
         return 1
-    print('xc7_sta: PASS' if worst <= budget else 'xc7_sta: negative slack (--no-fail)')
+    print('xc7_sta: PASS' if worst <= limit else 'xc7_sta: over the limit (--no-fail)')
     return 0
 
 

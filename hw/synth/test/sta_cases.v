@@ -1,6 +1,9 @@
-// Two small designs with known answers for the static timing check (hw/synth/timing.sh
+// Small designs with known answers for the static timing check (hw/synth/timing.sh
 // --self-test): a registered 16-bit adder, which meets 166.67 MHz on any 7-series part, and a
-// 32x32 multiply with a 64-bit add behind it and no pipeline register, which cannot.
+// 32x32 multiply with a 64-bit add behind it and no pipeline register, which cannot; a
+// register enabling 600 flip-flops, costed as an unreplicated net (> 4 ns) unless it carries
+// max_fanout (then replicated, < 3 ns); a multiply straight from the input ports, timed from
+// the register slice in front of them (it fails; a path the check ignored before).
 `default_nettype none
 module sta_fast (
     input  wire        clk,
@@ -30,4 +33,42 @@ module sta_slow (
         y  <= ra * rb + rc;
     end
 endmodule
+module sta_fanout (
+    input  wire         clk,
+    input  wire         en,
+    input  wire [599:0] d,
+    output reg  [599:0] q
+);
+    reg en_q;
+    always @(posedge clk) begin
+        en_q <= en;
+        if (en_q) q <= d;
+    end
+endmodule
+
+module sta_fanout_rep (
+    input  wire         clk,
+    input  wire         en,
+    input  wire [599:0] d,
+    output reg  [599:0] q
+);
+    (* max_fanout = 300 *) reg en_q;
+    always @(posedge clk) begin
+        en_q <= en;
+        if (en_q) q <= d;
+    end
+endmodule
+
+module sta_port (
+    input  wire        clk,
+    input  wire [31:0] a, b,
+    output reg  [63:0] y
+);
+    reg [63:0] p;
+    always @(posedge clk) begin
+        p <= a * b;
+        y <= p;
+    end
+endmodule
+
 `default_nettype wire
