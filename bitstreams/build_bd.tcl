@@ -23,7 +23,7 @@
 #   PS7: FCLK_CLK0 = 166.67 MHz (IO PLL 1000 MHz / 6), M_AXI_GP0 for the registers,
 #        S_AXI_HP0..3 (64-bit) for the DMA, IRQ_F2P[10:0] from the PL.
 #   core i (i = 0..4): harris_core (hw/rtl, module reference) at 0x43C0_0000 + i*0x1_0000
-#        (4 KiB), its AXI DMA (direct register mode, LENGTH 23 bits, MM2S 8-bit stream,
+#        (4 KiB), behind AXI register slices on s_axis, m_axis and s_axil, its AXI DMA (direct register mode, LENGTH 23 bits, MM2S 8-bit stream,
 #        S2MM 64-bit stream) at 0x4040_0000 + i*0x1_0000 (64 KiB), the DMA's MM2S and S2MM
 #        memory masters on HP port (i mod 4).
 #   interrupts: IRQ_F2P[0] unused (tied low; PYNQ-Z2's base device tree claims it with a
@@ -35,34 +35,38 @@ set script_dir [file dirname [file normalize [info script]]]
 set rtl_dir    [file normalize [file join $script_dir .. hw rtl]]
 
 # The boards this design is built for: name, part, Vivado board part ("-": none known;
-# give it on the command line), cores, manifest. bitstreams/README.md cites each.
+# give it on the command line), cores, manifest, the PS_CLK crystal in Hz and the IO PLL's
+# multiplier (IO PLL = PS_CLK x FBDIV, 1000 MHz on each; FCLK0 = IO PLL / 6). The kernel
+# re-divides FCLK0 from that PLL when a tree asks a rate: driver/src/fclk.rs models its
+# rounding, and driver/tests/driver/bitstreams.rs checks the overlays' request on every
+# row's PLL. bitstreams/README.md cites each.
 set BOARDS {
-    zedboard    xc7z020clg484-1  avnet.com:zedboard:part0:1.4          5  manifest-zedboard.toml
-    zybo-z7-20  xc7z020clg400-1  digilentinc.com:zybo-z7-20:part0:1.1  5  manifest-zybo-z7-20.toml
-    pynq-z2     xc7z020clg400-1  tul.com.tw:pynq-z2:part0:1.0          5  manifest-z7020.toml
-    zc706       xc7z045ffg900-2  xilinx.com:zc706:part0:1.4            5  manifest-zc706.toml
-    mini-itx    xc7z100ffg900-2  em.avnet.com:mini_itx_7z100:part0:1.0 5  manifest.toml
+    zedboard    xc7z020clg484-1  avnet.com:zedboard:part0:1.4          5  manifest-zedboard.toml   33333333 30
+    zybo-z7-20  xc7z020clg400-1  digilentinc.com:zybo-z7-20:part0:1.1  5  manifest-zybo-z7-20.toml 33333333 30
+    pynq-z2     xc7z020clg400-1  tul.com.tw:pynq-z2:part0:1.0          5  manifest-z7020.toml      50000000 20
+    zc706       xc7z045ffg900-2  xilinx.com:zc706:part0:1.4            5  manifest-zc706.toml      33333333 30
+    mini-itx    xc7z100ffg900-2  em.avnet.com:mini_itx_7z100:part0:1.0 5  manifest.toml            33333333 30
 }
 
 set what       [expr {[llength $argv] > 0 ? [lindex $argv 0] : "mini-itx"}]
 set board_arg  [expr {[llength $argv] > 1 ? [lindex $argv 1] : ""}]
 set matches {}
-foreach {name bpart bboard ncores bmanifest} $BOARDS {
+foreach {name bpart bboard ncores bmanifest bps_clk bfbdiv} $BOARDS {
     if {$what eq $name} {
-        set matches [list [list $name $bpart $bboard $ncores $bmanifest]]
+        set matches [list [list $name $bpart $bboard $ncores $bmanifest $bps_clk $bfbdiv]]
         break
     }
     if {$what eq $bpart && ($board_arg eq "" || $board_arg eq $bboard || $bboard eq "-")} {
-        lappend matches [list $name $bpart $bboard $ncores $bmanifest]
+        lappend matches [list $name $bpart $bboard $ncores $bmanifest $bps_clk $bfbdiv]
     }
 }
 if {[llength $matches] == 0} {
-    error "build_bd.tcl: $what is neither a board nor the part of one (boards: [lmap {n p b c m} $BOARDS {set n}]; parts: [lsort -unique [lmap {n p b c m} $BOARDS {set p}]])"
+    error "build_bd.tcl: $what is neither a board nor the part of one (boards: [lmap {n p b c m x f} $BOARDS {set n}]; parts: [lsort -unique [lmap {n p b c m x f} $BOARDS {set p}]])"
 }
 if {[llength $matches] > 1} {
     error "build_bd.tcl: part $what is on several boards ([lmap m $matches {lindex $m 0}]): give the board name or its board part"
 }
-lassign [lindex $matches 0] tag part board_part NUM_CORES manifest
+lassign [lindex $matches 0] tag part board_part NUM_CORES manifest PS_CLK_HZ IO_PLL_FBDIV
 if {$board_arg ne ""} { set board_part $board_arg }
 if {$board_part eq "-"} { set board_part "" }
 set out_dir    [expr {[llength $argv] > 2 ? [lindex $argv 2] : [file join $script_dir build $tag]}]
@@ -94,6 +98,7 @@ set ps [create_bd_cell -type ip -vlnv xilinx.com:ip:processing_system7:5.5 ps7]
 apply_bd_automation -rule xilinx.com:bd_rule:processing_system7 \
     -config [list make_external "FIXED_IO, DDR" apply_board_preset [expr {$board_part ne "" ? 1 : 0}] Master Disable Slave Disable] $ps
 set_property -dict [list \
+    CONFIG.PCW_CRYSTAL_PERIPHERAL_FREQMHZ [expr {$PS_CLK_HZ / 1e6}] \
     CONFIG.PCW_FPGA0_PERIPHERAL_FREQMHZ $FCLK_MHZ \
     CONFIG.PCW_EN_CLK0_PORT 1 \
     CONFIG.PCW_EN_RST0_PORT 1 \
@@ -167,6 +172,11 @@ set manifest_hz [string map {_ ""} $manifest_hz]
 if {abs($fclk_hz - $manifest_hz) * 200 > $manifest_hz} {
     error "build_bd.tcl: FCLK_CLK0 runs at $fclk_hz Hz, $manifest says pl_clock_hz = $manifest_hz"
 }
+# The IO PLL the board table says (the kernel re-divides FCLK0 from it: driver/src/fclk.rs).
+set fbdiv [get_property CONFIG.PCW_IOPLL_CTRL_FBDIV $ps]
+if {$fbdiv != $IO_PLL_FBDIV} {
+    error "build_bd.tcl: the PS7 sets the IO PLL to PS_CLK x $fbdiv, the BOARDS table says x $IO_PLL_FBDIV"
+}
 
 # --- the five cores -------------------------------------------------------------------
 for {set i 0} {$i < $NUM_CORES} {incr i} {
@@ -202,13 +212,32 @@ for {set i 0} {$i < $NUM_CORES} {incr i} {
     connect_bd_net $clk [get_bd_pins core$i/clk]
     connect_bd_net $reset_hi [get_bd_pins core$i/rst]
 
+    # Each port of the core goes through a fully registered AXI register slice
+    # (REG_CONFIG / REG_* = 1): no path from the DMA or the interconnect reaches the core's
+    # logic unregistered, as hw/synth/xc7_sta.py assumes when it times the core's ports.
+    foreach {rs vlnv} {in_rs axis_register_slice:1.1 out_rs axis_register_slice:1.1 \
+                       axil_rs axi_register_slice:2.1} {
+        set c [create_bd_cell -type ip -vlnv xilinx.com:ip:$vlnv core${i}_$rs]
+        if {$rs eq "axil_rs"} {
+            set_property -dict [list CONFIG.PROTOCOL AXI4LITE CONFIG.REG_AW 1 CONFIG.REG_AR 1 \
+                CONFIG.REG_W 1 CONFIG.REG_R 1 CONFIG.REG_B 1] $c
+        } else {
+            set_property CONFIG.REG_CONFIG 1 $c
+        }
+        connect_bd_net $clk [get_bd_pins core${i}_$rs/aclk]
+        connect_bd_net $aresetn [get_bd_pins core${i}_$rs/aresetn]
+    }
+
     # Streams: pixels MM2S -> core, records core -> S2MM (TKEEP all ones from the core).
-    connect_bd_intf_net [get_bd_intf_pins dma$i/M_AXIS_MM2S] [get_bd_intf_pins core$i/s_axis]
-    connect_bd_intf_net [get_bd_intf_pins core$i/m_axis] [get_bd_intf_pins dma$i/S_AXIS_S2MM]
+    connect_bd_intf_net [get_bd_intf_pins dma$i/M_AXIS_MM2S] [get_bd_intf_pins core${i}_in_rs/S_AXIS]
+    connect_bd_intf_net [get_bd_intf_pins core${i}_in_rs/M_AXIS] [get_bd_intf_pins core$i/s_axis]
+    connect_bd_intf_net [get_bd_intf_pins core$i/m_axis] [get_bd_intf_pins core${i}_out_rs/S_AXIS]
+    connect_bd_intf_net [get_bd_intf_pins core${i}_out_rs/M_AXIS] [get_bd_intf_pins dma$i/S_AXIS_S2MM]
 
     # Registers on GP0.
     connect_bd_intf_net [get_bd_intf_pins gp0_ic/[format M%02d_AXI [expr {2 * $i}]]] [get_bd_intf_pins dma$i/S_AXI_LITE]
-    connect_bd_intf_net [get_bd_intf_pins gp0_ic/[format M%02d_AXI [expr {2 * $i + 1}]]] [get_bd_intf_pins core$i/s_axil]
+    connect_bd_intf_net [get_bd_intf_pins gp0_ic/[format M%02d_AXI [expr {2 * $i + 1}]]] [get_bd_intf_pins core${i}_axil_rs/S_AXI]
+    connect_bd_intf_net [get_bd_intf_pins core${i}_axil_rs/M_AXI] [get_bd_intf_pins core$i/s_axil]
     foreach m [list [expr {2 * $i}] [expr {2 * $i + 1}]] {
         connect_bd_net $clk [get_bd_pins gp0_ic/[format M%02d_ACLK $m]]
         connect_bd_net $aresetn [get_bd_pins gp0_ic/[format M%02d_ARESETN $m]]

@@ -7,10 +7,12 @@
 # no child devices at run time), with linux,uio-name = the manifest's name, its address and
 # interrupt, FCLK0 as its clock at pl_clock_hz; no interrupt claimed twice; the u-dma-buf
 # nodes with at least the manifest's sizes; the run-time overlay programs the FPGA region;
-# the boot overlay keeps FCLK0 enabled (clkc fclk-enable).
+# the boot overlay keeps FCLK0 enabled (clkc fclk-enable) and fixes no pool in U-Boot's
+# relocation window (0x1c000000-0x20000000).
+# BITSTREAMS_DIR: check the overlays and manifests of another folder (the tests' copies).
 # Needs: dtc, fdtoverlay, fdtget (Debian: device-tree-compiler), python3 (tomllib, 3.11+).
 set -euo pipefail
-cd "$(dirname "$0")"
+cd "${BITSTREAMS_DIR:-$(dirname "$0")}"
 out="${OUT_DIR:-$(mktemp -d)}"
 mkdir -p "$out"
 # avoid_unnecessary_addr_size: the boot overlay's __overlay__ for / must state #address-cells
@@ -71,6 +73,15 @@ for src in ("harrier-overlay", "harrier-boot-overlay"):
         if not fw:
             err(f"{src}: no fragment on the FPGA region with firmware-name: applying it does not program the PL")
     else:
+        # Xilinx U-Boot relocates the device tree and initrd below fdt_high/initrd_high
+        # (0x20000000): a fixed pool in 0x1c000000-0x20000000 sits on them. Let the kernel
+        # place it (size + alignment, no reg).
+        for n in nodes(dtb, "/reserved-memory"):
+            reg = (get(dtb, f"/reserved-memory/{n}", "reg", "x") or "").split()
+            for k in range(0, len(reg) - 1, 2):
+                lo, size = int(reg[k], 16), int(reg[k + 1], 16)
+                if lo < 0x20000000 and lo + size > 0x1c000000:
+                    err(f"{src}: /reserved-memory/{n} is fixed at 0x{lo:x}+0x{size:x}, inside U-Boot's relocation window 0x1c000000-0x20000000 (fdt_high/initrd_high): give size and alignment, no reg")
         fe = get(dtb, "/axi/slcr@f8000000/clkc@100", "fclk-enable", "u")
         if not fe or not int(fe) & 1:
             err(f"{src}: clkc fclk-enable bit 0 not set: the kernel gates FCLK0 at boot (clk: Disabling unused clocks)")
@@ -95,9 +106,13 @@ for src in ("harrier-overlay", "harrier-boot-overlay"):
                 if not get(dtb, node, "clocks", "x"):
                     err(f"{src} vs {mpath}: {node}: no clocks (FCLK0)")
                 if kind == "core":
+                    # Near pl_clock_hz and not below it: the kernel keeps the highest rate
+                    # not above the request, so the request must reach PLL / 6 rounded up
+                    # (driver/tests/driver/bitstreams.rs checks it on every board's PLL).
                     rate = get(dtb, node, "assigned-clock-rates", "u")
-                    if rate is None or int(rate) != m["pl_clock_hz"]:
-                        err(f"{src} vs {mpath}: {node}: assigned-clock-rates {rate}, manifest pl_clock_hz {m['pl_clock_hz']}")
+                    want = m["pl_clock_hz"]
+                    if rate is None or not want <= int(rate) <= want + want // 200:
+                        err(f"{src} vs {mpath}: {node}: assigned-clock-rates {rate}, manifest pl_clock_hz {want} (ask at least that, within 0.5%)")
                 checked += 1
             for kind in ("input", "output"):
                 buf = core[f"{kind}_buffer"]

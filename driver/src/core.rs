@@ -7,7 +7,7 @@ use harrier_sim::record::RECORD_BYTES;
 use harrier_sim::{decode_frame, Config, FrameRecords};
 
 use crate::axi_dma::{AxiDma, Channel};
-use crate::dmabuf::DmaBuffer;
+use crate::dmabuf::{CacheLines, DmaBuffer};
 use crate::error::{DriverError, Result};
 use crate::hal::{Interrupt, Platform};
 use crate::harris::{Counters, HarrisCore};
@@ -59,6 +59,8 @@ pub struct CoreStats {
     /// Transfers the core still held after a recovery (the abandoned frame up to its
     /// ABORTED end-of-frame record), drained and discarded before the next frame.
     pub stale_transfers: u64,
+    /// Cache lines the frames' DMA buffers had maintained (input and output).
+    pub lines: CacheLines,
 }
 
 /// One frame's result with the details.
@@ -74,6 +76,9 @@ pub struct FrameReport {
     pub elapsed: Duration,
     /// The frame was closed early by a SOFT_RESET (status ABORTED): its corners are a prefix.
     pub aborted: bool,
+    /// Cache lines maintained for this frame: the input cleaned, the output invalidated
+    /// (the bytes S2MM wrote). Zero where the mapping needs no maintenance.
+    pub lines: CacheLines,
 }
 
 /// One Harris core with its DMA: owned once (a second opener of its devices gets
@@ -396,9 +401,14 @@ impl Core {
         if self.needs_recovery {
             self.recover()?;
         }
-        match self.try_frame(pixels, &cfg) {
-            Ok(r) => {
+        let before = self.lines();
+        let result = self.try_frame(pixels, &cfg);
+        let lines = self.lines().since(before);
+        self.hw.stats.lines += lines;
+        match result {
+            Ok(mut r) => {
                 self.hw.stats.frames_ok += 1;
+                r.lines = lines;
                 Ok(r)
             }
             Err(e) => {
@@ -413,6 +423,13 @@ impl Core {
                 Err(e)
             }
         }
+    }
+
+    /// The lines both buffers have had maintained since the core was opened.
+    fn lines(&self) -> CacheLines {
+        let mut l = self.input.lines();
+        l += self.output.lines();
+        l
     }
 
     fn try_frame(&mut self, pixels: &[u8], cfg: &Config) -> Result<FrameReport> {
@@ -527,6 +544,7 @@ impl Core {
             counters,
             s2mm_bytes: bytes,
             elapsed: t0.elapsed(),
+            lines: CacheLines::default(),
         })
     }
 }

@@ -3,6 +3,12 @@
 //! that borrows the buffer mutably, so the CPU cannot touch it until the lease is
 //! [reclaimed](DeviceLease::reclaim) (which invalidates the range the device wrote).
 //!
+//! Only what needs it is maintained: lending cleans (or, for a device write, invalidates)
+//! the part of the range the CPU wrote since it was last lent, nothing if it wrote none
+//! (a clean line is never written back, so it cannot land on what the device writes);
+//! reclaiming invalidates the bytes the device wrote, not the range lent. The lines
+//! maintained are counted ([`DmaBuffer::lines`]).
+//!
 //! ```
 //! # use harrier_driver::{DeviceModel, DmaBuffer, Manifest, Platform};
 //! let model = DeviceModel::new(&Manifest::model(1));
@@ -29,13 +35,61 @@
 //! ```
 
 use std::fmt;
+use std::ops::Range;
 
 use crate::error::{DriverError, Result};
 use crate::hal::{Direction, DmaMemory};
 
+/// The cache line of the Cortex-A9's L1 and of the L2C-310, in bytes: the unit of cache
+/// maintenance.
+pub const CACHE_LINE: usize = 32;
+
+/// The cache lines `len` bytes from `offset` touch.
+pub fn lines_spanned(offset: usize, len: usize) -> u64 {
+    if len == 0 {
+        return 0;
+    }
+    ((offset + len).div_ceil(CACHE_LINE) - offset / CACHE_LINE) as u64
+}
+
+/// Cache lines maintained (cleaned for the device to read, invalidated before or after it
+/// writes), counted by [`DmaBuffer`]; zero where the mapping needs no maintenance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CacheLines {
+    /// Lines cleaned (written back) before the device read them.
+    pub cleaned: u64,
+    /// Lines invalidated around a device write.
+    pub invalidated: u64,
+}
+
+impl CacheLines {
+    /// Both counts.
+    pub fn total(&self) -> u64 {
+        self.cleaned + self.invalidated
+    }
+
+    /// The lines maintained since `earlier` (a reading of the same counter).
+    pub fn since(&self, earlier: CacheLines) -> CacheLines {
+        CacheLines {
+            cleaned: self.cleaned - earlier.cleaned,
+            invalidated: self.invalidated - earlier.invalidated,
+        }
+    }
+}
+
+impl std::ops::AddAssign for CacheLines {
+    fn add_assign(&mut self, o: CacheLines) {
+        self.cleaned += o.cleaned;
+        self.invalidated += o.invalidated;
+    }
+}
+
 /// A DMA buffer that the CPU owns.
 pub struct DmaBuffer {
     mem: Box<dyn DmaMemory>,
+    /// The bytes the CPU may hold dirty in its cache: written since they were last lent.
+    dirty: Option<Range<usize>>,
+    lines: CacheLines,
 }
 
 impl fmt::Debug for DmaBuffer {
@@ -49,9 +103,30 @@ impl fmt::Debug for DmaBuffer {
 }
 
 impl DmaBuffer {
-    /// Wraps memory from a [`crate::Platform`].
+    /// Wraps memory from a [`crate::Platform`]. The whole buffer counts as dirty until it
+    /// is first lent: an earlier owner may have left lines in the cache.
     pub fn new(mem: Box<dyn DmaMemory>) -> Self {
-        DmaBuffer { mem }
+        let size = mem.size();
+        DmaBuffer {
+            mem,
+            dirty: Some(0..size),
+            lines: CacheLines::default(),
+        }
+    }
+
+    /// The cache lines this buffer's transfers have maintained so far.
+    pub fn lines(&self) -> CacheLines {
+        self.lines
+    }
+
+    fn count(&mut self, dir: Direction, offset: usize, len: usize) {
+        if self.mem.needs_maintenance() {
+            let n = lines_spanned(offset, len);
+            match dir {
+                Direction::ToDevice => self.lines.cleaned += n,
+                Direction::FromDevice => self.lines.invalidated += n,
+            }
+        }
     }
 
     /// The buffer's name.
@@ -89,7 +164,15 @@ impl DmaBuffer {
     /// Copies bytes into the buffer.
     pub fn write(&mut self, offset: usize, data: &[u8]) -> Result<()> {
         self.check(offset, data.len())?;
-        self.mem.write(offset, data)
+        self.mem.write(offset, data)?;
+        if !data.is_empty() {
+            let end = offset + data.len();
+            self.dirty = Some(match self.dirty.take() {
+                Some(d) => d.start.min(offset)..d.end.max(end),
+                None => offset..end,
+            });
+        }
+        Ok(())
     }
 
     /// Hands `offset..offset+len` to the device to read (MM2S): flushes it and returns
@@ -106,7 +189,16 @@ impl DmaBuffer {
 
     fn lend_dir(&mut self, offset: usize, len: usize, dir: Direction) -> Result<DeviceLease<'_>> {
         self.check(offset, len)?;
-        self.mem.sync_for_device(offset, len, dir)?;
+        if let Some(d) = self.dirty.clone() {
+            let (start, end) = (d.start.max(offset), d.end.min(offset + len));
+            if start < end {
+                self.mem.sync_for_device(start, end - start, dir)?;
+                self.count(dir, start, end - start);
+                if start == d.start && end == d.end {
+                    self.dirty = None;
+                }
+            }
+        }
         Ok(DeviceLease {
             buf: self,
             offset,
@@ -166,7 +258,11 @@ impl DeviceLease<'_> {
     pub fn reclaim(mut self, len: usize) -> Result<()> {
         self.reclaimed = true;
         let len = len.min(self.buf.size() - self.offset);
-        self.buf.mem.sync_for_cpu(self.offset, len)
+        self.buf.mem.sync_for_cpu(self.offset, len)?;
+        if self.dir == Direction::FromDevice {
+            self.buf.count(Direction::FromDevice, self.offset, len);
+        }
+        Ok(())
     }
 }
 
@@ -174,11 +270,12 @@ impl Drop for DeviceLease<'_> {
     fn drop(&mut self) {
         if !self.reclaimed {
             let size = self.buf.size();
-            if let Err(e) = self.buf.mem.sync_for_cpu(0, size) {
-                log::warn!(
+            match self.buf.mem.sync_for_cpu(0, size) {
+                Ok(()) => self.buf.count(Direction::FromDevice, 0, size),
+                Err(e) => log::warn!(
                     "{}: sync for CPU after an aborted transfer: {e}",
                     self.buf.name()
-                );
+                ),
             }
         }
     }

@@ -350,7 +350,103 @@ pub enum DriverError {
     },
 }
 
+/// What kind of failure a [`DriverError`] is, without what differs from one core to the
+/// next (its name, its registers' figures, the byte counts): two cores that fail a frame
+/// alike give equal kinds, whatever their messages say.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ErrorKind {
+    /// [`DriverError::Io`], with the OS error's kind.
+    Io(std::io::ErrorKind),
+    /// [`DriverError::PermissionDenied`].
+    PermissionDenied,
+    /// [`DriverError::NotFound`], with what was looked for.
+    NotFound(&'static str),
+    /// [`DriverError::Busy`].
+    Busy,
+    /// [`DriverError::Parse`], with the expected kind of value.
+    Parse(&'static str),
+    /// [`DriverError::Manifest`].
+    Manifest,
+    /// [`DriverError::Window`].
+    Window,
+    /// [`DriverError::Identity`], with the register.
+    Identity(&'static str),
+    /// [`DriverError::UnsupportedVersion`].
+    UnsupportedVersion,
+    /// [`DriverError::Caps`].
+    Caps,
+    /// [`DriverError::Config`].
+    Config,
+    /// [`DriverError::NotConfigured`].
+    NotConfigured,
+    /// [`DriverError::BufferTooSmall`].
+    BufferTooSmall,
+    /// [`DriverError::TransferLength`].
+    TransferLength,
+    /// [`DriverError::Dma`]: the channel and the error bit (not the whole DMASR).
+    Dma {
+        /// The channel.
+        channel: Channel,
+        /// The first error bit.
+        fault: DmaFault,
+    },
+    /// [`DriverError::Unaligned`], with the channel.
+    Unaligned(Channel),
+    /// [`DriverError::Timeout`], with what was awaited (not the status registers).
+    Timeout(&'static str),
+    /// [`DriverError::Records`].
+    Records,
+    /// [`DriverError::Mismatch`], with what disagreed (not the figures).
+    Mismatch(&'static str),
+    /// [`DriverError::NoSuchCore`].
+    NoSuchCore,
+    /// [`DriverError::Bitstream`].
+    Bitstream,
+    /// [`DriverError::Overlay`].
+    Overlay,
+    /// [`DriverError::PlNotReady`].
+    PlNotReady,
+    /// [`DriverError::Poisoned`].
+    Poisoned,
+    /// [`DriverError::FpgaState`].
+    FpgaState,
+}
+
 impl DriverError {
+    /// What kind of failure this is, without the core's name or figures (see [`ErrorKind`]).
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            DriverError::Io { source, .. } => ErrorKind::Io(source.kind()),
+            DriverError::PermissionDenied { .. } => ErrorKind::PermissionDenied,
+            DriverError::NotFound { kind, .. } => ErrorKind::NotFound(kind),
+            DriverError::Busy { .. } => ErrorKind::Busy,
+            DriverError::Parse { what, .. } => ErrorKind::Parse(what),
+            DriverError::Manifest { .. } => ErrorKind::Manifest,
+            DriverError::Window { .. } => ErrorKind::Window,
+            DriverError::Identity { register, .. } => ErrorKind::Identity(register),
+            DriverError::UnsupportedVersion { .. } => ErrorKind::UnsupportedVersion,
+            DriverError::Caps { .. } => ErrorKind::Caps,
+            DriverError::Config { .. } => ErrorKind::Config,
+            DriverError::NotConfigured { .. } => ErrorKind::NotConfigured,
+            DriverError::BufferTooSmall { .. } => ErrorKind::BufferTooSmall,
+            DriverError::TransferLength { .. } => ErrorKind::TransferLength,
+            DriverError::Dma { channel, fault, .. } => ErrorKind::Dma {
+                channel: *channel,
+                fault: *fault,
+            },
+            DriverError::Unaligned { channel, .. } => ErrorKind::Unaligned(*channel),
+            DriverError::Timeout { waiting_for, .. } => ErrorKind::Timeout(waiting_for),
+            DriverError::Records { .. } => ErrorKind::Records,
+            DriverError::Mismatch { what, .. } => ErrorKind::Mismatch(what),
+            DriverError::NoSuchCore { .. } => ErrorKind::NoSuchCore,
+            DriverError::Bitstream { .. } => ErrorKind::Bitstream,
+            DriverError::Overlay { .. } => ErrorKind::Overlay,
+            DriverError::PlNotReady { .. } => ErrorKind::PlNotReady,
+            DriverError::Poisoned { .. } => ErrorKind::Poisoned,
+            DriverError::FpgaState { .. } => ErrorKind::FpgaState,
+        }
+    }
+
     /// An I/O error on `path`, with permission errors made explicit.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         let path = path.into();

@@ -476,9 +476,22 @@ pub struct OverlayPlan {
     pub dtbo: Option<PathBuf>,
 }
 
+/// True if a compiled overlay carries an FPGA-region fragment that programs the PL
+/// (a `firmware-name` property: of-fpga-region loads that file when the overlay applies).
+pub fn overlay_programs_pl(blob: &[u8]) -> bool {
+    blob.windows(14).any(|w| w == b"firmware-name\0")
+}
+
 /// The whole reload: refuse while a core is open ([`check_no_users`]), remove the old
-/// overlay (its UIO and u-dma-buf devices go), program the PL, apply the overlay in a
-/// fresh configfs directory.
+/// overlay (its UIO and u-dma-buf devices go), program the PL once, apply the overlay in
+/// a fresh configfs directory.
+///
+/// The PL is programmed by one path only. An overlay with an FPGA-region fragment
+/// (`firmware-name`, as `harrier-overlay.dtbo`) programs it on both kernels when it is
+/// applied, so the manager's `firmware` attribute is not written as well (on linux-xlnx
+/// that was a second configuration, from a file the region named but nobody wrote).
+/// Without such a fragment (an overlay for a PL already programmed, or none), linux-xlnx's
+/// `firmware` attribute does it; mainline has none, and is refused.
 pub fn reload(
     fs: &dyn OverlayFs,
     paths: &FpgaPaths,
@@ -491,24 +504,31 @@ pub fn reload(
     if fs.is_dir(&overlay.configfs.join("device-tree/overlays")) || overlay.dtbo.is_some() {
         remove_overlay_in(fs, &overlay.configfs, &overlay.name)?;
     }
-    if paths.manager_dir().join("firmware").exists() {
-        // linux-xlnx: the manager takes the bitstream itself, the overlay follows
+    let region = match &overlay.dtbo {
+        Some(dtbo) => {
+            overlay_programs_pl(&std::fs::read(dtbo).map_err(|e| DriverError::io(dtbo, e))?)
+        }
+        None => false,
+    };
+    if !region && paths.manager_dir().join("firmware").exists() {
+        // linux-xlnx, and an overlay that does not program the PL: the manager does.
         let report = load(paths, bitstream)?;
         if let Some(dtbo) = &overlay.dtbo {
             apply_overlay_in(fs, &overlay.configfs, &overlay.name, dtbo)?;
         }
         return Ok(report);
     }
-    load_through_region(fs, paths, overlay, bitstream)
+    load_through_region(fs, paths, overlay, region, bitstream)
 }
 
-/// The mainline way ([`OVERLAY_FIRMWARE`]): the bitstream goes to the firmware folder under
-/// the name the overlay asks for, and applying the overlay programs the PL; the kernel
-/// refuses the whole overlay (no device appears) when programming fails.
+/// The FPGA region's way ([`OVERLAY_FIRMWARE`]): the bitstream goes to the firmware folder
+/// under the name the overlay asks for, and applying the overlay programs the PL; the
+/// kernel refuses the whole overlay (no device appears) when programming fails.
 fn load_through_region(
     fs: &dyn OverlayFs,
     paths: &FpgaPaths,
     overlay: &OverlayPlan,
+    region: bool,
     bitstream: &Path,
 ) -> Result<LoadReport> {
     let manager = paths.manager_dir();
@@ -527,6 +547,14 @@ fn load_through_region(
              give the overlay (--overlay)",
         ));
     };
+    if !region {
+        return Err(bad(
+            dtbo,
+            "this overlay has no FPGA-region fragment (no firmware-name) and this kernel's FPGA \
+             manager has no `firmware` attribute (mainline): nothing would program the PL; \
+             give harrier-overlay.dtbo",
+        ));
+    }
     let (bin, bit_header) = prepare(bitstream)?;
     let firmware = paths.firmware_dir.join(OVERLAY_FIRMWARE);
     std::fs::write(&firmware, &bin).map_err(|e| DriverError::io(&firmware, e))?;

@@ -66,6 +66,11 @@ pub trait DmaMemory: Send + fmt::Debug {
     fn sync_for_device(&mut self, offset: usize, len: usize, dir: Direction) -> Result<()>;
     /// Makes device writes in `offset..offset+len` visible to the CPU (cache invalidate).
     fn sync_for_cpu(&mut self, offset: usize, len: usize) -> Result<()>;
+    /// True if the CPU's mapping is cached and not coherent, so that the syncs maintain
+    /// cache lines (false: a write-combining mapping, or a coherent buffer).
+    fn needs_maintenance(&self) -> bool {
+        true
+    }
 }
 
 /// A UIO device, opened: its first register map and its interrupt.

@@ -14,6 +14,9 @@ use crate::harris::KNOWN_MAJOR;
 /// The manifest format this parser reads.
 pub const FORMAT: u32 = 1;
 
+/// The largest manifest file read, bytes (the shipped one is a few kilobytes).
+pub const MAX_MANIFEST_FILE: u64 = 1 << 20;
+
 /// The device model's PL clock (the shipped design's FCLK0, 1000 MHz / 6).
 pub const MODEL_PL_CLOCK_HZ: u64 = 166_666_666;
 
@@ -109,10 +112,12 @@ impl Manifest {
         Ok(m)
     }
 
-    /// Reads, parses and validates a manifest file.
+    /// Reads (a regular file of at most [`MAX_MANIFEST_FILE`] bytes), parses and
+    /// validates a manifest file.
     pub fn load(path: impl AsRef<Path>) -> Result<Manifest> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| DriverError::io(path, e))?;
+        let text = crate::file::read_bounded(path, MAX_MANIFEST_FILE)
+            .map_err(|e| DriverError::io(path, e))?;
         Self::parse_at(&text, Some(path))
     }
 
@@ -227,6 +232,33 @@ impl Manifest {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `load` on `path`, in a thread, so that a read that blocks fails the test instead of
+    /// hanging it.
+    fn load_within_5s(path: &Path) -> Result<Manifest> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let p = path.to_path_buf();
+        std::thread::spawn(move || tx.send(Manifest::load(&p)).ok());
+        rx.recv_timeout(std::time::Duration::from_secs(5))
+            .expect("Manifest::load returned within 5 s")
+    }
+
+    #[test]
+    fn hostile_manifest_files_are_refused_quickly() {
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("fifo");
+        nix::unistd::mkfifo(&fifo, nix::sys::stat::Mode::S_IRWXU).unwrap();
+        let big = dir.path().join("big.toml");
+        std::fs::write(&big, vec![b'#'; MAX_MANIFEST_FILE as usize + 1]).unwrap();
+        for (path, why) in [
+            (Path::new("/dev/zero"), "not a regular file"),
+            (fifo.as_path(), "not a regular file"),
+            (big.as_path(), "more than the 1048576"),
+        ] {
+            let e = load_within_5s(path).unwrap_err().to_string();
+            assert!(e.contains(why), "{}: {e}", path.display());
+        }
+    }
 
     #[test]
     fn model_manifest_round_trips() {

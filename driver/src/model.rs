@@ -29,6 +29,7 @@
 
 use std::collections::{HashSet, VecDeque};
 use std::fmt;
+use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -39,6 +40,7 @@ use harrier_sim::regs::{self, bits as hbits, offset as hoff};
 use harrier_sim::Config;
 
 use crate::axi_dma::{bits as dbits, reg as dreg, Channel, DmaFault};
+use crate::dmabuf::CACHE_LINE;
 use crate::error::{DriverError, Result};
 use crate::hal::{Direction, DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
 use crate::manifest::Manifest;
@@ -394,17 +396,47 @@ struct Irq {
     swallowed: bool,
 }
 
+/// A buffer in the model's DDR, with what a cached, non-coherent CPU mapping of it would
+/// hold, line by line ([`CACHE_LINE`]): a line the CPU wrote and did not clean could be
+/// written back over what the device writes, or be missed by a device read; a line the
+/// device wrote and the CPU did not invalidate may be a stale copy in the CPU's cache.
 #[derive(Debug)]
 struct Region {
     name: String,
     phys: u64,
     data: Vec<u8>,
-    /// CPU wrote since the last sync for device.
-    cpu_dirty: bool,
-    /// Device wrote since the last sync for CPU.
-    dev_dirty: bool,
-    /// The last sync for the device was for a device write (DMA_FROM_DEVICE).
-    lent_for_write: bool,
+    /// Per line: the CPU wrote it since the last sync for the device.
+    cpu_dirty: Vec<bool>,
+    /// Per line: the device wrote it since the last sync for the CPU.
+    dev_dirty: Vec<bool>,
+}
+
+impl Region {
+    fn new(name: String, phys: u64, size: usize) -> Region {
+        let lines = size.div_ceil(CACHE_LINE);
+        Region {
+            name,
+            phys,
+            data: vec![0; size],
+            cpu_dirty: vec![false; lines],
+            dev_dirty: vec![false; lines],
+        }
+    }
+
+    fn lines(off: usize, len: usize) -> Range<usize> {
+        if len == 0 {
+            return 0..0;
+        }
+        off / CACHE_LINE..(off + len).div_ceil(CACHE_LINE)
+    }
+
+    fn mark(flags: &mut [bool], off: usize, len: usize, value: bool) {
+        flags[Self::lines(off, len)].fill(value);
+    }
+
+    fn any(flags: &[bool], off: usize, len: usize) -> bool {
+        flags[Self::lines(off, len)].iter().any(|&f| f)
+    }
 }
 
 #[derive(Debug, Default)]
@@ -435,7 +467,8 @@ struct CoreState {
     scheduled: Option<(Instant, Channel)>,
     core: Box<dyn CoreEmulator>,
     irq: [Irq; 2],
-    dma_fault: Option<(Channel, DmaFault)>,
+    /// DMA errors to come, one transfer each, in the order injected.
+    dma_faults: VecDeque<(Channel, DmaFault)>,
     short: Option<usize>,
     identity: Option<(u32, u32)>,
     reset_stuck: bool,
@@ -607,7 +640,7 @@ impl CoreState {
             match d.find(addr, len) {
                 None => None,
                 Some((r, off)) => {
-                    let stale = r.cpu_dirty.then(|| r.name.clone());
+                    let stale = Region::any(&r.cpu_dirty, off, len).then(|| r.name.clone());
                     let data = r.data[off..off + len].to_vec();
                     if let Some(name) = stale {
                         d.violations
@@ -617,10 +650,10 @@ impl CoreState {
                 }
             }
         };
-        if let Some((Channel::Mm2s, fault)) = self.dma_fault {
+        if let Some(&(Channel::Mm2s, fault)) = self.dma_faults.front() {
             // The error comes mid-transfer: the core has taken the first beats (fewer than
             // the rows any corner needs) and its frame stays in flight, with no TLAST.
-            self.dma_fault = None;
+            self.dma_faults.pop_front();
             if let Some(data) = data.filter(|_| self.core.ready()) {
                 self.core.feed(&data[..(data.len() / 2).min(64)]);
             }
@@ -660,11 +693,11 @@ impl CoreState {
         let Some(cap) = self.s2mm_capacity.filter(|_| self.out_due.is_none()) else {
             return;
         };
-        if let Some((Channel::S2mm, fault)) = self.dma_fault {
+        if let Some(&(Channel::S2mm, fault)) = self.dma_faults.front() {
             // S2MM halts on the error without taking the stream: it stays in the core.
             if !self.pending_out.is_empty() {
                 self.s2mm_capacity = None;
-                self.dma_fault = None;
+                self.dma_faults.pop_front();
                 self.s2mm.error(fault.bit());
             }
             return;
@@ -688,11 +721,11 @@ impl CoreState {
                 }
                 Some((r, off)) => {
                     r.data[off..off + n].copy_from_slice(&out[..n]);
-                    r.dev_dirty = true;
-                    if !r.lent_for_write {
+                    Region::mark(&mut r.dev_dirty, off, n, true);
+                    if Region::any(&r.cpu_dirty, off, n) {
                         let name = r.name.clone();
                         d.violations.push(format!(
-                            "S2MM wrote {name} without a sync for the device in the device-write direction"
+                            "S2MM wrote over lines of {name} the CPU dirtied (no sync for the device)"
                         ));
                     }
                 }
@@ -833,14 +866,9 @@ impl DeviceModel {
                     (&e.input_buffer, e.input_bytes),
                     (&e.output_buffer, e.output_bytes),
                 ] {
-                    lock(&ddr).regions.push(Region {
-                        name: name.clone(),
-                        phys,
-                        data: vec![0; size],
-                        cpu_dirty: false,
-                        dev_dirty: false,
-                        lent_for_write: false,
-                    });
+                    lock(&ddr)
+                        .regions
+                        .push(Region::new(name.clone(), phys, size));
                     phys += (size as u64).div_ceil(0x1000) * 0x1000;
                 }
                 Arc::new(Slot {
@@ -854,7 +882,7 @@ impl DeviceModel {
                         scheduled: None,
                         core: make(i),
                         irq: [Irq::default(); 2],
-                        dma_fault: None,
+                        dma_faults: VecDeque::new(),
                         short: None,
                         identity: None,
                         reset_stuck: false,
@@ -884,13 +912,14 @@ impl DeviceModel {
         &self.shared.slots[core]
     }
 
-    /// Injects a fault into core `core` (one-shot, except [`Fault::WrongIdentity`]).
+    /// Injects a fault into core `core` (one-shot, except [`Fault::WrongIdentity`]; DMA
+    /// errors queue: injected twice, the next two transfers on their channels fail).
     ///
     /// # Panics
     /// If `core` is out of range.
     pub fn inject(&self, core: usize, fault: Fault) {
         self.slot(core).with(|st, _| match fault {
-            Fault::DmaError { channel, fault } => st.dma_fault = Some((channel, fault)),
+            Fault::DmaError { channel, fault } => st.dma_faults.push_back((channel, fault)),
             Fault::CoreHang => {
                 st.core.inject(CoreFault::Hang);
             }
@@ -908,7 +937,7 @@ impl DeviceModel {
     /// Removes every fault not yet triggered, and a wrong identity.
     pub fn clear_faults(&self, core: usize) {
         self.slot(core).with(|st, _| {
-            st.dma_fault = None;
+            st.dma_faults.clear();
             st.short = None;
             st.identity = None;
             if st.reset_stuck {
@@ -1208,7 +1237,7 @@ impl DmaMemory for ModelBuffer {
     fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
         let mut d = lock(&self.ddr);
         let r = self.region(&mut d);
-        let stale = r.dev_dirty;
+        let stale = Region::any(&r.dev_dirty, offset, out.len());
         out.copy_from_slice(&r.data[offset..offset + out.len()]);
         if stale {
             d.violations
@@ -1221,23 +1250,22 @@ impl DmaMemory for ModelBuffer {
         let mut d = lock(&self.ddr);
         let r = self.region(&mut d);
         r.data[offset..offset + data.len()].copy_from_slice(data);
-        r.cpu_dirty = true;
+        Region::mark(&mut r.cpu_dirty, offset, data.len(), true);
         Ok(())
     }
 
-    fn sync_for_device(&mut self, _offset: usize, _len: usize, dir: Direction) -> Result<()> {
+    fn sync_for_device(&mut self, offset: usize, len: usize, _dir: Direction) -> Result<()> {
         let mut d = lock(&self.ddr);
         let r = self.region(&mut d);
-        r.cpu_dirty = false;
-        r.lent_for_write = dir == Direction::FromDevice;
+        // A clean (to the device) or an invalidate (before it writes): no dirty line left.
+        Region::mark(&mut r.cpu_dirty, offset, len, false);
         Ok(())
     }
 
-    fn sync_for_cpu(&mut self, _offset: usize, _len: usize) -> Result<()> {
+    fn sync_for_cpu(&mut self, offset: usize, len: usize) -> Result<()> {
         let mut d = lock(&self.ddr);
         let r = self.region(&mut d);
-        r.dev_dirty = false;
-        r.lent_for_write = false;
+        Region::mark(&mut r.dev_dirty, offset, len, false);
         Ok(())
     }
 }

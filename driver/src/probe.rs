@@ -85,7 +85,8 @@ impl ProbeReport {
 }
 
 /// Looks at `<sysfs_root>/class/{uio,u-dma-buf,fpga_manager}` and `<dev_root>`, and
-/// checks the manifest's cores against them; the PL clock is read from debugfs at
+/// checks the manifest's cores against them (and that no other kernel driver holds their
+/// registers); the PL clock is read from fclkcfg, linux-xlnx's `xlnx,fclk` or debugfs at
 /// `<sysfs_root>/kernel/debug` ([`probe_with`] to put it elsewhere).
 pub fn probe(sysfs_root: &Path, dev_root: &Path, manifest: Option<&Manifest>) -> ProbeReport {
     probe_with(sysfs_root, dev_root, &PlPaths::under(sysfs_root), manifest)
@@ -174,6 +175,12 @@ pub fn probe_with(
             ));
         }
         for c in &m.cores {
+            for (what, base) in [("DMA", c.dma_base), ("core", c.core_base)] {
+                if let Some(conflict) = foreign_driver_at(sysfs_root, base) {
+                    r.problems
+                        .push(format!("{}: {what} at {base:#x}: {conflict}", c.name));
+                }
+            }
             let find_uio = |name: &str| {
                 r.uio
                     .iter()
@@ -216,6 +223,38 @@ pub fn probe_with(
         }
     }
     r
+}
+
+/// The driver UIO's owns a harrier device with.
+pub const UIO_DRIVER: &str = "uio_pdrv_genirq";
+
+/// A kernel driver other than [`UIO_DRIVER`] bound to the platform device at `base`
+/// (`<sysfs>/bus/platform/devices/<base in hex>.<node>/driver`), described with the fix.
+/// PetaLinux's device-tree generator puts `xlnx,axi-dma` nodes for the design's DMAs in
+/// the base tree and linux-xlnx builds CONFIG_XILINX_DMA=y: `xilinx-vdma` then resets
+/// the engines and takes their interrupts, and the UIO node for the same registers never
+/// binds (its `request_mem_region`/`request_irq` fail).
+pub fn foreign_driver_at(sysfs_root: &Path, base: u64) -> Option<String> {
+    let prefix = format!("{base:x}.");
+    let dir = sysfs_root.join("bus/platform/devices");
+    let mut found: Vec<(String, String)> = std::fs::read_dir(dir)
+        .ok()?
+        .flatten()
+        .filter_map(|e| {
+            let dev = e.file_name().to_string_lossy().into_owned();
+            if !dev.starts_with(&prefix) {
+                return None;
+            }
+            let target = std::fs::read_link(e.path().join("driver")).ok()?;
+            let driver = target.file_name()?.to_string_lossy().into_owned();
+            (driver != UIO_DRIVER).then_some((dev, driver))
+        })
+        .collect();
+    found.sort();
+    let (dev, driver) = found.into_iter().next()?;
+    Some(format!(
+        "{dev} is bound to the kernel driver {driver}, not {UIO_DRIVER}: it owns the registers and the interrupt, so the UIO device cannot have them (remove the node from the base tree: PetaLinux's system-user.dtsi `/delete-node/`, docs/bringup.md)"
+    ))
 }
 
 fn check_access(path: &Path, problems: &mut Vec<String>) {
@@ -267,8 +306,10 @@ impl fmt::Display for ProbeReport {
         if let Some(pl) = &self.pl {
             writeln!(
                 f,
-                "PL clock: {} Hz (enable count {})",
-                pl.clock_hz, pl.enable_count
+                "PL clock: {} Hz (enable count {}), read from {}",
+                pl.clock_hz,
+                pl.enable_count,
+                pl.source.name()
             )?;
         }
         for s in &self.skipped {

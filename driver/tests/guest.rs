@@ -221,3 +221,86 @@ fn udmabuf_buffers_and_sync() {
         }
     }
 }
+
+/// The kernel's FCLK0 rounding against the model (`harrier_driver::fclk`): each request
+/// written to fclkcfg's `rate` (clk_round_rate + clk_set_rate on FCLK0), the rate the
+/// kernel chose read back and compared with the model's prediction from the IO PLL's
+/// rate (debugfs). The original rate is restored.
+#[test]
+#[ignore = "needs the emulated Zynq with fclkcfg loaded: bitstreams/qemu/run.sh"]
+fn fclk_rates_the_kernel_chose_are_the_models() {
+    use harrier_driver::fclk;
+    let read = |p: &str| std::fs::read_to_string(p).unwrap().trim().to_string();
+    let mut clk = "fclk0".to_string();
+    while !clk.ends_with("pll") {
+        clk = read(&format!("/sys/kernel/debug/clk/{clk}/clk_parent"));
+    }
+    let pll: u64 = read(&format!("/sys/kernel/debug/clk/{clk}/clk_rate"))
+        .parse()
+        .unwrap();
+    let rate = "/sys/class/fclkcfg/fclk0/rate";
+    let original = read(rate);
+    let requests = [
+        166_666_667,
+        166_666_666,
+        pll.div_ceil(6),
+        pll.div_ceil(6) - 1,
+        pll / 7,
+        100_000_000,
+        50_000_000,
+        10_000_000,
+        1_000_000,
+        200_000,
+        pll,
+        2 * pll,
+    ];
+    let mut seen = Vec::new();
+    for req in requests {
+        std::fs::write(rate, req.to_string()).unwrap();
+        let got: u64 = read(rate).parse().unwrap();
+        let want = fclk::kernel_rate(pll, req);
+        println!("{clk} {pll} Hz, asked {req}: kernel {got}, model {want}");
+        seen.push((req, got, want));
+    }
+    std::fs::write(rate, &original).unwrap();
+    assert_eq!(read(rate), original);
+    let wrong: Vec<_> = seen.iter().filter(|(_, got, want)| got != want).collect();
+    assert!(wrong.is_empty(), "{clk} at {pll} Hz: {wrong:?}");
+    println!(
+        "fclk model: {} requests, every rate as predicted",
+        seen.len()
+    );
+}
+
+/// `harrier probe`'s library call on the real kernel, as whichever user runs it (the
+/// guest runs it as root and, through `su`, as the unprivileged `harrier`): everything the
+/// manifest needs present and usable, FCLK0 read without debugfs when fclkcfg is loaded.
+#[test]
+#[ignore = "needs the emulated Zynq: bitstreams/qemu/run.sh"]
+fn probe_reports_everything_the_manifest_needs() {
+    let m = manifest();
+    let r = harrier_driver::probe::probe(Path::new("/sys"), Path::new("/dev"), Some(&m));
+    println!("{r}");
+    assert!(r.is_complete(), "{r}");
+}
+
+/// `Core::open` (what the fpga backend does for each core) on the real kernel, as whichever
+/// user runs it (the guest runs it through `su` as the unprivileged `harrier`): the PL check
+/// (FCLK0 from fclkcfg), the UIO and u-dma-buf devices, the identity, the DMA reset and
+/// start. core0's DMA window is in QEMU's NOR flash window there (reads 0, writes ignored),
+/// so its reset bit reads back clear as a real engine's does.
+#[test]
+#[ignore = "needs the emulated Zynq: bitstreams/qemu/run.sh"]
+fn core_opens_as_this_user() {
+    let m = manifest();
+    let p = LinuxPlatform::default();
+    let core = harrier_driver::Core::open(&m.cores[0], &p, harrier_driver::CoreOptions::default())
+        .expect("Core::open");
+    let uid = std::fs::read_to_string("/proc/self/status").unwrap();
+    let uid = uid
+        .lines()
+        .find(|l| l.starts_with("Uid:"))
+        .unwrap()
+        .to_string();
+    println!("Core::open {} as {uid}: ok", core.name());
+}

@@ -6,6 +6,12 @@
 //! copies work, writes are buffered) with a barrier before each transfer. A plain
 //! `O_SYNC` mapping is strongly ordered on ARM: every byte is a bus access, and an
 //! unaligned `memcpy` takes an alignment fault.
+//!
+//! A user-space `dsb` is not the kernel's `wmb()` on a Zynq: `wmb()` is `dsb` plus
+//! `outer_sync()`, a Cache Sync of the L2C-310 that drains its store buffer, where
+//! non-cacheable writes can wait; user space cannot reach that register. So before a
+//! device reads a write-combined buffer, the frame's last line goes through u-dma-buf's
+//! sync-for-device ioctl: the kernel's `outer_clean_range` ends in that Cache Sync.
 
 use std::fs::{File, OpenOptions};
 use std::os::fd::AsRawFd;
@@ -16,6 +22,7 @@ use memmap2::{MmapOptions, MmapRaw};
 use nix::fcntl::{Flock, FlockArg, OFlag};
 
 use super::sysfs::{read_attr, read_hex, read_int, write_attr};
+use crate::dmabuf::CACHE_LINE;
 use crate::error::{DriverError, Result};
 use crate::hal::{Direction, DmaMemory};
 
@@ -213,11 +220,23 @@ impl UdmaBuf {
     fn sync(&mut self, offset: usize, len: usize, direction: u32, attr: &str) -> Result<()> {
         if self.mode == CacheMode::Uncached {
             dma_barrier();
+            if direction == 1 && len > 0 {
+                // Drain the L2C-310 store buffer (see the module's comment): one line, the
+                // frame's tail, through the kernel.
+                let tail = (offset + len - 1) / CACHE_LINE * CACHE_LINE;
+                let tail_len = (tail + CACHE_LINE).min(self.info.size) - tail;
+                return self.kernel_sync(tail, tail_len, direction, attr);
+            }
             return Ok(());
         }
         if !self.needs_sync() || len == 0 {
             return Ok(());
         }
+        self.kernel_sync(offset, len, direction, attr)
+    }
+
+    /// `dma_sync_single_for_{cpu,device}` on the range, by ioctl or sysfs.
+    fn kernel_sync(&mut self, offset: usize, len: usize, direction: u32, attr: &str) -> Result<()> {
         if self.sync_path == SyncPath::Ioctl {
             let arg = sync_arg(offset, len, direction);
             let fd = self.file.as_raw_fd();
@@ -320,5 +339,9 @@ impl DmaMemory for UdmaBuf {
 
     fn sync_for_cpu(&mut self, offset: usize, len: usize) -> Result<()> {
         self.sync(offset, len, 2, "sync_for_cpu")
+    }
+
+    fn needs_maintenance(&self) -> bool {
+        self.needs_sync()
     }
 }

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use harrier_driver::fclk;
 use harrier_driver::manifest::gic_of_irq_f2p;
 use harrier_driver::Manifest;
 
@@ -33,8 +34,18 @@ fn tcl_int(tcl: &str, name: &str) -> u64 {
     }
 }
 
-/// The Tcl's BOARDS table: (board, part, board part, cores, manifest).
-fn boards(tcl: &str) -> Vec<(String, String, String, usize, String)> {
+/// One row of the Tcl's BOARDS table.
+struct BoardRow {
+    board: String,
+    part: String,
+    cores: usize,
+    manifest: String,
+    /// PS_CLK x the IO PLL's FBDIV, as the kernel computes it.
+    io_pll_hz: u64,
+}
+
+/// The Tcl's BOARDS table: board, part, board part, cores, manifest, PS_CLK, IO PLL FBDIV.
+fn boards(tcl: &str) -> Vec<BoardRow> {
     let start = tcl
         .find("set BOARDS {")
         .expect("build_bd.tcl has a BOARDS table");
@@ -43,14 +54,16 @@ fn boards(tcl: &str) -> Vec<(String, String, String, usize, String)> {
         .filter(|l| !l.trim().is_empty())
         .map(|l| {
             let f: Vec<&str> = l.split_whitespace().collect();
-            assert_eq!(f.len(), 5, "BOARDS row {l:?}");
-            (
-                f[0].into(),
-                f[1].into(),
-                f[2].into(),
-                f[3].parse().unwrap(),
-                f[4].into(),
-            )
+            assert_eq!(f.len(), 7, "BOARDS row {l:?}");
+            let ps_clk: u64 = f[5].parse().unwrap();
+            let fbdiv: u64 = f[6].parse().unwrap();
+            BoardRow {
+                board: f[0].into(),
+                part: f[1].into(),
+                cores: f[3].parse().unwrap(),
+                manifest: f[4].into(),
+                io_pll_hz: ps_clk * fbdiv,
+            }
         })
         .collect()
 }
@@ -59,7 +72,7 @@ fn boards(tcl: &str) -> Vec<(String, String, String, usize, String)> {
 fn the_tcl_and_every_boards_manifest_agree() {
     let tcl = tcl();
     let rows = boards(&tcl);
-    let names: Vec<&str> = rows.iter().map(|r| r.0.as_str()).collect();
+    let names: Vec<&str> = rows.iter().map(|r| r.board.as_str()).collect();
     assert_eq!(
         names,
         ["zedboard", "zybo-z7-20", "pynq-z2", "zc706", "mini-itx"]
@@ -81,6 +94,12 @@ fn the_tcl_and_every_boards_manifest_agree() {
         "write_hw_platform -fixed -include_bit",
         "if {$wns < 0 || $whs < 0}",
         "file rename -force $bit.bin [file join $out_dir harrier_$tag.bin]",
+        // the core's ports behind register slices (hw/synth/xc7_sta.py times them so)
+        "[get_bd_intf_pins core${i}_in_rs/M_AXIS] [get_bd_intf_pins core$i/s_axis]",
+        "[get_bd_intf_pins core$i/m_axis] [get_bd_intf_pins core${i}_out_rs/S_AXIS]",
+        "[get_bd_intf_pins core${i}_axil_rs/M_AXI] [get_bd_intf_pins core$i/s_axil]",
+        "CONFIG.PCW_CRYSTAL_PERIPHERAL_FREQMHZ [expr {$PS_CLK_HZ / 1e6}]",
+        "if {$fbdiv != $IO_PLL_FBDIV}",
     ] {
         assert!(tcl.contains(needle), "build_bd.tcl lacks {needle:?}");
     }
@@ -89,7 +108,14 @@ fn the_tcl_and_every_boards_manifest_agree() {
         64 / 8,
         "the driver's DMA alignment is the Tcl's memory-map width"
     );
-    for (board, part, _, cores, file) in &rows {
+    for BoardRow {
+        board,
+        part,
+        cores,
+        manifest: file,
+        ..
+    } in &rows
+    {
         let m = Manifest::load(dir().join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert_eq!(&m.part, part, "{file}");
         assert_eq!(m.bitstream, format!("harrier_{board}.bin"), "{file}");
@@ -128,7 +154,10 @@ fn the_tcl_and_every_boards_manifest_agree() {
     for ent in std::fs::read_dir(dir()).unwrap() {
         let f = ent.unwrap().file_name().to_string_lossy().into_owned();
         if f.starts_with("manifest") && f.ends_with(".toml") {
-            assert!(rows.iter().any(|r| r.4 == f), "{f} is in no BOARDS row");
+            assert!(
+                rows.iter().any(|r| r.manifest == f),
+                "{f} is in no BOARDS row"
+            );
         }
     }
 }
@@ -202,4 +231,110 @@ fn the_tcl_accepts_every_listed_board_and_part_and_refuses_others() {
         let err = select(args).expect_err(&format!("{args:?} accepted"));
         assert!(err.contains(want), "{args:?}: {err}");
     }
+}
+
+/// Every `assigned-clock-rates` of an overlay (all must agree).
+fn overlay_requests(file: &str) -> Vec<u64> {
+    let text = std::fs::read_to_string(dir().join(file)).unwrap();
+    text.lines()
+        .filter_map(|l| l.trim().strip_prefix("assigned-clock-rates = <"))
+        .map(|v| v.trim_end_matches(">;").parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn the_overlays_fclk0_request_gets_io_pll_over_6_on_every_board() {
+    // The kernel's rounding (driver/src/fclk.rs, clk-divider.c) on each board's IO PLL:
+    // the overlays' request must give /6, at the manifest's rate.
+    let rows = boards(&tcl());
+    let mut plls: Vec<u64> = rows.iter().map(|r| r.io_pll_hz).collect();
+    plls.sort();
+    plls.dedup();
+    assert_eq!(
+        plls,
+        fclk::BOARD_IO_PLLS_HZ,
+        "fclk.rs's board PLLs are the Tcl's"
+    );
+    for file in ["harrier-overlay.dtso", "harrier-boot-overlay.dtso"] {
+        let requests = overlay_requests(file);
+        assert_eq!(requests.len(), 6, "{file}: the clock node and five cores");
+        for request in requests {
+            for r in &rows {
+                let m = Manifest::load(dir().join(&r.manifest)).unwrap();
+                let s = fclk::kernel_setting(r.io_pll_hz, request);
+                assert_eq!(
+                    s.div0 * s.div1,
+                    6,
+                    "{file} asks {request} Hz: on {} (IO PLL {} Hz) the kernel picks {s:?}",
+                    r.board,
+                    r.io_pll_hz
+                );
+                assert!(
+                    harrier_driver::os::pl::rate_matches(s.rate, m.pl_clock_hz),
+                    "{}: {} Hz vs pl_clock_hz {}",
+                    r.board,
+                    s.rate,
+                    m.pl_clock_hz
+                );
+            }
+        }
+    }
+}
+
+/// Runs bitstreams/check.sh on a copy of bitstreams/ whose boot overlay `edit` changed.
+fn check_sh_on(edit: impl Fn(String) -> String) -> (bool, String) {
+    let tmp = tempfile::tempdir().unwrap();
+    for ent in std::fs::read_dir(dir()).unwrap() {
+        let p = ent.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        if name.ends_with(".dtso") || name == "manifest.toml" {
+            std::fs::copy(&p, tmp.path().join(&name)).unwrap();
+        }
+    }
+    std::fs::create_dir(tmp.path().join("test")).unwrap();
+    std::fs::copy(
+        dir().join("test/zynq-base.dts"),
+        tmp.path().join("test/zynq-base.dts"),
+    )
+    .unwrap();
+    let boot = tmp.path().join("harrier-boot-overlay.dtso");
+    std::fs::write(&boot, edit(std::fs::read_to_string(&boot).unwrap())).unwrap();
+    let out = Command::new("bash")
+        .arg(dir().join("check.sh"))
+        .env("BITSTREAMS_DIR", tmp.path())
+        .env("OUT_DIR", tmp.path().join("out"))
+        .output()
+        .expect("bash");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn check_sh_refuses_a_fixed_cma_pool_in_u_boots_relocation_window() {
+    let (ok, err) = check_sh_on(|s| s);
+    assert!(ok, "the shipped overlays: {err}");
+    let fixed_at = |base: &str| {
+        let base = base.to_string();
+        move |s: String| {
+            let s = s
+                .replace(
+                    "harrier-pool {",
+                    &format!("harrier-pool@{} {{", base.trim_start_matches("0x")),
+                )
+                .replace(
+                    "size = <0x02000000>;",
+                    &format!("reg = <{base} 0x02000000>;"),
+                );
+            s.replace("alloc-ranges = <0x00000000 0x1c000000>;", "")
+        }
+    };
+    // The pool as it was (0x1e000000, under fdt_high/initrd_high = 0x20000000): refused.
+    let (ok, err) = check_sh_on(fixed_at("0x1e000000"));
+    assert!(!ok, "a fixed pool at 0x1e000000 passed");
+    assert!(err.contains("U-Boot's relocation window"), "{err}");
+    // Ending at 0x1c000000 exactly is clear of it.
+    let (ok, err) = check_sh_on(fixed_at("0x1a000000"));
+    assert!(ok, "a fixed pool below the window: {err}");
 }

@@ -174,8 +174,13 @@ fn the_uncached_fallback_is_write_combine_and_einval_is_an_error() {
     let mut u = UdmaBuf::open(info.clone(), &fs.dev(), CacheMode::Uncached).unwrap();
     assert_eq!(read(sys.join("sync_mode")), "2");
     u.write(3, b"unaligned").unwrap();
-    u.sync_for_device(0, 64, Direction::ToDevice).unwrap(); // a barrier, no sysfs sync
-    assert_eq!(read(sys.join("sync_for_device")), "0");
+    // A barrier, then the last line synced for the device: the kernel's Cache Sync drains
+    // the L2C-310's store buffer, which a user-space dsb does not (host_path.rs).
+    u.sync_for_device(0, 64, Direction::ToDevice).unwrap();
+    assert_eq!(read(sys.join("sync_offset")), "32");
+    assert_eq!(read(sys.join("sync_size")), "32");
+    assert_eq!(read(sys.join("sync_for_device")), "1");
+    std::fs::write(sys.join("sync_for_device"), "0").unwrap();
     drop(u);
     // S2MM's pre-sync goes in the device-write direction (DMA_FROM_DEVICE = 2).
     let mut c = UdmaBuf::open(info, &fs.dev(), CacheMode::Cached).unwrap();
@@ -286,4 +291,87 @@ fn a_failed_reset_poisons_the_buffers_until_the_pl_is_reset() {
     let mut core = harrier_driver::Core::open(&Manifest::model(1).cores[0], &m, fast()).unwrap();
     core.configure(&cfg).unwrap();
     core.run_frame(&px).unwrap();
+}
+
+/// `harrier load` after a crash: a process armed core 1's S2MM at its output buffer and
+/// enabled the core, then died (its devices closed, no `Drop` ran). Before the overlay
+/// takes the buffers away, every engine is stopped.
+#[test]
+fn engines_a_crashed_owner_left_armed_are_stopped_before_the_buffers_go() {
+    use harrier_driver::axi_dma::{bits, reg};
+    use harrier_driver::board::{stop_engines, EngineStop};
+    use harrier_driver::model::Device;
+    use harrier_sim::regs::{bits as hbits, offset as hoff};
+
+    let manifest = Manifest::model(2);
+    let model = harrier_driver::DeviceModel::new(&manifest);
+    let out_phys = model.open_buffer("harrier-out1").unwrap().phys_addr();
+    {
+        let dma = model.open_uio("harrier-dma1").unwrap();
+        let core = model.open_uio("harrier-core1").unwrap();
+        dma.regs.write32(reg::S2MM_DMACR, bits::CR_RS);
+        dma.regs.write32(reg::S2MM_DA, out_phys as u32);
+        dma.regs.write32(reg::S2MM_LENGTH, 4096);
+        core.regs
+            .write32(hoff::CONTROL as usize, hbits::CONTROL_ENABLE);
+    } // the crash: the handles close
+    let s2mm_sr = |m: &harrier_driver::DeviceModel| m.peek(1, Device::Dma, reg::S2MM_DMASR);
+    assert_eq!(s2mm_sr(&model) & bits::SR_HALTED, 0, "armed");
+
+    let report = stop_engines(&manifest, &model, fast().reset_timeout).unwrap();
+    assert_eq!(
+        report,
+        [
+            EngineStop::Stopped {
+                core: "core0".into(),
+                was_running: false,
+                core_disabled: true
+            },
+            EngineStop::Stopped {
+                core: "core1".into(),
+                was_running: true,
+                core_disabled: true
+            },
+        ]
+    );
+    assert_ne!(s2mm_sr(&model) & bits::SR_HALTED, 0, "S2MM halted");
+    assert_eq!(model.peek(1, Device::Dma, reg::S2MM_DMACR) & bits::CR_RS, 0);
+    assert_eq!(
+        model.peek(1, Device::Core, hoff::CONTROL as usize) & hbits::CONTROL_ENABLE,
+        0,
+        "the core disabled"
+    );
+    // A core still open is not touched.
+    let mut board = Board::open(&manifest, &model).unwrap();
+    assert!(matches!(
+        stop_engines(&manifest, &model, fast().reset_timeout),
+        Err(DriverError::Busy { .. })
+    ));
+    let core = board.core_mut(1).unwrap();
+    core.configure(&harrier_sim::Config::new(64, 48)).unwrap();
+    core.run_frame(&squares(64, 48, 0)).unwrap();
+    drop(board);
+    // No overlay: nothing to stop.
+    let fs = FakeSys::new();
+    fs.add_fpga_manager("operating");
+    fs.set_clock(manifest.pl_clock_hz, 1);
+    let linux = LinuxPlatform::with_roots(fs.sys(), fs.dev());
+    assert_eq!(
+        stop_engines(&manifest, &linux, fast().reset_timeout).unwrap(),
+        [
+            EngineStop::Absent {
+                core: "core0".into()
+            },
+            EngineStop::Absent {
+                core: "core1".into()
+            },
+        ]
+    );
+    // The PL down: no register touched.
+    model.set_pl("unknown", 0);
+    assert_eq!(
+        stop_engines(&manifest, &model, fast().reset_timeout).unwrap(),
+        [EngineStop::PlDown]
+    );
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
 }

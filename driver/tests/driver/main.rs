@@ -3,8 +3,10 @@
 
 mod bitstreams;
 mod board_faults;
+mod clock;
 mod faults;
 mod helpers;
+mod host_path;
 mod model_regs;
 mod os_layer;
 #[cfg(feature = "rtl")]

@@ -35,6 +35,18 @@ fn fake_bit(part: &str) -> (Vec<u8>, Vec<u8>) {
     (f, data)
 }
 
+/// A compiled overlay's bytes as far as `reload` reads them: the DTB magic, and in its
+/// strings the `firmware-name` of an FPGA-region fragment if `region`.
+fn fake_dtbo(region: bool) -> Vec<u8> {
+    let mut b = vec![0xD0, 0x0D, 0xFE, 0xED, 0, 0, 0, 8];
+    b.extend_from_slice(if region {
+        b"target\0firmware-name\0compatible\0"
+    } else {
+        b"target\0compatible\0"
+    });
+    b
+}
+
 fn paths(fs: &FakeSys) -> FpgaPaths {
     FpgaPaths {
         sysfs_root: fs.sys(),
@@ -325,7 +337,7 @@ fn on_mainline_the_overlay_programs_the_pl_from_the_firmware_it_names() {
     let cfgfs = fs.dir.path().join("config");
     std::fs::create_dir_all(cfgfs.join("device-tree/overlays")).unwrap();
     let dtbo = fs.dir.path().join("harrier.dtbo");
-    std::fs::write(&dtbo, [0xD0, 0x0D, 0xFE, 0xED, 0, 0, 0, 8]).unwrap();
+    std::fs::write(&dtbo, fake_dtbo(true)).unwrap();
     let (bit, data) = fake_bit("7z020clg400");
     let bit_path = fs.dir.path().join("harrier_z7020.bit");
     std::fs::write(&bit_path, &bit).unwrap();
@@ -366,4 +378,93 @@ fn the_overlay_names_the_firmware_the_driver_writes() {
     .unwrap();
     let want = format!("firmware-name = \"{}\";", fpga::OVERLAY_FIRMWARE);
     assert!(dtso.contains(&want), "harrier-overlay.dtso lacks {want}");
+}
+
+#[test]
+fn the_pl_is_programmed_once_on_both_kernels() {
+    // linux-xlnx (the manager has `firmware`) and mainline (it has not), each with the
+    // shipped overlay (an FPGA-region fragment) and with one that has none.
+    let m = Manifest::model(1);
+    let (bit, data) = fake_bit("7z020clg400");
+    for xlnx in [true, false] {
+        for region in [true, false] {
+            let fs = FakeSys::new();
+            fs.add_manifest(&m);
+            let mgr = fs.sys().join("class/fpga_manager/fpga0");
+            if xlnx {
+                std::fs::write(mgr.join("firmware"), "untouched\n").unwrap();
+            } else {
+                std::fs::remove_file(mgr.join("firmware")).unwrap();
+                std::fs::remove_file(mgr.join("flags")).unwrap();
+            }
+            let cfg = FakeConfigfs::new(!xlnx);
+            let cfgfs = fs.dir.path().join("config");
+            std::fs::create_dir_all(cfgfs.join("device-tree/overlays")).unwrap();
+            let dtbo = fs.dir.path().join("harrier.dtbo");
+            std::fs::write(&dtbo, fake_dtbo(region)).unwrap();
+            let bit_path = fs.dir.path().join("harrier_z7020.bit");
+            std::fs::write(&bit_path, &bit).unwrap();
+            let plan = fpga::OverlayPlan {
+                configfs: cfgfs,
+                name: "harrier".into(),
+                dtbo: Some(dtbo),
+            };
+            let what = format!("xlnx {xlnx}, region {region}");
+            let r = fpga::reload(&cfg, &paths(&fs), &fs.dev(), &plan, Some(&m), &bit_path);
+            let firmware_attr = std::fs::read_to_string(mgr.join("firmware")).ok();
+            let written: Vec<String> = std::fs::read_dir(fs.firmware())
+                .unwrap()
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect();
+            match (xlnx, region) {
+                (_, true) => {
+                    // The region alone: the file it names, and no `firmware` write.
+                    let r = r.unwrap_or_else(|e| panic!("{what}: {e}"));
+                    assert_eq!(
+                        r.firmware,
+                        fs.firmware().join(fpga::OVERLAY_FIRMWARE),
+                        "{what}"
+                    );
+                    assert_eq!(written, [fpga::OVERLAY_FIRMWARE], "{what}");
+                    assert_eq!(
+                        std::fs::read(&r.firmware).unwrap(),
+                        fpga::bit_to_bin(&data).unwrap()
+                    );
+                    if xlnx {
+                        assert_eq!(
+                            firmware_attr.as_deref(),
+                            Some("untouched\n"),
+                            "{what}: programmed twice"
+                        );
+                    }
+                    assert_eq!(cfg.applied_count(), 1, "{what}");
+                }
+                (true, false) => {
+                    // The manager alone, the overlay after it.
+                    r.unwrap_or_else(|e| panic!("{what}: {e}"));
+                    assert_eq!(
+                        firmware_attr.as_deref(),
+                        Some("harrier_z7020.bin"),
+                        "{what}"
+                    );
+                    assert_eq!(written, ["harrier_z7020.bin"], "{what}");
+                    assert_eq!(cfg.applied_count(), 1, "{what}");
+                }
+                (false, false) => {
+                    let e = r.expect_err(&what).to_string();
+                    assert!(e.contains("no FPGA-region fragment"), "{what}: {e}");
+                    assert!(written.is_empty(), "{what}: {written:?}");
+                    assert_eq!(cfg.applied_count(), 0, "{what}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_shipped_overlay_has_the_region_fragment_the_boot_overlay_not() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../bitstreams");
+    let text = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap();
+    assert!(text("harrier-overlay.dtso").contains("firmware-name"));
+    assert!(!text("harrier-boot-overlay.dtso").contains("firmware-name"));
 }
