@@ -1,0 +1,115 @@
+"""harrier.Client against the real `harrier serve`."""
+
+import collections
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+import harrier
+from conftest import SEQ
+
+
+TOKEN = "pytest-token-0123456789abcdef"
+Service = collections.namedtuple("Service", "sock tcp")
+
+
+def free_port():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def service(harrier_bin, tmp_path):
+    """The service on a Unix socket and on TCP (loopback, with a token)."""
+    sock = tmp_path / "s.sock"
+    cfg = tmp_path / "harrier.toml"
+    (tmp_path / "token").write_text(TOKEN + "\n")
+    tcp = f"127.0.0.1:{free_port()}"
+    cfg.write_text(
+        f'[service]\nsocket = "{sock}"\ntcp = "{tcp}"\ntcp_token_file = "{tmp_path / "token"}"\n'
+        f'[pipeline]\ncores = 1\npolicy = "block"\n'
+        f'[[camera]]\nsource = "{SEQ}"\nfps = 10\n'
+    )
+    log = open(tmp_path / "serve.log", "w")
+    p = subprocess.Popen([str(harrier_bin), "serve", "--config", str(cfg)], stdin=subprocess.DEVNULL, stdout=log, stderr=log)
+    try:
+        for _ in range(400):
+            if sock.exists():
+                break
+            time.sleep(0.025)
+        assert sock.exists(), (tmp_path / "serve.log").read_text()
+        yield Service(sock, tcp)
+    finally:
+        p.send_signal(signal.SIGTERM)
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+        log.close()
+
+
+def test_frames_from_the_service_are_the_models(service):
+    files = sorted(SEQ.glob("*.png"))
+    with harrier.Client(service.sock, name="pytest") as c:
+        assert c.server.startswith("harrier")
+        assert [cam["id"] for cam in c.cameras] == [0]
+        c.subscribe()
+        c.request_stats()
+        frames, stats = [], []
+        while len(frames) < 3:
+            m = c.next(timeout=30)
+            assert m is not None, "the service closed early"
+            (frames if m["type"] == "frame" else stats).append(m)
+        assert any(s["type"] == "stats" for s in stats)
+    for f in frames:
+        assert f["outcome"] == "corners"
+        want = harrier.detect(harrier.read_image(files[f["seq"]]))
+        assert len(want) > 0
+        got = f["corners"]
+        assert np.array_equal(got["x"], want["x"]) and np.array_equal(got["y"], want["y"])
+        assert np.array_equal(got["score"], want["score"].astype(np.float32).astype(np.float64))
+        assert f["core_us"] > 0 and f["capture_ns"] > 0
+
+
+def test_a_timeout_loses_nothing_and_close_is_final(service):
+    c = harrier.Client(service.sock)
+    with pytest.raises(TimeoutError):
+        c.next(timeout=0.01)  # nothing subscribed yet: nothing comes
+    c.subscribe([0])
+    m = c.next(timeout=30)
+    assert m["type"] == "frame"
+    c.close()
+    c.close()
+    with pytest.raises(ConnectionError, match="closed"):
+        c.next(timeout=1)
+
+
+def test_tcp_needs_the_token(service):
+    with harrier.Client(tcp=service.tcp, token=TOKEN) as c:
+        c.subscribe([0])
+        assert c.next(timeout=30)["type"] == "frame"
+    # without it (at the server's hello deadline, 5 s) or with a wrong one, the server
+    # refuses (Error 10) and closes: no Welcome
+    for token in (None, "wrong-token-0123456789abcdef"):
+        with pytest.raises(ConnectionError, match="10"):
+            harrier.Client(tcp=service.tcp, token=token, timeout=20)
+    with pytest.raises(TypeError, match="token= is for tcp="):
+        harrier.Client(service.sock, token=TOKEN)
+
+
+def test_connection_errors_are_clear(tmp_path):
+    with pytest.raises(ConnectionError, match="harrier service"):
+        harrier.Client(tmp_path / "nobody.sock")
+    with pytest.raises(ValueError, match="expected an address"):
+        harrier.Client(tcp="localhost")
+    with pytest.raises(TypeError, match="one of them"):
+        harrier.Client()
+    with pytest.raises(ValueError, match="positive"):
+        harrier.Client(tmp_path / "s.sock", timeout=0)
