@@ -28,6 +28,14 @@ trap 'kill -- -"$kbuild" 2>/dev/null || true' EXIT
 step "Rust workspace (harrier-sim, harrier-driver, harrier-runtime, harrier-rtl)"
 cargo test --workspace
 
+step "the Python package: pip install ./python (maturin, this target dir), pytest python/tests"
+# The dev profile: the dependencies cargo test just built are reused (release would build
+# them all again). numpy, maturin and pytest come from scripts/setup.sh; a Debian Python
+# needs the override.
+MATURIN_PEP517_ARGS="--profile dev" PIP_BREAK_SYSTEM_PACKAGES=1 \
+  python3 -m pip install -q --no-build-isolation --no-deps --force-reinstall ./python
+HARRIER_BIN="$CARGO_TARGET_DIR/debug/harrier" python3 -m pytest -q python/tests
+
 step "the driver against the Verilated core behind the device model"
 cargo test -p harrier-driver --features rtl --test driver rtl
 

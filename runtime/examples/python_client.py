@@ -4,7 +4,7 @@
 Reads the protocol of docs/protocol.md: hello, subscribe, then per-frame corner messages.
 
     python3 python_client.py --socket /run/harrier/harrier.sock --frames 10
-    python3 python_client.py --tcp 127.0.0.1:7878 --camera 0
+    python3 python_client.py --tcp 127.0.0.1:7878 --token-file /etc/harrier/token --camera 0
 
 Prints one JSON object per frame (camera, seq, corners, ...) and a summary line
 {"summary": ...} at the end. Exit status 0 on success, 1 on a protocol or server error.
@@ -19,7 +19,7 @@ import sys
 VERSION = 1
 MAX_MESSAGE = 1 << 20
 
-HELLO, SUBSCRIBE, STATS_REQUEST, BYE = 0x01, 0x02, 0x03, 0x04
+HELLO, SUBSCRIBE, STATS_REQUEST, BYE, AUTH = 0x01, 0x02, 0x03, 0x04, 0x05
 WELCOME, FRAME, STATS, LAGGED, ERROR, SHUTDOWN = 0x81, 0x82, 0x83, 0x84, 0x85, 0x86
 
 
@@ -142,6 +142,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--socket", help="Unix socket path")
     ap.add_argument("--tcp", help="HOST:PORT")
+    ap.add_argument("--token-file", help="TCP: the file of the server's service.tcp_token_file")
     ap.add_argument("--camera", type=int, action="append", default=[],
                     help="camera id (repeat; default: all)")
     ap.add_argument("--frames", type=int, default=0, help="stop after N frames (0: until shutdown)")
@@ -158,6 +159,9 @@ def main():
     sock.settimeout(30)
 
     send(sock, bytes([HELLO]) + b"HRRR" + struct.pack("<H", VERSION) + pack_str("python-example"))
+    if a.token_file:
+        with open(a.token_file, encoding="utf-8") as f:
+            send(sock, bytes([AUTH]) + pack_str(f.read().strip()))
     welcome = recv_message(sock)
     if not welcome or welcome["type"] != "welcome":
         print(json.dumps({"error": "no welcome", "got": welcome}), file=sys.stderr)

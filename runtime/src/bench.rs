@@ -6,6 +6,7 @@
 //! The benchmark harness against CPU Harris (`harrier bench --input ... --backends ...`)
 //! is in [`harness`], its report in [`report`].
 
+mod cv2;
 pub mod harness;
 pub mod opencv;
 pub mod report;

@@ -73,29 +73,52 @@ impl Client {
     pub async fn connect_unix(path: impl AsRef<Path>, name: &str) -> Result<Client, ClientError> {
         let s = tokio::net::UnixStream::connect(path).await?;
         let (r, w) = tokio::io::split(s);
-        Self::hello(Box::new(r), Box::new(w), name).await
+        Self::hello(Box::new(r), Box::new(w), name, None).await
     }
 
-    /// Connects over TCP and says hello.
+    /// Connects over TCP and says hello without a token (a server that asks for one
+    /// refuses this: see [`Client::connect_tcp_token`]).
     pub async fn connect_tcp(
         addr: std::net::SocketAddr,
         name: &str,
     ) -> Result<Client, ClientError> {
+        Self::connect_tcp_inner(addr, name, None).await
+    }
+
+    /// Connects over TCP, says hello and gives the token (`service.tcp_token_file`).
+    pub async fn connect_tcp_token(
+        addr: std::net::SocketAddr,
+        name: &str,
+        token: &str,
+    ) -> Result<Client, ClientError> {
+        Self::connect_tcp_inner(addr, name, Some(token)).await
+    }
+
+    async fn connect_tcp_inner(
+        addr: std::net::SocketAddr,
+        name: &str,
+        token: Option<&str>,
+    ) -> Result<Client, ClientError> {
         let s = tokio::net::TcpStream::connect(addr).await?;
         s.set_nodelay(true)?;
         let (r, w) = tokio::io::split(s);
-        Self::hello(Box::new(r), Box::new(w), name).await
+        Self::hello(Box::new(r), Box::new(w), name, token).await
     }
 
-    async fn hello(mut rd: Rd, mut wr: Wr, name: &str) -> Result<Client, ClientError> {
-        protocol::write_message(
-            &mut wr,
-            &Message::Hello {
-                version: protocol::VERSION,
-                client: name.into(),
-            },
-        )
-        .await?;
+    async fn hello(
+        mut rd: Rd,
+        mut wr: Wr,
+        name: &str,
+        token: Option<&str>,
+    ) -> Result<Client, ClientError> {
+        let mut b = protocol::encode(&Message::Hello {
+            version: protocol::VERSION,
+            client: name.into(),
+        });
+        if let Some(t) = token {
+            b.extend(protocol::encode(&Message::Auth { token: t.into() }));
+        }
+        wr.write_all(&b).await?;
         let mut reader = MessageReader::default();
         match reader.next(&mut rd).await? {
             Some(Message::Welcome {

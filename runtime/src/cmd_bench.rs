@@ -6,6 +6,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
+use clap::ArgGroup;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use harrier_runtime::backend::{self, BackendKind, OpenOptions};
@@ -16,14 +17,25 @@ use harrier_runtime::scheduler::{FrameInput, Settings};
 use harrier_runtime::source::{self, parse_size, Pattern};
 use harrier_sim::{spec, Config};
 
+/// Two modes in one command; each refuses the other's flags (clap's conflict message).
 #[derive(clap::Args, Debug)]
+#[command(
+    group(ArgGroup::new("harness").multiple(true).conflicts_with("cost").args([
+        "input", "raw", "limit", "backends", "threads", "json", "report", "quick",
+        "threshold", "k", "opencv_quality", "no_progress", "repeats", "warmup", "no_opencv",
+    ])),
+    group(ArgGroup::new("cost").multiple(true).args([
+        "runtime_cost", "backend", "cores", "cameras", "frames", "size",
+    ])),
+)]
 pub struct BenchArgs {
     /// The runtime's own cost per frame (the default when no --input and no --quick).
     #[arg(long)]
     pub runtime_cost: bool,
     /// Frames to bench, as `harrier run --input` takes them (images, folders, KITTI, globs,
-    /// raw video with --raw, synthetic:...). Repeatable.
-    #[arg(long)]
+    /// raw video with --raw, synthetic:...): several after one --input (a shell glob), and
+    /// repeatable.
+    #[arg(long, num_args = 1..)]
     pub input: Vec<String>,
     /// The inputs are raw 8-bit frames of this size, `WxH`.
     #[arg(long)]
@@ -38,7 +50,8 @@ pub struct BenchArgs {
     /// Threads for the second throughput row (the first is at 1); default: the machine's.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Write the results as JSON here (`-`: stdout).
+    /// Write the results as JSON here (`-`: stdout), and the per-image figures as CSV
+    /// beside it (`OUT.json` → `OUT.csv`).
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Write a Markdown report with SVG plots into this folder.
@@ -57,6 +70,15 @@ pub struct BenchArgs {
     /// opencv-style: a corner where R > QUALITY · max R (OpenCV's usual 0.01).
     #[arg(long, default_value_t = 0.01)]
     pub opencv_quality: f64,
+    /// Timed passes over the frames (frames/s is their median; default 5, --quick 3).
+    #[arg(long)]
+    pub repeats: Option<usize>,
+    /// Untimed passes first.
+    #[arg(long, default_value_t = 1)]
+    pub warmup: usize,
+    /// No real-OpenCV row (by default it runs when python3 has opencv-python).
+    #[arg(long)]
+    pub no_opencv: bool,
     /// Never draw a progress bar.
     #[arg(long)]
     pub no_progress: bool,
@@ -98,11 +120,21 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if threads == 0 {
-        bail!("invalid --threads 0: at least one thread is needed");
+    if threads == 0 || threads > harrier_runtime::config::MAX_CORES {
+        bail!(
+            "invalid --threads {threads}: expected 1 to {}",
+            harrier_runtime::config::MAX_CORES
+        );
     }
-    let frames = load(a)?;
+    let repeats = a.repeats.unwrap_or(if a.quick { 3 } else { 5 });
+    if repeats == 0 {
+        bail!("invalid --repeats 0: at least one timed pass is needed");
+    }
+    let (names, frames): (Vec<String>, Vec<Frame>) = load(a)?.into_iter().unzip();
     let opts = Options {
+        warmup: a.warmup,
+        repeats,
+        opencv: !a.no_opencv,
         threads,
         quick: a.quick,
         settings: Settings {
@@ -128,7 +160,7 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
         );
         pb
     };
-    let r = harness::run(&frames, &list, &opts, &pb)?;
+    let r = harness::run(&frames, &names, &list, &opts, &pb)?;
     pb.finish_and_clear();
     // The table goes to stderr when the JSON takes stdout.
     let to_stdout = a.json.as_ref().is_none_or(|p| p.as_os_str() != "-");
@@ -140,6 +172,9 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
         } else {
             std::fs::write(path, text)
                 .with_context(|| format!("cannot write {}", path.display()))?;
+            let csv = path.with_extension("csv");
+            std::fs::write(&csv, report::images_csv(&r))
+                .with_context(|| format!("cannot write {}", csv.display()))?;
         }
     }
     if let Some(dir) = &a.report {
@@ -156,8 +191,8 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
-/// The frames, as `harrier run` opens its inputs (quick: two, cropped small).
-fn load(a: &BenchArgs) -> Result<Vec<Frame>> {
+/// The frames and their names, as `harrier run` opens its inputs (quick: two, cropped small).
+fn load(a: &BenchArgs) -> Result<Vec<(String, Frame)>> {
     let raw = match &a.raw {
         Some(s) => {
             Some(parse_size(s).with_context(|| format!("invalid --raw '{s}': expected WxH"))?)
@@ -170,22 +205,32 @@ fn load(a: &BenchArgs) -> Result<Vec<Frame>> {
         let limit = if a.quick { Some(2) } else { a.limit };
         for sf in src.frames.take(limit.map_or(usize::MAX, |l| l as usize)) {
             let sf = sf?;
-            frames.push(match sf.input {
+            let f = match sf.input {
                 FrameInput::Ready(f) => f,
                 FrameInput::File(p) => Frame::load(&p)?,
                 FrameInput::Failed(e) => bail!("{}: {e}", sf.source),
-            });
+            };
+            frames.push((sf.source, f));
         }
     }
     if a.quick {
         if frames.is_empty() {
             frames = vec![
-                source::pattern_frame(Pattern::Squares, 256, 192, 0),
-                source::pattern_frame(Pattern::Checker, 256, 192, 3),
+                (
+                    "synthetic:squares".into(),
+                    source::pattern_frame(Pattern::Squares, 256, 192, 0),
+                ),
+                (
+                    "synthetic:checker".into(),
+                    source::pattern_frame(Pattern::Checker, 256, 192, 3),
+                ),
             ];
         }
         frames.truncate(2);
-        frames = frames.iter().map(|f| crop(f, 256, 192)).collect();
+        frames = frames
+            .into_iter()
+            .map(|(n, f)| (n, crop(&f, 256, 192)))
+            .collect();
     }
     if frames.is_empty() {
         bail!("no frames in the inputs");
@@ -214,33 +259,59 @@ fn print_table(r: &harness::Report, to_stdout: bool) {
     } else {
         Box::new(std::io::stderr().lock())
     };
+    let _ = writeln!(out, "{}", report::machine_line(&r.machine));
     let _ = writeln!(
         out,
-        "{:<14} {:>3} {:>6} {:>9} {:>8} {:>8} {:>8} {:>6} {:>6} {:>7} {:>6} {:>7}",
+        "{:<14} {:>3} {:>9} {:>15} {:>8} {:>9} {:>8} {:>8} {:>6} {:>6} {:>7} {:>6} {:>7} {:>15}",
         "backend",
         "thr",
         "frames",
-        "frames/s",
+        "frames/s (min-max)",
         "Mpix/s",
-        "p50 ms",
+        "compute",
         "p99 ms",
+        "queue",
         "prec",
         "recall",
         "sub rms",
         "repeat",
-        "shift"
+        "shift",
+        "cv common/miss/extra"
     );
+    let f = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |v| format!("{v:.d$}"));
     for b in &r.backends {
         let _ = writeln!(
             out,
-            "{:<14} {:>3} {:>6} {:>9.1} {:>8.2} {:>8.2} {:>8.2} {:>6.3} {:>6.3} {:>7.4} {:>6.3} {:>7.4}",
-            b.name, b.threads, b.frames, b.fps, b.mpix_s, b.latency_ms_p50, b.latency_ms_p99,
-            b.precision, b.recall, b.subpixel_rms,
-            b.repeatability.get("mean").copied().unwrap_or(f64::NAN), b.shift_error_px
+            "{:<14} {:>3} {:>9} {:>15} {:>8.2} {:>9} {:>8} {:>8} {:>6} {:>6} {:>7} {:>6} {:>7} {:>15}",
+            b.name,
+            b.threads,
+            format!("{}x{}", b.frames, b.repeats),
+            format!("{:.1} ({:.0}-{:.0})", b.fps, b.fps_min, b.fps_max),
+            b.mpix_s,
+            f(Some(b.compute_ms_p50), 2),
+            f(b.compute_ms_p99, 2),
+            f(b.queue_ms_p50, 1),
+            f(b.precision, 3),
+            f(b.recall, 3),
+            f(b.subpixel_rms, 4),
+            f(b.repeatability.get("mean").copied().flatten(), 3),
+            f(b.shift_error_px, 4),
+            b.opencv_agreement
+                .map_or("-".into(), |a| format!("{}/{}/{}", a.common, a.missed, a.extra)),
         );
     }
+    let _ = writeln!(
+        out,
+        "frames: input frames x timed repeats (each scored, warped and thresholded; the shift \
+         error is on a synthetic scene); compute and p99: ms on the core (p99 needs {} samples); \
+         queue: median ms waiting for a core",
+        harness::MIN_P99_SAMPLES
+    );
     for p in &r.projections {
         let _ = writeln!(out, "{} (not measured): {}", p.name, p.arithmetic);
+    }
+    for n in &r.notes {
+        let _ = writeln!(out, "note: {n}");
     }
 }
 
@@ -250,6 +321,13 @@ fn runtime_cost(a: &BenchArgs) -> Result<()> {
     };
     if a.cores == 0 || a.cameras == 0 || a.frames == 0 {
         bail!("--cores, --cameras and --frames must be at least 1");
+    }
+    if a.cores > harrier_runtime::config::MAX_CORES {
+        bail!(
+            "invalid --cores {}: at most {}",
+            a.cores,
+            harrier_runtime::config::MAX_CORES
+        );
     }
     let b = backend::open(
         a.backend,

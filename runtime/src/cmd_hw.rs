@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
 
 use harrier_driver::fpga::{FpgaPaths, OverlayPlan, RealFs};
 use harrier_driver::os::{LinuxPlatform, PlPaths};
@@ -18,7 +18,8 @@ pub struct Roots {
     /// The device root.
     #[arg(long, default_value = "/dev")]
     pub dev: PathBuf,
-    /// The debugfs root, where the PL clock's rate is read (`clk/fclk0/clk_rate`).
+    /// The debugfs root: the root-only fallback for the PL clock's rate (`clk/fclk0/clk_rate`),
+    /// after fclkcfg's `class/fclkcfg/fclk0` and linux-xlnx's `xlnx,fclk` under the sysfs root.
     #[arg(long, default_value = "/sys/kernel/debug")]
     pub debugfs: PathBuf,
     /// Where `class/fpga_manager` is looked up, if not under --sysfs (an emulated Zynq
@@ -45,12 +46,16 @@ pub struct ProbeArgs {
     pub roots: Roots,
 }
 
-fn load_manifest(p: &PathBuf) -> Result<Manifest> {
-    Manifest::load(p).with_context(|| format!("cannot use manifest {}", p.display()))
+fn load_manifest(p: &std::path::Path) -> Result<Manifest> {
+    // Bounded and type-checked first: /dev/zero or a FIFO is not a manifest.
+    harrier_runtime::config::read_bounded(p, harrier_runtime::config::MAX_CONFIG_FILE)
+        .map_err(anyhow::Error::from)
+        .and_then(|text| Ok(Manifest::parse(&text)?))
+        .with_context(|| format!("cannot use manifest {}", p.display()))
 }
 
 pub fn probe(args: &ProbeArgs) -> Result<()> {
-    let manifest = args.manifest.as_ref().map(load_manifest).transpose()?;
+    let manifest = args.manifest.as_deref().map(load_manifest).transpose()?;
     let report = harrier_driver::probe::probe_with(
         &args.roots.sysfs,
         &args.roots.dev,
@@ -106,12 +111,16 @@ pub fn load(args: &LoadArgs) -> Result<()> {
         firmware_dir: args.firmware_dir.clone(),
         manager: args.manager.clone(),
     };
-    let manifest = args.manifest.as_ref().map(load_manifest).transpose()?;
+    let manifest = args.manifest.as_deref().map(load_manifest).transpose()?;
     let plan = OverlayPlan {
         configfs: args.configfs.clone(),
         name: args.overlay_name.clone(),
         dtbo: args.overlay.clone(),
     };
+    // Without a manifest the engines' names are unknown: `--manifest` stops them first.
+    if let Some(m) = &manifest {
+        stop_engines(m, &args.sysfs, &args.dev)?;
+    }
     let report = harrier_driver::fpga::reload(
         &RealFs,
         &paths,
@@ -128,6 +137,30 @@ pub fn load(args: &LoadArgs) -> Result<()> {
             o.display(),
             args.overlay_name
         );
+    }
+    Ok(())
+}
+
+/// Stops the engines a crashed run may have left armed, before the overlay's buffers go
+/// (refused while a core is open: that run is alive).
+fn stop_engines(m: &Manifest, sysfs: &std::path::Path, dev: &std::path::Path) -> Result<()> {
+    harrier_driver::fpga::check_no_users(sysfs, dev, Some(m))?;
+    let platform = LinuxPlatform::with_roots(sysfs, dev);
+    let stops = harrier_driver::board::stop_engines(
+        m,
+        &platform,
+        harrier_driver::CoreOptions::default().reset_timeout,
+    )
+    .context("cannot stop the DMA engines before unloading; nothing was unloaded")?;
+    for s in stops {
+        if let harrier_driver::board::EngineStop::Stopped {
+            core,
+            was_running: true,
+            ..
+        } = s
+        {
+            println!("{core}: its DMA was still running (a crashed run?): stopped");
+        }
     }
     Ok(())
 }
@@ -153,10 +186,15 @@ pub fn selftest(args: &SelftestArgs) -> Result<()> {
             .clone()
             .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from))
             .unwrap_or_else(|| PathBuf::from(harrier_runtime::backend::fpga::DEFAULT_MANIFEST));
-        let manifest = load_manifest(&path)?;
+        // The driver's message names its cause: said once, with the way to run without a board.
+        let hint =
+            "(no board? `harrier selftest --device-model` runs on the driver's device model)";
+        let manifest = Manifest::load(&path)
+            .map_err(|e| anyhow!("cannot use manifest {}: {e} {hint}", path.display()))?;
         let mut platform = LinuxPlatform::with_roots(&args.roots.sysfs, &args.roots.dev);
         platform.pl = args.roots.pl();
-        Board::open(&manifest, &platform).context("cannot open the board")?
+        Board::open(&manifest, &platform)
+            .map_err(|e| anyhow!("cannot open the board: {e} {hint}"))?
     };
     let report = selftest::run(&mut board);
     println!("{report}");

@@ -14,6 +14,10 @@ use harrier_sim::kernel::{factor, quantise, truncation_error, Kernel, Quantised}
 const MAX_INPUT: u64 = 1 << 20;
 /// `conv_factored`'s RANK bound.
 const RTL_MAX_RANK: usize = 4;
+/// The kernel's largest magnitude is taken within 2^-MAX_EXP ..= 2^MAX_EXP: the taps are
+/// TW-bit integers under one power-of-two scale, which the 48-bit output's consumer
+/// applies; beyond it the scale is absurd (and f64 squares overflow or go subnormal).
+const MAX_EXP: i32 = 64;
 
 #[derive(clap::Args, Debug)]
 pub struct KernelArgs {
@@ -31,7 +35,7 @@ pub struct KernelArgs {
     pub json: bool,
 }
 
-fn read_input(path: &PathBuf) -> Result<String> {
+fn read_input(path: &std::path::Path) -> Result<String> {
     let mut text = String::new();
     let what = if path.as_os_str() == "-" {
         std::io::stdin()
@@ -40,11 +44,8 @@ fn read_input(path: &PathBuf) -> Result<String> {
             .context("cannot read the kernel from stdin")?;
         "stdin".to_string()
     } else {
-        std::fs::File::open(path)
-            .with_context(|| format!("cannot open {}", path.display()))?
-            .take(MAX_INPUT + 1)
-            .read_to_string(&mut text)
-            .with_context(|| format!("cannot read {}", path.display()))?;
+        text = harrier_runtime::config::read_bounded(path, MAX_INPUT)
+            .with_context(|| format!("cannot open {}", path.display()))?;
         path.display().to_string()
     };
     if text.len() as u64 > MAX_INPUT {
@@ -81,18 +82,52 @@ pub fn parse(text: &str) -> Result<Kernel> {
     Ok(Kernel::new(rows)?)
 }
 
+/// The kernel scaled by an even power of two (exact) so that its largest magnitude is in
+/// [0.25, 1), and that power: the factoring and the norm never see huge or subnormal
+/// values. Even, so that each term's sigma splits between its two vectors by an exact
+/// power of two too (sqrt(2^-p)), and the quantised taps are those of the unscaled kernel.
+/// A kernel whose largest magnitude is outside 2^-MAX_EXP ..= 2^MAX_EXP is refused.
+fn normalised(k: &Kernel) -> Result<(Kernel, i32)> {
+    let n = k.side();
+    let big = (0..n * n).fold(0.0f64, |a, i| a.max(k.at(i / n, i % n).abs()));
+    let p = big.log2().floor() as i32 + 1;
+    let p = p + p.rem_euclid(2);
+    if !(-MAX_EXP..=MAX_EXP).contains(&p) {
+        bail!(
+            "the kernel's largest magnitude {big:e} is outside 2^-{MAX_EXP} ..= 2^{MAX_EXP}: \
+             the taps' one power-of-two scale would be absurd; scale the kernel"
+        );
+    }
+    let s = 2f64.powi(-p);
+    let rows = (0..n)
+        .map(|r| (0..n).map(|c| k.at(r, c) * s).collect())
+        .collect();
+    Ok((Kernel::new(rows)?, p))
+}
+
 pub fn kernel(args: &KernelArgs) -> Result<()> {
     let k = parse(&read_input(&args.matrix)?)?;
+    let (unit, p) = normalised(&k)?;
     let n = k.side();
     if let Some(r) = args.rank {
         if r < 1 || r > n {
             bail!("--rank {r} is outside 1..={n} for a {n}x{n} kernel");
         }
     }
-    let terms = factor(&k);
+    // Factored at unit scale; the scale goes back into the shift and the sigmas.
+    let mut terms = factor(&unit);
     let ranks: Vec<Quantised> = (1..=n)
-        .map(|r| quantise(&k, &terms, r, args.tw))
+        .map(|r| {
+            quantise(&unit, &terms, r, args.tw).map(|mut q| {
+                q.shift -= p;
+                q
+            })
+        })
         .collect::<Result<_, _>>()?;
+    let up = 2f64.powi(p);
+    for t in &mut terms {
+        t.sigma *= up;
+    }
     let mut out = std::io::stdout().lock();
     if args.json {
         let list: Vec<serde_json::Value> = ranks

@@ -162,8 +162,11 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let cores = args
         .threads
         .unwrap_or_else(|| backend::default_cores(backend.as_ref(), true));
-    if cores == 0 {
-        bail!("invalid --threads 0: at least one core is needed");
+    if cores == 0 || cores > harrier_runtime::config::MAX_CORES {
+        bail!(
+            "invalid --threads {cores}: expected 1 to {}",
+            harrier_runtime::config::MAX_CORES
+        );
     }
     let mut cfg = SchedulerConfig::with_cores(cores);
     cfg.assignment = args.assignment;
@@ -171,13 +174,16 @@ pub fn run(args: &RunArgs) -> Result<()> {
     cfg.settings = settings;
     cfg.selection = selection;
     cfg.adaptive = args.tune.adaptive();
-    let out: Box<dyn Write> = if args.out.as_os_str() == "-" {
-        Box::new(std::io::stdout().lock())
-    } else {
-        Box::new(
-            std::fs::File::create(&args.out)
-                .with_context(|| format!("cannot create {}", args.out.display()))?,
-        )
+    refuse_output_among_inputs(&args.out, &args.input)?;
+    // A regular file is written beside itself and renamed at the end: a run that fails
+    // leaves what was there.
+    let tmp = OutFile::new(&args.out);
+    let out: Box<dyn Write> = match &tmp {
+        None => Box::new(std::io::stdout().lock()),
+        Some(t) => Box::new(
+            std::fs::File::create(&t.writing)
+                .with_context(|| format!("cannot create {}", t.writing.display()))?,
+        ),
     };
     let mut writer =
         ResultWriter::new(std::io::BufWriter::with_capacity(1 << 20, out), args.format)
@@ -186,7 +192,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let started = Instant::now();
     let (submit, results, handle) = Scheduler::start(backend.as_ref(), cfg)?;
     let stop = Arc::new(AtomicBool::new(false));
-    let feeders = pipeline::spawn_feeds(feeds, submit, stop.clone());
+    let feeders = pipeline::spawn_feeds(feeds, submit, stop.clone())?;
 
     let pb = if args.no_progress {
         ProgressBar::hidden()
@@ -258,6 +264,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
     writer
         .finish()
         .with_context(|| format!("cannot write {}", args.out.display()))?;
+    if let Some(t) = tmp {
+        t.commit()
+            .with_context(|| format!("cannot write {}", args.out.display()))?;
+    }
     summary(&stats, started.elapsed(), backend.name(), cores);
     for n in &notes {
         eprintln!("harrier run: {n}");
@@ -368,4 +378,85 @@ impl Interleave {
         rest.sort_by_key(|r| (r.seq, r.camera));
         rest.into_iter().for_each(emit);
     }
+}
+
+/// The output file: written under a temporary name beside it, renamed at the end (or
+/// removed if the run fails). Devices and FIFOs (`/dev/null`) are written in place.
+struct OutFile {
+    writing: PathBuf,
+    target: Option<PathBuf>,
+}
+
+impl OutFile {
+    /// `None` for stdout (`-`).
+    fn new(out: &std::path::Path) -> Option<OutFile> {
+        if out.as_os_str() == "-" {
+            return None;
+        }
+        let special = std::fs::metadata(out).is_ok_and(|m| !m.is_file());
+        if special {
+            return Some(OutFile {
+                writing: out.to_path_buf(),
+                target: None,
+            });
+        }
+        let mut name = out.file_name().unwrap_or_default().to_owned();
+        name.push(format!(".harrier-{}.tmp", std::process::id()));
+        Some(OutFile {
+            writing: out.with_file_name(name),
+            target: Some(out.to_path_buf()),
+        })
+    }
+
+    fn commit(mut self) -> std::io::Result<()> {
+        match self.target.take() {
+            Some(t) => std::fs::rename(&self.writing, t),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for OutFile {
+    fn drop(&mut self) {
+        if self.target.is_some() {
+            let _ = std::fs::remove_file(&self.writing);
+        }
+    }
+}
+
+/// `--out` naming one of the inputs (the same file: device and inode, whatever the path)
+/// would destroy it: refused.
+fn refuse_output_among_inputs(out: &std::path::Path, inputs: &[String]) -> Result<()> {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(o) = std::fs::metadata(out) else {
+        return Ok(()); // a new file is nobody's input
+    };
+    if !o.is_file() {
+        return Ok(());
+    }
+    let id = (o.dev(), o.ino());
+    let same = |p: &std::path::Path| std::fs::metadata(p).is_ok_and(|m| (m.dev(), m.ino()) == id);
+    for spec in inputs {
+        let p = std::path::Path::new(spec);
+        let mut hit = same(p);
+        if p.is_dir() {
+            // A folder's images, and a KITTI sequence's image_0/.
+            for d in [p.to_path_buf(), p.join("image_0")] {
+                if let Ok(rd) = std::fs::read_dir(&d) {
+                    hit |= rd.flatten().any(|e| same(&e.path()));
+                }
+            }
+        } else if !p.exists() {
+            if let Ok(g) = glob::glob(spec) {
+                hit |= g.flatten().any(|q| same(&q));
+            }
+        }
+        if hit {
+            bail!(
+                "--out {} is also an input ({spec}); writing it would destroy the input",
+                out.display()
+            );
+        }
+    }
+    Ok(())
 }

@@ -65,32 +65,55 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
     res
 }
 
-/// SIGTERM and SIGINT.
-struct Signals {
-    term: tokio::signal::unix::Signal,
-    int: tokio::signal::unix::Signal,
-}
+/// Every signal whose default would end the process at once (losing the frames in
+/// flight, the clients' Shutdown and the socket file): each is a graceful stop.
+const STOP_SIGNALS: [(&str, nix::libc::c_int); 13] = [
+    ("SIGTERM", nix::libc::SIGTERM),
+    ("SIGINT", nix::libc::SIGINT),
+    ("SIGHUP", nix::libc::SIGHUP),
+    ("SIGQUIT", nix::libc::SIGQUIT),
+    ("SIGUSR1", nix::libc::SIGUSR1),
+    ("SIGUSR2", nix::libc::SIGUSR2),
+    ("SIGALRM", nix::libc::SIGALRM),
+    ("SIGVTALRM", nix::libc::SIGVTALRM),
+    ("SIGPROF", nix::libc::SIGPROF),
+    ("SIGXCPU", nix::libc::SIGXCPU),
+    ("SIGXFSZ", nix::libc::SIGXFSZ),
+    ("SIGIO", nix::libc::SIGIO),
+    ("SIGPWR", nix::libc::SIGPWR),
+];
+
+/// The stop signals' handlers.
+struct Signals(Vec<(&'static str, tokio::signal::unix::Signal)>);
 
 impl Signals {
     fn new() -> Result<Self> {
         use tokio::signal::unix::{signal, SignalKind};
-        Ok(Signals {
-            term: signal(SignalKind::terminate()).context("SIGTERM handler")?,
-            int: signal(SignalKind::interrupt()).context("SIGINT handler")?,
-        })
+        STOP_SIGNALS
+            .iter()
+            .map(|&(name, n)| {
+                signal(SignalKind::from_raw(n))
+                    .map(|s| (name, s))
+                    .with_context(|| format!("{name} handler"))
+            })
+            .collect::<Result<_>>()
+            .map(Signals)
     }
 
     async fn next(&mut self) -> &'static str {
-        tokio::select! {
-            _ = self.term.recv() => "SIGTERM",
-            _ = self.int.recv() => "SIGINT",
-        }
+        let waits = self.0.iter_mut().map(|(name, s)| {
+            Box::pin(async move {
+                s.recv().await;
+                *name
+            })
+        });
+        futures::future::select_all(waits).await.0
     }
 
     /// Completes at the first signal (a graceful stop); a second one ends the process at
     /// once, removing the socket file first.
     async fn first_then_force(mut self, socket: PathBuf) {
-        eprintln!("harrier serve: {}", self.next().await);
+        eprintln!("harrier serve: {}; stopping", self.next().await);
         tokio::spawn(async move {
             let sig = self.next().await;
             eprintln!("harrier serve: {sig} again; exiting now");

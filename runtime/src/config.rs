@@ -68,6 +68,25 @@ pub struct Listen {
     pub message_timeout_s: f64,
     /// Seconds a write to a client may take; a client that does not read is dropped.
     pub write_timeout_s: f64,
+    /// The file holding the token TCP clients must give in Hello (required with `tcp`).
+    pub tcp_token_file: Option<PathBuf>,
+    /// The Unix socket's group (a name or a number; default: the service's own group).
+    pub socket_group: Option<String>,
+    /// Seconds from Welcome to the first Subscribe, at most.
+    pub subscribe_timeout_s: f64,
+    /// Clients of one uid (Unix socket) connected at once, at most.
+    pub max_clients_per_uid: usize,
+    /// Clients of one address (TCP) connected at once, at most.
+    pub max_clients_per_address: usize,
+    /// Client slots only the Unix socket may use (TCP gets `max_clients` minus these).
+    pub unix_reserved_clients: usize,
+    /// Bytes of frames queued for one client, at most (its further frames drop, counted).
+    pub client_queue_bytes: usize,
+    /// Bytes of frames queued for all clients together, at most.
+    pub queue_bytes: usize,
+    /// Messages per second one client may send (bursts of twice as many); past it the
+    /// client is told TOO_FAST and closed.
+    pub client_messages_per_s: f64,
 }
 
 impl Default for Listen {
@@ -82,6 +101,15 @@ impl Default for Listen {
             hello_timeout_s: 5.0,
             message_timeout_s: 5.0,
             write_timeout_s: 5.0,
+            tcp_token_file: None,
+            socket_group: None,
+            subscribe_timeout_s: 5.0,
+            max_clients_per_uid: 16,
+            max_clients_per_address: 16,
+            unix_reserved_clients: 16,
+            client_queue_bytes: 4 << 20,
+            queue_bytes: 32 << 20,
+            client_messages_per_s: 100.0,
         }
     }
 }
@@ -157,10 +185,23 @@ pub struct CameraConfig {
     pub limit: Option<u64>,
 }
 
+/// The most cores (worker threads) any command runs: `pipeline.cores`, `run --threads`,
+/// `bench --cores`.
+pub const MAX_CORES: usize = 256;
 /// The largest `service.client_queue`.
 pub const MAX_CLIENT_QUEUE: usize = 4096;
 /// The largest `service.max_clients`.
 pub const MAX_CLIENTS: usize = 4096;
+/// The largest `service.client_queue_bytes` (1 GiB).
+pub const MAX_CLIENT_QUEUE_BYTES: usize = 1 << 30;
+/// The largest `service.queue_bytes` (4 GiB).
+pub const MAX_QUEUE_BYTES: usize = 4 << 30;
+/// The largest configuration file read (harrier.toml), in bytes.
+pub const MAX_CONFIG_FILE: u64 = 1 << 20;
+/// The largest token file, in bytes.
+pub const MAX_TOKEN_FILE: u64 = 4096;
+/// The shortest TCP token, in bytes (after trimming whitespace).
+pub const MIN_TOKEN: usize = 16;
 /// The slowest camera `fps` (one frame in 1000 s).
 pub const MIN_FPS: f64 = 0.001;
 /// The fastest camera `fps`.
@@ -176,6 +217,8 @@ fn in_range(name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
         )))
     }
 }
+
+pub use harrier_driver::file::read_bounded;
 
 /// Why the configuration is unusable.
 #[derive(Debug, thiserror::Error)]
@@ -215,24 +258,58 @@ impl ServiceConfig {
         Ok(c)
     }
 
-    /// Reads a file.
+    /// Reads a file (a regular file of at most [`MAX_CONFIG_FILE`] bytes).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let text = read_bounded(path, MAX_CONFIG_FILE).map_err(|source| ConfigError::Io {
             path: path.display().to_string(),
             source,
         })?;
         Self::parse(&text)
     }
 
+    /// The TCP clients' token, read from `service.tcp_token_file` (`None` without TCP).
+    pub fn tcp_token(&self) -> Result<Option<String>, ConfigError> {
+        let Some(addr) = self.service.tcp else {
+            return Ok(None);
+        };
+        let Some(p) = &self.service.tcp_token_file else {
+            return Err(ConfigError::Invalid(format!(
+                "service.tcp = {addr} needs service.tcp_token_file: any local user can reach a \
+                 loopback port, so TCP clients must give a token"
+            )));
+        };
+        let text = read_bounded(p, MAX_TOKEN_FILE).map_err(|source| ConfigError::Io {
+            path: p.display().to_string(),
+            source,
+        })?;
+        let token = text.trim();
+        if token.len() < MIN_TOKEN || token.len() > crate::protocol::MAX_TOKEN {
+            return Err(ConfigError::Invalid(format!(
+                "service.tcp_token_file {}: the token must be {MIN_TOKEN} to {} bytes, not {}",
+                p.display(),
+                crate::protocol::MAX_TOKEN,
+                token.len()
+            )));
+        }
+        Ok(Some(token.to_string()))
+    }
+
     /// Checks the values.
     pub fn check(&self) -> Result<(), ConfigError> {
         self.socket_mode()?;
+        self.socket_gid()?;
         self.settings()?;
         self.selection()?;
         if let Some(a) = self.service.tcp {
             if !a.ip().is_loopback() {
                 return Err(ConfigError::Invalid(format!(
-                    "service.tcp = {a}: only loopback addresses are served (the protocol has no authentication)"
+                    "service.tcp = {a}: only loopback addresses are served (the token is sent in the clear)"
+                )));
+            }
+            if self.service.tcp_token_file.is_none() {
+                return Err(ConfigError::Invalid(format!(
+                    "service.tcp = {a} needs service.tcp_token_file: any local user can reach a \
+                     loopback port, so TCP clients must give a token"
                 )));
             }
         }
@@ -261,8 +338,49 @@ impl ServiceConfig {
             1.0,
             MAX_CLIENTS as f64,
         )?;
+        for (name, v) in [
+            ("service.max_clients_per_uid", s.max_clients_per_uid),
+            ("service.max_clients_per_address", s.max_clients_per_address),
+        ] {
+            in_range(name, v as f64, 1.0, MAX_CLIENTS as f64)?;
+        }
+        if s.tcp.is_some() {
+            // TCP must have at least one slot of its own.
+            in_range(
+                "service.unix_reserved_clients",
+                s.unix_reserved_clients as f64,
+                0.0,
+                s.max_clients as f64 - 1.0,
+            )?;
+        } else {
+            in_range(
+                "service.unix_reserved_clients",
+                s.unix_reserved_clients as f64,
+                0.0,
+                MAX_CLIENTS as f64,
+            )?;
+        }
+        in_range(
+            "service.client_queue_bytes",
+            s.client_queue_bytes as f64,
+            crate::protocol::MAX_MESSAGE as f64,
+            MAX_CLIENT_QUEUE_BYTES as f64,
+        )?;
+        in_range(
+            "service.queue_bytes",
+            s.queue_bytes as f64,
+            s.client_queue_bytes as f64,
+            MAX_QUEUE_BYTES as f64,
+        )?;
+        in_range(
+            "service.client_messages_per_s",
+            s.client_messages_per_s,
+            1.0,
+            100_000.0,
+        )?;
         in_range("service.shutdown_grace_s", s.shutdown_grace_s, 0.0, 60.0)?;
         for (name, v) in [
+            ("service.subscribe_timeout_s", s.subscribe_timeout_s),
             ("service.hello_timeout_s", s.hello_timeout_s),
             ("service.message_timeout_s", s.message_timeout_s),
             ("service.write_timeout_s", s.write_timeout_s),
@@ -280,7 +398,7 @@ impl ServiceConfig {
             in_range("pipeline.queue_depth", d as f64, 1.0, 4096.0)?;
         }
         if let Some(c) = self.pipeline.cores {
-            in_range("pipeline.cores", c as f64, 1.0, 256.0)?;
+            in_range("pipeline.cores", c as f64, 1.0, MAX_CORES as f64)?;
         }
         for (i, c) in self.cameras.iter().enumerate() {
             if let Some(f) = c.fps {
@@ -288,6 +406,22 @@ impl ServiceConfig {
             }
         }
         Ok(())
+    }
+
+    /// The socket's group id, if `service.socket_group` names one.
+    pub fn socket_gid(&self) -> Result<Option<u32>, ConfigError> {
+        let Some(g) = &self.service.socket_group else {
+            return Ok(None);
+        };
+        if let Ok(n) = g.parse::<u32>() {
+            return Ok(Some(n));
+        }
+        match nix::unistd::Group::from_name(g) {
+            Ok(Some(gr)) => Ok(Some(gr.gid.as_raw())),
+            _ => Err(ConfigError::Invalid(format!(
+                "service.socket_group = {g:?}: no such group"
+            ))),
+        }
     }
 
     /// The socket's permission bits.

@@ -110,8 +110,9 @@ impl Frame {
         }
     }
 
-    /// Reads a PNG, JPEG or PGM/PPM file; colour is converted to luma
-    /// (ITU-R 601-2: L = (299 R + 587 G + 114 B) / 1000, as the `image` crate does).
+    /// Reads a PNG, JPEG or PGM/PPM file; colour is converted to luma as OpenCV's
+    /// `cvtColor(COLOR_BGR2GRAY)` does ([`luma_bt601`]), so that a photo gives the corners
+    /// that OpenCV's grey of it gives.
     /// Bounded: at most [`MAX_IMAGE_FILE`] bytes are read, and the size in the header is
     /// checked before anything is decoded.
     pub fn load(path: &Path) -> Result<Self, FrameError> {
@@ -158,10 +159,28 @@ impl Frame {
         let mut r = reader()?;
         r.limits(limits);
         let img = r.decode().map_err(decode_err)?;
-        let luma = img.to_luma8();
-        let (width, height) = luma.dimensions();
-        Frame::new(width, height, luma.into_raw())
+        let (width, height) = (img.width(), img.height());
+        let pixels = if img.color().has_color() {
+            // Alpha is dropped, as OpenCV's imread does by default.
+            img.to_rgb8()
+                .pixels()
+                .map(|p| luma_bt601(p.0[0], p.0[1], p.0[2]))
+                .collect()
+        } else {
+            img.to_luma8().into_raw()
+        };
+        Frame::new(width, height, pixels)
     }
+}
+
+/// BT.601 luma in OpenCV's fixed point (`RGB2Gray<uchar>`: 15 fractional bits,
+/// 0.299 R + 0.587 G + 0.114 B as 9798, 19235 and 3735, rounded half up; checked against
+/// cv2 on random colours and on photos). The `image` crate's `to_luma8` uses Rec. 709
+/// weights instead.
+pub fn luma_bt601(r: u8, g: u8, b: u8) -> u8 {
+    const SHIFT: u32 = 15;
+    let y = 9798 * r as u32 + 19235 * g as u32 + 3735 * b as u32 + (1 << (SHIFT - 1));
+    (y >> SHIFT) as u8
 }
 
 /// The largest image file read (a 2048x2048 16-bit RGB PNG stored uncompressed is ~25 MB).

@@ -43,7 +43,9 @@ enum Command {
     Run(cmd_run::RunArgs),
     /// The feature service: cameras to corners, for clients on a Unix socket or loopback TCP.
     Serve(cmd_serve::ServeArgs),
-    /// Measure the runtime's own cost per frame (or a backend's throughput).
+    /// Benchmark backends on images (throughput, latency, quality against the float
+    /// reference and OpenCV, repeatability), or with --runtime-cost the runtime's own cost
+    /// per frame.
     Bench(cmd_bench::BenchArgs),
     /// Look for the harrier devices (UIO, u-dma-buf, FPGA manager) and check them.
     Probe(cmd_hw::ProbeArgs),
@@ -81,7 +83,8 @@ struct DetectArgs {
     /// At most this many corners (the rest set `overflow`).
     #[arg(long, default_value_t = spec::DEFAULT_MAX_CORNERS)]
     max_corners: u32,
-    /// Also write the image with the corners drawn on it to this PNG.
+    /// Also write the image with the corners drawn on it to this file (`.png`, or `.jpg` /
+    /// `.jpeg` for a JPEG).
     #[arg(long)]
     overlay: Option<PathBuf>,
     /// fpga backend: use the driver's device model instead of /dev (no board needed).
@@ -101,6 +104,11 @@ pub(crate) fn parse_threshold(s: &str) -> Result<u32> {
 
 fn detect(args: &DetectArgs) -> Result<()> {
     let threshold = parse_threshold(&args.threshold)?;
+    let overlay_format = args
+        .overlay
+        .as_deref()
+        .map(overlay::format_for)
+        .transpose()?;
     let Some(k) = Config::k_from_f64(args.k) else {
         bail!("invalid k {}: expected a real number in [0, 0.25)", args.k);
     };
@@ -127,15 +135,22 @@ fn detect(args: &DetectArgs) -> Result<()> {
         Format::Json => serde_json::to_string(&det)? + "\n",
         Format::Csv => det.to_csv(),
     };
-    if let Some(path) = &args.overlay {
+    if let (Some(path), Some(format)) = (&args.overlay, overlay_format) {
         overlay::render(&frame, &det)
-            .save_with_format(path, image::ImageFormat::Png)
+            .save_with_format(path, format)
             .with_context(|| format!("cannot write overlay {}", path.display()))?;
     }
     let mut out = std::io::stdout().lock();
     out.write_all(text.as_bytes())
         .context("cannot write to stdout")?;
     Ok(())
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }
 
 fn main() -> ExitCode {
@@ -150,12 +165,8 @@ fn main() -> ExitCode {
             return ExitCode::SUCCESS;
         }
         Err(e) => {
-            let msg = e.to_string();
-            let first = msg.lines().next().unwrap_or("invalid command line");
-            eprintln!(
-                "harrier: {} (see 'harrier --help')",
-                first.trim_start_matches("error: ")
-            );
+            // clap's whole message: what is missing, "did you mean", the valid values, usage.
+            let _ = e.print();
             return ExitCode::from(EXIT_USAGE);
         }
     };
@@ -171,6 +182,8 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader went away (`harrier detect ... | head`): what it wanted, it has.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("harrier: error: {e:#}");
             ExitCode::from(EXIT_FAILURE)

@@ -1,6 +1,8 @@
 //! Draws corners on a frame, for a person to judge.
 
-use image::{Rgb, RgbImage};
+use std::path::Path;
+
+use image::{ImageFormat, Rgb, RgbImage};
 
 use crate::detection::Detection;
 use crate::frame::Frame;
@@ -29,4 +31,21 @@ pub fn render(frame: &Frame, det: &Detection) -> RgbImage {
         put(cx, cy, Rgb([255, 255, 0]));
     }
     img
+}
+
+/// The image format an overlay file's extension names: PNG or JPEG, else an error (so that
+/// `x.jpg` never holds a PNG).
+pub fn format_for(path: &Path) -> anyhow::Result<ImageFormat> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("png") => Ok(ImageFormat::Png),
+        Some("jpg" | "jpeg") => Ok(ImageFormat::Jpeg),
+        _ => anyhow::bail!(
+            "cannot write overlay {}: expected a .png, .jpg or .jpeg name",
+            path.display()
+        ),
+    }
 }

@@ -26,20 +26,22 @@ pub struct Feed {
 
 /// Starts a thread per feed; each returns the frames it submitted. The threads stop early
 /// when `stop` is set, and drop their submitter when done (the run ends when all have).
+/// If the OS refuses a thread, `stop` is set (the feeds started already end) and the
+/// error returned.
 pub fn spawn_feeds(
     feeds: Vec<Feed>,
     submit: Submitter,
     stop: Arc<AtomicBool>,
-) -> Vec<JoinHandle<u64>> {
+) -> Result<Vec<JoinHandle<u64>>, BackendError> {
     feeds
         .into_iter()
         .map(|feed| {
             let submit = submit.clone();
-            let stop = stop.clone();
-            std::thread::Builder::new()
-                .name(format!("harrier-feed{}", feed.camera))
-                .spawn(move || run_feed(feed, submit, stop))
-                .expect("spawn feed thread")
+            let stop_feed = stop.clone();
+            crate::scheduler::spawn(format!("harrier-feed{}", feed.camera), move || {
+                run_feed(feed, submit, stop_feed)
+            })
+            .inspect_err(|_| stop.store(true, Ordering::Relaxed))
         })
         .collect()
 }
@@ -177,7 +179,7 @@ pub fn start(
 ) -> Result<Running, BackendError> {
     let (submit, results, handle) = Scheduler::start(backend, cfg)?;
     let stop = Arc::new(AtomicBool::new(false));
-    let feeders = spawn_feeds(feeds, submit, stop.clone());
+    let feeders = spawn_feeds(feeds, submit, stop.clone())?;
     Ok(Running {
         results,
         handle,

@@ -30,6 +30,11 @@ const FRAME_FIXED: usize = 1 + 4 + 8 + 8 + 2 + 2 + 4 + 2 + 1 + 1 + 4 * 4 + 4 + 2
 pub const MAX_FRAME_CORNERS: usize = (MAX_MESSAGE - FRAME_FIXED - MAX_NOTE) / 12;
 /// The most camera ids one Subscribe may name.
 pub const MAX_SUBSCRIBE: usize = 1024;
+/// The largest message body a client may send (64 KiB): no valid one is larger but a Hello
+/// with a name of nearly 64 KiB (a Subscribe of [`MAX_SUBSCRIBE`] ids is 4.1 KB).
+pub const MAX_CLIENT_MESSAGE: usize = 64 << 10;
+/// The longest token in an Auth message, in bytes.
+pub const MAX_TOKEN: usize = 1024;
 
 /// Message type bytes.
 pub mod kind {
@@ -41,6 +46,8 @@ pub mod kind {
     pub const STATS_REQUEST: u8 = 0x03;
     /// Client: leaving.
     pub const BYE: u8 = 0x04;
+    /// Client, right after Hello on TCP: the token.
+    pub const AUTH: u8 = 0x05;
     /// Server: accepted, and the cameras.
     pub const WELCOME: u8 = 0x81;
     /// Server: one frame's result.
@@ -76,6 +83,11 @@ pub mod code {
     pub const TIMEOUT: u16 = 8;
     /// A part of the service failed (a camera's feeder, the distributor): it stops.
     pub const FAULT: u16 = 9;
+    /// A TCP client without the right token in Auth (the server disconnects).
+    pub const UNAUTHORIZED: u16 = 10;
+    /// The client sent more messages than `service.client_messages_per_s` allows (the
+    /// server disconnects).
+    pub const TOO_FAST: u16 = 11;
 }
 
 /// What became of a frame, on the wire.
@@ -276,6 +288,12 @@ pub enum Message {
     StatsRequest,
     /// Client → server: closing.
     Bye,
+    /// Client → server, right after Hello: the token a TCP connection needs (ignored on
+    /// the Unix socket, whose file mode is its access control).
+    Auth {
+        /// The token of `service.tcp_token_file`.
+        token: String,
+    },
     /// Server → client: the answer to Hello.
     Welcome {
         /// Protocol version.
@@ -316,6 +334,14 @@ pub enum ProtocolError {
     /// The length prefix is 0 or above MAX_MESSAGE.
     #[error("message length {0} is outside 1..={MAX_MESSAGE}")]
     Length(usize),
+    /// The length prefix is above what this side takes (a client's messages: 64 KiB).
+    #[error("message length {len} is above the {max} bytes taken")]
+    TooLong {
+        /// The length claimed.
+        len: usize,
+        /// The limit.
+        max: usize,
+    },
     /// The payload ended early.
     #[error("message type {kind:#04x} is truncated")]
     Truncated {
@@ -402,6 +428,10 @@ pub fn encode_body(m: &Message) -> Vec<u8> {
         }
         Message::StatsRequest => w.u8(kind::STATS_REQUEST),
         Message::Bye => w.u8(kind::BYE),
+        Message::Auth { token } => {
+            w.u8(kind::AUTH);
+            w.str(token);
+        }
         Message::Welcome {
             version,
             server,
@@ -566,6 +596,13 @@ pub fn decode_body(body: &[u8]) -> Result<Message, ProtocolError> {
         }
         kind::STATS_REQUEST => Message::StatsRequest,
         kind::BYE => Message::Bye,
+        kind::AUTH => {
+            let token = r.str()?;
+            if token.len() > MAX_TOKEN {
+                return Err(ProtocolError::Range("token"));
+            }
+            Message::Auth { token }
+        }
         kind::WELCOME => {
             let version = r.u16()?;
             let server = r.str()?;
@@ -719,14 +756,47 @@ pub async fn read_message<Rd: tokio::io::AsyncRead + Unpin>(
 /// Reads messages from a stream into a buffer that grows with the bytes that have arrived
 /// (never by what a length prefix claims), so a peer that announces 1 MiB and sends 1 byte
 /// costs 1 byte. Cancel-safe: what was read stays buffered for the next call.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct MessageReader {
     buf: Vec<u8>,
+    limit: usize,
+}
+
+impl Default for MessageReader {
+    fn default() -> Self {
+        Self::with_limit(MAX_MESSAGE)
+    }
 }
 
 impl MessageReader {
+    /// A reader that refuses messages longer than `limit` (at most [`MAX_MESSAGE`]) as soon
+    /// as their length prefix has arrived: the server reads clients with
+    /// [`MAX_CLIENT_MESSAGE`].
+    pub fn with_limit(limit: usize) -> Self {
+        MessageReader {
+            buf: Vec::new(),
+            limit: limit.min(MAX_MESSAGE),
+        }
+    }
+
+    /// The length prefix's claim, checked against the limit, once it has arrived.
+    fn claimed(&self) -> Result<Option<usize>, ProtocolError> {
+        if self.buf.len() < 4 {
+            return Ok(None);
+        }
+        let n = check_length(u32::from_le_bytes(self.buf[..4].try_into().expect("4")))?;
+        if n > self.limit {
+            return Err(ProtocolError::TooLong {
+                len: n,
+                max: self.limit,
+            });
+        }
+        Ok(Some(n))
+    }
+
     /// The next whole message in the buffer, if there is one (no I/O).
     pub fn try_next(&mut self) -> Result<Option<Message>, ProtocolError> {
+        self.claimed()?;
         match decode_framed(&self.buf)? {
             Some((m, used)) => {
                 self.buf.drain(..used);
@@ -751,11 +821,9 @@ impl MessageReader {
         r: &mut Rd,
     ) -> Result<bool, ReadError> {
         use tokio::io::AsyncReadExt;
-        let want = if self.buf.len() < 4 {
-            4 - self.buf.len()
-        } else {
-            let n = check_length(u32::from_le_bytes(self.buf[..4].try_into().expect("4")))?;
-            (4 + n).saturating_sub(self.buf.len()).max(1)
+        let want = match self.claimed()? {
+            None => 4 - self.buf.len(),
+            Some(n) => (4 + n).saturating_sub(self.buf.len()).max(1),
         };
         // Room for what is due (more only by the Vec's growth): the buffer is never much
         // larger than what arrived. `read_buf` is cancel-safe.
@@ -873,6 +941,9 @@ mod tests {
             },
             Message::Shutdown {
                 reason: "SIGTERM".into(),
+            },
+            Message::Auth {
+                token: "0123456789abcdef".into(),
             },
         ]
     }
@@ -1010,6 +1081,7 @@ mod tests {
                 .prop_map(|cameras| Message::Subscribe { cameras }),
             Just(Message::StatsRequest),
             Just(Message::Bye),
+            text().prop_map(|token| Message::Auth { token }),
             (
                 any::<u16>(),
                 text(),

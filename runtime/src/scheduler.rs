@@ -51,7 +51,7 @@ use std::time::{Duration, Instant, SystemTime};
 use crossbeam_channel::{bounded, never, select, unbounded, Receiver, Sender, TrySendError};
 use harrier_sim::{spec, Config};
 
-use crate::backend::{Backend, BackendError, Core, CoreError};
+use crate::backend::{Backend, BackendError, Core, CoreError, FailureKind};
 use crate::frame::Frame;
 use crate::queue::{Policy, ResultQueue};
 use crate::result::{DropReason, FrameResult, Outcome, Timings};
@@ -468,21 +468,22 @@ impl Scheduler {
             c.check(&probe).map_err(|e| BackendError::Settings {
                 backend: backend.name(),
                 message: match e {
-                    CoreError::BadFrame { message, .. } | CoreError::Device { message, .. } => {
-                        message
-                    }
+                    CoreError::BadFrame { message, .. }
+                    | CoreError::Device { message, .. }
+                    | CoreError::Driver { message, .. } => message,
                     e => e.to_string(),
                 },
             })?;
         }
-        Ok(Self::start_with(cores, cfg))
+        Self::start_with(cores, cfg)
     }
 
-    /// Starts on cores opened already.
+    /// Starts on cores opened already. If the OS refuses a thread, the threads started
+    /// already end (their channels close) and the cores are dropped.
     pub fn start_with(
         cores: Vec<Box<dyn Core>>,
         cfg: SchedulerConfig,
-    ) -> (Submitter, Results, Handle) {
+    ) -> Result<(Submitter, Results, Handle), BackendError> {
         let (tx, rx) = bounded::<Ticketed>(cfg.queue_depth.max(1));
         let (ev_tx, ev_rx) = unbounded::<Event>();
         let output = ResultQueue::new(cfg.output_depth, cfg.policy);
@@ -505,10 +506,9 @@ impl Scheduler {
             let settings = cfg.settings;
             let selection = cfg.selection;
             let keep = cfg.keep_frames;
-            let join = std::thread::Builder::new()
-                .name(format!("harrier-core{i}"))
-                .spawn(move || worker(i, core, wrx, ev, settings, selection, keep))
-                .expect("spawn worker thread");
+            let join = spawn(format!("harrier-core{i}"), move || {
+                worker(i, core, wrx, ev, settings, selection, keep)
+            })?;
             slots.push(Slot {
                 tx: Some(wtx),
                 busy: false,
@@ -531,13 +531,10 @@ impl Scheduler {
         };
         let steal = (cfg.policy == Policy::DropOldest).then(|| rx.clone());
         let ev_keep = ev_tx.clone();
-        let dispatcher = std::thread::Builder::new()
-            .name("harrier-dispatch".into())
-            .spawn(move || {
-                d.run(rx, ev_rx);
-                drop(ev_keep);
-            })
-            .expect("spawn dispatcher thread");
+        let dispatcher = spawn("harrier-dispatch".into(), move || {
+            d.run(rx, ev_rx);
+            drop(ev_keep);
+        })?;
         let submitter = Submitter {
             tx,
             steal,
@@ -547,7 +544,7 @@ impl Scheduler {
             settings: cfg.settings,
             adaptive,
         };
-        (
+        Ok((
             submitter,
             Results { q: output.clone() },
             Handle {
@@ -555,8 +552,22 @@ impl Scheduler {
                 output,
                 dispatcher: Some(dispatcher),
             },
-        )
+        ))
     }
+}
+
+/// Starts a named thread; the OS's refusal is an error, not a panic.
+pub(crate) fn spawn<T: Send + 'static>(
+    name: String,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<std::thread::JoinHandle<T>, BackendError> {
+    std::thread::Builder::new()
+        .name(name.clone())
+        .spawn(f)
+        .map_err(|source| BackendError::Thread {
+            thread: name,
+            source,
+        })
 }
 
 fn worker(
@@ -664,17 +675,6 @@ fn send_done(
     });
 }
 
-/// How a core failed, without the core's id: two cores that fail a frame alike give the
-/// same string.
-fn failure_kind(e: &CoreError) -> String {
-    match e {
-        CoreError::Timeout { ms, .. } => format!("timed out after {ms} ms"),
-        CoreError::BadFrame { core, message } | CoreError::Device { core, message } => {
-            message.replace(&format!("core {core}"), "core N")
-        }
-    }
-}
-
 #[derive(Debug)]
 struct Slot {
     tx: Option<Sender<Ticketed>>,
@@ -690,8 +690,8 @@ struct Suspect {
     camera: u32,
     ticket: u64,
     error: String,
-    /// How it failed ([`failure_kind`]): another core failing the frame so convicts the frame.
-    kind: String,
+    /// How it failed ([`CoreError::kind`]): another core failing the frame so convicts the frame.
+    kind: FailureKind,
 }
 
 #[derive(Debug, Default)]
@@ -868,7 +868,7 @@ impl Dispatcher {
                     s.cores[core].failures += 1;
                     s.cores[core].resets = resets;
                 }
-                let kind = failure_kind(&error);
+                let kind = error.kind();
                 // Every core that failed this frame before waits as a suspect (with its own
                 // failure). One that failed it the same way convicts the frame, whichever
                 // order the cores came in: the frame gets an error record, those cores go
@@ -969,7 +969,10 @@ impl Dispatcher {
                 .filter(|&i| self.slots[i].suspect.is_some())
                 .collect();
             for i in left {
-                self.retire_suspect(i, "no core left to clear it");
+                // Retiring one retires the rest (it finds no core left either).
+                if self.slots[i].suspect.is_some() {
+                    self.retire_suspect(i, "no core left to clear it");
+                }
             }
         }
     }

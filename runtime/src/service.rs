@@ -7,21 +7,25 @@
 //! - Shutdown (the future passed to [`run`], e.g. SIGTERM): the sources stop, the frames in
 //!   flight finish and are sent, every client gets a Shutdown message, the socket is removed;
 //!   all of it within `service.shutdown_grace_s` whatever the sources and cores are doing.
-//! - Hostile clients are bounded: `service.max_clients` at once, a deadline for Hello and for
-//!   each message once it has begun, buffers that grow only with the bytes received, a
-//!   bounded control queue (at most one Stats reply pending), and a write deadline after
-//!   which a client that does not read is dropped.
+//! - Hostile clients are bounded: `service.max_clients` at once (per uid, per address, with
+//!   slots kept for the Unix socket), a deadline for Hello, for the first Subscribe and for
+//!   each message once it has begun, client messages of at most 64 KiB in buffers that grow
+//!   only with the bytes received, a message rate per connection, a bounded control queue
+//!   (at most one Stats reply pending), a byte budget on the frames queued per client and in
+//!   all, and a write deadline after which a client that does not read is dropped.
+//! - TCP clients give the token of `service.tcp_token_file` (compared in constant time);
+//!   every peer is logged by uid (Unix) or address (TCP).
 
 use std::collections::{HashMap, HashSet};
 use std::future::Future;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, UnixListener};
-use tokio::sync::{mpsc, watch, Semaphore};
+use tokio::sync::{mpsc, watch};
 use tokio::time::Instant;
 
 use crate::backend::{self, OpenOptions};
@@ -79,13 +83,23 @@ const MAX_LOGGED_NAME: usize = 64;
 pub struct Listeners {
     unix: Option<(UnixListener, SocketFile)>,
     tcp: Option<TcpListener>,
+    token: Option<String>,
 }
 
-/// A bound socket's file, removed on drop if it is still that socket (same inode).
+/// A bound socket's file, removed on drop if it is still that socket (same inode); and the
+/// lock beside it, held while the socket lives.
 #[derive(Debug)]
 struct SocketFile {
     path: PathBuf,
     ino: Option<(u64, u64)>,
+    _lock: nix::fcntl::Flock<std::fs::File>,
+}
+
+/// The lock file beside a socket: `<socket>.lock`.
+fn lock_path(socket: &std::path::Path) -> PathBuf {
+    let mut p = socket.as_os_str().to_owned();
+    p.push(".lock");
+    PathBuf::from(p)
 }
 
 impl Drop for SocketFile {
@@ -106,6 +120,7 @@ impl Listeners {
         let mut l = Listeners {
             unix: None,
             tcp: None,
+            token: cfg.tcp_token()?,
         };
         // TCP first: a failure there leaves no socket file behind.
         if let Some(addr) = cfg.service.tcp {
@@ -132,6 +147,30 @@ impl Listeners {
                     std::fs::create_dir_all(dir).map_err(err)?;
                 }
             }
+            // One server per socket: the lock beside it, held for the socket's life.
+            let lock = lock_path(path);
+            let lock_file = std::fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&lock)
+                .or_else(|_| std::fs::File::open(&lock))
+                .map_err(|source| ServiceError::Listen {
+                    what: lock.display().to_string(),
+                    source,
+                })?;
+            let lock =
+                nix::fcntl::Flock::lock(lock_file, nix::fcntl::FlockArg::LockExclusiveNonblock)
+                    .map_err(|(_, e)| {
+                        err(std::io::Error::new(
+                            std::io::ErrorKind::AddrInUse,
+                            format!(
+                                "another harrier serve holds {} ({e})",
+                                lock_path(path).display()
+                            ),
+                        ))
+                    })?;
             if let Ok(m) = std::fs::symlink_metadata(path) {
                 use std::os::unix::fs::FileTypeExt;
                 if !m.file_type().is_socket() {
@@ -139,20 +178,38 @@ impl Listeners {
                         "the path exists and is not a socket; refusing to replace it",
                     ));
                 }
-                // Refuse to take over a socket someone is still serving on.
-                if std::os::unix::net::UnixStream::connect(path).is_ok() {
-                    return Err(err(std::io::Error::new(
-                        std::io::ErrorKind::AddrInUse,
-                        "another server is listening there",
-                    )));
+                // Only a refused connection means nobody serves there; any other answer
+                // (it accepts, EACCES: another user's live socket) leaves it alone.
+                match std::os::unix::net::UnixStream::connect(path) {
+                    Ok(_) => {
+                        return Err(err(std::io::Error::new(
+                            std::io::ErrorKind::AddrInUse,
+                            "another server is listening there",
+                        )))
+                    }
+                    Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
+                    Err(e) => {
+                        return Err(err(std::io::Error::new(
+                            e.kind(),
+                            format!("a socket is there and connecting to it fails ({e}); it may be live, refusing to replace it"),
+                        )))
+                    }
                 }
                 std::fs::remove_file(path).map_err(err)?;
             }
             let mode = cfg.socket_mode()?;
-            // The socket is created with its final mode (no window in which anyone may
-            // connect): the umask is narrowed around the bind.
+            let gid = cfg.socket_gid()?;
+            if mode & 0o002 != 0 {
+                log::warn!(
+                    "service.socket_mode = {:?} is world-writable: every local user can connect to {}",
+                    cfg.service.socket_mode,
+                    path.display()
+                );
+            }
+            // The socket is created owner-only (no window in which anyone may connect):
+            // the umask is narrowed around the bind, the group set, then the final mode.
             use nix::sys::stat::{umask, Mode};
-            let old = umask(Mode::from_bits_truncate(0o777 & !mode));
+            let old = umask(Mode::from_bits_truncate(0o077));
             let bound = UnixListener::bind(path);
             umask(old);
             let ul = bound.map_err(err)?;
@@ -162,7 +219,11 @@ impl Listeners {
                 ino: std::fs::symlink_metadata(path)
                     .ok()
                     .map(|m| (m.dev(), m.ino())),
+                _lock: lock,
             };
+            if let Some(g) = gid {
+                std::os::unix::fs::lchown(path, None, Some(g)).map_err(err)?;
+            }
             std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).map_err(err)?;
             l.unix = Some((ul, file));
         }
@@ -181,7 +242,179 @@ impl Listeners {
 }
 
 enum Outgoing {
-    Frame(Arc<Vec<u8>>),
+    Frame(Charged),
+}
+
+/// A frame's bytes queued for one client, charged to its budget and the global one until
+/// dropped (written, or thrown away with the queue).
+struct Charged {
+    bytes: Arc<Vec<u8>>,
+    client: Arc<AtomicUsize>,
+    global: Arc<AtomicUsize>,
+}
+
+impl Charged {
+    /// Charges `bytes` to both budgets, or `None` if either would go over.
+    fn new(bytes: Arc<Vec<u8>>, client: &Arc<AtomicUsize>, sh: &Shared) -> Option<Charged> {
+        let n = bytes.len();
+        let take = |c: &AtomicUsize, max: usize| {
+            c.fetch_update(Ordering::AcqRel, Ordering::Acquire, |v| {
+                (v + n <= max).then_some(v + n)
+            })
+            .is_ok()
+        };
+        if !take(client, sh.client_queue_bytes) {
+            return None;
+        }
+        if !take(&sh.queued_bytes, sh.queue_bytes) {
+            client.fetch_sub(n, Ordering::AcqRel);
+            return None;
+        }
+        Some(Charged {
+            bytes,
+            client: client.clone(),
+            global: sh.queued_bytes.clone(),
+        })
+    }
+}
+
+impl Drop for Charged {
+    fn drop(&mut self) {
+        self.client.fetch_sub(self.bytes.len(), Ordering::AcqRel);
+        self.global.fetch_sub(self.bytes.len(), Ordering::AcqRel);
+    }
+}
+
+/// Who is at the other end of a connection.
+#[derive(Debug, Clone, Copy)]
+enum Peer {
+    /// `SO_PEERCRED` of a Unix socket.
+    Unix {
+        uid: u32,
+        gid: u32,
+        pid: Option<i32>,
+    },
+    /// A TCP address.
+    Tcp(std::net::SocketAddr),
+    /// Not known (the kernel would not say).
+    Unknown,
+}
+
+impl Peer {
+    /// What the per-peer limit counts by: the uid, or the address without its port.
+    fn key(&self) -> Option<PeerKey> {
+        match *self {
+            Peer::Unix { uid, .. } => Some(PeerKey::Uid(uid)),
+            Peer::Tcp(a) => Some(PeerKey::Ip(a.ip())),
+            Peer::Unknown => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Peer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Peer::Unix { uid, gid, pid } => {
+                write!(f, "uid {uid} gid {gid}")?;
+                if let Some(p) = pid {
+                    write!(f, " pid {p}")?;
+                }
+                Ok(())
+            }
+            Peer::Tcp(a) => write!(f, "tcp {a}"),
+            Peer::Unknown => write!(f, "an unknown peer"),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum PeerKey {
+    Uid(u32),
+    Ip(std::net::IpAddr),
+}
+
+/// The clients connected: in all, on TCP, per peer.
+#[derive(Default)]
+struct SlotCounts {
+    total: usize,
+    tcp: usize,
+    per_peer: HashMap<PeerKey, usize>,
+}
+
+/// The limits of [`SlotCounts`].
+#[derive(Debug, Clone, Copy)]
+struct SlotLimits {
+    total: usize,
+    tcp: usize,
+    per_uid: usize,
+    per_address: usize,
+}
+
+/// One client's slot, given back on drop.
+struct SlotGuard {
+    sh: Arc<Shared>,
+    peer: Peer,
+}
+
+impl Drop for SlotGuard {
+    fn drop(&mut self) {
+        let mut c = self.sh.slots.lock().expect("slots");
+        c.total -= 1;
+        if matches!(self.peer, Peer::Tcp(_)) {
+            c.tcp -= 1;
+        }
+        if let Some(k) = self.peer.key() {
+            if let Some(n) = c.per_peer.get_mut(&k) {
+                *n -= 1;
+                if *n == 0 {
+                    c.per_peer.remove(&k);
+                }
+            }
+        }
+    }
+}
+
+/// A slot for a new connection from `peer`, or why there is none.
+fn admit(sh: &Arc<Shared>, peer: Peer) -> Result<SlotGuard, String> {
+    let l = sh.limits;
+    let mut c = sh.slots.lock().expect("slots");
+    if c.total >= l.total {
+        return Err(format!("the server has its {} clients; try later", l.total));
+    }
+    let tcp = matches!(peer, Peer::Tcp(_));
+    if tcp && c.tcp >= l.tcp {
+        return Err(format!(
+            "TCP has its {} clients (the other {} are kept for the Unix socket); try later",
+            l.tcp,
+            l.total - l.tcp
+        ));
+    }
+    if let Some(k) = peer.key() {
+        let max = if tcp { l.per_address } else { l.per_uid };
+        let n = c.per_peer.entry(k).or_insert(0);
+        if *n >= max {
+            return Err(format!("{peer} has its {max} clients already; try later"));
+        }
+        *n += 1;
+    }
+    c.total += 1;
+    if tcp {
+        c.tcp += 1;
+    }
+    Ok(SlotGuard {
+        sh: sh.clone(),
+        peer,
+    })
+}
+
+/// Equal bytes, in time that depends only on their lengths (a token is not guessed a
+/// byte at a time).
+fn same_token(given: &[u8], want: &[u8]) -> bool {
+    let mut diff = (given.len() != want.len()) as u8;
+    for (i, w) in want.iter().enumerate() {
+        diff |= w ^ given.get(i).copied().unwrap_or(!w);
+    }
+    std::hint::black_box(diff) == 0
 }
 
 struct ClientSlot {
@@ -192,6 +425,8 @@ struct ClientSlot {
     /// `None` until the client subscribes; an empty set is every camera.
     subs: Mutex<Option<HashSet<u32>>>,
     counts: Arc<ClientCounts>,
+    /// Bytes of frames queued for it (see [`Charged`]).
+    queued_bytes: Arc<AtomicUsize>,
 }
 
 impl ClientSlot {
@@ -211,6 +446,7 @@ struct ClientCounts {
 #[derive(Debug, Clone, Copy)]
 struct Deadlines {
     hello: Duration,
+    subscribe: Duration,
     message: Duration,
     write: Duration,
 }
@@ -222,10 +458,17 @@ struct Shared {
     client_queue: usize,
     next_id: AtomicU64,
     stopping: AtomicBool,
-    /// One permit per client connected (Unix and TCP together).
-    permits: Arc<Semaphore>,
-    max_clients: usize,
+    slots: Mutex<SlotCounts>,
+    limits: SlotLimits,
     deadlines: Deadlines,
+    /// What TCP clients must give in Auth.
+    token: Option<String>,
+    /// Bytes of frames queued for all clients, and the budgets.
+    queued_bytes: Arc<AtomicUsize>,
+    client_queue_bytes: usize,
+    queue_bytes: usize,
+    /// Messages a second per client (and the burst).
+    rate: f64,
 }
 
 impl Shared {
@@ -295,7 +538,7 @@ pub async fn run(
     let ids: Vec<u32> = feeds.iter().map(|f| f.camera).collect();
     let mut feeders: Vec<Option<(u32, std::thread::JoinHandle<u64>)>> = ids
         .into_iter()
-        .zip(pipeline::spawn_feeds(feeds, submit, stop.clone()))
+        .zip(pipeline::spawn_feeds(feeds, submit, stop.clone())?)
         .map(Some)
         .collect();
     log::info!(
@@ -312,10 +555,21 @@ pub async fn run(
         client_queue: svc.client_queue,
         next_id: AtomicU64::new(0),
         stopping: AtomicBool::new(false),
-        permits: Arc::new(Semaphore::new(svc.max_clients)),
-        max_clients: svc.max_clients,
+        slots: Mutex::new(SlotCounts::default()),
+        limits: SlotLimits {
+            total: svc.max_clients,
+            tcp: svc.max_clients.saturating_sub(svc.unix_reserved_clients),
+            per_uid: svc.max_clients_per_uid,
+            per_address: svc.max_clients_per_address,
+        },
+        token: listeners.token.clone(),
+        queued_bytes: Arc::new(AtomicUsize::new(0)),
+        client_queue_bytes: svc.client_queue_bytes,
+        queue_bytes: svc.queue_bytes,
+        rate: svc.client_messages_per_s,
         deadlines: Deadlines {
             hello: Duration::from_secs_f64(svc.hello_timeout_s),
+            subscribe: Duration::from_secs_f64(svc.subscribe_timeout_s),
             message: Duration::from_secs_f64(svc.message_timeout_s),
             write: Duration::from_secs_f64(svc.write_timeout_s),
         },
@@ -324,7 +578,7 @@ pub async fn run(
     // Accept loops stop when `accepting` turns false.
     let (accept_tx, accept_rx) = watch::channel(true);
     let mut tasks = tokio::task::JoinSet::new();
-    let Listeners { unix, tcp } = listeners;
+    let Listeners { unix, tcp, .. } = listeners;
     let (unix, socket_file) = match unix {
         Some((ul, f)) => (Some(ul), Some(f)),
         None => (None, None),
@@ -358,7 +612,9 @@ pub async fn run(
                     if !want {
                         continue;
                     }
-                    if c.frames.try_send(Outgoing::Frame(bytes.clone())).is_err() {
+                    let queued = Charged::new(bytes.clone(), &c.queued_bytes, &sh)
+                        .is_some_and(|f| c.frames.try_send(Outgoing::Frame(f)).is_ok());
+                    if !queued {
                         c.counts.dropped.fetch_add(1, Ordering::Relaxed);
                     }
                 }
@@ -508,15 +764,24 @@ fn synthetic_size(spec: &str) -> Option<(u32, u32)> {
 /// A listening socket: Unix or TCP, one accept loop for both.
 trait Listener: Send + 'static {
     type Stream: AsyncRead + AsyncWrite + Send + 'static;
-    fn accept_stream(&self) -> impl Future<Output = std::io::Result<Self::Stream>> + Send;
+    fn accept_stream(&self) -> impl Future<Output = std::io::Result<(Self::Stream, Peer)>> + Send;
     /// Writes what fits without waiting (a refusal to a client over the limit).
     fn try_write(s: &Self::Stream, b: &[u8]);
 }
 
 impl Listener for UnixListener {
     type Stream = tokio::net::UnixStream;
-    async fn accept_stream(&self) -> std::io::Result<Self::Stream> {
-        self.accept().await.map(|(s, _)| s)
+    async fn accept_stream(&self) -> std::io::Result<(Self::Stream, Peer)> {
+        let (s, _) = self.accept().await?;
+        let peer = match s.peer_cred() {
+            Ok(c) => Peer::Unix {
+                uid: c.uid(),
+                gid: c.gid(),
+                pid: c.pid(),
+            },
+            Err(_) => Peer::Unknown,
+        };
+        Ok((s, peer))
     }
     fn try_write(s: &Self::Stream, b: &[u8]) {
         let _ = s.try_write(b);
@@ -525,10 +790,10 @@ impl Listener for UnixListener {
 
 impl Listener for TcpListener {
     type Stream = tokio::net::TcpStream;
-    async fn accept_stream(&self) -> std::io::Result<Self::Stream> {
-        let (s, _) = self.accept().await?;
+    async fn accept_stream(&self) -> std::io::Result<(Self::Stream, Peer)> {
+        let (s, a) = self.accept().await?;
         let _ = s.set_nodelay(true); // frame messages are small and latency matters
-        Ok(s)
+        Ok((s, Peer::Tcp(a)))
     }
     fn try_write(s: &Self::Stream, b: &[u8]) {
         let _ = s.try_write(b);
@@ -551,25 +816,25 @@ async fn accept_clients<L: Listener>(
             _ = stop.changed() => break,
             Some(_) = conns.join_next(), if !conns.is_empty() => {}
             a = listener.accept_stream() => match a {
-                Ok(s) => {
+                Ok((s, peer)) => {
                     if errors > 0 {
                         log::warn!("accept works again after {errors} errors");
                         errors = 0;
                         backoff = Duration::from_millis(10);
                     }
-                    match sh.permits.clone().try_acquire_owned() {
-                        Ok(permit) => {
+                    match admit(&sh, peer) {
+                        Ok(slot) => {
                             let (sh, stop) = (sh.clone(), stop.clone());
                             conns.spawn(async move {
-                                client(s, sh, stop).await;
-                                drop(permit);
+                                client(s, peer, sh, stop).await;
+                                drop(slot);
                             });
                         }
-                        Err(_) => {
-                            log::debug!("a client over the limit of {} refused", sh.max_clients);
+                        Err(why) => {
+                            log::debug!("a client ({peer}) refused: {why}");
                             L::try_write(&s, &protocol::encode(&Message::Error {
                                 code: code::BUSY,
-                                message: format!("the server has its {} clients; try later", sh.max_clients),
+                                message: why,
                             }));
                         }
                     }
@@ -605,8 +870,50 @@ fn printable(name: &str) -> String {
     s
 }
 
+/// Where a connection is in the conversation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    /// Waiting for Hello.
+    Hello,
+    /// Hello came on TCP; waiting for Auth.
+    Auth,
+    /// Welcomed; waiting for the first Subscribe.
+    Subscribe,
+    /// Subscribed.
+    Serving,
+}
+
+/// A per-connection message budget: `rate` a second, bursts of twice as many (a token
+/// bucket).
+struct Budget {
+    rate: f64,
+    tokens: f64,
+    at: Instant,
+}
+
+impl Budget {
+    fn new(rate: f64) -> Self {
+        Budget {
+            rate,
+            tokens: 2.0 * rate,
+            at: Instant::now(),
+        }
+    }
+
+    /// Spends one message; `false` once the client is over its budget.
+    fn spend(&mut self) -> bool {
+        let now = Instant::now();
+        let refill = (now - self.at).as_secs_f64() * self.rate;
+        self.tokens = (self.tokens + refill).min(2.0 * self.rate);
+        self.at = now;
+        self.tokens -= 1.0;
+        self.tokens >= 0.0
+    }
+}
+
 async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
     stream: S,
+    peer: Peer,
     sh: Arc<Shared>,
     mut stop: watch::Receiver<bool>,
 ) {
@@ -620,6 +927,7 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
         stats_pending: Arc::new(AtomicBool::new(false)),
         subs: Mutex::new(None),
         counts: Arc::new(ClientCounts::default()),
+        queued_bytes: Arc::new(AtomicUsize::new(0)),
     });
     let mut writer = tokio::spawn(writer(
         wr,
@@ -634,15 +942,19 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
         },
     ));
     let fatal = |code: u16, message: String| {
-        log::info!("client {id}: {message}; disconnecting it");
+        log::info!("client {id} ({peer}): {message}; disconnecting it");
         let _ = slot.tell(Message::Error { code, message });
     };
     let connected = Instant::now();
-    let mut reader = MessageReader::default();
+    let mut reader = MessageReader::with_limit(protocol::MAX_CLIENT_MESSAGE);
     // When the message now arriving began (its deadline runs from there).
     let mut begun: Option<Instant> = None;
-    let mut hello = false;
+    let mut stage = Stage::Hello;
+    let mut welcomed = connected;
+    let mut name = String::new();
+    let mut budget = Budget::new(sh.rate);
     let mut writer_done = false;
+    let mut half_closed = false;
     loop {
         let msg = match reader.try_next() {
             Ok(Some(m)) => {
@@ -650,14 +962,34 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                 m
             }
             Ok(None) => {
-                let deadline = if !hello {
-                    Some((connected + sh.deadlines.hello, "no Hello"))
-                } else {
-                    begun.map(|b| (b + sh.deadlines.message, "a message not finished"))
+                let deadline = match stage {
+                    Stage::Hello | Stage::Auth => Some((
+                        connected + sh.deadlines.hello,
+                        sh.deadlines.hello,
+                        "no Hello",
+                    )),
+                    _ => begun.map(|b| {
+                        (
+                            b + sh.deadlines.message,
+                            sh.deadlines.message,
+                            "a message not finished",
+                        )
+                    }),
+                };
+                let deadline = match (stage, deadline) {
+                    (Stage::Subscribe, d) => {
+                        let s = (
+                            welcomed + sh.deadlines.subscribe,
+                            sh.deadlines.subscribe,
+                            "no Subscribe",
+                        );
+                        Some(d.map_or(s, |d| if d.0 < s.0 { d } else { s }))
+                    }
+                    (_, d) => d,
                 };
                 let expired = async {
                     match deadline {
-                        Some((d, _)) => tokio::time::sleep_until(d).await,
+                        Some((d, _, _)) => tokio::time::sleep_until(d).await,
                         None => std::future::pending().await,
                     }
                 };
@@ -669,6 +1001,12 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                             }
                             continue;
                         }
+                        Ok(false) if stage == Stage::Serving && reader.buffered() == 0 => {
+                            // Half-closed (`shutdown(SHUT_WR)`, `socat -u`): it still reads.
+                            log::info!("client {id} ({peer}) closed its sending side; serving it until it closes");
+                            half_closed = true;
+                            break;
+                        }
                         Ok(false) | Err(ReadError::Io(_)) => break,
                         Err(ReadError::Protocol(e)) => {
                             fatal(error_code(&e), e.to_string());
@@ -676,9 +1014,16 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                         }
                     },
                     _ = expired => {
-                        let (_, what) = deadline.expect("a deadline");
-                        let t = if hello { sh.deadlines.message } else { sh.deadlines.hello };
-                        fatal(code::TIMEOUT, format!("{what} within {t:?}"));
+                        let (_, t, what) = deadline.expect("a deadline");
+                        if stage == Stage::Auth {
+                            log::warn!("client {id} ({name}, {peer}): no token; disconnecting it");
+                            let _ = slot.tell(Message::Error {
+                                code: code::UNAUTHORIZED,
+                                message: format!("no Auth with the token within {t:?}: TCP clients must send one right after Hello"),
+                            });
+                        } else {
+                            fatal(code::TIMEOUT, format!("{what} within {t:?}"));
+                        }
                         break;
                     }
                     _ = stop.wait_for(|v| !*v) => break,
@@ -690,8 +1035,19 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                 break;
             }
         };
+        if !budget.spend() {
+            fatal(
+                code::TOO_FAST,
+                format!(
+                    "more than {} messages a second (bursts of {})",
+                    sh.rate,
+                    2.0 * sh.rate
+                ),
+            );
+            break;
+        }
         match msg {
-            Message::Hello { version, client } if !hello => {
+            Message::Hello { version, client } if stage == Stage::Hello => {
                 if version != protocol::VERSION {
                     fatal(
                         code::VERSION,
@@ -702,33 +1058,48 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                     );
                     break;
                 }
-                log::info!("client {id} ({}) connected", printable(&client));
-                hello = true;
-                let _ = slot.tell(Message::Welcome {
-                    version: protocol::VERSION,
-                    server: format!("harrier {}", env!("CARGO_PKG_VERSION")),
-                    cameras: sh.cameras.clone(),
-                });
-                if sh.stopping.load(Ordering::Relaxed) {
-                    let _ = slot.tell(Message::Shutdown {
-                        reason: "the service is stopping".into(),
+                name = printable(&client);
+                if matches!(peer, Peer::Tcp(_)) {
+                    stage = Stage::Auth;
+                    continue;
+                }
+                stage = Stage::Subscribe;
+            }
+            Message::Auth { token } if stage == Stage::Auth => {
+                let want = sh.token.as_deref().unwrap_or_default();
+                if want.is_empty() || !same_token(token.as_bytes(), want.as_bytes()) {
+                    log::warn!("client {id} ({name}, {peer}): a wrong token; disconnecting it");
+                    let _ = slot.tell(Message::Error {
+                        code: code::UNAUTHORIZED,
+                        message: "a wrong token".into(),
                     });
                     break;
                 }
-                sh.clients.lock().expect("clients").insert(id, slot.clone());
+                stage = Stage::Subscribe;
             }
-            Message::Hello { .. } => {
+            _ if stage == Stage::Auth => {
+                log::warn!("client {id} ({name}, {peer}): no token; disconnecting it");
+                let _ = slot.tell(Message::Error {
+                    code: code::UNAUTHORIZED,
+                    message: "TCP clients must send Auth with the token right after Hello".into(),
+                });
+                break;
+            }
+            // On the Unix socket the file mode is the access control: a token is not needed.
+            Message::Auth { .. } if stage != Stage::Hello => continue,
+            Message::Hello { .. } if stage != Stage::Hello => {
                 fatal(
                     code::UNEXPECTED,
                     "a second Hello; one per connection".into(),
                 );
                 break;
             }
-            _ if !hello => {
+            _ if stage == Stage::Hello => {
                 fatal(code::UNEXPECTED, "the first message must be Hello".into());
                 break;
             }
             Message::Subscribe { cameras } => {
+                stage = Stage::Serving;
                 let known: HashSet<u32> = sh.cameras.iter().map(|c| c.id).collect();
                 let unknown: Vec<u32> = cameras
                     .iter()
@@ -755,6 +1126,7 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                 if all || !set.is_empty() {
                     *slot.subs.lock().expect("subs") = Some(set);
                 }
+                continue;
             }
             Message::StatsRequest => {
                 // At most one reply pending: the writer fills in the counters when it writes.
@@ -764,6 +1136,7 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                     log::info!("client {id}: its control queue is full (it does not read); disconnecting it");
                     break;
                 }
+                continue;
             }
             Message::Bye => break,
             other => {
@@ -777,6 +1150,27 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                 break;
             }
         }
+        // Hello (and on TCP its token) accepted: welcome.
+        log::info!("client {id} ({name}, {peer}) connected");
+        welcomed = Instant::now();
+        let _ = slot.tell(Message::Welcome {
+            version: protocol::VERSION,
+            server: format!("harrier {}", env!("CARGO_PKG_VERSION")),
+            cameras: sh.cameras.clone(),
+        });
+        if sh.stopping.load(Ordering::Relaxed) {
+            let _ = slot.tell(Message::Shutdown {
+                reason: "the service is stopping".into(),
+            });
+            break;
+        }
+        sh.clients.lock().expect("clients").insert(id, slot.clone());
+    }
+    if half_closed && !writer_done {
+        tokio::select! {
+            _ = stop.wait_for(|v| !*v) => {}
+            _ = &mut writer => writer_done = true,
+        }
     }
     sh.clients.lock().expect("clients").remove(&id);
     // The writer ends once the slot (the channels' senders) is gone: what is queued first.
@@ -788,9 +1182,9 @@ async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
 
 fn error_code(e: &protocol::ProtocolError) -> u16 {
     match e {
-        protocol::ProtocolError::Length(_) | protocol::ProtocolError::TooMany { .. } => {
-            code::TOO_LARGE
-        }
+        protocol::ProtocolError::Length(_)
+        | protocol::ProtocolError::TooLong { .. }
+        | protocol::ProtocolError::TooMany { .. } => code::TOO_LARGE,
         _ => code::MALFORMED,
     }
 }
@@ -836,11 +1230,11 @@ async fn writer<W: AsyncWrite + Send + Unpin>(
             biased;
             m = control.recv() => match m {
                 Some(mut m) => {
-                    let last = matches!(m, Message::Shutdown { .. } | Message::Error { code: code::MALFORMED | code::VERSION | code::UNEXPECTED | code::TOO_LARGE | code::TIMEOUT | code::BUSY, .. });
+                    let last = matches!(m, Message::Shutdown { .. } | Message::Error { code: code::MALFORMED | code::VERSION | code::UNEXPECTED | code::TOO_LARGE | code::TIMEOUT | code::BUSY | code::UNAUTHORIZED | code::TOO_FAST, .. });
                     if last {
                         // Frames already queued go out before the goodbye.
                         while let Ok(Outgoing::Frame(b)) = frames.try_recv() {
-                            if !put(&mut wr, &b, &w).await { break 'outer; }
+                            if !put(&mut wr, &b.bytes, &w).await { break 'outer; }
                             w.counts.sent.fetch_add(1, Ordering::Relaxed);
                         }
                         frames_open = false;
@@ -866,7 +1260,8 @@ async fn writer<W: AsyncWrite + Send + Unpin>(
                         reported = d;
                         if !put(&mut wr, &protocol::encode(&lag), &w).await { break; }
                     }
-                    ok = put(&mut wr, &b, &w).await;
+                    ok = put(&mut wr, &b.bytes, &w).await;
+                    drop(b);
                     w.counts.sent.fetch_add(1, Ordering::Relaxed);
                 }
                 None => frames_open = false,

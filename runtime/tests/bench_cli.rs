@@ -50,12 +50,22 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    for f in ["cpu", "threads", "arch"] {
+    for f in ["cpu", "threads", "arch", "commit", "simd"] {
         assert!(
             v["machine"][f].is_string() || v["machine"][f].is_u64(),
             "machine.{f}"
         );
     }
+    assert_eq!(
+        v["machine"]["load_average"].as_array().map(Vec::len),
+        Some(3)
+    );
+    // The per-image CSV beside the JSON: a header and a line per frame and backend.
+    let csv = std::fs::read_to_string(json.with_extension("csv")).unwrap();
+    assert!(csv.starts_with("image,backend,width,height,corners,"));
+    let images = v["images"].as_array().unwrap();
+    assert_eq!(csv.lines().count(), 1 + images.len());
+    assert!(images.len() >= 2 * 4);
     let rows = v["backends"].as_array().unwrap();
     let names: Vec<(&str, u64)> = rows
         .iter()
@@ -70,13 +80,36 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
     for r in rows {
         let name = r["name"].as_str().unwrap();
         assert_eq!(r["frames"], 2, "{name}: two quick frames");
-        for f in ["fps", "mpix_s", "latency_ms_p50", "latency_ms_p99"] {
+        assert_eq!(r["repeats"], 3, "{name}: --quick's three timed passes");
+        for f in ["fps", "mpix_s", "latency_ms_p50", "compute_ms_p50"] {
             assert!(r[f].as_f64().unwrap() > 0.0, "{name}.{f}");
         }
-        assert!(r["latency_ms_p50"].as_f64() <= r["latency_ms_p99"].as_f64());
+        let fps = |f: &str| r[f].as_f64().unwrap();
+        assert!(
+            fps("fps_min") <= fps("fps") && fps("fps") <= fps("fps_max"),
+            "{r}"
+        );
+        // Six samples: no p99 (it would be the maximum).
+        if name != "opencv" {
+            assert_eq!(r["latency_samples"], 6, "{name}");
+            assert!(r["queue_ms_p50"].as_f64().unwrap() >= 0.0, "{name}");
+        }
+        assert!(
+            r["latency_ms_p99"].is_null() && r["compute_ms_p99"].is_null(),
+            "{name}"
+        );
+        assert_eq!(
+            r["repeatability_frames"],
+            if name == "opencv" { 0 } else { 2 }
+        );
         for f in ["precision", "recall"] {
             let x = r[f].as_f64().unwrap();
             assert!((0.0..=1.0).contains(&x), "{name}.{f} = {x}");
+        }
+        if name == "opencv" {
+            // Real OpenCV against its Rust recipe: the same corners (but for a few
+            // cornerSubPix end points, sim-backend/tests/opencv_style.rs).
+            continue;
         }
         let rep = r["repeatability"].as_object().unwrap();
         for k in [
@@ -124,13 +157,28 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
             _ => assert!(r["cycles_per_frame"].is_null(), "{name}: no cycles"),
         }
     }
+    // Real OpenCV as a row when python3 has it (else a note), and every row's agreement.
+    if names.iter().any(|n| n.0 == "opencv") {
+        let style = rows.iter().find(|r| r["name"] == "opencv-style").unwrap();
+        let a = &style["opencv_agreement"];
+        let (common, missed, extra) = (
+            a["common"].as_u64().unwrap(),
+            a["missed"].as_u64().unwrap(),
+            a["extra"].as_u64().unwrap(),
+        );
+        assert!(common > 20 && missed + extra <= common / 100, "{a}");
+    } else {
+        assert!(v["notes"][0].as_str().unwrap().contains("opencv"), "{v}");
+    }
     // The projections are apart from the measured rows, labelled, and their arithmetic holds.
     let proj = v["projections"].as_array().unwrap();
     assert!(!proj.is_empty());
     for p in proj {
         assert_eq!(p["projected"], true);
         assert!(p["name"].as_str().unwrap().starts_with("PROJECTION"));
-        let fps = 5.0 * 166e6 / p["cycles_per_frame"].as_f64().unwrap();
+        // The manifests' PL clock (bitstreams/manifest*.toml: 166,666,666 Hz).
+        assert_eq!(p["clock_hz"], 166_666_666.0);
+        let fps = 5.0 * 166_666_666.0 / p["cycles_per_frame"].as_f64().unwrap();
         assert!((p["fps"].as_f64().unwrap() - fps).abs() < 1e-6 * fps);
     }
     for f in [
@@ -144,6 +192,7 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
     ] {
         assert!(report.join(f).is_file(), "report/{f}");
     }
+    assert!(report.join("images.csv").is_file());
     let md = std::fs::read_to_string(report.join("README.md")).unwrap();
     assert!(md.contains("PROJECTION (not measured)") && md.contains("harrier bench --quick"));
 }
@@ -155,12 +204,113 @@ fn bad_input_is_one_line_and_exit_1() {
         &["bench", "--quick", "--backends", ""],
         &["bench", "--input", "/nonexistent/x.png"],
         &["bench", "--quick", "--threads", "0"],
+        &["bench", "--quick", "--threads", "257"],
         &["bench", "--quick", "--opencv-quality", "2"],
     ] {
         let out = harrier(args);
         assert_eq!(out.status.code(), Some(1), "{args:?}");
         let err = String::from_utf8(out.stderr).unwrap();
         assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+    }
+}
+
+/// A flat frame has no corners: its quality figures are null, not a perfect score.
+#[test]
+fn nothing_counted_is_null() {
+    let dir = tempfile::tempdir().unwrap();
+    let flat = dir.path().join("flat.png");
+    image::GrayImage::from_pixel(256, 192, image::Luma([128]))
+        .save(&flat)
+        .unwrap();
+    let out = harrier(&[
+        "bench",
+        "--quick",
+        "--no-opencv",
+        "--backends",
+        "sim,opencv-style",
+        "--json",
+        "-",
+        "--input",
+        flat.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    for r in v["backends"].as_array().unwrap() {
+        for f in [
+            "precision",
+            "recall",
+            "precision_same_pixel",
+            "recall_same_pixel",
+            "subpixel_rms",
+        ] {
+            assert!(r[f].is_null(), "{}.{f}: {}", r["name"], r[f]);
+        }
+        assert_eq!(r["corners"], 0);
+        assert!(r["repeatability"]["mean"].is_null(), "{r}");
+        assert!(r["repeatability"]["rotate_10"].is_null(), "{r}");
+    }
+}
+
+/// `--input a.png b.png` (a shell glob) takes both, and `--input` stays repeatable.
+#[test]
+fn input_takes_several_values_and_repeats() {
+    let (a, b, c) = (
+        image("skimage_camera.png"),
+        image("sporco_sail.png"),
+        image("skimage_coins.png"),
+    );
+    for args in [
+        &["--input", &a, &b][..],
+        &["--input", &a, &b, "--input", &c],
+        &["--input", &a, "--input", &b],
+    ] {
+        let mut cmd = vec!["bench", "--quick", "--backends", "cpu", "--json", "-"];
+        cmd.extend_from_slice(args);
+        let out = harrier(&cmd);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        // --quick keeps the first two frames: the second comes from the second path.
+        assert_eq!(v["backends"][0]["frames"], 2, "{args:?}");
+    }
+}
+
+/// `harrier --help` says what bench is: the harness first, the runtime's cost as a mode.
+#[test]
+fn help_describes_both_bench_modes() {
+    let out = harrier(&["--help"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("bench"))
+        .unwrap();
+    assert!(
+        line.contains("Benchmark backends") && line.contains("OpenCV"),
+        "{line}"
+    );
+}
+
+/// The harness and the runtime-cost mode refuse each other's flags (a usage error).
+#[test]
+fn the_two_modes_refuse_each_others_flags() {
+    let img = image("skimage_camera.png");
+    for args in [
+        &["bench", "--backend", "sim", "--input", &img][..],
+        &["bench", "--runtime-cost", "--quick"],
+        &["bench", "--cores", "2", "--json", "x.json"],
+        &["bench", "--frames", "10", "--backends", "sim"],
+    ] {
+        let out = harrier(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("cannot be used with"), "{args:?}: {err}");
     }
 }
 

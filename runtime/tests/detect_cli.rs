@@ -127,6 +127,92 @@ fn json_matches_the_model_and_csv_matches_json() {
     }
 }
 
+/// Whether python3 has OpenCV (scripts/setup.sh installs opencv-python-headless; CI has it).
+fn have_cv2() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import cv2"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI has opencv-python-headless"
+        );
+        eprintln!("skipped: python3 with opencv-python-headless (scripts/setup.sh) is missing");
+    }
+    ok
+}
+
+/// Colour photos: the shared photos are grey, so colour ones are made from them (the
+/// photo in each channel, shifted and mixed, so that every weight and rounding shows) and
+/// written as PNG (one decoder, zlib, on both sides); harrier's grey of each must be OpenCV's
+/// `cvtColor(imread(..., IMREAD_COLOR), COLOR_BGR2GRAY)` byte for byte, and so its corners.
+#[test]
+fn colour_is_converted_to_grey_as_opencv_does() {
+    if !have_cv2() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut files = Vec::new();
+    for name in [
+        "sporco_sail.png",
+        "skimage_chelsea.png",
+        "sporco_kodim23.png",
+    ] {
+        let g = image::open(shared_image(name)).unwrap().to_luma8();
+        let (w, h) = g.dimensions();
+        let at = |x: u32, y: u32| g.get_pixel(x.min(w - 1), y.min(h - 1)).0[0];
+        let rgb = image::RgbImage::from_fn(w, h, |x, y| {
+            let v = at(x, y);
+            image::Rgb([v, at(x + 7, y + 3), v.wrapping_mul(37) ^ at(x, y + 11)])
+        });
+        let p = dir.path().join(format!("{name}.colour.png"));
+        rgb.save(&p).unwrap();
+        files.push(p);
+    }
+    let script = r#"
+import sys, cv2
+for src in sys.argv[1:]:
+    grey = cv2.cvtColor(cv2.imread(src, cv2.IMREAD_COLOR), cv2.COLOR_BGR2GRAY)
+    assert cv2.imwrite(src + ".cv.pgm", grey)
+"#;
+    let st = Command::new("python3")
+        .args(["-c", script])
+        .args(&files)
+        .status()
+        .unwrap();
+    assert!(st.success(), "OpenCV's conversion ran");
+    for f in &files {
+        let ours = harrier_runtime::frame::Frame::load(f).unwrap();
+        let cv = image::open(format!("{}.cv.pgm", f.display()))
+            .unwrap()
+            .to_luma8();
+        assert_eq!((ours.width, ours.height), cv.dimensions());
+        let differ = ours
+            .pixels
+            .iter()
+            .zip(cv.as_raw())
+            .filter(|(a, b)| a != b)
+            .count();
+        assert_eq!(
+            differ,
+            0,
+            "{}: {differ} pixels differ from OpenCV's grey",
+            f.display()
+        );
+        let cv_pgm = format!("{}.cv.pgm", f.display());
+        let a = harrier(&["detect", f.to_str().unwrap()]);
+        let b = harrier(&["detect", &cv_pgm]);
+        assert!(a.status.success() && b.status.success());
+        assert_eq!(
+            a.stdout,
+            b.stdout,
+            "{}: the corners of OpenCV's grey",
+            f.display()
+        );
+    }
+}
+
 #[test]
 fn overlay_is_a_png_of_the_frame_size() {
     let dir = tempfile::tempdir().unwrap();
@@ -177,9 +263,80 @@ fn bad_input_gets_one_line_and_a_nonzero_exit() {
     }
     let e = one_error_line(&harrier(&["detect", ok, "--k", "0.3"]));
     assert!(e.contains("invalid k"), "{e}");
-    let out = harrier(&["detect", ok, "--backend", "gpu"]);
-    one_error_line(&out);
-    assert_eq!(out.status.code(), Some(2));
+}
+
+/// A command line that does not parse gets clap's whole message (what is missing, "did you
+/// mean", the valid values, the usage line) and exit 2.
+#[test]
+fn usage_errors_print_the_whole_message() {
+    let usage = |args: &[&str]| {
+        let out = harrier(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(out.stdout.is_empty());
+        String::from_utf8(out.stderr).unwrap()
+    };
+    let e = usage(&["detect"]);
+    assert!(
+        e.contains("<IMAGE>") && e.contains("Usage: harrier detect"),
+        "{e}"
+    );
+    let ok = shared_image("skimage_coins.png");
+    let ok = ok.to_str().unwrap();
+    let e = usage(&["detect", ok, "--treshold", "5"]);
+    assert!(
+        e.contains("tip: a similar argument exists: '--threshold'"),
+        "{e}"
+    );
+    let e = usage(&["detect", ok, "--backend", "gpu"]);
+    assert!(e.contains("[possible values: ") && e.contains("sim"), "{e}");
+}
+
+/// `--overlay x.jpg` is a JPEG; an extension that names no format this writes is refused
+/// before anything runs.
+#[test]
+fn overlay_format_follows_the_extension() {
+    let dir = tempfile::tempdir().unwrap();
+    let img = shared_image("skimage_checkerboard.png");
+    for name in ["o.jpg", "o.JPEG"] {
+        let p = dir.path().join(name);
+        let out = harrier(&[
+            "detect",
+            img.to_str().unwrap(),
+            "--overlay",
+            p.to_str().unwrap(),
+        ]);
+        assert!(out.status.success());
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(&bytes[..3], &[0xFF, 0xD8, 0xFF], "{name}: a JPEG");
+        assert_eq!(image::load_from_memory(&bytes).unwrap().width(), 200);
+    }
+    let p = dir.path().join("o.gif");
+    let e = one_error_line(&harrier(&[
+        "detect",
+        img.to_str().unwrap(),
+        "--overlay",
+        p.to_str().unwrap(),
+    ]));
+    assert!(e.contains(".png, .jpg or .jpeg"), "{e}");
+    assert!(!p.exists());
+}
+
+/// `harrier detect ... | head`: the reader closes the pipe; harrier stops quietly.
+#[test]
+fn a_closed_stdout_is_not_an_error() {
+    let img = shared_image("wide_sail_1241x376.png");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_harrier"))
+        .args(["detect", img.to_str().unwrap(), "--format", "csv"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Closed before harrier has loaded the photo, so its first write meets EPIPE.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.is_empty(), "{err}");
+    assert!(out.status.success());
 }
 
 /// `--backend rtl` (built with `--features rtl`) prints the sim's JSON but for the backend

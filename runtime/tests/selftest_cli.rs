@@ -42,6 +42,36 @@ fn selftest_off_a_zynq_fails_cleanly() {
     assert!(err.contains("FPGA manager"), "{err}");
 }
 
+/// Without a board (no manifest, or no FPGA manager): one line that says the cause once and
+/// names `--device-model`.
+#[test]
+fn selftest_without_a_board_points_to_the_device_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("manifest.toml");
+    let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/../bitstreams/manifest.toml");
+    for args in [
+        vec!["selftest".to_string()],
+        vec![
+            "selftest".into(),
+            "--manifest".into(),
+            manifest.into(),
+            "--sysfs".into(),
+            dir.path().display().to_string(),
+        ],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_harrier"))
+            .args(&args)
+            .env("HARRIER_MANIFEST", &missing)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains("--device-model"), "{args:?}: {err}");
+        assert!(err.matches("No such file").count() <= 1, "{err}");
+    }
+}
+
 #[test]
 fn probe_reads_the_pl_from_the_roots_it_is_given() {
     let dir = tempfile::tempdir().unwrap();

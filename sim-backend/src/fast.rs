@@ -104,6 +104,62 @@ pub fn corners_at(
     k: u32,
     cap: usize,
 ) -> (Vec<CornerRecord>, usize) {
+    corners_in(
+        &mut Scratch::default(),
+        level,
+        pixels,
+        w,
+        h,
+        threshold,
+        k,
+        cap,
+    )
+}
+
+/// The row buffers of the fast path (~170 bytes a column), kept by a caller that runs many
+/// frames so that a frame allocates nothing but its corner list ([`corners_in`]).
+#[derive(Debug, Default)]
+pub struct Scratch {
+    vs: Vec<i16>,
+    vd: Vec<i16>,
+    prod: Vec<i32>,
+    v: Vec<i32>,
+    score: Vec<i32>,
+    win: Vec<u8>,
+}
+
+impl Scratch {
+    /// Sizes every buffer for width `w`, all zeros (entries outside a stage's region must
+    /// stay zero, SPEC.md §2): allocates only when `w` is wider than any frame before.
+    fn reset(&mut self, w: usize) {
+        fn zeros<T: Copy + Default>(b: &mut Vec<T>, n: usize) {
+            b.clear();
+            b.resize(n, T::default());
+        }
+        zeros(&mut self.vs, w);
+        zeros(&mut self.vd, w);
+        zeros(&mut self.prod, PLANES * 5 * w);
+        zeros(&mut self.v, PLANES * w);
+        zeros(&mut self.score, 5 * w);
+        zeros(&mut self.win, w);
+    }
+}
+
+/// [`corners_at`] with the buffers of `scratch` (the same result, bit for bit).
+///
+/// # Panics
+/// As [`corners_at`].
+#[allow(clippy::too_many_arguments)]
+pub fn corners_in(
+    scratch: &mut Scratch,
+    level: Level,
+    pixels: &[u8],
+    w: usize,
+    h: usize,
+    threshold: u32,
+    k: u32,
+    cap: usize,
+) -> (Vec<CornerRecord>, usize) {
     assert!(
         level.is_available(),
         "{level:?} is not available on this CPU"
@@ -115,7 +171,9 @@ pub fn corners_at(
         cap,
         corners: Vec::new(),
         detected: 0,
+        scratch: std::mem::take(scratch),
     };
+    out.scratch.reset(w);
     match level {
         Level::Portable => pipeline(pixels, w, h, k, &mut out),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
@@ -128,6 +186,7 @@ pub fn corners_at(
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
         _ => unreachable!("only the portable level is available"),
     }
+    *scratch = out.scratch;
     (out.corners, out.detected)
 }
 
@@ -148,6 +207,8 @@ struct Out {
     cap: usize,
     corners: Vec<CornerRecord>,
     detected: usize,
+    /// The row buffers, taken by [`pipeline`] for the frame.
+    scratch: Scratch,
 }
 
 /// Ring slot of a row (five rows live at a time).
@@ -166,22 +227,25 @@ fn rsym32(v: i32, s: u32) -> i32 {
 /// score row `t − 2` and the NMS row `t − 4` are made; each reads only rows already made.
 #[inline(always)]
 fn pipeline(p: &[u8], w: usize, h: usize, k: u32, out: &mut Out) {
-    let mut vs = vec![0i16; w];
-    let mut vd = vec![0i16; w];
     // Rings of five rows; entries outside a stage's region stay zero (SPEC.md §2).
-    let mut prod = vec![0i32; PLANES * 5 * w];
-    let mut v = vec![0i32; PLANES * w];
-    let mut score = vec![0i32; 5 * w];
-    let mut win = vec![0u8; w];
+    let mut scratch = std::mem::take(&mut out.scratch);
+    let Scratch {
+        vs,
+        vd,
+        prod,
+        v,
+        score,
+        win,
+    } = &mut scratch;
     for t in 3..=h - 3 {
         if t < h - 3 {
-            sobel_columns(p, w, t, &mut vs, &mut vd);
+            sobel_columns(p, w, t, vs, vd);
             let mut planes = prod
                 .chunks_exact_mut(5 * w)
                 .map(|r| &mut r[slot(t) * w..][..w]);
             let planes: [&mut [i32]; PLANES] =
                 std::array::from_fn(|_| planes.next().expect("plane"));
-            products(&vs, &vd, planes);
+            products(vs, vd, planes);
         }
         let ys = t - 2;
         if (5..h - 5).contains(&ys) {
@@ -189,16 +253,17 @@ fn pipeline(p: &[u8], w: usize, h: usize, k: u32, out: &mut Out) {
                 smooth_columns(ring, w, ys, v);
             }
             let o = slot(ys) * w;
-            score_row(&v, w, k, &mut score[o..o + w]);
+            score_row(v, w, k, &mut score[o..o + w]);
         } else if ys == h - 5 {
             // The first row below the scored region: zeros for the last NMS rows.
             let o = slot(ys) * w;
             score[o..o + w].fill(0);
         }
         if t >= 10 && t - 4 < h - 6 {
-            nms_row(&score, w, t - 4, &mut win, out);
+            nms_row(score, w, t - 4, win, out);
         }
     }
+    out.scratch = scratch;
 }
 
 /// The products are smoothed in two i32 halves instead of one i64: `P = hi·2^15 + lo`

@@ -91,6 +91,29 @@ pub fn run_stream_at(
     })
 }
 
+/// [`run_stream`] with the fast path's row buffers kept in `scratch` between calls: for a
+/// caller that runs many frames (the Python `harrier.Model`); the same output, bit for bit.
+pub fn run_stream_in(
+    scratch: &mut crate::fast::Scratch,
+    stream: &[u8],
+    cfg: &Config,
+    frame: u32,
+) -> FrameOutput {
+    run_with(stream, cfg, frame, |p, cfg| {
+        let (w, h) = (cfg.width as usize, cfg.height as usize);
+        crate::fast::corners_in(
+            scratch,
+            crate::fast::Level::best(),
+            p,
+            w,
+            h,
+            cfg.threshold,
+            cfg.k,
+            cfg.max_corners as usize,
+        )
+    })
+}
+
 /// [`run_stream`] computed from [`stages`] and [`corners_of`]: the oracle of the fast path.
 pub fn run_stream_oracle(stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
     run_with(stream, cfg, frame, |p, cfg| {

@@ -124,6 +124,43 @@ fn fast_path_is_the_oracle_at_many_sizes() {
 }
 
 #[test]
+fn one_scratch_through_frames_of_changing_sizes_is_the_oracle() {
+    // A wide frame leaves its rows in the buffers; narrower, shorter and taller frames after
+    // it (and the adversarial frames) must not see them.
+    let sizes = [
+        (1241, 40),
+        (64, 64),
+        (17, 300),
+        (2048, 16),
+        (16, 16),
+        (300, 17),
+    ];
+    let blocks = |w: usize, h: usize| {
+        frame(w, h, |x, y| {
+            ((x / 3 * 7919 + y / 3 * 104_729) % 251 + x) as u8
+        })
+    };
+    let mut frames: Vec<_> = sizes
+        .iter()
+        .map(|&(w, h)| (format!("{w}x{h}"), w, h, blocks(w, h)))
+        .collect();
+    frames.extend(worst_case_frames());
+    let mut scratch = harrier_sim::fast::Scratch::default();
+    let mut corners = 0;
+    for (name, w, h, p) in &frames {
+        let cfg = Config::new(*w as u32, *h as u32).with_threshold(0);
+        let want = model::run_stream_oracle(p, &cfg, 3);
+        assert_eq!(
+            model::run_stream_in(&mut scratch, p, &cfg, 3),
+            want,
+            "{name}"
+        );
+        corners += want.detected;
+    }
+    assert!(corners > 0);
+}
+
+#[test]
 fn short_long_and_bad_streams_match_the_oracle() {
     let (w, h) = (40u32, 30u32);
     let p = frame(w as usize, h as usize, |x, y| {

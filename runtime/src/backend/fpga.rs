@@ -133,8 +133,9 @@ impl FpgaCore {
                 core: self.id,
                 message: e.to_string(),
             },
-            e => CoreError::Device {
+            e => CoreError::Driver {
                 core: self.id,
+                kind: e.kind(),
                 message: e.to_string(),
             },
         }

@@ -87,6 +87,55 @@ pub enum CoreError {
         /// What failed.
         message: String,
     },
+    /// The driver reported an error (the `fpga` backend): its typed kind travels with it,
+    /// so that two cores that fail alike are seen to, whatever their messages say.
+    #[error("core {core}: {message}")]
+    Driver {
+        /// Core index.
+        core: usize,
+        /// The driver error's kind, without the core's name or figures.
+        kind: harrier_driver::ErrorKind,
+        /// The driver's message.
+        message: String,
+    },
+}
+
+/// How a core failed, without which core it was: two cores that fail a frame alike give
+/// equal kinds (the scheduler's test of a frame at fault).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum FailureKind {
+    /// The core did not finish in the time it was given.
+    Timeout {
+        /// The time it was given.
+        ms: u64,
+    },
+    /// The driver's typed error kind.
+    Driver(harrier_driver::ErrorKind),
+    /// A backend's own message (no typed kind), with `core N` for the core's id.
+    Message(String),
+}
+
+impl CoreError {
+    /// How the core failed, without its id.
+    pub fn kind(&self) -> FailureKind {
+        match self {
+            CoreError::Timeout { ms, .. } => FailureKind::Timeout { ms: *ms },
+            CoreError::Driver { kind, .. } => FailureKind::Driver(*kind),
+            CoreError::BadFrame { core, message } | CoreError::Device { core, message } => {
+                FailureKind::Message(message.replace(&format!("core {core}"), "core N"))
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for FailureKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FailureKind::Timeout { ms } => write!(f, "timed out after {ms} ms"),
+            FailureKind::Driver(kind) => write!(f, "driver error {kind:?}"),
+            FailureKind::Message(m) => f.write_str(m),
+        }
+    }
 }
 
 /// Why a backend could not be opened.
@@ -125,6 +174,14 @@ pub enum BackendError {
         backend: &'static str,
         /// What failed.
         message: String,
+    },
+    /// The OS refused a thread (a limit on threads or on memory).
+    #[error("cannot start thread {thread}")]
+    Thread {
+        /// The thread's name.
+        thread: String,
+        /// The OS error.
+        source: std::io::Error,
     },
 }
 

@@ -1,8 +1,10 @@
 //! The benchmark harness (`harrier bench --input ... --backends ...`): each backend's
-//! throughput and latency through the scheduler, its corners against the float reference,
-//! its repeatability under known warps and its sub-pixel shift error on a synthetic scene;
-//! the hardware backends' cycle counts and, labelled as such, what five cores at the PL
-//! clock would give.
+//! throughput (a warm-up, then repeats: median and spread) and its compute and queueing
+//! latency through the scheduler, its corners on every frame against the float reference
+//! and against real OpenCV (when python3 has it), its repeatability under known warps and
+//! its sub-pixel shift error on a synthetic scene; the hardware backends' cycle counts and,
+//! labelled as such, what five cores at the PL clock would give. Every figure says how many
+//! samples it comes from; where nothing was counted it is null, never a perfect score.
 
 use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
@@ -13,6 +15,7 @@ use serde::Serialize;
 
 use harrier_sim::{reference, Config};
 
+use super::cv2;
 use super::opencv::{self, OpencvStyle};
 use super::warp::{self, Warp};
 use crate::backend::{self, Backend, BackendKind, OpenOptions};
@@ -22,14 +25,16 @@ use crate::queue::Policy;
 use crate::result::Outcome;
 use crate::scheduler::{Job, Scheduler, SchedulerConfig, Settings};
 
-/// The PL clock of the five-core design (bitstreams/), Hz.
-pub const PL_CLOCK_HZ: f64 = 166e6;
+/// The PL clock of the five-core design (bitstreams/manifest*.toml's `pl_clock_hz`), Hz.
+pub const PL_CLOCK_HZ: f64 = harrier_driver::manifest::MODEL_PL_CLOCK_HZ as f64;
 /// Harris cores in the PL.
 pub const PL_CORES: usize = 5;
 /// Repeatability: a corner is repeated when one lies within this distance of its image.
 pub const REPEAT_RADIUS: f64 = 1.5;
 /// Precision and recall: matched within this distance.
 pub const MATCH_RADIUS: f64 = 1.0;
+/// A 99th percentile needs at least this many samples (below, it would be the maximum).
+pub const MIN_P99_SAMPLES: usize = 100;
 
 /// A backend of the bench: one of the runtime's, or the OpenCV-style baseline.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -90,6 +95,12 @@ pub struct Options {
     pub quality: f64,
     /// fpga: the device model.
     pub device_model: bool,
+    /// Untimed passes over the frames before the timed ones.
+    pub warmup: usize,
+    /// Timed passes (frames/s is their median).
+    pub repeats: usize,
+    /// Also run real OpenCV through python3 (skipped with a note when it is missing).
+    pub opencv: bool,
 }
 
 /// The machine the figures come from.
@@ -105,6 +116,12 @@ pub struct Machine {
     pub kernel: String,
     /// The harrier version.
     pub harrier: String,
+    /// The git commit harrier was built from (`unknown` outside a checkout).
+    pub commit: String,
+    /// The fast path's instruction set on this CPU (`portable`, `avx2`, `avx512`).
+    pub simd: String,
+    /// /proc/loadavg's 1, 5 and 15 minute load averages when the bench started.
+    pub load_average: Option<[f64; 3]>,
 }
 
 impl Machine {
@@ -125,50 +142,144 @@ impl Machine {
                 .map(|s| s.trim().to_string())
                 .unwrap_or_default(),
             harrier: env!("CARGO_PKG_VERSION").into(),
+            commit: env!("HARRIER_COMMIT").into(),
+            simd: format!("{:?}", harrier_sim::fast::Level::best()).to_lowercase(),
+            load_average: load_average(),
         }
     }
 }
 
-/// One measured row: a backend at a thread count.
+fn load_average() -> Option<[f64; 3]> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let mut v = text.split_whitespace().map(|t| t.parse::<f64>().ok());
+    Some([v.next()??, v.next()??, v.next()??])
+}
+
+/// Common / missed / extra against real OpenCV's corners (Vitis Vision's form), matched
+/// within [`MATCH_RADIUS`], summed over the frames.
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq, Eq)]
+pub struct Agreement {
+    /// Corners both have.
+    pub common: usize,
+    /// OpenCV's corners this backend does not have.
+    pub missed: usize,
+    /// This backend's corners OpenCV does not have.
+    pub extra: usize,
+}
+
+impl Agreement {
+    fn of(got: &[(f64, f64)], cv: &[(f64, f64)]) -> Self {
+        let common = match_points(got, cv, MATCH_RADIUS).len();
+        Agreement {
+            common,
+            missed: cv.len() - common,
+            extra: got.len() - common,
+        }
+    }
+    fn add(&mut self, o: Agreement) {
+        self.common += o.common;
+        self.missed += o.missed;
+        self.extra += o.extra;
+    }
+}
+
+/// One measured row: a backend at a thread count. A figure with nothing behind it (no
+/// corners to score, too few samples for a p99) is null.
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
     /// Backend.
     pub name: String,
     /// Threads (cores) it ran on.
     pub threads: usize,
-    /// Frames timed.
+    /// Frames in the input (every one is timed and scored).
     pub frames: usize,
-    /// Frames per second, wall clock.
+    /// Frames timed in all: `frames · repeats`.
+    pub frames_timed: usize,
+    /// Untimed passes before the timed ones.
+    pub warmup: usize,
+    /// Timed passes.
+    pub repeats: usize,
+    /// Frames per second, wall clock: the median of the repeats.
     pub fps: f64,
-    /// Megapixels per second.
+    /// The slowest repeat's frames/s.
+    pub fps_min: f64,
+    /// The fastest repeat's frames/s.
+    pub fps_max: f64,
+    /// Megapixels per second (at the median frames/s).
     pub mpix_s: f64,
-    /// Submit-to-result latency, median, ms.
+    /// Submit-to-result latency (queueing and compute), median, ms.
     pub latency_ms_p50: f64,
-    /// 99th percentile, ms.
-    pub latency_ms_p99: f64,
+    /// ... its 99th percentile (null below [`MIN_P99_SAMPLES`] samples).
+    pub latency_ms_p99: Option<f64>,
+    /// Time on the core (compute, with the frame's hand-over), median, ms.
+    pub compute_ms_p50: f64,
+    /// ... its 99th percentile (null below [`MIN_P99_SAMPLES`] samples).
+    pub compute_ms_p99: Option<f64>,
+    /// Time waiting in the scheduler's queue for a core (the bench submits every frame at
+    /// once, so this grows with the frame count: it is not a camera's latency), median, ms.
+    pub queue_ms_p50: Option<f64>,
+    /// Latency samples behind the percentiles.
+    pub latency_samples: usize,
     /// Share of its corners with a float-reference corner within 1 px.
-    pub precision: f64,
+    pub precision: Option<f64>,
     /// Share of the reference's corners it has within 1 px.
-    pub recall: f64,
+    pub recall: Option<f64>,
     /// Precision at the same integer pixel.
-    pub precision_same_pixel: f64,
+    pub precision_same_pixel: Option<f64>,
     /// Recall at the same integer pixel.
-    pub recall_same_pixel: f64,
+    pub recall_same_pixel: Option<f64>,
     /// RMS distance of matched (within 1 px) corners to the reference's, px.
-    pub subpixel_rms: f64,
-    /// Repeatability per warp (`rotate_10`, ...) and `mean`.
-    pub repeatability: BTreeMap<String, f64>,
+    pub subpixel_rms: Option<f64>,
+    /// Corners found and reference corners, over every frame.
+    pub corners: usize,
+    /// The float reference's corners over every frame.
+    pub reference_corners: usize,
+    /// Against real OpenCV's corners (null when it did not run).
+    pub opencv_agreement: Option<Agreement>,
+    /// Repeatability per warp (`rotate_10`, ...) and `mean` (of the warps that had corners).
+    pub repeatability: BTreeMap<String, Option<f64>>,
+    /// Frames behind each repeatability figure (every input frame, warped).
+    pub repeatability_frames: usize,
+    /// Frames behind the precision/recall-against-threshold curve of the report.
+    pub pr_curve_frames: usize,
     /// Synthetic scene at known sub-pixel shifts: mean displacement error, px.
-    pub shift_error_px: f64,
+    pub shift_error_px: Option<f64>,
     /// ... its 95th percentile, px.
-    pub shift_error_p95_px: f64,
+    pub shift_error_p95_px: Option<f64>,
     /// Matched corners behind the shift error.
     pub shift_matches: usize,
+    /// What the shift error is measured on (not the input frames).
+    pub shift_scene: String,
     /// Mean cycles per frame, where the backend counts them (sim: the model's count; rtl:
     /// the Verilated core's; fpga: the CYCLES register).
     pub cycles_per_frame: Option<f64>,
     /// One core's frame rate at the PL clock from those cycles (derived, not timed).
     pub pl_fps_one_core_derived: Option<f64>,
+}
+
+/// One frame of one backend (the CSV beside the JSON).
+#[derive(Debug, Clone, Serialize)]
+pub struct ImageRow {
+    /// The frame's source (file name, `synthetic:...`).
+    pub image: String,
+    /// Backend.
+    pub backend: String,
+    /// Frame size.
+    pub width: u32,
+    /// Frame size.
+    pub height: u32,
+    /// Corners found.
+    pub corners: usize,
+    /// The float reference's corners.
+    pub reference_corners: usize,
+    /// Of them, matched within 1 px.
+    pub matched: usize,
+    /// Precision against the reference (null without corners).
+    pub precision: Option<f64>,
+    /// Recall against the reference (null when the reference has none).
+    pub recall: Option<f64>,
+    /// Against real OpenCV's corners on this frame.
+    pub opencv: Option<Agreement>,
 }
 
 /// A projection from a cycle count: never a measurement.
@@ -195,11 +306,13 @@ pub struct Projection {
 }
 
 /// One point of a precision/recall curve: (threshold, precision, recall).
-pub type PrPoint = (u32, f64, f64);
+pub type PrPoint = (u32, Option<f64>, Option<f64>);
 
 /// Plot data the JSON does not carry.
 #[derive(Debug, Clone, Default)]
 pub struct Extra {
+    /// Per backend and thread count: each repeat's frames/s.
+    pub fps_runs: Vec<(String, usize, Vec<f64>)>,
     /// Per backend: (threshold, precision, recall).
     pub pr_curve: Vec<(String, Vec<PrPoint>)>,
     /// Per backend: every matched corner's shift error, px.
@@ -221,6 +334,10 @@ pub struct Report {
     pub backends: Vec<Row>,
     /// Projected rows (labelled; never in `backends`).
     pub projections: Vec<Projection>,
+    /// Per frame and backend (also written as CSV beside the JSON).
+    pub images: Vec<ImageRow>,
+    /// What did not run, and why (OpenCV missing, ...).
+    pub notes: Vec<String>,
     /// For the report's plots.
     #[serde(skip)]
     pub extra: Extra,
@@ -253,21 +370,52 @@ fn pct(sorted: &[f64], q: f64) -> f64 {
         .unwrap_or(0.0)
 }
 
-struct Timed {
-    fps: f64,
-    mpix_s: f64,
-    p50: f64,
-    p99: f64,
-    cycles: Option<f64>,
+/// The 99th percentile, or null when there are too few samples for one.
+fn p99(sorted: &[f64]) -> Option<f64> {
+    (sorted.len() >= MIN_P99_SAMPLES).then(|| pct(sorted, 0.99))
 }
 
-/// The frames through a scheduler of `threads` cores of `b`, as `harrier run` does.
-fn throughput(b: &dyn Backend, frames: &[Frame], threads: usize, s: Settings) -> Result<Timed> {
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    pct(&v, 0.5)
+}
+
+/// Timed passes: each repeat's frames/s and every frame's latencies, ms (sorted).
+#[derive(Debug, Default)]
+pub(super) struct Timed {
+    pub fps_runs: Vec<f64>,
+    pub mpix_per_frame: f64,
+    pub total: Vec<f64>,
+    pub compute: Vec<f64>,
+    pub queue: Option<Vec<f64>>,
+    pub cycles: Option<f64>,
+}
+
+impl Timed {
+    fn sort(&mut self) {
+        for v in [&mut self.total, &mut self.compute]
+            .into_iter()
+            .chain(self.queue.as_mut())
+        {
+            v.sort_by(f64::total_cmp);
+        }
+    }
+}
+
+/// One pass of the frames through a scheduler of `threads` cores of `b`, as `harrier run`
+/// does; the latencies are appended to `t`, the pass's frames/s returned.
+fn pass(
+    b: &dyn Backend,
+    frames: &[Frame],
+    threads: usize,
+    s: Settings,
+    t: &mut Timed,
+) -> Result<f64> {
     let mut cfg = SchedulerConfig::with_cores(threads);
     cfg.policy = Policy::Block;
     cfg.settings = s;
     let owned = frames.to_vec();
-    let pixels: usize = frames.iter().map(|f| f.pixels.len()).sum();
     let (submit, results, handle) = Scheduler::start(b, cfg)?;
     let start = Instant::now();
     let feeder = std::thread::spawn(move || {
@@ -277,9 +425,13 @@ fn throughput(b: &dyn Backend, frames: &[Frame], threads: usize, s: Settings) ->
             }
         }
     });
-    let (mut lat, mut cycles, mut err) = (Vec::new(), Vec::new(), None);
+    let (mut n, mut cycles, mut err) = (0usize, Vec::new(), None);
+    let queue = t.queue.get_or_insert_with(Vec::new);
     for r in results {
-        lat.push(r.timings.total.as_secs_f64() * 1e3);
+        n += 1;
+        t.total.push(r.timings.total.as_secs_f64() * 1e3);
+        t.compute.push(r.timings.on_core.as_secs_f64() * 1e3);
+        queue.push(r.timings.queued.as_secs_f64() * 1e3);
         match &r.outcome {
             Outcome::Corners(d) => cycles.extend(d.frame.cycles.map(|c| c as f64)),
             Outcome::Error(e) => err = Some(e.clone()),
@@ -292,15 +444,33 @@ fn throughput(b: &dyn Backend, frames: &[Frame], threads: usize, s: Settings) ->
     if let Some(e) = err {
         bail!("{}: {e}", b.name());
     }
-    lat.sort_by(f64::total_cmp);
-    Ok(Timed {
-        fps: lat.len() as f64 / elapsed,
-        mpix_s: pixels as f64 / elapsed / 1e6,
-        p50: pct(&lat, 0.5),
-        p99: pct(&lat, 0.99),
-        cycles: (cycles.len() == lat.len() && !cycles.is_empty())
-            .then(|| cycles.iter().sum::<f64>() / cycles.len() as f64),
-    })
+    t.cycles = (cycles.len() == n && n > 0).then(|| cycles.iter().sum::<f64>() / n as f64);
+    Ok(n as f64 / elapsed)
+}
+
+/// `o.warmup` untimed passes, then `o.repeats` timed ones, each on a freshly opened
+/// backend (the fpga backend hands each of its cores out once).
+fn throughput(which: Which, frames: &[Frame], threads: usize, o: &Options) -> Result<Timed> {
+    let mut t = Timed::default();
+    for _ in 0..o.warmup {
+        let b = open(which, o)?;
+        pass(
+            b.as_ref(),
+            frames,
+            threads,
+            o.settings,
+            &mut Timed::default(),
+        )?;
+    }
+    for _ in 0..o.repeats.max(1) {
+        let b = open(which, o)?;
+        let fps = pass(b.as_ref(), frames, threads, o.settings, &mut t)?;
+        t.fps_runs.push(fps);
+    }
+    t.mpix_per_frame =
+        frames.iter().map(|f| f.pixels.len()).sum::<usize>() as f64 / frames.len() as f64 / 1e6;
+    t.sort();
+    Ok(t)
 }
 
 /// Greedy nearest matching of `a` to `b` within `r`: `(i, j, distance)`.
@@ -350,6 +520,13 @@ struct Quality {
 }
 
 impl Quality {
+    fn merge(&mut self, o: &Quality) {
+        self.found += o.found;
+        self.truth += o.truth;
+        self.matched += o.matched;
+        self.same_pixel += o.same_pixel;
+        self.sq += o.sq;
+    }
     fn add(&mut self, got: &[(f64, f64)], truth: &[reference::FloatCorner]) {
         let t: Vec<(f64, f64)> = truth.iter().map(|c| (c.x, c.y)).collect();
         let m = match_points(got, &t, MATCH_RADIUS);
@@ -376,12 +553,10 @@ impl Quality {
             })
             .count();
     }
-    fn ratio(a: usize, b: usize) -> f64 {
-        if b == 0 {
-            1.0
-        } else {
-            a as f64 / b as f64
-        }
+    /// `a / b`, or null when there was nothing to count (`b == 0`): an empty detection is
+    /// not a perfect one.
+    fn ratio(a: usize, b: usize) -> Option<f64> {
+        (b > 0).then(|| a as f64 / b as f64)
     }
 }
 
@@ -411,24 +586,77 @@ fn repeat(f: &Frame, w: &Warp, d0: &Detection, d1: &Detection) -> (usize, usize)
     )
 }
 
-/// Runs the bench: `frames` for throughput and quality (the first few for the warps).
-pub fn run(frames: &[Frame], list: &[Which], o: &Options, pb: &ProgressBar) -> Result<Report> {
-    if frames.is_empty() {
-        bail!("no frames to bench");
+/// What scoring one backend's corners gave, over every frame.
+#[derive(Debug, Default)]
+struct Scored {
+    q: Quality,
+    agreement: Option<Agreement>,
+    repeatability: BTreeMap<String, Option<f64>>,
+    shift_errors: Vec<f64>,
+}
+
+fn row(name: &str, threads: usize, frames: usize, t: &Timed, sc: &Scored, o: &Options) -> Row {
+    let q = &sc.q;
+    let fps = median(&t.fps_runs);
+    let errs = &sc.shift_errors;
+    let (sw, sh, n) = shift_scene(o.quick);
+    Row {
+        name: name.into(),
+        threads,
+        frames,
+        frames_timed: frames * t.fps_runs.len(),
+        warmup: o.warmup,
+        repeats: t.fps_runs.len(),
+        fps,
+        fps_min: t.fps_runs.iter().copied().fold(f64::INFINITY, f64::min),
+        fps_max: t.fps_runs.iter().copied().fold(0.0, f64::max),
+        mpix_s: fps * t.mpix_per_frame,
+        latency_ms_p50: pct(&t.total, 0.5),
+        latency_ms_p99: p99(&t.total),
+        compute_ms_p50: pct(&t.compute, 0.5),
+        compute_ms_p99: p99(&t.compute),
+        queue_ms_p50: t.queue.as_ref().map(|v| pct(v, 0.5)),
+        latency_samples: t.total.len(),
+        precision: Quality::ratio(q.matched, q.found),
+        recall: Quality::ratio(q.matched, q.truth),
+        precision_same_pixel: Quality::ratio(q.same_pixel, q.found),
+        recall_same_pixel: Quality::ratio(q.same_pixel, q.truth),
+        subpixel_rms: (q.matched > 0).then(|| (q.sq / q.matched as f64).sqrt()),
+        corners: q.found,
+        reference_corners: q.truth,
+        opencv_agreement: sc.agreement,
+        repeatability: sc.repeatability.clone(),
+        repeatability_frames: if sc.repeatability.is_empty() {
+            0
+        } else {
+            frames
+        },
+        pr_curve_frames: if sc.repeatability.is_empty() {
+            0
+        } else {
+            frames
+        },
+        shift_error_px: (!errs.is_empty()).then(|| errs.iter().sum::<f64>() / errs.len() as f64),
+        shift_error_p95_px: (!errs.is_empty()).then(|| pct(errs, 0.95)),
+        shift_matches: errs.len(),
+        shift_scene: if errs.is_empty() && sc.repeatability.is_empty() {
+            "not measured".into()
+        } else {
+            format!("synthetic {sw}x{sh}, {n} shifts")
+        },
+        cycles_per_frame: t.cycles,
+        pl_fps_one_core_derived: t.cycles.map(|c| PL_CLOCK_HZ / c),
     }
-    let s = o.settings;
-    let k = s.k as f64 / 65536.0;
-    let warps = Warp::set(o.quick);
-    let rep_frames = &frames[..frames.len().min(if o.quick { 2 } else { 6 })];
-    let thresholds: Vec<u32> = if o.quick {
-        vec![s.threshold / 2, s.threshold, s.threshold * 2]
-    } else {
-        [0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0, 8.0]
-            .iter()
-            .map(|m| (s.threshold as f64 * m) as u32)
-            .collect()
-    };
-    let shifts: &[(f64, f64)] = if o.quick {
+}
+
+/// The shift-error scene's size and the shifts.
+fn shift_scene(quick: bool) -> (u32, u32, usize) {
+    let (w, h) = if quick { (160, 128) } else { (320, 240) };
+    (w, h, shifts(quick).len())
+}
+
+fn shifts(quick: bool) -> &'static [(f64, f64)] {
+    if quick {
         &[(0.25, 0.5), (0.5, 0.0), (0.75, 0.25)]
     } else {
         &[
@@ -441,9 +669,33 @@ pub fn run(frames: &[Frame], list: &[Which], o: &Options, pb: &ProgressBar) -> R
             (0.33, 0.67),
             (0.0, 0.8),
         ]
+    }
+}
+
+/// Runs the bench on `frames` (named by `names`): every frame is timed, scored, warped and
+/// thresholded.
+pub fn run(
+    frames: &[Frame],
+    names: &[String],
+    list: &[Which],
+    o: &Options,
+    pb: &ProgressBar,
+) -> Result<Report> {
+    if frames.is_empty() || frames.len() != names.len() {
+        bail!("no frames to bench");
+    }
+    let s = o.settings;
+    let k = s.k as f64 / 65536.0;
+    let warps = Warp::set(o.quick);
+    let thresholds: Vec<u32> = if o.quick {
+        vec![s.threshold / 2, s.threshold, s.threshold * 2]
+    } else {
+        [0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0, 8.0]
+            .iter()
+            .map(|m| (s.threshold as f64 * m) as u32)
+            .collect()
     };
-    let (sw, sh) = if o.quick { (160, 128) } else { (320, 240) };
-    let pr_frames = &frames[..frames.len().min(if o.quick { 2 } else { 4 })];
+    let (sw, sh, _) = shift_scene(o.quick);
     let truth: Vec<Vec<reference::FloatCorner>> = frames
         .iter()
         .map(|f| {
@@ -469,24 +721,76 @@ pub fn run(frames: &[Frame], list: &[Which], o: &Options, pb: &ProgressBar) -> R
             ("quick".into(), o.quick.into()),
             ("match_radius_px".into(), MATCH_RADIUS.into()),
             ("repeat_radius_px".into(), REPEAT_RADIUS.into()),
+            ("warmup".into(), o.warmup.into()),
+            ("repeats".into(), o.repeats.into()),
         ]),
         backends: Vec::new(),
         projections: Vec::new(),
+        images: Vec::new(),
+        notes: Vec::new(),
         extra: Extra {
             warps: warps.clone(),
             ..Default::default()
         },
     };
+    let cv = if o.opencv {
+        pb.set_message("OpenCV (python3)");
+        match cv2::run(frames, k, o.quality, &counts, o.warmup, o.repeats) {
+            Ok(cv) => Some(cv),
+            Err(e) => {
+                report.notes.push(format!("no opencv row: {e:#}"));
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let cv_points: Option<Vec<Vec<(f64, f64)>>> = cv.as_ref().map(|c| {
+        c.corners
+            .iter()
+            .map(|f| f.iter().map(|p| (p.0, p.1)).collect())
+            .collect()
+    });
+    let score = |name: &str, dets: &[Detection], report: &mut Report| -> Scored {
+        let mut sc = Scored {
+            agreement: cv_points.as_ref().map(|_| Agreement::default()),
+            ..Default::default()
+        };
+        for (i, (d, t)) in dets.iter().zip(&truth).enumerate() {
+            let mut q = Quality::default();
+            let got = points(d);
+            q.add(&got, t);
+            let ag = cv_points.as_ref().map(|cv| Agreement::of(&got, &cv[i]));
+            if let (Some(all), Some(ag)) = (sc.agreement.as_mut(), ag) {
+                all.add(ag);
+            }
+            sc.q.merge(&q);
+            report.images.push(ImageRow {
+                image: names[i].clone(),
+                backend: name.into(),
+                width: frames[i].width,
+                height: frames[i].height,
+                corners: q.found,
+                reference_corners: q.truth,
+                matched: q.matched,
+                precision: Quality::ratio(q.matched, q.found),
+                recall: Quality::ratio(q.matched, q.truth),
+                opencv: ag,
+            });
+        }
+        sc
+    };
     for &which in list {
         let name = which.name();
-        let b = open(which, o)?;
+        let max_cores = open(which, o)?.max_cores();
         let mut timed = Vec::new();
         for &t in &counts {
-            let t = b.max_cores().map_or(t, |m| t.min(m));
+            let t = max_cores.map_or(t, |m| t.min(m));
             pb.set_message(format!("{name}: throughput at {t} thread(s)"));
-            timed.push((t, throughput(b.as_ref(), frames, t, s)?));
+            timed.push((t, throughput(which, frames, t, o)?));
             pb.inc(1);
         }
+        let b = open(which, o)?;
         let mut core = b.open(1)?.remove(0);
         let mut det = |f: &Frame, threshold: u32| -> Result<Detection> {
             let cfg = config(f, &s, threshold);
@@ -496,13 +800,11 @@ pub fn run(frames: &[Frame], list: &[Which], o: &Options, pb: &ProgressBar) -> R
             })
         };
         pb.set_message(format!("{name}: corners against the float reference"));
-        let mut q = Quality::default();
-        let mut first = Vec::new();
-        for (f, t) in frames.iter().zip(&truth) {
-            let d = det(f, s.threshold)?;
-            q.add(&points(&d), t);
-            first.push(d);
-        }
+        let first = frames
+            .iter()
+            .map(|f| det(f, s.threshold))
+            .collect::<Result<Vec<_>>>()?;
+        let mut sc = score(name, &first, &mut report);
         report
             .extra
             .first_frame
@@ -513,7 +815,7 @@ pub fn run(frames: &[Frame], list: &[Which], o: &Options, pb: &ProgressBar) -> R
             let mut curve = Vec::new();
             for &th in &thresholds {
                 let mut qq = Quality::default();
-                for (f, t) in pr_frames.iter().zip(&truth) {
+                for (f, t) in frames.iter().zip(&truth) {
                     qq.add(&points(&det(f, th)?), t);
                 }
                 curve.push((
@@ -526,70 +828,53 @@ pub fn run(frames: &[Frame], list: &[Which], o: &Options, pb: &ProgressBar) -> R
         }
         pb.inc(1);
         pb.set_message(format!("{name}: repeatability under {} warps", warps.len()));
-        let mut rep = BTreeMap::new();
         let mut all = Vec::new();
         for (wi, w) in warps.iter().enumerate() {
             let (mut m, mut n) = (0, 0);
-            for (fi, f) in rep_frames.iter().enumerate() {
+            for (fi, f) in frames.iter().enumerate() {
                 let d1 = det(&w.apply(f, (wi * 1000 + fi) as u64), s.threshold)?;
                 let (a, b) = repeat(f, w, &first[fi], &d1);
                 m += a;
                 n += b;
             }
             let r = Quality::ratio(m, n);
-            all.push(r);
-            rep.insert(w.key(), r);
+            all.extend(r);
+            sc.repeatability.insert(w.key(), r);
         }
-        rep.insert("mean".into(), all.iter().sum::<f64>() / all.len() as f64);
+        sc.repeatability.insert(
+            "mean".into(),
+            (!all.is_empty()).then(|| all.iter().sum::<f64>() / all.len() as f64),
+        );
         pb.inc(1);
         pb.set_message(format!("{name}: sub-pixel shift error"));
         let base = warp::scene(sw, sh, (0.0, 0.0));
         let d0 = points(&det(&base, s.threshold)?);
-        let mut errs = Vec::new();
-        for &sh_ in shifts {
+        for &sh_ in shifts(o.quick) {
             let d1 = points(&det(&warp::scene(sw, sh, sh_), s.threshold)?);
             let moved: Vec<(f64, f64)> = d0.iter().map(|p| (p.0 + sh_.0, p.1 + sh_.1)).collect();
-            errs.extend(match_points(&moved, &d1, REPEAT_RADIUS).iter().map(|m| m.2));
+            sc.shift_errors
+                .extend(match_points(&moved, &d1, REPEAT_RADIUS).iter().map(|m| m.2));
         }
-        errs.sort_by(f64::total_cmp);
+        sc.shift_errors.sort_by(f64::total_cmp);
         pb.inc(1);
-        let shift_mean = if errs.is_empty() {
-            f64::NAN
-        } else {
-            errs.iter().sum::<f64>() / errs.len() as f64
-        };
         for (t, tm) in &timed {
-            report.backends.push(Row {
-                name: name.into(),
-                threads: *t,
-                frames: frames.len(),
-                fps: tm.fps,
-                mpix_s: tm.mpix_s,
-                latency_ms_p50: tm.p50,
-                latency_ms_p99: tm.p99,
-                precision: Quality::ratio(q.matched, q.found),
-                recall: Quality::ratio(q.matched, q.truth),
-                precision_same_pixel: Quality::ratio(q.same_pixel, q.found),
-                recall_same_pixel: Quality::ratio(q.same_pixel, q.truth),
-                subpixel_rms: if q.matched == 0 {
-                    0.0
-                } else {
-                    (q.sq / q.matched as f64).sqrt()
-                },
-                repeatability: rep.clone(),
-                shift_error_px: shift_mean,
-                shift_error_p95_px: pct(&errs, 0.95),
-                shift_matches: errs.len(),
-                cycles_per_frame: tm.cycles,
-                pl_fps_one_core_derived: tm.cycles.map(|c| PL_CLOCK_HZ / c),
-            });
+            report
+                .backends
+                .push(row(name, *t, frames.len(), tm, &sc, o));
+            report
+                .extra
+                .fps_runs
+                .push((name.into(), *t, tm.fps_runs.clone()));
         }
-        report.extra.shift_errors.push((name.into(), errs));
+        report
+            .extra
+            .shift_errors
+            .push((name.into(), sc.shift_errors));
         if let Some(c) = timed[0].1.cycles {
             let fps = PL_CORES as f64 * PL_CLOCK_HZ / c;
             report.projections.push(Projection {
                 name: format!(
-                    "PROJECTION: {PL_CORES} cores at {:.0} MHz (from {name} cycles)",
+                    "PROJECTION: {PL_CORES} cores at {:.2} MHz (from {name} cycles)",
                     PL_CLOCK_HZ / 1e6
                 ),
                 projected: true,
@@ -604,6 +889,31 @@ pub fn run(frames: &[Frame], list: &[Which], o: &Options, pb: &ProgressBar) -> R
                 ),
             });
         }
+    }
+    if let Some(cv) = cv {
+        let dets: Vec<Detection> = cv
+            .corners
+            .iter()
+            .zip(frames)
+            .map(|(c, f)| cv2::detection(f, c))
+            .collect();
+        let sc = score(cv2::NAME, &dets, &mut report);
+        for (t, tm) in &cv.timed {
+            report
+                .backends
+                .push(row(cv2::NAME, *t, frames.len(), tm, &sc, o));
+            report
+                .extra
+                .fps_runs
+                .push((cv2::NAME.into(), *t, tm.fps_runs.clone()));
+        }
+        report
+            .extra
+            .first_frame
+            .push((cv2::NAME.into(), dets[0].clone()));
+        report
+            .settings
+            .insert("opencv_version".into(), cv.version.into());
     }
     Ok(report)
 }

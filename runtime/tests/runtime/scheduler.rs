@@ -412,6 +412,82 @@ fn a_core_that_hangs_mid_run_on_the_device_model_is_retired_and_the_run_finishes
     model.set_latency(2, Duration::from_micros(200));
 }
 
+/// The driver's messages name the core (`core3: AXI DMA MM2S error ...`) and carry its
+/// registers' figures: only the typed error kind shows that five cores failed alike.
+#[test]
+fn a_frame_that_fails_every_fpga_core_the_same_way_is_the_frames_fault_not_each_cores() {
+    use harrier_driver::axi_dma::{Channel, DmaFault};
+    let opts = CoreOptions {
+        timeout: Duration::from_millis(250),
+        ..CoreOptions::default()
+    };
+    let (fpga, model) = FpgaBackend::model(5, opts).unwrap();
+    let (submit, results, handle) =
+        Scheduler::start(&fpga, SchedulerConfig::with_cores(5)).unwrap();
+    // Frames 0..5 run; then every core fails its next two MM2S transfers (a try and the
+    // retry after the reset), whichever core frame 5 lands on; then the faults go.
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+    let f = std::thread::spawn(move || {
+        for seq in 0..20 {
+            if seq == 5 || seq == 6 {
+                go_rx.recv().unwrap();
+            }
+            submit
+                .submit(Job::new(0, seq, square(48, 48, (seq % 4) as u32)))
+                .unwrap();
+        }
+    });
+    let mut out = Vec::new();
+    for r in results {
+        out.push(r);
+        match out.len() {
+            5 => {
+                for core in 0..5 {
+                    for _ in 0..2 {
+                        model.inject(
+                            core,
+                            harrier_driver::Fault::DmaError {
+                                channel: Channel::Mm2s,
+                                fault: DmaFault::Slave,
+                            },
+                        );
+                    }
+                }
+                go_tx.send(()).unwrap();
+            }
+            6 => {
+                (0..5).for_each(|core| model.clear_faults(core));
+                go_tx.send(()).unwrap();
+            }
+            _ => {}
+        }
+    }
+    f.join().unwrap();
+    check_accounting(&out, 1, 20);
+    for r in &out {
+        if r.seq == 5 {
+            let Outcome::Error(e) = &r.outcome else {
+                panic!("frame 5 has no error record: {r:?}");
+            };
+            assert!(e.contains("failed the same way on two cores"), "{e}");
+            assert!(e.contains("AXI DMA MM2S error"), "{e}");
+        } else {
+            assert_eq!(r.corners().len(), 4, "frame {}: {r:?}", r.seq);
+        }
+    }
+    let s = handle.join();
+    assert_eq!((s.completed, s.errors), (19, 1), "{s:?}");
+    assert_eq!(s.active_cores(), 5, "no core retired: {s:?}");
+    let failures: u64 = s.cores.iter().map(|c| c.failures).sum();
+    let cleared: u64 = s.cores.iter().map(|c| c.cleared).sum();
+    assert_eq!(
+        (failures, cleared),
+        (2, 2),
+        "two cores, each cleared: {s:?}"
+    );
+    assert!(s.cores.iter().all(|c| c.cleared == c.failures), "{s:?}");
+}
+
 #[test]
 fn the_adaptive_threshold_steers_and_is_the_same_for_any_core_count() {
     let run = |cores: usize| {

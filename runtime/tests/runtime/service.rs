@@ -176,14 +176,22 @@ async fn rust_and_python_clients_then_shutdown_mid_stream() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tcp_on_loopback() {
-    let cfg = ServiceConfig::parse(
-        "[service]\nsocket = \"\"\ntcp = \"127.0.0.1:0\"\n[pipeline]\ncores = 1\n[[camera]]\nsource = \"synthetic:squares:64x48:0\"\nfps = 200\n",
-    )
+    let dir = tempfile::tempdir().unwrap();
+    let token = dir.path().join("token");
+    std::fs::write(&token, "a-token-of-sixteen-bytes-or-more\n").unwrap();
+    let cfg = ServiceConfig::parse(&format!(
+        "[service]\nsocket = \"\"\ntcp = \"127.0.0.1:0\"\ntcp_token_file = \"{}\"\n[pipeline]\ncores = 1\n[[camera]]\nsource = \"synthetic:squares:64x48:0\"\nfps = 200\n",
+        token.display()
+    ))
     .unwrap();
     let (stop, server, l) = start(cfg).await;
-    let mut c = Client::connect_tcp(l.tcp.unwrap(), "tcp-test")
-        .await
-        .unwrap();
+    let mut c = Client::connect_tcp_token(
+        l.tcp.unwrap(),
+        "tcp-test",
+        "a-token-of-sixteen-bytes-or-more",
+    )
+    .await
+    .unwrap();
     c.subscribe(&[]).await.unwrap();
     for _ in 0..3 {
         assert!(!next_corners(&mut c).await.corners.is_empty());

@@ -1,8 +1,11 @@
 //! The soak test: `harrier serve` with hostile clients (idle, slow-loris, never-reading,
-//! flooding, garbage) beside well-behaved subscribers, for a fixed number of frames.
+//! flooding, garbage; another uid holding every slot it can; TCP clients without the
+//! token) beside well-behaved subscribers, for a fixed number of frames.
 //! Every well-behaved client gets every frame or an explicit drop (a `dropped` frame, or
-//! its own `client_dropped` count); the server's RSS stays under [`RSS_BOUND`]; SIGTERM
-//! ends it within its grace and removes the socket. Loopback only; every loop is bounded.
+//! its own `client_dropped` count); the server's RSS stays under [`RSS_BOUND`] and under
+//! the documented worst case (docs/protocol.md, Limits: incoming `max_clients` x 64 KiB,
+//! outgoing `queue_bytes`) above its RSS at the start; SIGTERM ends it within its grace and
+//! removes the socket. Loopback only; every loop is bounded.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -26,6 +29,13 @@ const GOOD: usize = 3;
 const RSS_BOUND: u64 = 48 << 20;
 /// `service.shutdown_grace_s`.
 const GRACE_S: u64 = 2;
+/// `service.max_clients`.
+const MAX_CLIENTS: u64 = 96;
+/// `service.queue_bytes`: the frames queued for all clients, at most.
+const QUEUE_BYTES: u64 = 8 << 20;
+/// Room above the two budgets for what is not a client's (threads' stacks touched, the
+/// frames being encoded, the allocator's slack).
+const SLACK: u64 = 16 << 20;
 
 /// What one well-behaved client saw.
 #[derive(Debug)]
@@ -139,24 +149,38 @@ fn soak_hostile_clients_beside_good_subscribers() {
     std::fs::write(
         &conf,
         format!(
-            "[service]\nsocket = \"{}\"\nmax_clients = 64\nhello_timeout_s = 1\nmessage_timeout_s = 1\n\
-             write_timeout_s = 1\nshutdown_grace_s = {GRACE_S}\n[pipeline]\ncores = 1\n\
+            "[service]\nsocket = \"{}\"\nmax_clients = {MAX_CLIENTS}\nhello_timeout_s = 1\nmessage_timeout_s = 1\n\
+             write_timeout_s = 1\nsubscribe_timeout_s = 1\nshutdown_grace_s = {GRACE_S}\n\
+             max_clients_per_uid = 40\nsocket_group = \"nogroup\"\n\
+             tcp = \"127.0.0.1:0\"\ntcp_token_file = \"{}\"\n\
+             client_queue_bytes = 1048576\nqueue_bytes = {QUEUE_BYTES}\n[pipeline]\ncores = 1\n\
              [[camera]]\nsource = \"synthetic:squares:64x48:{FRAMES}\"\nfps = 100\n",
-            sock.display()
+            sock.display(),
+            crate::hostile::token_file(dir.path()).display()
         ),
     )
     .unwrap();
+    crate::hostile::open_to_all(dir.path());
+    let log = dir.path().join("stderr.log");
     let mut child = crate::hostile::Served(
         crate::harrier()
             .args(["serve", "--config"])
             .arg(&conf)
             .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
             .unwrap(),
     );
     let pid = child.id().to_string();
     wait_for(&sock);
+    let start_rss = try_rss(&pid).expect("the server runs");
+    let tcp = tcp_addr(&log);
+    // Another uid: 60 connections that say Hello and never subscribe, again and again
+    // (its 40 slots are cut at the Subscribe deadline, the rest refused).
+    let mut attacker = crate::hostile::Attacker::start(&sock, 60, true, true);
+    let first = attacker.outcomes();
+    let welcomed = first.iter().filter(|o| *o == "welcome").count();
+    assert!(welcomed <= 40, "{first:?}");
 
     // The server's memory, sampled until the end.
     let peak = Arc::new(AtomicU64::new(0));
@@ -300,6 +324,37 @@ fn soak_hostile_clients_beside_good_subscribers() {
                 hostiles.push(spawn(kind, k));
             }
         }
+        // TCP without the token: connects, says Hello, subscribes; never gets a frame.
+        let refused = Arc::new(AtomicU64::new(0));
+        for _ in 0..4 {
+            let (done, refused) = (done.clone(), refused.clone());
+            hostiles.push(tokio::spawn(async move {
+                while !done.load(Ordering::Relaxed) {
+                    let Ok(mut s) = tokio::net::TcpStream::connect(tcp).await else {
+                        tokio::time::sleep(Duration::from_millis(50)).await;
+                        continue;
+                    };
+                    let mut b = hello_bytes("no-token");
+                    b.extend(protocol::encode(&Message::Subscribe { cameras: vec![] }));
+                    let _ = s.write_all(&b).await;
+                    match tokio::time::timeout(
+                        Duration::from_secs(10),
+                        protocol::read_message(&mut s),
+                    )
+                    .await
+                    {
+                        Ok(Ok(Some(Message::Error { code, .. })))
+                            if code == protocol::code::UNAUTHORIZED =>
+                        {
+                            refused.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Ok(Ok(Some(Message::Error { code, .. })))
+                            if code == protocol::code::BUSY => {}
+                        other => panic!("a TCP client without the token got {other:?}"),
+                    }
+                }
+            }));
+        }
         let goods: Vec<_> = (0..GOOD)
             .map(|i| tokio::spawn(good(sock.clone(), i)))
             .collect();
@@ -314,11 +369,15 @@ fn soak_hostile_clients_beside_good_subscribers() {
         }
         done.store(true, Ordering::Relaxed);
         for h in hostiles {
-            let _ = tokio::time::timeout(Duration::from_secs(15), h).await;
+            if let Ok(Err(e)) = tokio::time::timeout(Duration::from_secs(15), h).await {
+                assert!(!e.is_panic(), "{e}");
+            }
         }
+        assert!(refused.load(Ordering::Relaxed) > 0, "the TCP clients ran");
         seen
     });
     drop(rt);
+    drop(attacker);
 
     let peak_rss = peak.load(Ordering::Relaxed);
     nix::sys::signal::kill(
@@ -343,8 +402,10 @@ fn soak_hostile_clients_beside_good_subscribers() {
     sampler.join().unwrap();
 
     eprintln!(
-        "soak: {} hostile connections; server peak RSS {} MiB; stopped in {took:?}; {seen:?}",
+        "soak: {} hostile connections, another uid's first round {welcomed} of 60 welcomed; \
+         server RSS {} MiB at the start, peak {} MiB; stopped in {took:?}; {seen:?}",
         made.load(Ordering::Relaxed),
+        start_rss >> 20,
         peak_rss >> 20
     );
     for s in &seen {
@@ -360,6 +421,14 @@ fn soak_hostile_clients_beside_good_subscribers() {
         peak_rss < RSS_BOUND,
         "server peak RSS {} MiB",
         peak_rss >> 20
+    );
+    // The documented worst case, both ways, above where it started.
+    let worst = start_rss + MAX_CLIENTS * protocol::MAX_CLIENT_MESSAGE as u64 + QUEUE_BYTES + SLACK;
+    assert!(
+        peak_rss < worst,
+        "server peak RSS {} MiB, above the worst case of {} MiB",
+        peak_rss >> 20,
+        worst >> 20
     );
     let status = status.expect("SIGTERM ends the server");
     assert!(status.success(), "{status:?}");
@@ -379,4 +448,19 @@ fn wait_for(sock: &Path) {
         std::thread::sleep(Duration::from_millis(25));
     }
     panic!("harrier serve did not start");
+}
+
+/// The TCP address `harrier serve` printed.
+fn tcp_addr(log: &Path) -> std::net::SocketAddr {
+    for _ in 0..400 {
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        if let Some(a) = text
+            .lines()
+            .find_map(|l| l.strip_prefix("harrier serve: listening on tcp "))
+        {
+            return a.trim().parse().unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    panic!("harrier serve did not say its TCP address");
 }
