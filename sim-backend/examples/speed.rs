@@ -29,6 +29,7 @@ fn main() {
         Some("portable") => Level::Portable,
         Some("avx2") => Level::Avx2,
         Some("avx512") => Level::Avx512,
+        Some("neon") => Level::Neon,
         Some(l) => {
             eprintln!("speed: unknown level '{l}'");
             std::process::exit(2)

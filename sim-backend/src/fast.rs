@@ -7,8 +7,9 @@
 //! widths SPEC.md §3 allows: the vertical Sobel pass in i16 (|vs| <= 64·255), the moments
 //! and products in i32 (|G|² < 2^31), only the smoothing sums in i64 (< 2^39). The loops
 //! are written over equal-length slices so the compiler drops the bounds checks and
-//! vectorises them; [`Level`] picks an AVX-512 or AVX2 build of the same code at run time
-//! (the portable build is what every other target, armv7 included, runs). NMS and the
+//! vectorises them; [`Level`] picks an AVX-512 or AVX2 build of the same code at run time,
+//! and names the NEON build of the Zynq (armv7 built with `+neon`, `.cargo/config.toml`).
+//! NMS and the
 //! sub-pixel fit run only at pixels whose score is above the threshold.
 //!
 //! The clear implementation in [`crate::model`] stays the oracle: `tests/fast.rs` compares
@@ -43,12 +44,16 @@ pub enum Level {
     Avx2,
     /// x86 AVX-512 (F, BW, DQ, VL).
     Avx512,
+    /// 32-bit ARM with NEON, the Zynq-7000's Cortex-A9: available when the whole build is
+    /// compiled for NEON (stable Rust has no per-function NEON on 32-bit ARM, so on such a
+    /// build [`Level::Portable`] is the same NEON code).
+    Neon,
 }
 
 impl Level {
     /// The levels this CPU can run, the portable one first.
     pub fn available() -> Vec<Level> {
-        [Level::Portable, Level::Avx2, Level::Avx512]
+        [Level::Portable, Level::Avx2, Level::Avx512, Level::Neon]
             .into_iter()
             .filter(|l| l.is_available())
             .collect()
@@ -63,6 +68,7 @@ impl Level {
     pub fn is_available(self) -> bool {
         match self {
             Level::Portable => true,
+            Level::Neon => cfg!(harrier_neon),
             #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
             Level::Avx2 => std::is_x86_feature_detected!("avx2"),
             #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
@@ -175,7 +181,7 @@ pub fn corners_in(
     };
     out.scratch.reset(w);
     match level {
-        Level::Portable => pipeline(pixels, w, h, k, &mut out),
+        Level::Portable | Level::Neon => pipeline(pixels, w, h, k, &mut out),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         // SAFETY: `is_available` checked above that the CPU has the features these builds
         // are compiled for.
@@ -184,7 +190,7 @@ pub fn corners_in(
         // SAFETY: as above.
         Level::Avx512 => unsafe { pipeline_avx512(pixels, w, h, k, &mut out) },
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-        _ => unreachable!("only the portable level is available"),
+        _ => unreachable!("only the portable and NEON levels exist off x86"),
     }
     *scratch = out.scratch;
     (out.corners, out.detected)

@@ -217,3 +217,12 @@ proptest! {
         }
     }
 }
+
+/// The Zynq build (armv7 with `+neon`, `.cargo/config.toml`) runs the NEON level: a build
+/// that lost the flag would fall back to scalar code without a word.
+#[test]
+#[cfg(target_arch = "arm")]
+fn the_zynq_build_runs_the_neon_level() {
+    assert_eq!(Level::best(), Level::Neon, "armv7 built without +neon");
+    assert_eq!(Level::available(), [Level::Portable, Level::Neon]);
+}
