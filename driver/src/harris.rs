@@ -168,7 +168,7 @@ impl HarrisCore {
             core: self.name.clone(),
             source,
         };
-        cfg.validate().map_err(bad)?;
+        cfg.validate_for_rtl().map_err(bad)?;
         let (mw, mh) = self.identity.max_size;
         if cfg.width > mw || cfg.height > mh {
             return Err(bad(harrier_sim::ConfigError::Size {

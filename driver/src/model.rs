@@ -182,6 +182,8 @@ impl<E: FrameEngine> SimCore<E> {
             threshold: self.get(hoff::THRESHOLD),
             k: self.get(hoff::K),
             max_corners: self.get(hoff::MAX_CORNERS),
+            // The core has no locator register: the RTL's fit.
+            locator: harrier_sim::Locator::Fit,
         }
     }
 }

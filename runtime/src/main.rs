@@ -90,6 +90,25 @@ struct DetectArgs {
     /// fpga backend: use the driver's device model instead of /dev (no board needed).
     #[arg(long)]
     device_model: bool,
+    /// The sub-pixel estimator: the RTL's 3x3 fit of the score peak, or Förstner's estimate
+    /// of where the edges meet (the sim backend only so far; rtl, fpga and cpu refuse it).
+    #[arg(long, value_enum, default_value = "fit")]
+    locator: LocatorArg,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum LocatorArg {
+    Fit,
+    Forstner,
+}
+
+impl From<LocatorArg> for harrier_sim::Locator {
+    fn from(l: LocatorArg) -> Self {
+        match l {
+            LocatorArg::Fit => harrier_sim::Locator::Fit,
+            LocatorArg::Forstner => harrier_sim::Locator::Forstner,
+        }
+    }
 }
 
 pub(crate) fn parse_threshold(s: &str) -> Result<u32> {
@@ -116,7 +135,15 @@ fn detect(args: &DetectArgs) -> Result<()> {
     let cfg = Config::new(frame.width, frame.height)
         .with_threshold(threshold)
         .with_k(k)
-        .with_max_corners(args.max_corners);
+        .with_max_corners(args.max_corners)
+        .with_locator(args.locator.into());
+    if args.backend == BackendKind::Cpu && cfg.locator != harrier_sim::Locator::Fit {
+        bail!(
+            "locator = {} is in the bit-exact model only (--backend sim); the cpu backend \
+             (the float reference) has the fit only",
+            cfg.locator
+        );
+    }
     let det = match backend::detect(args.backend, &frame, &cfg, 0) {
         Some(det) => det,
         None => {

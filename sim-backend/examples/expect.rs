@@ -31,6 +31,7 @@ fn main() {
                 threshold: v[2],
                 k: v[3],
                 max_corners: v[4],
+                locator: harrier_sim::Locator::Fit,
             };
             let mut stream = Vec::new();
             std::io::stdin()

@@ -1,6 +1,7 @@
 //! The per-frame settings: the values of the core's WIDTH, HEIGHT, THRESHOLD, K and
 //! MAX_CORNERS registers, latched at the start of a frame.
 
+use crate::locator::Locator;
 use crate::spec;
 
 /// The registers that decide what a frame produces.
@@ -16,6 +17,9 @@ pub struct Config {
     pub k: u32,
     /// At most this many corner records per frame (MAX_CORNERS); the rest set OVERFLOW.
     pub max_corners: u32,
+    /// Which estimator gives the sub-pixel position ([`Locator::Fit`], the RTL's, by
+    /// default; [`Locator::Forstner`] is the software model's only so far).
+    pub locator: Locator,
 }
 
 /// Why a [`Config`] cannot run.
@@ -41,6 +45,12 @@ pub enum ConfigError {
         /// Largest legal value.
         max: u32,
     },
+    /// A setting the software model has and the RTL does not (yet).
+    #[error("locator = {locator} is in the software model only so far (the sim backend); the RTL core has the fit only")]
+    ModelOnly {
+        /// The locator asked for.
+        locator: Locator,
+    },
 }
 
 impl Config {
@@ -52,6 +62,7 @@ impl Config {
             threshold: spec::DEFAULT_THRESHOLD,
             k: spec::DEFAULT_K,
             max_corners: spec::DEFAULT_MAX_CORNERS,
+            locator: Locator::Fit,
         }
     }
 
@@ -73,6 +84,12 @@ impl Config {
         self
     }
 
+    /// Sets the locator.
+    pub fn with_locator(mut self, locator: Locator) -> Self {
+        self.locator = locator;
+        self
+    }
+
     /// Converts a real k (e.g. 0.04) to the Q0.16 register value, rounding to nearest.
     pub fn k_from_f64(k: f64) -> Option<u32> {
         let q = (k * 65536.0).round();
@@ -82,6 +99,18 @@ impl Config {
     /// Number of pixels in a frame of this size.
     pub fn pixels(&self) -> usize {
         self.width as usize * self.height as usize
+    }
+
+    /// Checks that the RTL core can run these settings ([`Config::validate`] and no
+    /// model-only setting): what the rtl and fpga backends and the driver call.
+    pub fn validate_for_rtl(&self) -> Result<(), ConfigError> {
+        self.validate()?;
+        if self.locator != Locator::Fit {
+            return Err(ConfigError::ModelOnly {
+                locator: self.locator,
+            });
+        }
+        Ok(())
     }
 
     /// Checks the settings against the spec's limits.
@@ -119,5 +148,10 @@ mod tests {
         assert_eq!(Config::k_from_f64(0.04), Some(2621));
         assert_eq!(Config::k_from_f64(0.3), None);
         assert_eq!(Config::k_from_f64(f64::NAN), None);
+        let f = Config::new(64, 64).with_locator(Locator::Forstner);
+        assert!(f.validate().is_ok());
+        let e = f.validate_for_rtl().unwrap_err().to_string();
+        assert!(e.contains("software model only"), "{e}");
+        assert!(Config::new(64, 64).validate_for_rtl().is_ok());
     }
 }

@@ -14,6 +14,7 @@
 //! The clear implementation in [`crate::model`] stays the oracle: `tests/fast.rs` compares
 //! the two on the photos, random and adversarial frames, at every [`Level`].
 
+use crate::locator::{self, Dedupe, Locator};
 use crate::model::{fit_terms, subpixel_offsets};
 use crate::record::CornerRecord;
 use crate::spec::{self, DERIV_DIFF as D, DERIV_SMOOTH as S, SMOOTH as B};
@@ -160,6 +161,37 @@ pub fn corners_in(
     k: u32,
     cap: usize,
 ) -> (Vec<CornerRecord>, usize) {
+    corners_located_in(
+        scratch,
+        level,
+        pixels,
+        w,
+        h,
+        threshold,
+        k,
+        cap,
+        Locator::Fit,
+    )
+}
+
+/// [`corners_in`] with the sub-pixel position from `locator`: with [`Locator::Forstner`]
+/// the same as [`crate::model::corners_located`], bit for bit (the seven sums taken at each
+/// corner straight from the pixels, [`locator::sums_at`]).
+///
+/// # Panics
+/// As [`corners_at`].
+#[allow(clippy::too_many_arguments)]
+pub fn corners_located_in(
+    scratch: &mut Scratch,
+    level: Level,
+    pixels: &[u8],
+    w: usize,
+    h: usize,
+    threshold: u32,
+    k: u32,
+    cap: usize,
+    locator: Locator,
+) -> (Vec<CornerRecord>, usize) {
     assert!(
         level.is_available(),
         "{level:?} is not available on this CPU"
@@ -172,6 +204,8 @@ pub fn corners_in(
         corners: Vec::new(),
         detected: 0,
         scratch: std::mem::take(scratch),
+        locator,
+        dedupe: Dedupe::default(),
     };
     out.scratch.reset(w);
     match level {
@@ -209,6 +243,10 @@ struct Out {
     detected: usize,
     /// The row buffers, taken by [`pipeline`] for the frame.
     scratch: Scratch,
+    /// The sub-pixel estimator.
+    locator: Locator,
+    /// The Förstner locator's dedupe (unused by the fit).
+    dedupe: Dedupe,
 }
 
 /// Ring slot of a row (five rows live at a time).
@@ -260,7 +298,7 @@ fn pipeline(p: &[u8], w: usize, h: usize, k: u32, out: &mut Out) {
             score[o..o + w].fill(0);
         }
         if t >= 10 && t - 4 < h - 6 {
-            nms_row(score, w, t - 4, win, out);
+            nms_row(p, score, w, t - 4, win, out);
         }
     }
     out.scratch = scratch;
@@ -378,7 +416,7 @@ fn score_row(v: &[i32], w: usize, k: u32, out: &mut [i32]) {
 /// reading score rows y−2..=y+2 of the ring. The test runs branch-free over the row (the
 /// factored form: the maxima before and after the centre), then only the winners are fitted.
 #[inline(always)]
-fn nms_row(ring: &[i32], w: usize, y: usize, win: &mut [u8], out: &mut Out) {
+fn nms_row(p: &[u8], ring: &[i32], w: usize, y: usize, win: &mut [u8], out: &mut Out) {
     let m = spec::CORNER_MARGIN;
     let n = w - 2 * m;
     // Row j of the window, from column m − 2: tap (j, i) of centre x is rows[j][x + i].
@@ -401,6 +439,29 @@ fn nms_row(ring: &[i32], w: usize, y: usize, win: &mut [u8], out: &mut Out) {
         for (i, _) in chunk.iter().enumerate().filter(|(_, &f)| f != 0) {
             let x = ci * CHUNK + i;
             let s = r2[x + 2];
+            if out.locator == Locator::Forstner {
+                let mut nb = [0i32; 9];
+                for j in 0..3 {
+                    nb[3 * j..3 * j + 3].copy_from_slice(&rows[j + 1][x + 1..x + 4]);
+                }
+                let fit = subpixel_offsets(s, &fit_terms(&nb, 3, 4));
+                let xc = x + m;
+                let sums = locator::sums_at(p, w, y * w + xc);
+                let ((rx, ry, dx, dy), off) = locator::locate(xc, y, &sums, fit);
+                if out.dedupe.keep(xc, y, off) {
+                    out.detected += 1;
+                    if out.corners.len() < out.cap {
+                        out.corners.push(CornerRecord {
+                            x: rx,
+                            y: ry,
+                            dx,
+                            dy,
+                            score: s as u32, // > THRESHOLD >= 0
+                        });
+                    }
+                }
+                continue;
+            }
             out.detected += 1;
             if out.corners.len() < out.cap {
                 let mut nb = [0i32; 9];

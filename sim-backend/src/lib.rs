@@ -25,12 +25,15 @@ pub mod agreement;
 pub mod config;
 pub mod fast;
 pub mod kernel;
+pub mod locator;
 pub mod model;
 pub mod opencv_style;
+pub mod polygons;
 pub mod record;
 pub mod reference;
 pub mod regs;
 pub mod spec;
 
 pub use config::{Config, ConfigError};
+pub use locator::Locator;
 pub use record::{decode_frame, CornerRecord, DecodeError, EndOfFrame, FrameRecords};

@@ -2,6 +2,7 @@
 //! the registers. Every stage is kept so that co-simulation compares stage by stage.
 
 use crate::config::Config;
+use crate::locator::{self, Locator, Sums};
 use crate::record::{encode_frame, flags, CornerRecord, EndOfFrame};
 use crate::spec::{self, rsym};
 
@@ -79,7 +80,8 @@ pub fn run_stream_at(
 ) -> FrameOutput {
     run_with(stream, cfg, frame, |p, cfg| {
         let (w, h) = (cfg.width as usize, cfg.height as usize);
-        crate::fast::corners_at(
+        crate::fast::corners_located_in(
+            &mut crate::fast::Scratch::default(),
             level,
             p,
             w,
@@ -87,6 +89,7 @@ pub fn run_stream_at(
             cfg.threshold,
             cfg.k,
             cfg.max_corners as usize,
+            cfg.locator,
         )
     })
 }
@@ -101,7 +104,7 @@ pub fn run_stream_in(
 ) -> FrameOutput {
     run_with(stream, cfg, frame, |p, cfg| {
         let (w, h) = (cfg.width as usize, cfg.height as usize);
-        crate::fast::corners_in(
+        crate::fast::corners_located_in(
             scratch,
             crate::fast::Level::best(),
             p,
@@ -110,6 +113,7 @@ pub fn run_stream_in(
             cfg.threshold,
             cfg.k,
             cfg.max_corners as usize,
+            cfg.locator,
         )
     })
 }
@@ -117,7 +121,11 @@ pub fn run_stream_in(
 /// [`run_stream`] computed from [`stages`] and [`corners_of`]: the oracle of the fast path.
 pub fn run_stream_oracle(stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
     run_with(stream, cfg, frame, |p, cfg| {
-        let mut all = corners_of(&stages(p, cfg));
+        let st = stages(p, cfg);
+        let mut all = match cfg.locator {
+            Locator::Fit => corners_of(&st),
+            Locator::Forstner => corners_located(&st, &locator_sums(p, st.width, st.height)),
+        };
         let detected = all.len();
         all.truncate(cfg.max_corners as usize);
         (all, detected)
@@ -440,9 +448,112 @@ pub fn corners_of(st: &Stages) -> Vec<CornerRecord> {
         .collect()
 }
 
+/// The locator's seven window sums at every pixel (zero outside `5 <= x < W−5`,
+/// `5 <= y < H−5`), as the PL would stream them (crate::locator): the 3x3 Sobel, the three
+/// products, five column passes (`Σ_v w(v)·P` of the three products, `Σ_v v·w(v)·P` of
+/// `Pxy` and `Pyy`) and seven row passes over them, all exact.
+pub fn locator_sums(p: &[u8], w: usize, h: usize) -> Vec<Sums> {
+    assert_eq!(p.len(), w * h, "pixel count");
+    let r = locator::RADIUS;
+    let (wt, wu) = (locator::WEIGHT, locator::WEIGHT_U);
+    // Products where the Sobel is defined (1 <= x < W−1, 1 <= y < H−1).
+    let mut prod = vec![(0i64, 0i64, 0i64); w * h];
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            let (gx, gy) = locator::sobel3(p, w, y * w + x);
+            let (gx, gy) = (gx as i64, gy as i64);
+            prod[y * w + x] = (gx * gx, gx * gy, gy * gy);
+        }
+    }
+    // Column passes: (Σ w Pxx, Σ w Pxy, Σ w Pyy, Σ v·w Pxy, Σ v·w Pyy).
+    let m = locator::MARGIN;
+    let mut col = vec![[0i64; 5]; w * h];
+    for y in m..h - m {
+        for x in 1..w - 1 {
+            let mut c = [0i64; 5];
+            for j in 0..2 * r + 1 {
+                let (pxx, pxy, pyy) = prod[(y + j - r) * w + x];
+                c[0] += wt[j] * pxx;
+                c[1] += wt[j] * pxy;
+                c[2] += wt[j] * pyy;
+                c[3] += wu[j] * pxy;
+                c[4] += wu[j] * pyy;
+            }
+            col[y * w + x] = c;
+        }
+    }
+    // Row passes.
+    let mut out = vec![Sums::default(); w * h];
+    for y in m..h - m {
+        for x in m..w - m {
+            let mut s = Sums::default();
+            for i in 0..2 * r + 1 {
+                let c = col[y * w + x + i - r];
+                s.a += wt[i] * c[0];
+                s.b += wt[i] * c[1];
+                s.c += wt[i] * c[2];
+                s.r1 += wu[i] * c[0] + wt[i] * c[3];
+                s.r2 += wu[i] * c[1] + wt[i] * c[4];
+            }
+            out[y * w + x] = s;
+        }
+    }
+    out
+}
+
+/// All corners of a frame in raster order (before the MAX_CORNERS cap) with the Förstner
+/// locator ([`crate::locator`]): each maximum's located point (the fit's where Förstner has
+/// none), the corners whose located points coincide with an earlier one's dropped.
+pub fn corners_located(st: &Stages, sums: &[Sums]) -> Vec<CornerRecord> {
+    let w = st.width;
+    let mut dedupe = locator::Dedupe::default();
+    let mut out = Vec::new();
+    for (i, _) in st.maxima.iter().enumerate().filter(|(_, &m)| m) {
+        let fit = subpixel_offsets(st.score[i], &fit_terms(&st.score, w, i));
+        let (x, y) = (i % w, i / w);
+        let ((rx, ry, dx, dy), off) = locator::locate(x, y, &sums[i], fit);
+        if dedupe.keep(x, y, off) {
+            out.push(CornerRecord {
+                x: rx,
+                y: ry,
+                dx,
+                dy,
+                score: st.score[i] as u32, // > THRESHOLD >= 0
+            });
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn locator_sums_are_the_direct_sums() {
+        // The factored planes equal the window sums taken directly, at every defined pixel.
+        let (w, h) = (24usize, 20usize);
+        let mut x = 0x1234_5678u32;
+        let p: Vec<u8> = (0..w * h)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                (x >> 24) as u8
+            })
+            .collect();
+        let planes = locator_sums(&p, w, h);
+        let m = locator::MARGIN;
+        for y in m..h - m {
+            for x in m..w - m {
+                assert_eq!(
+                    planes[y * w + x],
+                    locator::sums_at(&p, w, y * w + x),
+                    "{x} {y}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn subpixel_rounding_and_clamp() {

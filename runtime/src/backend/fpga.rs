@@ -153,7 +153,7 @@ impl Core for FpgaCore {
         cfg: &Config,
         _frame_number: u32,
     ) -> Result<Detection, CoreError> {
-        if let Err(e) = cfg.validate() {
+        if let Err(e) = cfg.validate_for_rtl() {
             return Err(CoreError::BadFrame {
                 core: self.id,
                 message: e.to_string(),
@@ -191,7 +191,7 @@ impl Core for FpgaCore {
     }
 
     fn check(&mut self, cfg: &Config) -> Result<(), CoreError> {
-        cfg.validate().map_err(|e| CoreError::BadFrame {
+        cfg.validate_for_rtl().map_err(|e| CoreError::BadFrame {
             core: self.id,
             message: e.to_string(),
         })?;

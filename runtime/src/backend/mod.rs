@@ -364,6 +364,16 @@ impl Core for SoftwareCore {
         cfg: &Config,
         frame_number: u32,
     ) -> Result<Detection, CoreError> {
+        if self.kind == BackendKind::Cpu && cfg.locator != harrier_sim::Locator::Fit {
+            return Err(CoreError::BadFrame {
+                core: self.id,
+                message: format!(
+                    "locator = {} is in the bit-exact model only (the sim backend); the cpu \
+                     backend (the float reference) has the fit only",
+                    cfg.locator
+                ),
+            });
+        }
         // A SoftwareCore is only ever made with a software kind (sim, cpu, null).
         detect(self.kind, frame, cfg, frame_number).ok_or_else(|| CoreError::BadFrame {
             core: self.id,

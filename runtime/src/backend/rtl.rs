@@ -40,6 +40,12 @@ impl Core for RtlCore {
         self.id
     }
     fn detect(&mut self, frame: &Frame, cfg: &Config, n: u32) -> Result<Detection, CoreError> {
+        if let Err(e @ harrier_sim::ConfigError::ModelOnly { .. }) = cfg.validate_for_rtl() {
+            return Err(CoreError::BadFrame {
+                core: self.id,
+                message: e.to_string(),
+            });
+        }
         let out = harrier_rtl::run_frame(&frame.pixels, cfg, n).map_err(|e| CoreError::Device {
             core: self.id,
             message: e.to_string(),

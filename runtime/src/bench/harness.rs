@@ -13,7 +13,7 @@ use anyhow::{bail, Context, Result};
 use indicatif::ProgressBar;
 use serde::Serialize;
 
-use harrier_sim::{reference, Config};
+use harrier_sim::{polygons, reference, Config, Locator};
 
 use super::cv2;
 use super::opencv::{self, OpencvStyle};
@@ -338,9 +338,182 @@ pub struct Report {
     pub images: Vec<ImageRow>,
     /// What did not run, and why (OpenCV missing, ...).
     pub notes: Vec<String>,
+    /// Where the corners are against the true vertices of rendered polygon scenes.
+    pub corner_accuracy: CornerAccuracy,
     /// For the report's plots.
     #[serde(skip)]
     pub extra: Extra,
+}
+
+/// One detector on the polygon scenes ([`CornerAccuracy`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct AccuracyRow {
+    /// `sim` (with `locator`), `cpu` (the float fit), `opencv-style`, `opencv`.
+    pub name: String,
+    /// `fit`, `forstner` or `cornerSubPix`.
+    pub locator: String,
+    /// True vertices with a detection within the gate.
+    pub matched: usize,
+    /// True vertices with none (counted apart, not in the mean).
+    pub misses: usize,
+    /// Mean distance of each matched vertex to its nearest detection, px.
+    pub mean_abs_error_px: Option<f64>,
+    /// Its 95th percentile, px.
+    pub p95_error_px: Option<f64>,
+}
+
+/// The corner-location accuracy (issue 20): polygon scenes rendered by
+/// `harrier_sim::polygons` (known vertices, 8x8 supersampled, blur σ 0.8, noise σ 2, fixed
+/// seeds), each true vertex's distance to the nearest detection within `gate_px`.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct CornerAccuracy {
+    /// What the scenes are.
+    pub scene: String,
+    /// Scenes rendered.
+    pub scenes: usize,
+    /// True vertices in them.
+    pub vertices: usize,
+    /// Matching gate, px.
+    pub gate_px: f64,
+    /// One row per detector.
+    pub rows: Vec<AccuracyRow>,
+    /// The sub-pixel shift error (the backends' `shift_error_px` scene) of `sim` with
+    /// `locator = forstner`, px.
+    pub forstner_shift_error_px: Option<f64>,
+    /// Matched corners behind it.
+    pub forstner_shift_matches: usize,
+}
+
+/// A detector of the accuracy section: a scene (and it as a frame) to its corners.
+type SceneDetector<'a> = dyn Fn(&polygons::Scene, &Frame) -> Result<Vec<(f64, f64)>> + 'a;
+
+/// Scenes of the accuracy section (4x3 cells each).
+fn accuracy_scenes(quick: bool) -> u64 {
+    if quick {
+        2
+    } else {
+        12
+    }
+}
+
+fn accuracy_row(name: &str, locator: &str, e: &polygons::VertexErrors) -> AccuracyRow {
+    let mut sorted = e.errors.clone();
+    sorted.sort_by(f64::total_cmp);
+    AccuracyRow {
+        name: name.into(),
+        locator: locator.into(),
+        matched: e.errors.len(),
+        misses: e.misses,
+        mean_abs_error_px: e.mean(),
+        p95_error_px: (!sorted.is_empty()).then(|| pct(&sorted, 0.95)),
+    }
+}
+
+/// Runs the accuracy section: sim (fit, forstner), the float reference, the OpenCV-style
+/// baseline and, when python3 has it, real OpenCV's cornerSubPix on its Harris peaks.
+fn corner_accuracy(o: &Options, report: &mut Report) -> Result<CornerAccuracy> {
+    let s = o.settings;
+    let k = s.k as f64 / 65536.0;
+    let scenes: Vec<polygons::Scene> = (1..=accuracy_scenes(o.quick))
+        .map(|seed| polygons::scene(1000 + seed, 4, 3))
+        .collect();
+    let frames: Vec<Frame> = scenes
+        .iter()
+        .map(|sc| Frame::new(sc.width as u32, sc.height as u32, sc.pixels.clone()))
+        .collect::<Result<_, _>>()?;
+    let score = |dets: &SceneDetector| -> Result<polygons::VertexErrors> {
+        let mut all = polygons::VertexErrors::default();
+        for (sc, f) in scenes.iter().zip(&frames) {
+            all.add(&polygons::VertexErrors::of(
+                &sc.vertices,
+                &dets(sc, f)?,
+                polygons::GATE,
+            ));
+        }
+        Ok(all)
+    };
+    let sim = |locator: Locator| {
+        move |_: &polygons::Scene, f: &Frame| -> Result<Vec<(f64, f64)>> {
+            let cfg = config(f, &s, s.threshold).with_locator(locator);
+            Ok(points(&backend::detect_sim(f, &cfg, 0)))
+        }
+    };
+    let mut rows =
+        vec![
+            accuracy_row("sim", "fit", &score(&sim(Locator::Fit))?),
+            accuracy_row("sim", "forstner", &score(&sim(Locator::Forstner))?),
+            accuracy_row(
+                "cpu",
+                "fit",
+                &score(&|_, f: &Frame| {
+                    Ok(points(&backend::detect_cpu(
+                        f,
+                        &config(f, &s, s.threshold),
+                        0,
+                    )))
+                })?,
+            ),
+            accuracy_row(
+                "opencv-style",
+                "cornerSubPix",
+                &score(&|sc: &polygons::Scene, _| {
+                    Ok(harrier_sim::opencv_style::detect(
+                        &sc.pixels, sc.width, sc.height, k, o.quality,
+                    )
+                    .iter()
+                    .map(|c| (c.x, c.y))
+                    .collect())
+                })?,
+            ),
+        ];
+    if o.opencv {
+        match cv2::run(&frames, k, o.quality, &[1], 0, 1) {
+            Ok(cv) => {
+                let mut all = polygons::VertexErrors::default();
+                for (sc, c) in scenes.iter().zip(&cv.corners) {
+                    let pts: Vec<(f64, f64)> = c.iter().map(|p| (p.0, p.1)).collect();
+                    all.add(&polygons::VertexErrors::of(
+                        &sc.vertices,
+                        &pts,
+                        polygons::GATE,
+                    ));
+                }
+                rows.push(accuracy_row(cv2::NAME, "cornerSubPix", &all));
+            }
+            Err(e) => report
+                .notes
+                .push(format!("no opencv row in the corner accuracy: {e:#}")),
+        }
+    }
+    // The shift error of the forstner locator on the backends' shift scene.
+    let (sw, sh, n) = shift_scene(o.quick);
+    let det = |f: &Frame| {
+        let cfg = config(f, &s, s.threshold).with_locator(Locator::Forstner);
+        points(&backend::detect_sim(f, &cfg, 0))
+    };
+    let d0 = det(&warp::scene(sw, sh, (0.0, 0.0)));
+    let mut errs = Vec::new();
+    for &sh_ in shifts(o.quick) {
+        let d1 = det(&warp::scene(sw, sh, sh_));
+        let moved: Vec<(f64, f64)> = d0.iter().map(|p| (p.0 + sh_.0, p.1 + sh_.1)).collect();
+        errs.extend(match_points(&moved, &d1, REPEAT_RADIUS).iter().map(|m| m.2));
+    }
+    let (w0, h0) = (scenes[0].width, scenes[0].height);
+    Ok(CornerAccuracy {
+        scene: format!(
+            "{} polygon scenes {w0}x{h0} (harrier_sim::polygons, seeds 1001..): 8x8 supersampled, blur sigma {} px, noise sigma {}; shift error on the synthetic {sw}x{sh}, {n} shifts",
+            scenes.len(),
+            polygons::BLUR_SIGMA,
+            polygons::NOISE_SIGMA
+        ),
+        scenes: scenes.len(),
+        vertices: scenes.iter().map(|s| s.vertices.len()).sum(),
+        gate_px: polygons::GATE,
+        rows,
+        forstner_shift_error_px: (!errs.is_empty())
+            .then(|| errs.iter().sum::<f64>() / errs.len() as f64),
+        forstner_shift_matches: errs.len(),
+    })
 }
 
 fn open(w: Which, o: &Options) -> Result<Box<dyn Backend>> {
@@ -728,6 +901,7 @@ pub fn run(
         projections: Vec::new(),
         images: Vec::new(),
         notes: Vec::new(),
+        corner_accuracy: CornerAccuracy::default(),
         extra: Extra {
             warps: warps.clone(),
             ..Default::default()
@@ -890,6 +1064,8 @@ pub fn run(
             });
         }
     }
+    pb.set_message("corner accuracy on polygon scenes");
+    report.corner_accuracy = corner_accuracy(o, &mut report)?;
     if let Some(cv) = cv {
         let dets: Vec<Detection> = cv
             .corners

@@ -472,6 +472,32 @@ pub fn write(r: &Report, first: &Frame, dir: &Path, command: &str) -> Result<()>
         b0.map_or(0, |b| b.warmup), b0.map_or(0, |b| b.repeats), b0.map_or(0, |b| b.repeatability_frames),
         b0.map_or(0, |b| b.pr_curve_frames), b0.map_or("-", |b| b.shift_scene.as_str()),
         r.settings.get("opencv_quality").map(|v| v.to_string()).unwrap_or_default())?;
+    let a = &r.corner_accuracy;
+    writeln!(md, "## Where the corners are\n")?;
+    writeln!(
+        md,
+        "Each true vertex of {} ({} vertices) against the nearest detection within {} px; the misses are counted apart, not in the mean.\n",
+        a.scene, a.vertices, a.gate_px
+    )?;
+    writeln!(md, "| detector | locator | matched | missed | mean abs error px | p95 px |\n|---|---|---|---|---|---|")?;
+    for row in &a.rows {
+        writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} |",
+            row.name,
+            row.locator,
+            row.matched,
+            row.misses,
+            fmt(row.mean_abs_error_px, 3),
+            fmt(row.p95_error_px, 3)
+        )?;
+    }
+    writeln!(
+        md,
+        "\nThe shift error of `sim` with `locator = forstner`: {} px over {} matches.\n",
+        fmt(a.forstner_shift_error_px, 3),
+        a.forstner_shift_matches
+    )?;
     if !r.projections.is_empty() {
         writeln!(md, "## PROJECTION (not measured)\n")?;
         writeln!(md, "Frames/s that {PL_CORES} cores at the PL clock would give, from a cycle count: frames/s = cores x f / cycles. No board ran these.\n")?;

@@ -1,0 +1,240 @@
+//! The Förstner corner locator (issue 20, `harrier_sim::locator`): the fast path equals the
+//! clear model bit for bit (photos, adversarial and random frames, every SIMD level, no
+//! tolerance); on rendered polygon scenes with known vertices its error is bounded (and the
+//! fit's 2 px error fails the same bound); a checkerboard's crossing is one corner, not four;
+//! the default (`fit`) output is unchanged.
+
+use harrier_sim::fast::Level;
+use harrier_sim::polygons::{self, VertexErrors};
+use harrier_sim::{model, spec, Config, Locator};
+
+mod frames;
+use frames::{frame, worst_case_frames};
+
+fn forstner(w: u32, h: u32) -> Vec<Config> {
+    let c = Config::new(w, h).with_locator(Locator::Forstner);
+    vec![
+        c,
+        c.with_threshold(0),
+        c.with_k(spec::K_MAX),
+        c.with_max_corners(1),
+        c.with_threshold(0).with_max_corners(7),
+    ]
+}
+
+fn check(name: &str, stream: &[u8], cfg: &Config) -> u32 {
+    let want = model::run_stream_oracle(stream, cfg, 3);
+    for level in Level::available() {
+        let got = model::run_stream_at(level, stream, cfg, 3);
+        assert_eq!(got.bytes(), want.bytes(), "{name} {cfg:?} at {level:?}");
+        assert_eq!(got, want, "{name} {cfg:?} at {level:?}");
+    }
+    let mut scratch = harrier_sim::fast::Scratch::default();
+    assert_eq!(
+        model::run_stream_in(&mut scratch, stream, cfg, 3),
+        want,
+        "{name}"
+    );
+    want.detected
+}
+
+fn photos() -> Vec<(String, u32, u32, Vec<u8>)> {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/images");
+    let mut paths: Vec<_> = std::fs::read_dir(dir)
+        .expect("data/images")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .collect();
+    paths.sort();
+    paths
+        .into_iter()
+        .map(|p| {
+            let img = image::open(&p).unwrap().to_luma8();
+            let (w, h) = img.dimensions();
+            (p.display().to_string(), w, h, img.into_raw())
+        })
+        .collect()
+}
+
+#[test]
+fn forstner_fast_path_is_the_oracle_on_every_photo() {
+    let all = photos();
+    assert!(all.len() >= 20, "expected the photos, found {}", all.len());
+    for (i, (name, w, h, p)) in all.iter().enumerate() {
+        let cfgs = forstner(*w, *h);
+        // Every photo at the default, three more settings on a rotating subset.
+        let found = check(name, p, &cfgs[0]);
+        assert!(found > 0, "{name}: no corners");
+        check(name, p, &cfgs[1 + i % 4]);
+        // The record is the fit's format: every decoder reads it.
+        let out = model::run_stream(p, &cfgs[0], 0);
+        let back = harrier_sim::decode_frame(&out.bytes()).expect("decodes");
+        assert_eq!(back.corners, out.corners);
+    }
+}
+
+#[test]
+fn forstner_fast_path_is_the_oracle_on_adversarial_and_random_frames() {
+    for (name, w, h, p) in worst_case_frames() {
+        for cfg in forstner(w as u32, h as u32) {
+            check(&name, &p, &cfg);
+        }
+    }
+    let mut x = 0x0BAD_5EEDu32;
+    for (w, h) in [(16usize, 16usize), (17, 31), (64, 48), (203, 97)] {
+        let p: Vec<u8> = (0..w * h)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                (x >> 24) as u8
+            })
+            .collect();
+        for cfg in forstner(w as u32, h as u32) {
+            check(&format!("random {w}x{h}"), &p, &cfg);
+        }
+    }
+    // Short and long streams.
+    let p = polygons::scene(9, 2, 2).pixels;
+    let cfg = Config::new(140, 140).with_locator(Locator::Forstner);
+    check("short", &p[..p.len() / 2], &cfg);
+    let mut long = p.clone();
+    long.extend_from_slice(&p[..1000]);
+    check("long", &long, &cfg);
+}
+
+#[test]
+fn fit_is_still_the_default_and_unchanged() {
+    assert_eq!(Config::new(64, 64).locator, Locator::Fit);
+    assert_eq!("forstner".parse::<Locator>(), Ok(Locator::Forstner));
+    assert!("paraboloid".parse::<Locator>().is_err());
+    let s = polygons::scene(5, 2, 2);
+    let (w, h) = (s.width as u32, s.height as u32);
+    let fit = model::run_stream(&s.pixels, &Config::new(w, h), 0);
+    let explicit = model::run_stream(&s.pixels, &Config::new(w, h).with_locator(Locator::Fit), 0);
+    assert_eq!(fit, explicit);
+    let located = model::run_stream(
+        &s.pixels,
+        &Config::new(w, h).with_locator(Locator::Forstner),
+        0,
+    );
+    assert_ne!(fit.corners, located.corners);
+}
+
+fn points(c: &[harrier_sim::CornerRecord]) -> Vec<(f64, f64)> {
+    c.iter().map(|c| (c.x_subpixel(), c.y_subpixel())).collect()
+}
+
+/// The mean absolute vertex error over scenes 1..=n (4x3 cells each).
+fn accuracy(locator: Locator, n: u64) -> VertexErrors {
+    let mut all = VertexErrors::default();
+    for seed in 1..=n {
+        let s = polygons::scene(seed, 4, 3);
+        let cfg = Config::new(s.width as u32, s.height as u32).with_locator(locator);
+        let out = model::run_stream(&s.pixels, &cfg, 0);
+        all.add(&VertexErrors::of(
+            &s.vertices,
+            &points(&out.corners),
+            polygons::GATE,
+        ));
+    }
+    all
+}
+
+#[test]
+fn forstner_puts_corners_where_the_vertices_are() {
+    let n = 4;
+    let fit = accuracy(Locator::Fit, n);
+    let fo = accuracy(Locator::Forstner, n);
+    let (mf, mo) = (fit.mean().unwrap(), fo.mean().unwrap());
+    eprintln!(
+        "{n} scenes, {} vertices: fit {mf:.3} px ({} matched, {} missed), forstner {mo:.3} px ({} matched, {} missed)",
+        fit.errors.len() + fit.misses,
+        fit.errors.len(),
+        fit.misses,
+        fo.errors.len(),
+        fo.misses
+    );
+    // The bound: a broken locator (the fit's peak is 1.5-2.3 px inside) fails it.
+    const BOUND: f64 = 0.2;
+    assert!(mf > 2.0 * BOUND, "the fit must not pass the bound: {mf}");
+    assert!(mo <= BOUND, "forstner mean error {mo:.3} px > {BOUND}");
+    // Recall: most vertices have a detection within the gate.
+    // Measured 27 of 205 (the obtuse ones score below the default threshold).
+    assert!(
+        fo.misses * 5 <= fo.errors.len() + fo.misses,
+        "misses {}",
+        fo.misses
+    );
+}
+
+#[test]
+fn a_checkerboard_crossing_is_one_corner() {
+    // Squares of 12 px with the crossings between pixels (at x.5, y.5), blurred a little:
+    // the score has equal peaks around each crossing.
+    let (w, h) = (100usize, 100usize);
+    let sq = 12;
+    let sharp = frame(w, h, |x, y| {
+        if ((x + 2) / sq + (y + 2) / sq) % 2 == 0 {
+            200
+        } else {
+            40
+        }
+    });
+    // A 3x3 binomial blur (integer).
+    let p = frame(w, h, |x, y| {
+        let at = |dx: isize, dy: isize| {
+            let (xx, yy) = (
+                (x as isize + dx).clamp(0, w as isize - 1) as usize,
+                (y as isize + dy).clamp(0, h as isize - 1) as usize,
+            );
+            sharp[yy * w + xx] as u32
+        };
+        let mut s = 0;
+        for dy in -1..=1isize {
+            for dx in -1..=1isize {
+                s += at(dx, dy) * (2 - dx.unsigned_abs() as u32) * (2 - dy.unsigned_abs() as u32);
+            }
+        }
+        ((s + 8) / 16) as u8
+    });
+    let cfg = Config::new(w as u32, h as u32);
+    let fit = model::run_stream(&p, &cfg, 0).corners;
+    let fo = model::run_stream(&p, &cfg.with_locator(Locator::Forstner), 0).corners;
+    // The crossings inside the corner region: x = 12k − 2.5 for k = 1..=8.
+    let crossings: Vec<(f64, f64)> = (1..=8)
+        .flat_map(|j| (1..=8).map(move |i| ((12 * i) as f64 - 2.5, (12 * j) as f64 - 2.5)))
+        .filter(|&(x, y)| x > 8.0 && y > 8.0 && x < w as f64 - 9.0 && y < h as f64 - 9.0)
+        .collect();
+    let per = |c: &[harrier_sim::CornerRecord]| -> Vec<usize> {
+        crossings
+            .iter()
+            .map(|v| {
+                points(c)
+                    .iter()
+                    .filter(|d| (d.0 - v.0).abs() <= 3.0 && (d.1 - v.1).abs() <= 3.0)
+                    .count()
+            })
+            .collect()
+    };
+    let (nf, no) = (per(&fit), per(&fo));
+    eprintln!(
+        "{} crossings: fit {} detections ({} crossings with more than one), forstner {} ({})",
+        crossings.len(),
+        nf.iter().sum::<usize>(),
+        nf.iter().filter(|&&n| n > 1).count(),
+        no.iter().sum::<usize>(),
+        no.iter().filter(|&&n| n > 1).count()
+    );
+    assert!(
+        no.iter().all(|&n| n == 1),
+        "forstner: detections per crossing {no:?}"
+    );
+    let e = VertexErrors::of(&crossings, &points(&fo), polygons::GATE);
+    assert_eq!(e.misses, 0);
+    let m = e.mean().unwrap();
+    eprintln!("crossing error: forstner {m:.3} px");
+    // Measured 0.138 px: the blurred saddle at the crossing bends the gradients there, and
+    // the window is centred on the first of the four maxima, a pixel off the crossing.
+    assert!(m <= 0.2, "{m}");
+}
