@@ -50,6 +50,37 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // The corner-accuracy section (issue 20): sample counts, one row per detector, forstner
+    // nearer the true vertices than the fit (whose peak is 1.5-2.3 px inside the corner).
+    let a = &v["corner_accuracy"];
+    assert_eq!(a["scenes"], 2);
+    assert!(a["vertices"].as_u64().unwrap() > 50);
+    assert_eq!(a["gate_px"], 3.0);
+    let row = |name: &str, locator: &str| {
+        a["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["name"] == name && r["locator"] == locator)
+            .unwrap_or_else(|| panic!("no {name} {locator} row"))
+            .clone()
+    };
+    let (fit, fo) = (row("sim", "fit"), row("sim", "forstner"));
+    assert!(fo["mean_abs_error_px"].as_f64().unwrap() < 0.25);
+    assert!(fit["mean_abs_error_px"].as_f64().unwrap() > 1.0);
+    for r in [
+        &fit,
+        &fo,
+        &row("cpu", "fit"),
+        &row("opencv-style", "cornerSubPix"),
+    ] {
+        assert_eq!(
+            r["matched"].as_u64().unwrap() + r["misses"].as_u64().unwrap(),
+            a["vertices"].as_u64().unwrap()
+        );
+    }
+    assert!(a["forstner_shift_matches"].as_u64().unwrap() > 0);
+    assert!(a["forstner_shift_error_px"].is_f64());
     for f in ["cpu", "threads", "arch", "commit", "simd"] {
         assert!(
             v["machine"][f].is_string() || v["machine"][f].is_u64(),

@@ -361,3 +361,36 @@ fn rtl_backend_prints_the_same_json_as_sim() {
         assert_eq!(r, s, "{name}");
     }
 }
+
+#[test]
+fn forstner_runs_on_sim_and_the_other_backends_refuse_it() {
+    let img = shared_image("skimage_camera.png");
+    let img = img.to_str().unwrap();
+    let out = harrier(&["detect", img, "--locator", "forstner"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let fit = harrier(&["detect", img]);
+    assert_ne!(out.stdout, fit.stdout);
+    for backend in ["cpu", "fpga"] {
+        let out = harrier(&[
+            "detect",
+            img,
+            "--backend",
+            backend,
+            "--device-model",
+            "--locator",
+            "forstner",
+        ]);
+        assert_eq!(out.status.code(), Some(1), "{backend}");
+        let line = one_error_line(&out);
+        assert!(
+            line.contains("locator = forstner") && line.contains("only"),
+            "{backend}: {line}"
+        );
+    }
+    let out = harrier(&["detect", img, "--locator", "paraboloid"]);
+    assert_eq!(out.status.code(), Some(2));
+}
