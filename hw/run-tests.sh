@@ -61,6 +61,8 @@ MAX_PATH_NS=8.0 "$here/synth/timing.sh" "$work/harris_core.json"
 
 step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh" --soft-reset
 step "cocotb + cocotbext-axi on Icarus against harrier-sim (hw/cocotb)"; "$here/cocotb/run.sh"
+step "mutation sample: Yosys mutate on harris_core, every mutant killed (hw/mutate, hw/README.md)"
+"$here/mutate/run.sh" --ci
 step "area: low-rank conv_factored against harrier-sim, quick synthesis (hw/AREA.md)"; "$here/synth/area-ci.sh"
 
 step "cargo test -p harrier-rtl --features rtl (bit-exact co-simulation)"

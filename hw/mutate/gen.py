@@ -1,0 +1,307 @@
+#!/usr/bin/env python3
+"""hw/mutate: the mutation sweep's stimulus, and its check against harrier-sim.
+
+  gen.py script --rtl hw/rtl --expect EXPECT --images data/images --out DIR
+      writes DIR/script.txt (harness.cpp's commands) and DIR/frames/*.bin, and DIR/checks.json
+      (the frames whose records harrier-sim predicts: legal in both the model and this build)
+  gen.py check --expect EXPECT --out DIR --log golden.log
+      the unmutated core's log: every checked frame's records equal model::run_stream's bytes
+      (the end-of-frame record's cycles field too when the frame ran without stalls and
+      was not longer than W·H)
+
+The core is built as the formal jobs build it (MAX_WIDTH 32, MAX_HEIGHT 16, MIN_SIZE 2,
+FIFO_DEPTH 4): frames are at most 32x16; frames the model calls BAD but this build takes
+(W or H < 16, W > 32 or H > 16 the other way round) are compared with the unmutated core only.
+"""
+import argparse
+import json
+import os
+import random
+import re
+import subprocess
+import sys
+
+MAX_W, MAX_H, MIN_SIZE = 32, 16, 2
+
+
+def register_map(path):
+    text = open(path).read()
+    regs = {n: int(v, 16) for n, v in re.findall(r"localparam \[\d+:0\] (\w+) = \d+'h([0-9a-fA-F]+);", text)}
+    regs.update((n, int(v)) for n, v in re.findall(r"localparam integer (\w+) = (\d+);", text))
+    if "REG_CONTROL" not in regs:
+        sys.exit(f"gen.py: {path}: no register map")
+    return regs
+
+
+def expect_run(exe, stream, w, h, thr, k, mc, frame):
+    args = [exe, "run"] + [str(v) for v in (w, h, thr, k, mc, frame)]
+    return subprocess.run(args, input=bytes(stream), capture_output=True, check=True).stdout
+
+
+def gray(exe, images, work, name, x, y, w, h):
+    out = os.path.join(work, "gray.bin")
+    subprocess.run([exe, "gray", os.path.join(images, name), out, str(x), str(y), str(w), str(h)],
+                   capture_output=True, check=True)
+    data = open(out, "rb").read()
+    os.remove(out)
+    return data
+
+
+def model_legal(w, h, k):
+    return 16 <= w <= 2048 and 16 <= h <= 2048 and k < 16384
+
+
+def build_legal(w, h, k):
+    return MIN_SIZE <= w <= MAX_W and MIN_SIZE <= h <= MAX_H and k < 16384
+
+
+def script(a):
+    R = register_map(os.path.join(a.rtl, "harris_regs.vh"))
+    reg = {n[4:]: v for n, v in R.items() if n.startswith("REG_") and not n.endswith("_RESET")}
+    EN, IRQ_EN = 1 << R["CONTROL_ENABLE_LSB"], 1 << R["CONTROL_IRQ_EN_LSB"]
+    SOFT, CLEAR = 1 << R["CONTROL_SOFT_RESET_LSB"], 1 << R["CONTROL_CLEAR_COUNTERS_LSB"]
+    DONE = 1 << R["STATUS_DONE_LSB"]
+    os.makedirs(os.path.join(a.out, "frames"), exist_ok=True)
+    lines, checks = [], []
+    rng = random.Random(18)
+    nframe = [0]
+
+    def L(s):
+        lines.append(s)
+
+    def rd(n):
+        L(f"r {reg[n]:x}")
+
+    def wr(n, v, strb=0xF):
+        L(f"w {reg[n]:x} {v & 0xffffffff:x} {strb:x}")
+
+    def cfg(w, h, thr=R["REG_THRESHOLD_RESET"], k=R["REG_K_RESET"], mc=R["REG_MAX_CORNERS_RESET"], ctrl=EN | IRQ_EN):
+        wr("WIDTH", w); wr("HEIGHT", h); wr("THRESHOLD", thr); wr("K", k); wr("MAX_CORNERS", mc)
+        wr("CONTROL", ctrl)
+        return dict(w=w, h=h, thr=thr, k=k, mc=mc)
+
+    def after():
+        for n in ("STATUS", "FRAMES", "CORNERS", "DETECTED", "CYCLES", "SIZE_ERRORS"):
+            rd(n)
+        L("irq")
+        wr("STATUS", DONE)
+        rd("STATUS")
+        L("irq")
+
+    def frame(pix, c, stall=(0, 0), at=None, check=True, name=None):
+        nframe[0] += 1
+        fname = f"f{nframe[0]:03d}.bin"
+        open(os.path.join(a.out, "frames", fname), "wb").write(bytes(pix))
+        L(f"stall {stall[0]} {stall[1]} {nframe[0]}")
+        L(f"taps {c['w'] & 0xFFFF} {c['h'] & 0xFFFF}")
+        rd("FRAMES")
+        idx = len([x for x in lines if x.startswith("frame ")])
+        L(f"frame frames/{fname}" + (f" at {at[0]} {reg['CONTROL']:x} {at[1]:x}" if at else ""))
+        ok = check and at is None and model_legal(c["w"], c["h"], c["k"]) and \
+            build_legal(c["w"], c["h"], c["k"]) == model_legal(c["w"], c["h"], c["k"])
+        if ok:
+            checks.append(dict(frame=idx, file=fname, stalls=list(stall), name=name, **c))
+        after()
+
+    def noise(w, h, seed):
+        r = random.Random(seed)
+        return [r.randrange(256) for _ in range(w * h)]
+
+    def pattern(w, h, f):
+        return [f(x, y) & 255 for y in range(h) for x in range(w)]
+
+    # registers: reset values, every RW field back, strobes, read-only writes, unmapped
+    L("reset 4")
+    for n in sorted(reg, key=lambda n: reg[n]):
+        rd(n)
+    L("r 40"); L("r ffc"); L("irq")
+    for n in ("WIDTH", "HEIGHT", "THRESHOLD", "K", "MAX_CORNERS", "CONTROL"):
+        for v, s in ((0xFFFFFFFF, 0xF), (0x5A5AA5A5, 0xF), (0x12345678, 0x5), (0x87654321, 0xA), (0, 0x3)):
+            wr(n, v, s); rd(n)
+    wr("CONTROL", 0)
+    for n in ("ID", "VERSION", "CAPS", "MAX_SIZE", "FRAMES", "CORNERS", "DETECTED", "CYCLES", "SIZE_ERRORS"):
+        wr(n, 0xFFFFFFFF); rd(n)
+    L("w 40 ffffffff f"); L("r 40")
+    # every register's address with one bit flipped (an alias in the decode reads it, or a
+    # write lands on it): unmapped ones read 0, mapped ones their register
+    wr("WIDTH", 0x1234); wr("HEIGHT", 0x4321); wr("THRESHOLD", 0xA5A5A5A5); wr("K", 0x1A5)
+    wr("MAX_CORNERS", 0x5A5A5A5A); wr("CONTROL", IRQ_EN)
+    # (one and two bits: a decode mutant may flip one address bit under another)
+    addrs = sorted({(v ^ (1 << b) ^ (1 << c)) & 0xFFC for v in reg.values() for b in range(2, 12)
+                    for c in range(2, 12)} - set(reg.values()))
+    for ad in addrs:
+        L(f"r {ad:x}")
+    for ad in addrs[::5]:
+        L(f"r {ad | 3:x}")
+    for ad in addrs:
+        L(f"w {ad:x} ffffffff f")
+    for n in sorted(reg, key=lambda n: reg[n]):
+        rd(n)
+    wr("CONTROL", 0)
+
+    images = [("skimage_checkerboard.png", 40, 40), ("skimage_camera.png", 200, 100),
+              ("sporco_barbara.png", 300, 250), ("skimage_text.png", 100, 60),
+              ("skimage_brick.png", 120, 200), ("skimage_astronaut.png", 200, 150),
+              ("skimage_coins.png", 150, 120), ("sklearn_flower.png", 300, 200)]
+    for i, (img, x, y) in enumerate(images):
+        pix = gray(a.expect, a.images, a.out, img, x, y, 32, 16)
+        frame(pix, cfg(32, 16, thr=0 if i % 2 else 5000 * (i + 1)), name=f"{img} 32x16")
+    for img, x, y, w in (("skimage_camera.png", 60, 60, 24), ("sporco_barbara.png", 10, 10, 17)):
+        frame(gray(a.expect, a.images, a.out, img, x, y, w, 16), cfg(w, 16, thr=0), name=f"{img} {w}x16")
+    # many corners, for the fit and its divider: two 32x16 crops of every photo, low thresholds,
+    # k over its range, one of the two under stalls
+    crng = random.Random(7)
+    for img in sorted(f for f in os.listdir(a.images) if f.endswith(".png")):
+        out = os.path.join(a.out, "gray.bin")
+        iw, ih = map(int, subprocess.run([a.expect, "gray", os.path.join(a.images, img), out],
+                                         capture_output=True, check=True, text=True).stdout.split())
+        os.remove(out)
+        for j in range(2):
+            x, y = crng.randrange(iw - 32), crng.randrange(ih - 16)
+            c = cfg(32, 16, thr=crng.choice((0, 0, 100, 2000)), k=crng.choice((0, 1, 2621, 2621, 8000, 16383)))
+            frame(gray(a.expect, a.images, a.out, img, x, y, 32, 16), c, stall=(30, 30) if j else (0, 0),
+                  name=f"{img} at {x},{y}")
+    # more corners: noise and photo crops at threshold 0, every k and width; corners in the first
+    # rows fill the 4-record FIFO under backpressure while the rows that decide later corners are
+    # still coming in (the skid buffer's second register, the stall paths)
+    for j in range(200):
+        w = crng.choice((32, 32, 32, 30, 27, 20, 16))
+        c = cfg(w, 16, thr=crng.choice((0, 0, 1, 50)), k=crng.randrange(16384),
+                mc=crng.choice((8192, 8192, 8192, 2, 5)))
+        st = crng.choice(((0, 0), (0, 0), (0, 95), (0, 80), (5, 90), (40, 40), (80, 10)))
+        if j % 2:
+            img = crng.choice(sorted(f for f in os.listdir(a.images) if f.endswith(".png")))
+            pix = gray(a.expect, a.images, a.out, img, crng.randrange(100), crng.randrange(100), w, 16)
+        else:
+            pix = noise(w, 16, 2000 + j)
+        frame(pix, c, stall=st, name=f"more corners {j}")
+    for st in ((0, 95), (0, 99), (3, 97)):
+        frame(pattern(32, 16, adv_checker := (lambda x, y: 255 * ((x // 2 + y // 2) & 1))), cfg(32, 16, thr=0), stall=st,
+              name=f"checker2 backpressure {st}")
+    for j in range(6):
+        # impulses on ramps and saddles: flat or one-sided windows for the fit's divider
+        px, py = 8 + j * 3, 6 + (j % 4)
+        f = [lambda x, y: x * 6 + 255 * ((x, y) == (px, py)) // 2,
+             lambda x, y: 128 + (x - px) * (y - py) * 4,
+             lambda x, y: 255 * ((x - px) ** 2 + (y - py) ** 2 < 5),
+             lambda x, y: min(255, 40 * abs(x - px) + 3 * abs(y - py)),
+             lambda x, y: 255 * (x > px and y > py),
+             lambda x, y: 255 * (x + 2 * y > px + 2 * py)][j]
+        for k in (0, 2621, 16383):
+            frame(pattern(32, 16, lambda x, y: max(0, min(255, f(x, y)))), cfg(32, 16, thr=0, k=k), name=f"shape {j} k {k}")
+    for s_ in range(4):
+        r = random.Random(1000 + s_)
+        frame([255 * r.randrange(2) for _ in range(512)], cfg(32, 16, thr=0, k=(0, 1000, 2621, 16383)[s_]),
+              name=f"binary noise {s_}")
+    adv = {
+        "checker1": lambda x, y: 255 * ((x + y) & 1),
+        "checker3": lambda x, y: 255 * ((x // 3 + y // 3) & 1),
+        "checker4": lambda x, y: 255 * ((x // 4 + y // 4) & 1),
+        "quadrants": lambda x, y: 255 * ((x >= 16) ^ (y >= 8)),
+        "impulse": lambda x, y: 255 * ((x, y) in ((16, 8), (7, 7), (24, 9))),
+        "dark_impulse": lambda x, y: 255 - 255 * ((x, y) in ((15, 8), (10, 6))),
+        "diag": lambda x, y: 255 * (x > y + 8),
+        "vedge": lambda x, y: 255 * (x >= 15),
+        "hedge": lambda x, y: 255 * (y >= 8),
+        "const255": lambda x, y: 255,
+        "ramp": lambda x, y: x * 8 + y * y,
+    }
+    for i, (n, f) in enumerate(adv.items()):
+        frame(pattern(32, 16, f), cfg(32, 16, thr=0 if i % 3 == 0 else 1000), name=n)
+    for w in (16, 17, 31, 32):
+        frame(noise(w, 16, w), cfg(w, 16, thr=0), name=f"noise {w}x16")
+    # k, threshold, MAX_CORNERS
+    for k in (0, 1, 16383):
+        frame(noise(32, 16, 100 + k), cfg(32, 16, thr=0, k=k), name=f"k {k}")
+    frame(noise(32, 16, 7), cfg(32, 16, thr=0xFFFFFFFF), name="threshold max")
+    frame(pattern(32, 16, adv["checker3"]), cfg(32, 16, thr=0x7FFFFFFF), name="threshold 2^31-1")
+    for mc in (0, 1, 3):
+        frame(noise(32, 16, 200 + mc), cfg(32, 16, thr=0, mc=mc), name=f"max_corners {mc}")
+    # stalls: input gaps, backpressure on the 4-record FIFO
+    for st in ((30, 30), (75, 0), (0, 75), (0, 95), (50, 90)):
+        frame(noise(32, 16, 300 + st[0] + st[1]), cfg(32, 16, thr=0), stall=st, name=f"noise stalls {st}")
+    frame(pattern(32, 16, adv["checker3"]), cfg(32, 16, thr=0), stall=(20, 60), name="checker3 stalls")
+    # short and long transfers
+    base = noise(32, 16, 400)
+    for n in (1, 256, 511, 513, 529):
+        pix = (base + noise(32, 1, 401))[:n]
+        frame(pix, cfg(32, 16, thr=0), name=f"transfer of {n}")
+    frame(base[:100], cfg(32, 16, thr=0), stall=(30, 30), name="short, stalls")
+    # BAD configurations (and legal here, BAD in the model: compared with the core only)
+    for w, h, k in ((0, 16, 2621), (33, 16, 2621), (32, 17, 2621), (32, 1, 2621), (1, 16, 2621),
+                    (32, 16, 16384), (32, 16, 65535), (65536 + 32, 16, 2621)):
+        frame(noise(40, 1, 500 + w + h),
+              cfg(w, h, k=k), name=f"bad {w}x{h} k {k}")
+    frame(noise(32, 16, 9), cfg(32, 16, thr=0), name="after bad")
+    for w, h in ((2, 2), (8, 8), (5, 3), (32, 2), (2, 16), (13, 11)):
+        frame(noise(w, h, 600 + w * h), cfg(w, h, thr=0), name=f"small {w}x{h}")
+    # SOFT_RESET: with ENABLE (the rest dropped to TLAST), without (the core stops taking), in the
+    # flush, under backpressure; CLEAR_COUNTERS; IRQ_EN off
+    for at, ctrl, st in ((100, EN | IRQ_EN | SOFT, (0, 0)), (300, EN | SOFT, (30, 30)),
+                         (200, SOFT, (0, 0)), (512, EN | IRQ_EN | SOFT, (0, 0)),
+                         (480, EN | SOFT, (0, 90)), (0, EN | IRQ_EN | SOFT, (0, 0))):
+        c = cfg(32, 16, thr=0)
+        frame(noise(32, 16, 700 + at), c, stall=st, at=(at, ctrl), name=f"soft reset at {at}")
+        frame(noise(32, 16, 800 + at), cfg(32, 16, thr=0), name=f"after soft reset at {at}")
+    wr("CONTROL", EN | IRQ_EN | CLEAR); rd("FRAMES"); rd("SIZE_ERRORS"); rd("CONTROL")
+    frame(noise(32, 16, 900), cfg(32, 16, thr=0, ctrl=EN), name="irq off")
+    wr("CONTROL", EN | IRQ_EN); L("irq")
+    frame(noise(24, 16, 901), cfg(24, 16, thr=0), stall=(10, 10), name="last")
+    wr("CONTROL", 0)
+    L("idle 50")
+    for n in sorted(reg, key=lambda n: reg[n]):
+        rd(n)
+    open(os.path.join(a.out, "script.txt"), "w").write("\n".join(lines) + "\n")
+    json.dump(checks, open(os.path.join(a.out, "checks.json"), "w"), indent=1)
+    print(f"gen.py: {nframe[0]} frames, {len(checks)} checked against harrier-sim, {len(lines)} commands")
+
+
+def check(a):
+    checks = json.load(open(os.path.join(a.out, "checks.json")))
+    log = open(a.log).read().split("\n")
+    frames, cur, last_frames_read = [], None, None
+    prev = None
+    for ln in log:
+        if ln.startswith("# frame "):
+            cur = dict(beats=[], frames_before=last_frames_read)
+            frames.append(cur)
+        elif ln.startswith("b ") and cur is not None:
+            cur["beats"].append(int(ln.split()[1], 16))
+        elif ln.startswith("rd ") and prev == "# r 2c":
+            last_frames_read = int(ln.split()[1], 16)
+        elif ln.startswith("taken"):
+            cur = None
+        elif ln.startswith("timeout"):
+            sys.exit(f"gen.py check: the unmutated core timed out: {ln}")
+        if ln.startswith("# "):
+            prev = ln
+    bad = 0
+    for c in checks:
+        fr = frames[c["frame"]]
+        pix = open(os.path.join(a.out, "frames", c["file"]), "rb").read()
+        want = bytearray(expect_run(a.expect, pix, c["w"], c["h"], c["thr"], c["k"], c["mc"], fr["frames_before"]))
+        got = bytearray(b"".join(v.to_bytes(8, "little") for v in fr["beats"]))
+        # cycles (SPEC.md §6): the model's is the ideal count; exact only without stalls, and
+        # not for a long transfer (its flush runs while the extra beats are dropped)
+        if (c["stalls"] != [0, 0] or len(pix) > c["w"] * c["h"]) and len(got) >= 16 and len(want) >= 16:
+            got[-8:-4] = bytes(4); want[-8:-4] = bytes(4)
+        if got != want:
+            bad += 1
+            print(f"gen.py check: frame {c['frame']} ({c['name']}): {len(got)} bytes, model {len(want)}")
+    if bad:
+        sys.exit(f"gen.py check: {bad} of {len(checks)} frames differ from harrier-sim")
+    print(f"gen.py check: {len(checks)} frames equal harrier-sim's records "
+          f"({sum(len(frames[c['frame']]['beats']) for c in checks) // 2} records)")
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("cmd", choices=["script", "check"])
+    p.add_argument("--rtl"); p.add_argument("--expect", required=True); p.add_argument("--images")
+    p.add_argument("--out", required=True); p.add_argument("--log")
+    a = p.parse_args()
+    script(a) if a.cmd == "script" else check(a)
+
+
+if __name__ == "__main__":
+    main()
