@@ -251,6 +251,12 @@ def script(a):
     L("idle 50")
     for n in sorted(reg, key=lambda n: reg[n]):
         rd(n)
+    # (appended after the sweep of hw/build/mutants.json, so that its results stand: a mutant's
+    # first difference there is before this) SOFT_RESET with ENABLE written in the cycles around
+    # the one its transfer's TLAST is taken: the drop must end at that TLAST, not run into the next
+    for at in range(500, 513):
+        frame(noise(32, 16, 1100 + at), cfg(32, 16, thr=0), at=(at, EN | IRQ_EN | SOFT), name=f"soft reset at {at}")
+        frame(noise(32, 16, 1200 + at), cfg(32, 16, thr=0), name=f"after soft reset at {at}")
     open(os.path.join(a.out, "script.txt"), "w").write("\n".join(lines) + "\n")
     json.dump(checks, open(os.path.join(a.out, "checks.json"), "w"), indent=1)
     print(f"gen.py: {nframe[0]} frames, {len(checks)} checked against harrier-sim, {len(lines)} commands")

@@ -5,7 +5,7 @@
 # N mutations evenly over the design's cells and src lines; all of them go into one netlist,
 # each enabled by `mutsel == i` (`mutate -ctrl`), Verilated once with hw/mutate/harness.cpp. Per
 # mutant, cheapest check first, stopping at the first kill:
-#   1. sim: the whole core on gen.py's script (345 frames: photo crops, adversarial patterns and
+#   1. sim: the whole core on gen.py's script (371 frames: photo crops, adversarial patterns and
 #      shapes, k/threshold/MAX_CORNERS, stalls and backpressure, short/long/BAD/small frames,
 #      SOFT_RESET, registers and their address aliases, irq): every record beat, register read
 #      and irq, and per frame a checksum of each stage output (Ix/Iy, S, score: the co-simulation's
