@@ -75,7 +75,9 @@ def main():
         mode = re.search(r"-mode (\S+)", cmd).group(1)
         cell = re.search(r"-cell (\S+)", cmd)
         cell = cell.group(1) if cell else ""
-        inst = ".".join(x.lstrip("\\") for x in re.findall(r"\\?([A-Za-z_][\w\[\]]*)\.", cell.replace("$flatten", ""))) or "harris_core"
+        # "$flatten\\fit.\\div.$hw/rtl/...": the instance path before the cell's own "$..." name
+        lead = re.match(r"((?:\\?[A-Za-z_][\w\[\]]*\.)*)", cell.replace("$flatten", "", 1).lstrip("\\")).group(1)
+        inst = ".".join(x.lstrip("\\") for x in lead.rstrip(".").split(".") if x) or "harris_core"
         mod = re.search(r"([A-Za-z_0-9]+)\.v:", srcs[0]).group(1) if srcs else "?"
         r, by, det = res.get(i, ("not run", "", ""))
         m = dict(id=int(lid), module=mod, instance=inst, src=srcs, mode=mode, command=cmd, result=r)
