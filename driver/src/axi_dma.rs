@@ -4,7 +4,7 @@
 use std::fmt;
 use std::time::{Duration, Instant};
 
-use crate::dmabuf::DeviceLease;
+use crate::dmabuf::{DeviceLease, LentRange};
 use crate::error::{DriverError, Result};
 use crate::hal::{Direction, RegisterWindow};
 
@@ -340,34 +340,81 @@ impl AxiDma {
     }
 
     fn check_lease(&self, ch: Channel, lease: &DeviceLease<'_>, want: Direction) -> Result<u64> {
-        let addr = lease.phys_addr();
-        if lease.direction() != want || addr % ADDRESS_ALIGN != 0 {
+        self.check_range(ch, lease.phys_addr(), lease.len(), lease.direction(), want)
+    }
+
+    fn check_range(
+        &self,
+        ch: Channel,
+        addr: u64,
+        len: usize,
+        dir: Direction,
+        want: Direction,
+    ) -> Result<u64> {
+        if dir != want || addr % ADDRESS_ALIGN != 0 {
             return Err(DriverError::Unaligned {
                 core: self.name.clone(),
                 channel: ch,
                 addr,
                 align: ADDRESS_ALIGN,
-                reason: if lease.direction() != want {
+                reason: if dir != want {
                     "the buffer was lent the other way"
                 } else {
                     "not aligned to the 64-bit memory-map width (no DRE)"
                 },
             });
         }
-        self.check_length(lease.len())?;
+        self.check_length(len)?;
         Ok(addr)
+    }
+
+    /// [`AxiDma::arm_s2mm`] on a range lent with [`crate::DmaBuffer::lend_range`].
+    pub fn arm_s2mm_range(&mut self, lent: &LentRange) -> Result<()> {
+        let addr = self.check_range(
+            Channel::S2mm,
+            lent.phys_addr(),
+            lent.len(),
+            lent.direction(),
+            Direction::FromDevice,
+        )?;
+        self.write_s2mm(addr, lent.len());
+        Ok(())
+    }
+
+    /// [`AxiDma::start_mm2s`] on a range lent with [`crate::DmaBuffer::lend_range`].
+    pub fn start_mm2s_range(&mut self, lent: &LentRange) -> Result<()> {
+        let addr = self.check_range(
+            Channel::Mm2s,
+            lent.phys_addr(),
+            lent.len(),
+            lent.direction(),
+            Direction::ToDevice,
+        )?;
+        self.write_mm2s(addr, lent.len());
+        Ok(())
+    }
+
+    fn write_s2mm(&mut self, addr: u64, len: usize) {
+        let r = self.regs();
+        r.write(reg::S2MM_DMASR, bits::SR_IRQ_ALL);
+        r.write(reg::S2MM_DA, addr as u32);
+        r.write(reg::S2MM_DA_MSB, (addr >> 32) as u32);
+        r.write(reg::S2MM_LENGTH, len as u32);
+    }
+
+    fn write_mm2s(&mut self, addr: u64, len: usize) {
+        let r = self.regs();
+        r.write(reg::MM2S_DMASR, bits::SR_IRQ_ALL);
+        r.write(reg::MM2S_SA, addr as u32);
+        r.write(reg::MM2S_SA_MSB, (addr >> 32) as u32);
+        r.write(reg::MM2S_LENGTH, len as u32);
     }
 
     /// Arms S2MM on a buffer lent for writing: address, then LENGTH (the whole lease)
     /// last. Arm it before MM2S. The bytes received are [`AxiDma::s2mm_bytes`].
     pub fn arm_s2mm(&mut self, lease: &DeviceLease<'_>) -> Result<()> {
         let addr = self.check_lease(Channel::S2mm, lease, Direction::FromDevice)?;
-        let len = lease.len();
-        let r = self.regs();
-        r.write(reg::S2MM_DMASR, bits::SR_IRQ_ALL);
-        r.write(reg::S2MM_DA, addr as u32);
-        r.write(reg::S2MM_DA_MSB, (addr >> 32) as u32);
-        r.write(reg::S2MM_LENGTH, len as u32);
+        self.write_s2mm(addr, lease.len());
         Ok(())
     }
 
@@ -381,12 +428,7 @@ impl AxiDma {
     /// ```
     pub fn start_mm2s(&mut self, lease: &DeviceLease<'_>) -> Result<()> {
         let addr = self.check_lease(Channel::Mm2s, lease, Direction::ToDevice)?;
-        let len = lease.len();
-        let r = self.regs();
-        r.write(reg::MM2S_DMASR, bits::SR_IRQ_ALL);
-        r.write(reg::MM2S_SA, addr as u32);
-        r.write(reg::MM2S_SA_MSB, (addr >> 32) as u32);
-        r.write(reg::MM2S_LENGTH, len as u32);
+        self.write_mm2s(addr, lease.len());
         Ok(())
     }
 

@@ -90,6 +90,47 @@ pub struct DmaBuffer {
     /// The bytes the CPU may hold dirty in its cache: written since they were last lent.
     dirty: Option<Range<usize>>,
     lines: CacheLines,
+    /// Ranges lent with [`DmaBuffer::lend_range`]: the CPU keeps off them until reclaimed.
+    lent: Vec<Range<usize>>,
+    /// Bytes the CPU copied into or out of the buffer ([`DmaBuffer::write`], `read`).
+    copied: std::cell::Cell<u64>,
+}
+
+/// A range of a [`DmaBuffer`] lent to the device across calls (the two-frame queue of
+/// [`crate::Core::submit`]): unlike a [`DeviceLease`] it does not borrow the buffer, so
+/// the CPU may fill the other half while the device reads this one; the buffer refuses
+/// any CPU access overlapping it until [`DmaBuffer::reclaim_range`] takes it back.
+/// Only a buffer makes one, so its address is always a buffer's.
+#[derive(Debug, PartialEq, Eq)]
+#[must_use = "a lent range stays off-limits to the CPU until it is reclaimed"]
+pub struct LentRange {
+    phys: u64,
+    offset: usize,
+    len: usize,
+    dir: Direction,
+}
+
+impl LentRange {
+    /// The bus address of the lent range.
+    pub fn phys_addr(&self) -> u64 {
+        self.phys
+    }
+    /// Offset in its buffer.
+    pub fn offset(&self) -> usize {
+        self.offset
+    }
+    /// Bytes lent.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    /// True if nothing was lent (never: a transfer is at least one byte).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    /// Which way the device moves the data.
+    pub fn direction(&self) -> Direction {
+        self.dir
+    }
 }
 
 impl fmt::Debug for DmaBuffer {
@@ -103,6 +144,28 @@ impl fmt::Debug for DmaBuffer {
 }
 
 impl DmaBuffer {
+    /// Maintains the part of `offset..offset+len` the CPU wrote since it was last lent,
+    /// and takes it off the dirty range (at either end; a hole in the middle stays dirty).
+    fn prepare(&mut self, offset: usize, len: usize, dir: Direction) -> Result<()> {
+        if let Some(d) = self.dirty.clone() {
+            let (start, end) = (d.start.max(offset), d.end.min(offset + len));
+            if start < end {
+                self.mem.sync_for_device(start, end - start, dir)?;
+                self.count(dir, start, end - start);
+                self.dirty = if start == d.start && end == d.end {
+                    None
+                } else if start == d.start {
+                    Some(end..d.end)
+                } else if end == d.end {
+                    Some(d.start..start)
+                } else {
+                    Some(d)
+                };
+            }
+        }
+        Ok(())
+    }
+
     /// Wraps memory from a [`crate::Platform`]. The whole buffer counts as dirty until it
     /// is first lent: an earlier owner may have left lines in the cache.
     pub fn new(mem: Box<dyn DmaMemory>) -> Self {
@@ -111,7 +174,68 @@ impl DmaBuffer {
             mem,
             dirty: Some(0..size),
             lines: CacheLines::default(),
+            lent: Vec::new(),
+            copied: std::cell::Cell::new(0),
         }
+    }
+
+    /// Bytes the CPU has copied into and out of this buffer so far.
+    pub fn copied(&self) -> u64 {
+        self.copied.get()
+    }
+
+    fn check_not_lent(&self, offset: usize, len: usize) -> Result<()> {
+        let end = offset + len;
+        if len > 0 && self.lent.iter().any(|r| r.start < end && offset < r.end) {
+            return Err(DriverError::Queue {
+                core: self.mem.name().to_string(),
+                what: "the CPU touched a range lent to the device",
+            });
+        }
+        Ok(())
+    }
+
+    /// Lends `offset..offset+len` to the device (cleaned for [`Direction::ToDevice`],
+    /// invalidated where the CPU wrote for [`Direction::FromDevice`], as [`DmaBuffer::lend`])
+    /// without borrowing the buffer: CPU access overlapping it is refused until
+    /// [`DmaBuffer::reclaim_range`].
+    pub fn lend_range(&mut self, offset: usize, len: usize, dir: Direction) -> Result<LentRange> {
+        self.check(offset, len)?;
+        self.check_not_lent(offset, len)?;
+        self.prepare(offset, len, dir)?;
+        self.lent.push(offset..offset + len);
+        Ok(LentRange {
+            phys: self.mem.phys_addr() + offset as u64,
+            offset,
+            len,
+            dir,
+        })
+    }
+
+    /// Takes a lent range back once the device is done with it: invalidates the `written`
+    /// bytes the device wrote from its start (nothing for a range the device only read).
+    ///
+    /// # Panics
+    /// If `lent` came from another buffer (a bug in the caller).
+    pub fn reclaim_range(&mut self, lent: LentRange, written: usize) -> Result<()> {
+        assert_eq!(
+            lent.phys - lent.offset as u64,
+            self.mem.phys_addr(),
+            "{}: a range lent by another buffer",
+            self.mem.name()
+        );
+        let range = lent.offset..lent.offset + lent.len;
+        if let Some(i) = self.lent.iter().position(|r| *r == range) {
+            self.lent.swap_remove(i);
+        }
+        let len = written.min(lent.len);
+        if lent.dir == Direction::FromDevice {
+            self.mem.sync_for_cpu(lent.offset, len)?;
+            self.count(Direction::FromDevice, lent.offset, len);
+        } else {
+            self.mem.sync_for_cpu(lent.offset, 0)?;
+        }
+        Ok(())
     }
 
     /// The cache lines this buffer's transfers have maintained so far.
@@ -158,13 +282,18 @@ impl DmaBuffer {
     /// Copies bytes out of the buffer.
     pub fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
         self.check(offset, out.len())?;
-        self.mem.read(offset, out)
+        self.check_not_lent(offset, out.len())?;
+        self.mem.read(offset, out)?;
+        self.copied.set(self.copied.get() + out.len() as u64);
+        Ok(())
     }
 
     /// Copies bytes into the buffer.
     pub fn write(&mut self, offset: usize, data: &[u8]) -> Result<()> {
         self.check(offset, data.len())?;
+        self.check_not_lent(offset, data.len())?;
         self.mem.write(offset, data)?;
+        self.copied.set(self.copied.get() + data.len() as u64);
         if !data.is_empty() {
             let end = offset + data.len();
             self.dirty = Some(match self.dirty.take() {
@@ -189,16 +318,8 @@ impl DmaBuffer {
 
     fn lend_dir(&mut self, offset: usize, len: usize, dir: Direction) -> Result<DeviceLease<'_>> {
         self.check(offset, len)?;
-        if let Some(d) = self.dirty.clone() {
-            let (start, end) = (d.start.max(offset), d.end.min(offset + len));
-            if start < end {
-                self.mem.sync_for_device(start, end - start, dir)?;
-                self.count(dir, start, end - start);
-                if start == d.start && end == d.end {
-                    self.dirty = None;
-                }
-            }
-        }
+        self.check_not_lent(offset, len)?;
+        self.prepare(offset, len, dir)?;
         Ok(DeviceLease {
             buf: self,
             offset,

@@ -348,6 +348,35 @@ pub enum DriverError {
         /// Its last state.
         state: String,
     },
+
+    /// The two-frame queue ([`crate::Core::submit`], [`crate::Core::complete`]) was used
+    /// out of turn: a third frame submitted, a completion with none in flight, or a
+    /// one-at-a-time call ([`crate::Core::run_frame`], `configure`, `reset`) with frames in flight.
+    ///
+    /// Fix: keep at most [`crate::Core::depth`] frames submitted; complete them (or
+    /// [`crate::Core::abandon`] them) before a one-at-a-time call.
+    #[error("{core}: {what}")]
+    Queue {
+        /// The core.
+        core: String,
+        /// What was asked out of turn.
+        what: &'static str,
+    },
+
+    /// A frame in flight behind a failed one could not be run again after the recovery
+    /// (its input slot was lost with the fault), or was abandoned. Its report is this error:
+    /// no frame leaves the queue without one.
+    ///
+    /// Fix: submit the frame again.
+    #[error("{core}: frame {ticket} abandoned: {cause}")]
+    Abandoned {
+        /// The core.
+        core: String,
+        /// The frame's ticket.
+        ticket: u64,
+        /// Why.
+        cause: String,
+    },
 }
 
 /// What kind of failure a [`DriverError`] is, without what differs from one core to the
@@ -410,6 +439,10 @@ pub enum ErrorKind {
     Poisoned,
     /// [`DriverError::FpgaState`].
     FpgaState,
+    /// [`DriverError::Queue`], with what was asked out of turn.
+    Queue(&'static str),
+    /// [`DriverError::Abandoned`].
+    Abandoned,
 }
 
 impl DriverError {
@@ -444,6 +477,8 @@ impl DriverError {
             DriverError::PlNotReady { .. } => ErrorKind::PlNotReady,
             DriverError::Poisoned { .. } => ErrorKind::Poisoned,
             DriverError::FpgaState { .. } => ErrorKind::FpgaState,
+            DriverError::Queue { what, .. } => ErrorKind::Queue(what),
+            DriverError::Abandoned { .. } => ErrorKind::Abandoned,
         }
     }
 

@@ -44,13 +44,13 @@ pub mod probe;
 pub mod selftest;
 
 pub use crate::board::Board;
-pub use crate::core::{Core, CoreOptions, CoreStats, FrameReport, WaitMode};
-pub use crate::dmabuf::{CacheLines, DeviceLease, DmaBuffer};
+pub use crate::core::{Core, CoreOptions, CoreStats, FrameReport, Ticket, WaitMode};
+pub use crate::dmabuf::{CacheLines, DeviceLease, DmaBuffer, LentRange};
 pub use crate::error::{DriverError, ErrorKind, Result};
 pub use crate::hal::{Direction, DmaMemory, Interrupt, Platform, RegisterWindow, UioHandle};
 pub use crate::harris::{Counters, Identity};
 pub use crate::manifest::{CoreEntry, Manifest};
-pub use crate::model::{DeviceModel, Fault};
+pub use crate::model::{DeviceModel, Fault, PlCounters};
 pub use crate::os::LinuxPlatform;
 
 /// Compile-time check that a `Core` can move to another thread.

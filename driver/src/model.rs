@@ -48,6 +48,72 @@ use crate::manifest::Manifest;
 #[cfg(feature = "rtl")]
 pub mod rtl;
 
+pub mod cost {
+    //! Markers around the device model's own work, for counting the host's instructions
+    //! without the model's (`scripts/qemu-plugin/insncount.c` under qemu-arm: it counts
+    //! the instructions executed between a call of [`harrier_model_enter`] and the
+    //! matching [`harrier_model_leave`] apart). On a board there is no model: a register
+    //! access is one load or store, a buffer sync one ioctl, an interrupt wait one
+    //! `write` and one `read` of the UIO file. The pixels' copy into a buffer is the
+    //! host's own work on a board too, so it stays outside.
+
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    static ENTERED: AtomicU64 = AtomicU64::new(0);
+    static LEFT: AtomicU64 = AtomicU64::new(0);
+
+    /// The model starts work for the host (a register access, a sync, a wait).
+    #[no_mangle]
+    #[inline(never)]
+    pub extern "C" fn harrier_model_enter() {
+        ENTERED.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// The model's work is done; the host's resumes.
+    #[no_mangle]
+    #[inline(never)]
+    pub extern "C" fn harrier_model_leave() {
+        LEFT.fetch_add(2, Ordering::Relaxed);
+    }
+
+    /// Times the model was entered (each one left again).
+    pub fn entries() -> u64 {
+        ENTERED.load(Ordering::Relaxed)
+    }
+
+    /// Enters the model until the guard drops.
+    pub(crate) fn guard() -> Guard {
+        harrier_model_enter();
+        Guard
+    }
+
+    pub(crate) struct Guard;
+
+    impl Drop for Guard {
+        fn drop(&mut self) {
+            harrier_model_leave();
+        }
+    }
+}
+
+/// What the PL did between frames, as the model counts it: whether each frame's input
+/// was there when the core could take it, or the PL waited for the host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PlCounters {
+    /// Frames whose input the core took.
+    pub frames: u64,
+    /// Frames whose input came after the core had finished the previous frame and sat
+    /// idle: the PL waited for the host (the first frame after open or a DMA reset is
+    /// not counted: there was no previous frame).
+    pub input_waits: u64,
+    /// The PL clock cycles the core sat idle in those waits (model time at the
+    /// manifest's `pl_clock_hz`; zero when `input_waits` is).
+    pub idle_cycles: u64,
+    /// Frames whose records were ready with no S2MM transfer armed to take them (the
+    /// core's output stream stalled for the host).
+    pub output_waits: u64,
+}
+
 /// Computes one frame's records from what came on the input stream (SPEC.md §9: a
 /// function of the stream up to TLAST, the latched registers and FRAMES).
 pub trait FrameEngine: Send {
@@ -475,6 +541,14 @@ struct CoreState {
     log: VecDeque<Access>,
     length_mask: u32,
     latency: Duration,
+    /// The core's time from its last input beat to its end-of-frame record.
+    tail: Duration,
+    /// The output of the frame in its tail, due then (the core is busy until then).
+    held: Option<(Instant, Vec<u8>)>,
+    /// The core finished a frame then and has had no input since.
+    idle_since: Option<Instant>,
+    pl: PlCounters,
+    pl_hz: u64,
 }
 
 impl fmt::Debug for CoreState {
@@ -519,6 +593,24 @@ impl CoreState {
         self.s2mm_capacity = None;
         self.stalled_in = None;
         self.scheduled = None;
+        self.idle_since = None;
+    }
+
+    /// The core takes input now: enabled, not busy, not in a frame's tail.
+    fn core_ready(&mut self) -> bool {
+        self.held.is_none() && self.core.ready()
+    }
+
+    /// The next instant the model has something to do by itself.
+    fn next_event(&self) -> Option<Instant> {
+        [
+            self.scheduled.map(|s| s.0),
+            self.held.as_ref().map(|h| h.0),
+            self.out_due,
+        ]
+        .into_iter()
+        .flatten()
+        .min()
     }
 
     fn chan(&mut self, ch: Channel) -> &mut Chan {
@@ -626,7 +718,14 @@ impl CoreState {
                 self.run_mm2s(ddr);
             }
         }
-        if self.stalled_in.is_some() && self.core.ready() {
+        if self.held.as_ref().is_some_and(|h| Instant::now() >= h.0) {
+            let (due, out) = self.held.take().expect("checked");
+            self.queue_output(out, ddr);
+            if self.stalled_in.is_none() && self.scheduled.is_none() {
+                self.idle_since = Some(due);
+            }
+        }
+        if self.stalled_in.is_some() && self.core_ready() {
             let data = self.stalled_in.take().expect("checked");
             self.feed(&data, ddr);
         }
@@ -654,7 +753,7 @@ impl CoreState {
             // The error comes mid-transfer: the core has taken the first beats (fewer than
             // the rows any corner needs) and its frame stays in flight, with no TLAST.
             self.dma_faults.pop_front();
-            if let Some(data) = data.filter(|_| self.core.ready()) {
+            if let Some(data) = data.filter(|_| self.core_ready()) {
                 self.core.feed(&data[..(data.len() / 2).min(64)]);
             }
             self.mm2s.error(fault.bit());
@@ -662,20 +761,35 @@ impl CoreState {
         }
         match data {
             None => self.mm2s.error(dbits::SR_DMA_DEC_ERR),
-            Some(data) if self.core.ready() => self.feed(&data, ddr),
+            Some(data) if self.core_ready() => self.feed(&data, ddr),
             Some(data) => self.stalled_in = Some(data),
         }
     }
 
     fn feed(&mut self, data: &[u8], ddr: &Mutex<Ddr>) {
+        let now = Instant::now();
         self.mm2s.complete();
+        self.pl.frames += 1;
+        if let Some(t) = self.idle_since.take() {
+            self.pl.input_waits += 1;
+            let ns = now.saturating_duration_since(t).as_nanos() as u64;
+            self.pl.idle_cycles += (ns as u128 * self.pl_hz as u128 / 1_000_000_000) as u64;
+        }
         if let Some(out) = self.core.stream(data) {
-            self.queue_output(out, ddr);
+            if self.tail.is_zero() {
+                self.queue_output(out, ddr);
+                self.idle_since = Some(now);
+            } else {
+                self.held = Some((now + self.tail, out));
+            }
         }
     }
 
     fn queue_output(&mut self, out: Vec<u8>, ddr: &Mutex<Ddr>) {
         if !out.is_empty() {
+            if self.s2mm_capacity.is_none() {
+                self.pl.output_waits += 1;
+            }
             self.pending_out.push_back(out);
             self.deliver(ddr);
         }
@@ -889,6 +1003,11 @@ impl DeviceModel {
                         log: VecDeque::new(),
                         length_mask: ((1u64 << e.dma_length_bits) - 1) as u32,
                         latency: Duration::from_micros(200),
+                        tail: Duration::ZERO,
+                        held: None,
+                        idle_since: None,
+                        pl: PlCounters::default(),
+                        pl_hz: manifest.pl_clock_hz,
                     }),
                     cond: Condvar::new(),
                     ddr: ddr.clone(),
@@ -962,6 +1081,41 @@ impl DeviceModel {
     /// How long the DMA takes to move a frame (model time; default 200 µs).
     pub fn set_latency(&self, core: usize, latency: Duration) {
         self.slot(core).with(|st, _| st.latency = latency);
+    }
+
+    /// How long the core takes from a frame's last input beat to its end-of-frame record
+    /// (model time; default 0: the records come with the last beat). While a frame is in
+    /// its tail the core takes no input: a transfer armed then waits, as on the board,
+    /// where the core is BUSY until the frame's records are out.
+    pub fn set_tail(&self, core: usize, tail: Duration) {
+        self.slot(core).with(|st, _| st.tail = tail);
+    }
+
+    /// What the PL of core `core` did between frames ([`PlCounters`]).
+    pub fn pl_counters(&self, core: usize) -> PlCounters {
+        self.slot(core).with(|st, _| st.pl)
+    }
+
+    /// Writes `data` into a buffer at `offset` as a device would (a camera's DMA): no CPU
+    /// cache line is involved, so nothing needs cleaning before the harrier DMA reads it
+    /// (for [`crate::Core::submit_in_place`]).
+    pub fn device_write(&self, buffer: &str, offset: usize, data: &[u8]) -> Result<()> {
+        let mut d = lock(&self.shared.ddr);
+        let r = d
+            .regions
+            .iter_mut()
+            .find(|r| r.name == buffer)
+            .ok_or_else(|| not_found("u-dma-buf buffer", buffer))?;
+        let end = offset
+            .checked_add(data.len())
+            .filter(|&e| e <= r.data.len())
+            .ok_or_else(|| DriverError::BufferTooSmall {
+                buffer: buffer.into(),
+                needed: offset.saturating_add(data.len()),
+                size: r.data.len(),
+            })?;
+        r.data[offset..end].copy_from_slice(data);
+        Ok(())
     }
 
     /// The register accesses of core `core` so far (the last 4096), and clears the log.
@@ -1118,6 +1272,7 @@ impl RegisterWindow for ModelWindow {
     }
 
     fn read32(&self, offset: usize) -> u32 {
+        let _model = cost::guard();
         assert!(
             offset % 4 == 0 && offset < self.size(),
             "{}: offset {offset:#x}",
@@ -1137,6 +1292,7 @@ impl RegisterWindow for ModelWindow {
     }
 
     fn write32(&self, offset: usize, value: u32) {
+        let _model = cost::guard();
         assert!(
             offset % 4 == 0 && offset < self.size(),
             "{}: offset {offset:#x}",
@@ -1166,11 +1322,13 @@ struct ModelIrq {
 
 impl Interrupt for ModelIrq {
     fn enable(&mut self) -> Result<()> {
+        let _model = cost::guard();
         self.slot.with(|st, _| st.irq[self.line].enabled = true);
         Ok(())
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<Option<u32>> {
+        let _model = cost::guard();
         let deadline = Instant::now() + timeout;
         let slot = &*self.slot;
         let mut st = lock(&slot.state);
@@ -1188,8 +1346,8 @@ impl Interrupt for ModelIrq {
             if now >= deadline {
                 return Ok(None);
             }
-            let until = match st.scheduled {
-                Some((at, _)) if at > now => at.min(deadline),
+            let until = match st.next_event() {
+                Some(at) if at > now => at.min(deadline),
                 Some(_) => now + Duration::from_micros(10),
                 None => deadline,
             };
@@ -1235,26 +1393,37 @@ impl DmaMemory for ModelBuffer {
     }
 
     fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
+        // The copy is the host's (a memcpy from the mapping on a board); the checks are
+        // the model's.
+        let model = cost::guard();
         let mut d = lock(&self.ddr);
         let r = self.region(&mut d);
         let stale = Region::any(&r.dev_dirty, offset, out.len());
+        drop(model);
         out.copy_from_slice(&r.data[offset..offset + out.len()]);
+        let _model = cost::guard();
         if stale {
             d.violations
                 .push(format!("CPU read {} before sync_for_cpu", self.name));
         }
+        drop(d);
         Ok(())
     }
 
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<()> {
+        let model = cost::guard();
         let mut d = lock(&self.ddr);
         let r = self.region(&mut d);
+        drop(model);
         r.data[offset..offset + data.len()].copy_from_slice(data);
+        let _model = cost::guard();
         Region::mark(&mut r.cpu_dirty, offset, data.len(), true);
+        drop(d);
         Ok(())
     }
 
     fn sync_for_device(&mut self, offset: usize, len: usize, _dir: Direction) -> Result<()> {
+        let _model = cost::guard();
         let mut d = lock(&self.ddr);
         let r = self.region(&mut d);
         // A clean (to the device) or an invalidate (before it writes): no dirty line left.
@@ -1263,6 +1432,7 @@ impl DmaMemory for ModelBuffer {
     }
 
     fn sync_for_cpu(&mut self, offset: usize, len: usize) -> Result<()> {
+        let _model = cost::guard();
         let mut d = lock(&self.ddr);
         let r = self.region(&mut d);
         Region::mark(&mut r.dev_dirty, offset, len, false);

@@ -9,6 +9,7 @@ mod helpers;
 mod host_path;
 mod model_regs;
 mod os_layer;
+mod pingpong;
 #[cfg(feature = "rtl")]
 mod rtl;
 mod selftest;

@@ -1,0 +1,334 @@
+//! Two frames in flight per core (issue 17): the ping-pong halves of the input and output
+//! buffers, the PL's waits for the host counted by the device model, and every fault with
+//! a frame in each half (neither frame's report is lost).
+
+use std::time::{Duration, Instant};
+
+use harrier_driver::axi_dma::{Channel, DmaFault};
+use harrier_driver::dmabuf::lines_spanned;
+use harrier_driver::{
+    CacheLines, Core, CoreOptions, DeviceModel, DriverError, Fault, FrameReport, PlCounters,
+};
+use harrier_sim::{model, Config};
+
+use crate::helpers::*;
+
+const W: u32 = 96;
+const H: u32 = 64;
+
+fn cfg() -> Config {
+    Config::new(W, H).with_threshold(1000)
+}
+
+/// A core whose frames spend `tail` between their last input beat and their records (as
+/// on the board, where the pipeline drains W + PIPE_LATENCY cycles after the last pixel).
+fn core_with_tail(tail: Duration) -> (Core, DeviceModel) {
+    let opts = CoreOptions {
+        timeout: Duration::from_secs(2),
+        ..fast()
+    };
+    let (core, model) = one_core(opts, &cfg());
+    model.set_tail(0, tail);
+    (core, model)
+}
+
+fn check(rep: &FrameReport, px: &[u8], frame_no: u32) {
+    let want = model::run_frame(px, &cfg(), frame_no);
+    assert_eq!(rep.records.corners, want.corners, "frame {frame_no}");
+    assert_eq!(rep.records.end, want.end, "frame {frame_no}");
+    assert!(!rep.records.corners.is_empty());
+}
+
+fn since(a: PlCounters, b: PlCounters) -> PlCounters {
+    PlCounters {
+        frames: a.frames - b.frames,
+        input_waits: a.input_waits - b.input_waits,
+        idle_cycles: a.idle_cycles - b.idle_cycles,
+        output_waits: a.output_waits - b.output_waits,
+    }
+}
+
+#[test]
+fn one_frame_at_a_time_the_pl_waits_for_the_host_after_every_frame() {
+    let (mut core, model) = core_with_tail(Duration::from_millis(20));
+    for n in 0..4 {
+        let px = squares(W, H, n);
+        check(&core.run_frame_report(&px).unwrap(), &px, n);
+    }
+    let pl = model.pl_counters(0);
+    assert_eq!(pl.frames, 4);
+    // Each next frame's input is armed only after the previous frame's records are read.
+    assert_eq!(pl.input_waits, 3, "{pl:?}");
+    assert!(pl.idle_cycles > 0, "{pl:?}");
+    assert_eq!(pl.output_waits, 0, "S2MM is armed before MM2S");
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
+
+#[test]
+fn two_frames_in_flight_the_pl_never_waits_and_the_records_are_bit_exact() {
+    let (mut core, model) = core_with_tail(Duration::from_millis(40));
+    assert_eq!(core.depth(), 2);
+    let frames = 6u32;
+    let px: Vec<Vec<u8>> = (0..frames).map(|n| squares(W, H, n)).collect();
+    let t0 = core.submit(&px[0]).unwrap();
+    let t1 = core.submit(&px[1]).unwrap();
+    assert_eq!(core.in_flight(), 2);
+    // The queue holds two: a third is refused, and so is a one-at-a-time frame.
+    assert!(matches!(
+        core.submit(&px[2]),
+        Err(DriverError::Queue { .. })
+    ));
+    assert!(matches!(
+        core.run_frame_report(&px[2]),
+        Err(DriverError::Queue { .. })
+    ));
+    let first = model.pl_counters(0);
+    let mut reports = Vec::new();
+    for n in 0..frames {
+        let rep = core.complete().unwrap();
+        assert_eq!(
+            rep.ticket,
+            [t0.0, t1.0][..]
+                .get(n as usize)
+                .copied()
+                .unwrap_or(rep.ticket)
+        );
+        check(&rep, &px[n as usize], n);
+        if n + 2 < frames {
+            core.submit(&px[n as usize + 2]).unwrap();
+        }
+        reports.push(rep);
+    }
+    assert!(matches!(core.complete(), Err(DriverError::Queue { .. })));
+    let tickets: Vec<u64> = reports.iter().map(|r| r.ticket).collect();
+    assert_eq!(tickets, (t0.0..t0.0 + frames as u64).collect::<Vec<_>>());
+    let pl = since(model.pl_counters(0), first);
+    assert_eq!(model.pl_counters(0).frames, frames as u64);
+    // Every next frame's input was in its half, cleaned and armed, before the core was
+    // done with the current one; its S2MM armed before its records came.
+    assert_eq!(
+        (pl.input_waits, pl.idle_cycles, pl.output_waits),
+        (0, 0, 0),
+        "{pl:?}"
+    );
+    // The host's share is unchanged: from the third frame on (each half's first lend
+    // covers what an earlier owner may have left), the input's lines and the records'.
+    for r in &reports[2..] {
+        assert_eq!(
+            r.lines,
+            CacheLines {
+                cleaned: lines_spanned(0, (W * H) as usize),
+                invalidated: lines_spanned(0, r.s2mm_bytes),
+            }
+        );
+    }
+    let st = core.stats();
+    assert_eq!((st.frames_ok, st.frames_failed, st.recoveries), (6, 0, 0));
+    let sum: u64 = reports
+        .iter()
+        .map(|r| (W * H) as u64 + r.s2mm_bytes as u64)
+        .sum();
+    assert_eq!(
+        st.copied_bytes, sum,
+        "the pixels in and the records out, once each"
+    );
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+    // The one-at-a-time path still runs on the same core.
+    check(&core.run_frame_report(&px[0]).unwrap(), &px[0], frames);
+}
+
+#[test]
+fn a_hung_frame_times_out_and_the_frame_behind_it_runs_again() {
+    let (mut core, model) = one_core(fast(), &cfg());
+    let (a, b) = (squares(W, H, 1), squares(W, H, 2));
+    model.inject(0, Fault::CoreHang);
+    core.submit(&a).unwrap();
+    core.submit(&b).unwrap();
+    let t = Instant::now();
+    match core.complete() {
+        Err(DriverError::Timeout { .. }) => {}
+        other => panic!("{other:?}"),
+    }
+    assert!(t.elapsed() < Duration::from_secs(2));
+    // B's input waited behind the hung frame; the reset dropped it; it ran again from
+    // its half. Frame 0 was closed ABORTED, so B is frame 1.
+    let rep = core.complete().unwrap();
+    check(&rep, &b, 1);
+    assert_eq!(core.stats().frames_failed, 1);
+    assert_eq!(core.stats().frames_ok, 1);
+    // And the queue goes on.
+    core.submit(&a).unwrap();
+    check(&core.complete().unwrap(), &a, 2);
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
+
+#[test]
+fn a_dma_error_on_the_first_frame_is_its_report_and_the_second_runs() {
+    for (channel, fault) in [
+        (Channel::S2mm, DmaFault::Slave),
+        (Channel::Mm2s, DmaFault::Decode),
+    ] {
+        let (mut core, model) = one_core(fast(), &cfg());
+        let (a, b) = (squares(W, H, 3), squares(W, H, 4));
+        model.inject(0, Fault::DmaError { channel, fault });
+        core.submit(&a).unwrap();
+        core.submit(&b).unwrap();
+        match core.complete() {
+            Err(DriverError::Dma {
+                channel: c,
+                fault: f,
+                ..
+            }) => assert_eq!((c, f), (channel, fault)),
+            other => panic!("{channel}: {other:?}"),
+        }
+        let rep = core.complete().unwrap();
+        assert_eq!(rep.records.corners, model::run_frame(&b, &cfg(), 0).corners);
+        assert_eq!(core.in_flight(), 0);
+        core.submit(&a).unwrap();
+        assert_eq!(
+            core.complete().unwrap().records.corners,
+            model::run_frame(&a, &cfg(), 0).corners
+        );
+        assert!(model.violations().is_empty(), "{:?}", model.violations());
+    }
+}
+
+/// Waits until the model's core has taken `n` frames' input.
+fn until_taken(model: &DeviceModel, n: u64) {
+    let t = Instant::now();
+    while model.pl_counters(0).frames < n {
+        assert!(
+            t.elapsed() < Duration::from_secs(2),
+            "the model never took frame {n}"
+        );
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+#[test]
+fn a_fault_on_the_second_frame_is_its_report_and_the_first_is_kept() {
+    for fault in [
+        Fault::DmaError {
+            channel: Channel::Mm2s,
+            fault: DmaFault::Slave,
+        },
+        Fault::DmaError {
+            channel: Channel::S2mm,
+            fault: DmaFault::Internal,
+        },
+        Fault::CoreHang,
+    ] {
+        let (mut core, model) = one_core(fast(), &cfg());
+        let (a, b) = (squares(W, H, 5), squares(W, H, 6));
+        core.submit(&a).unwrap();
+        until_taken(&model, 1);
+        // A is done (its records in half 0, not read yet) when B, in half 1, fails.
+        model.inject(0, fault);
+        core.submit(&b).unwrap();
+        check(&core.complete().unwrap(), &a, 0);
+        match (fault, core.complete()) {
+            (Fault::DmaError { channel, .. }, Err(DriverError::Dma { channel: c, .. })) => {
+                assert_eq!(c, channel)
+            }
+            (Fault::CoreHang, Err(DriverError::Timeout { .. })) => {}
+            (f, other) => panic!("{f:?}: {other:?}"),
+        }
+        core.submit(&b).unwrap();
+        let rep = core.complete().unwrap();
+        assert_eq!(rep.records.corners, model::run_frame(&b, &cfg(), 0).corners);
+        assert!(
+            model.violations().is_empty(),
+            "{fault:?}: {:?}",
+            model.violations()
+        );
+    }
+}
+
+#[test]
+fn a_recovery_with_frames_in_flight_reports_both_abandoned() {
+    let (mut core, model) = core_with_tail(Duration::from_millis(30));
+    core.submit(&squares(W, H, 0)).unwrap();
+    core.submit(&squares(W, H, 1)).unwrap();
+    assert!(matches!(
+        core.configure(&cfg()),
+        Err(DriverError::Queue { .. })
+    ));
+    core.recover().unwrap();
+    for _ in 0..2 {
+        match core.complete() {
+            Err(DriverError::Abandoned { .. }) => {}
+            other => panic!("{other:?}"),
+        }
+    }
+    assert_eq!(core.in_flight(), 0);
+    let px = squares(W, H, 2);
+    core.submit(&px).unwrap();
+    let rep = core.complete().unwrap();
+    assert_eq!(
+        rep.records.corners,
+        model::run_frame(&px, &cfg(), 0).corners
+    );
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
+
+#[test]
+fn a_frame_too_big_for_half_the_input_runs_one_at_a_time() {
+    // 2048x1100 pixels: more than half the 4 MiB input buffer.
+    let big = Config::new(2048, 1100).with_threshold(1000);
+    let (mut core, model) = one_core(fast(), &big);
+    assert_eq!(core.depth(), 1);
+    let (_, off, _, cap) = core.next_input().unwrap();
+    assert_eq!((off, cap), (0, core.max_frame_bytes()));
+    // A short stream (the core flags SHORT_FRAME) keeps the test quick.
+    let px = vec![12u8; 4096];
+    core.submit(&px).unwrap();
+    assert!(matches!(core.submit(&px), Err(DriverError::Queue { .. })));
+    let rep = core.complete().unwrap();
+    assert_eq!(rep.records.end, model::run_stream(&px, &big, 0).end);
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
+
+#[test]
+fn the_default_corner_cap_keeps_two_frames_in_flight() {
+    // MAX_CORNERS 8192: 131,088 bytes of records, more than half the 256 KiB output
+    // buffer; the ring places the next frame's S2MM after the records not yet read.
+    let c = Config::new(W, H).with_threshold(1000);
+    assert_eq!(c.max_corners, 8192);
+    let (mut core, model) = one_core(fast(), &c);
+    assert_eq!(core.depth(), 2);
+    let px: Vec<Vec<u8>> = (0..5).map(|n| squares(W, H, n)).collect();
+    core.submit(&px[0]).unwrap();
+    core.submit(&px[1]).unwrap();
+    for n in 0..5 {
+        check(&core.complete().unwrap(), &px[n], n as u32);
+        if n + 2 < 5 {
+            core.submit(&px[n + 2]).unwrap();
+        }
+    }
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
+
+#[test]
+fn a_frame_a_device_wrote_into_the_slot_is_submitted_without_a_copy() {
+    let (mut core, model) = one_core(fast(), &cfg());
+    let px: Vec<Vec<u8>> = (0..4).map(|n| squares(W, H, n)).collect();
+    let mut copied = 0;
+    for (n, p) in px.iter().enumerate() {
+        let (buf, off, phys, cap) = core.next_input().unwrap();
+        assert!(cap >= p.len() && phys % 8 == 0);
+        model.device_write(&buf, off, p).unwrap();
+        core.submit_in_place(p.len()).unwrap();
+        let rep = core.complete().unwrap();
+        check(&rep, p, n as u32);
+        if n >= 2 {
+            assert_eq!(rep.lines.cleaned, 0, "the CPU wrote none of it");
+        }
+        copied += rep.s2mm_bytes as u64;
+    }
+    assert_eq!(
+        core.stats().copied_bytes,
+        copied,
+        "only the records are copied"
+    );
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
