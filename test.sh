@@ -48,8 +48,8 @@ cargo test -p harrier-sim --target armv7-unknown-linux-gnueabihf
 step "the decoders fuzzed (protocol, corner files), 25 s each from fuzz/corpus"
 bash fuzz/run.sh 25
 
-for s in hw/run-tests.sh driver/run-arm-tests.sh runtime/run-bench-arm.sh bitstreams/check.sh bitstreams/qemu/run.sh; do
+for s in hw/run-tests.sh driver/run-arm-tests.sh runtime/run-bench-arm.sh "scripts/host-cost-arm.sh --smoke" bitstreams/check.sh bitstreams/qemu/run.sh; do
   step "$s"
-  bash "$s"
+  bash $s
 done
 step "all passed"

@@ -44,6 +44,10 @@ use crate::hal::{Direction, DmaMemory};
 /// maintenance.
 pub const CACHE_LINE: usize = 32;
 
+/// Disjoint dirty ranges a [`DmaBuffer`] keeps apart (the two halves of the two-frame
+/// queue and what is left of a fresh buffer's); more are merged into their bounding range.
+const DIRTY_RANGES: usize = 4;
+
 /// The cache lines `len` bytes from `offset` touch.
 pub fn lines_spanned(offset: usize, len: usize) -> u64 {
     if len == 0 {
@@ -88,7 +92,8 @@ impl std::ops::AddAssign for CacheLines {
 pub struct DmaBuffer {
     mem: Box<dyn DmaMemory>,
     /// The bytes the CPU may hold dirty in its cache: written since they were last lent.
-    dirty: Option<Range<usize>>,
+    /// Disjoint, at most [`DIRTY_RANGES`] (more merge into one).
+    dirty: Vec<Range<usize>>,
     lines: CacheLines,
     /// Ranges lent with [`DmaBuffer::lend_range`]: the CPU keeps off them until reclaimed.
     lent: Vec<Range<usize>>,
@@ -145,25 +150,41 @@ impl fmt::Debug for DmaBuffer {
 
 impl DmaBuffer {
     /// Maintains the part of `offset..offset+len` the CPU wrote since it was last lent,
-    /// and takes it off the dirty range (at either end; a hole in the middle stays dirty).
+    /// and takes it off the dirty ranges.
     fn prepare(&mut self, offset: usize, len: usize, dir: Direction) -> Result<()> {
-        if let Some(d) = self.dirty.clone() {
+        let mut rest = Vec::with_capacity(self.dirty.len() + 1);
+        for d in std::mem::take(&mut self.dirty) {
             let (start, end) = (d.start.max(offset), d.end.min(offset + len));
-            if start < end {
-                self.mem.sync_for_device(start, end - start, dir)?;
-                self.count(dir, start, end - start);
-                self.dirty = if start == d.start && end == d.end {
-                    None
-                } else if start == d.start {
-                    Some(end..d.end)
-                } else if end == d.end {
-                    Some(d.start..start)
-                } else {
-                    Some(d)
-                };
+            if start >= end {
+                rest.push(d);
+                continue;
+            }
+            if let Err(e) = self.mem.sync_for_device(start, end - start, dir) {
+                rest.push(d);
+                self.dirty = rest;
+                return Err(e);
+            }
+            self.count(dir, start, end - start);
+            if d.start < start {
+                rest.push(d.start..start);
+            }
+            if end < d.end {
+                rest.push(end..d.end);
             }
         }
+        self.dirty = rest;
+        self.merge_dirty();
         Ok(())
+    }
+
+    /// Keeps at most [`DIRTY_RANGES`] ranges (the bounding range of them all beyond).
+    fn merge_dirty(&mut self) {
+        if self.dirty.len() > DIRTY_RANGES {
+            let start = self.dirty.iter().map(|r| r.start).min().unwrap_or(0);
+            let end = self.dirty.iter().map(|r| r.end).max().unwrap_or(0);
+            self.dirty.clear();
+            self.dirty.push(start..end);
+        }
     }
 
     /// Wraps memory from a [`crate::Platform`]. The whole buffer counts as dirty until it
@@ -172,7 +193,7 @@ impl DmaBuffer {
         let size = mem.size();
         DmaBuffer {
             mem,
-            dirty: Some(0..size),
+            dirty: std::iter::once(0..size).collect(),
             lines: CacheLines::default(),
             lent: Vec::new(),
             copied: std::cell::Cell::new(0),
@@ -296,10 +317,16 @@ impl DmaBuffer {
         self.copied.set(self.copied.get() + data.len() as u64);
         if !data.is_empty() {
             let end = offset + data.len();
-            self.dirty = Some(match self.dirty.take() {
-                Some(d) => d.start.min(offset)..d.end.max(end),
-                None => offset..end,
+            let mut new = offset..end;
+            self.dirty.retain(|d| {
+                let touches = d.start <= new.end && new.start <= d.end;
+                if touches {
+                    new = d.start.min(new.start)..d.end.max(new.end);
+                }
+                !touches
             });
+            self.dirty.push(new);
+            self.merge_dirty();
         }
         Ok(())
     }

@@ -1100,6 +1100,7 @@ impl DeviceModel {
     /// cache line is involved, so nothing needs cleaning before the harrier DMA reads it
     /// (for [`crate::Core::submit_in_place`]).
     pub fn device_write(&self, buffer: &str, offset: usize, data: &[u8]) -> Result<()> {
+        let _model = cost::guard();
         let mut d = lock(&self.shared.ddr);
         let r = d
             .regions

@@ -6,7 +6,7 @@
  * harrier_model_leave (driver/src/model.rs, module `cost`), so the host's share of a
  * frame can be counted without the model's.
  *
- *   qemu-arm -plugin ./libinsncount.so,enter=0x...,leave=0x...,out=counts.txt prog
+ *   qemu-arm -plugin ./libinsncount.so,enter=0x...,leave=0x...,out=counts.txt[,hist=h.txt] prog
  *
  * Counting is per translation block, at the block's start (its whole instruction count):
  * exact for blocks that run to their end, which is every block but one cut by a signal
@@ -52,18 +52,39 @@ EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_t *info, int
 /* --- end of the ABI --- */
 
 static uint64_t enter_addr, leave_addr;
-static const char *out_path;
+static const char *out_path, *hist_path;
+
+/* hist=PATH: instructions outside the marked ranges per block start address (for
+ * finding where the host's share goes; map the addresses with nm). */
+#define HIST_SLOTS (1u << 16)
+static uint64_t hist_addr[HIST_SLOTS], hist_count[HIST_SLOTS];
+
+static void hist_add(uint64_t va, uint64_t n)
+{
+    uint32_t h = (uint32_t)((va >> 1) * 2654435761u) & (HIST_SLOTS - 1);
+    for (uint32_t k = 0; k < HIST_SLOTS; k++, h = (h + 1) & (HIST_SLOTS - 1)) {
+        if (hist_addr[h] == va || hist_count[h] == 0) {
+            hist_addr[h] = va;
+            hist_count[h] += n;
+            return;
+        }
+    }
+}
 static uint64_t total, inside, entries;
 static int64_t depth;
 
-/* userdata: the block's instruction count, with bit 62 for "starts at enter" and bit 61
- * for "starts at leave". */
+/* userdata: a block's record: its instruction count, with bit 62 for "starts at enter"
+ * and bit 61 for "starts at leave", and its address (for hist=). */
+struct block {
+    uint64_t u, va;
+};
 #define AT_ENTER (1ULL << 62)
 #define AT_LEAVE (1ULL << 61)
 
 static void on_exec(unsigned int vcpu, void *udata)
 {
-    uint64_t u = (uint64_t)(uintptr_t)udata;
+    const struct block *b = udata;
+    uint64_t u = b->u;
     uint64_t n = u & (AT_LEAVE - 1);
     (void)vcpu;
     total += n;
@@ -73,6 +94,8 @@ static void on_exec(unsigned int vcpu, void *udata)
     }
     if (depth > 0)
         inside += n;
+    else if (hist_path && !(u & AT_ENTER))
+        hist_add(b->va, n);
     if (u & AT_ENTER) {
         depth++;
         entries++;
@@ -89,8 +112,15 @@ static void on_translate(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
         u |= AT_ENTER;
     if (leave_addr && va == leave_addr)
         u |= AT_LEAVE;
-    qemu_plugin_register_vcpu_tb_exec_cb(tb, on_exec, QEMU_PLUGIN_CB_NO_REGS,
-                                         (void *)(uintptr_t)u);
+    /* One record per translation, kept for the run (blocks are retranslated rarely). */
+    struct block *b = malloc(sizeof *b);
+    if (!b) {
+        perror("insncount");
+        abort();
+    }
+    b->u = u;
+    b->va = va;
+    qemu_plugin_register_vcpu_tb_exec_cb(tb, on_exec, QEMU_PLUGIN_CB_NO_REGS, b);
 }
 
 static void at_exit(qemu_plugin_id_t id, void *p)
@@ -106,6 +136,17 @@ static void at_exit(qemu_plugin_id_t id, void *p)
             total, inside, total - inside, entries);
     if (f != stderr)
         fclose(f);
+    if (hist_path) {
+        FILE *h = fopen(hist_path, "w");
+        if (!h) {
+            perror(hist_path);
+            return;
+        }
+        for (uint32_t k = 0; k < HIST_SLOTS; k++)
+            if (hist_count[k])
+                fprintf(h, "0x%" PRIx64 " %" PRIu64 "\n", hist_addr[k], hist_count[k]);
+        fclose(h);
+    }
 }
 
 EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_t *info, int argc,
@@ -120,8 +161,10 @@ EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_t *info, int
             leave_addr = strtoull(a + 6, NULL, 0);
         else if (!strncmp(a, "out=", 4))
             out_path = a + 4;
+        else if (!strncmp(a, "hist=", 5))
+            hist_path = a + 5;
         else {
-            fprintf(stderr, "insncount: unknown argument %s (enter=, leave=, out=)\n", a);
+            fprintf(stderr, "insncount: unknown argument %s (enter=, leave=, out=, hist=)\n", a);
             return 1;
         }
     }

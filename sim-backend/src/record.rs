@@ -171,8 +171,8 @@ pub fn decode_record(b: &[u8; RECORD_BYTES], index: usize) -> Result<Record, Dec
         KIND_CORNER => {
             let dx = u16_at(4) as i16;
             let dy = u16_at(6) as i16;
-            let clamp = crate::spec::SUBPIXEL_CLAMP as i16;
-            if b[12..15] != [0, 0, 0] || dx.abs() > clamp || dy.abs() > clamp {
+            let clamp = crate::spec::SUBPIXEL_CLAMP as u16;
+            if b[12..15] != [0, 0, 0] || dx.unsigned_abs() > clamp || dy.unsigned_abs() > clamp {
                 return Err(malformed);
             }
             Ok(Record::Corner(CornerRecord {
@@ -202,6 +202,52 @@ pub fn decode_record(b: &[u8; RECORD_BYTES], index: usize) -> Result<Record, Dec
 /// Decodes the bytes of one frame: corner records, then exactly one end-of-frame record
 /// whose count matches. This is what the driver runs on the S2MM buffer.
 pub fn decode_frame(bytes: &[u8]) -> Result<FrameRecords, DecodeError> {
+    // The common case, a well-formed frame, in one pass of whole-word loads (the
+    // driver's cost per frame on a Cortex-A9 is mostly this loop); anything else goes
+    // the record-by-record way below, which makes the same records or the same error.
+    if let Some(r) = decode_frame_fast(bytes) {
+        return Ok(r);
+    }
+    decode_frame_checked(bytes)
+}
+
+/// A well-formed frame's records, or `None` (then [`decode_frame_checked`] says why).
+fn decode_frame_fast(bytes: &[u8]) -> Option<FrameRecords> {
+    if bytes.len() % RECORD_BYTES != 0 || bytes.is_empty() {
+        return None;
+    }
+    let (body, last) = bytes.split_at(bytes.len() - RECORD_BYTES);
+    let clamp = crate::spec::SUBPIXEL_CLAMP as u16;
+    let mut corners = Vec::with_capacity(body.len() / RECORD_BYTES);
+    for chunk in body.chunks_exact(RECORD_BYTES) {
+        let lo = u64::from_le_bytes(chunk[0..8].try_into().ok()?);
+        let hi = u64::from_le_bytes(chunk[8..16].try_into().ok()?);
+        // Bytes 12..15 zero and the kind byte a corner's.
+        if hi >> 32 != (KIND_CORNER as u64) << 24 {
+            return None;
+        }
+        let dx = (lo >> 32) as u16 as i16;
+        let dy = (lo >> 48) as u16 as i16;
+        if dx.unsigned_abs() > clamp || dy.unsigned_abs() > clamp {
+            return None;
+        }
+        corners.push(CornerRecord {
+            x: lo as u16,
+            y: (lo >> 16) as u16,
+            dx,
+            dy,
+            score: hi as u32,
+        });
+    }
+    let end = match decode_record(last.try_into().ok()?, corners.len()).ok()? {
+        Record::End(end) if end.corners as usize == corners.len() => end,
+        _ => return None,
+    };
+    Some(FrameRecords { corners, end })
+}
+
+/// [`decode_frame`] record by record: the records, or the first thing wrong.
+pub fn decode_frame_checked(bytes: &[u8]) -> Result<FrameRecords, DecodeError> {
     if bytes.len() % RECORD_BYTES != 0 {
         return Err(DecodeError::Length { len: bytes.len() });
     }
@@ -239,6 +285,42 @@ pub fn encode_frame(corners: &[CornerRecord], end: &EndOfFrame) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_fast_decoder_agrees_with_the_checked_one_byte_for_byte() {
+        // Well-formed frames and every single-byte corruption of one: the same records
+        // or the same error (the fast path gives up, the checked one says why).
+        let (cs, end) = sample();
+        let mut corners = vec![cs[0]; 5];
+        corners[2].dx = -128;
+        corners[3].dy = 128;
+        corners[4].x = 0xFFFF;
+        let good = encode_frame(&corners, &EndOfFrame { corners: 5, ..end });
+        assert!(decode_frame_fast(&good).is_some());
+        assert_eq!(decode_frame(&good), decode_frame_checked(&good));
+        let mut seed = 0x9E37_79B9u32;
+        for i in 0..good.len() {
+            for v in [0u8, 1, 0x7F, 0x80, 0x81, 0xC1, 0xEF, 0xFF] {
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let mut b = good.clone();
+                b[i] = v ^ (seed >> 24) as u8 & 1;
+                assert_eq!(
+                    decode_frame(&b),
+                    decode_frame_checked(&b),
+                    "byte {i} = {v:#x}"
+                );
+            }
+        }
+        for n in [0, 1, 15, 16, 17, good.len() - 16, good.len() - 1] {
+            assert_eq!(
+                decode_frame(&good[..n]),
+                decode_frame_checked(&good[..n]),
+                "{n} bytes"
+            );
+        }
+        let only_end = end.encode();
+        assert_eq!(decode_frame(&only_end), decode_frame_checked(&only_end));
+    }
 
     fn sample() -> (Vec<CornerRecord>, EndOfFrame) {
         let c = CornerRecord {

@@ -142,17 +142,9 @@ impl FpgaCore {
     }
 }
 
-impl Core for FpgaCore {
-    fn id(&self) -> usize {
-        self.id
-    }
-
-    fn detect(
-        &mut self,
-        frame: &Frame,
-        cfg: &Config,
-        _frame_number: u32,
-    ) -> Result<Detection, CoreError> {
+impl FpgaCore {
+    /// The checks [`Core::detect`] makes before a frame reaches the driver.
+    fn admit(&mut self, frame: &Frame, cfg: &Config) -> Result<(), CoreError> {
         if let Err(e) = cfg.validate() {
             return Err(CoreError::BadFrame {
                 core: self.id,
@@ -169,6 +161,32 @@ impl Core for FpgaCore {
                 ),
             });
         }
+        Ok(())
+    }
+
+    fn detection(&self, frame: &Frame, rep: &harrier_driver::FrameReport) -> Detection {
+        detection_from_records(
+            "fpga",
+            frame.width,
+            frame.height,
+            &rep.records,
+            rep.counters.detected,
+        )
+    }
+}
+
+impl Core for FpgaCore {
+    fn id(&self) -> usize {
+        self.id
+    }
+
+    fn detect(
+        &mut self,
+        frame: &Frame,
+        cfg: &Config,
+        _frame_number: u32,
+    ) -> Result<Detection, CoreError> {
+        self.admit(frame, cfg)?;
         if self.core.config() != Some(cfg) {
             self.core.configure(cfg).map_err(|e| self.err(e))?;
         }
@@ -177,13 +195,57 @@ impl Core for FpgaCore {
             .core
             .run_frame_report(&frame.pixels)
             .map_err(|e| self.err(e))?;
-        Ok(detection_from_records(
-            "fpga",
-            frame.width,
-            frame.height,
-            &rep.records,
-            rep.counters.detected,
-        ))
+        Ok(self.detection(frame, &rep))
+    }
+
+    /// Two frames in flight (`Core::submit` / `Core::complete`): the next frame is copied
+    /// into the other half of the input buffer and cleaned while the core computes the
+    /// current one, and its MM2S starts when the current one's completes. A frame's fault
+    /// is its own result; the driver runs the frame behind it again.
+    fn detect_batch(
+        &mut self,
+        frames: &[(&Frame, Config, u32)],
+    ) -> Vec<Result<Detection, CoreError>> {
+        let mut out: Vec<Option<Result<Detection, CoreError>>> =
+            (0..frames.len()).map(|_| None).collect();
+        let mut flying = std::collections::VecDeque::new();
+        let complete =
+            |this: &mut Self,
+             flying: &mut std::collections::VecDeque<usize>,
+             out: &mut Vec<Option<Result<Detection, CoreError>>>| {
+                if let Some(i) = flying.pop_front() {
+                    let r = this.core.complete().map_err(|e| this.err(e));
+                    out[i] = Some(r.map(|rep| this.detection(frames[i].0, &rep)));
+                }
+            };
+        for (i, (frame, cfg, _)) in frames.iter().enumerate() {
+            if let Err(e) = self.admit(frame, cfg) {
+                out[i] = Some(Err(e));
+                continue;
+            }
+            if self.core.config() != Some(cfg) {
+                while !flying.is_empty() {
+                    complete(self, &mut flying, &mut out);
+                }
+                if let Err(e) = self.core.configure(cfg) {
+                    out[i] = Some(Err(self.err(e)));
+                    continue;
+                }
+            }
+            while flying.len() >= self.core.depth().max(1) {
+                complete(self, &mut flying, &mut out);
+            }
+            match self.core.submit(&frame.pixels) {
+                Ok(_) => flying.push_back(i),
+                Err(e) => out[i] = Some(Err(self.err(e))),
+            }
+        }
+        while !flying.is_empty() {
+            complete(self, &mut flying, &mut out);
+        }
+        out.into_iter()
+            .map(|r| r.expect("every frame has a result"))
+            .collect()
     }
 
     fn reset(&mut self) -> Result<(), CoreError> {

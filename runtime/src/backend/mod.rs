@@ -198,6 +198,18 @@ pub trait Core: Send + Debug {
         cfg: &Config,
         frame_number: u32,
     ) -> Result<Detection, CoreError>;
+    /// Runs several frames and returns their results in order. The default runs them one
+    /// by one; a core that keeps two frames in flight (the fpga backend: the next frame's
+    /// input is ready and armed while the core computes the current one) overrides it.
+    fn detect_batch(
+        &mut self,
+        frames: &[(&Frame, Config, u32)],
+    ) -> Vec<Result<Detection, CoreError>> {
+        frames
+            .iter()
+            .map(|(f, cfg, n)| self.detect(f, cfg, *n))
+            .collect()
+    }
     /// Puts the core back into a known state after an error.
     fn reset(&mut self) -> Result<(), CoreError> {
         Ok(())

@@ -123,3 +123,37 @@ fn a_frame_of_an_illegal_size_is_an_error_record_not_a_crash() {
         assert_eq!(out[1].corners().len(), 4, "{}", b.name());
     }
 }
+
+#[test]
+fn the_fpga_backend_keeps_two_frames_in_flight_in_a_batch() {
+    // On the device model, with each frame's records 20 ms behind its last input beat
+    // (the pipeline's drain): frame by frame the PL waits for the host after every frame;
+    // in a batch the next frame's input is armed before the core is done, and the
+    // corners are the same.
+    let (fpga, model) = FpgaBackend::model(1, CoreOptions::default()).unwrap();
+    model.set_tail(0, std::time::Duration::from_millis(20));
+    let mut core = fpga.open(1).unwrap().remove(0);
+    let frames: Vec<Frame> = (0..4).map(|i| square(96, 64, i)).collect();
+    let cfg = harrier_sim::Config::new(96, 64).with_threshold(1000);
+    let batch: Vec<_> = frames.iter().map(|f| (f, cfg, 0)).collect();
+    let two = core.detect_batch(&batch);
+    let pl = model.pl_counters(0);
+    assert_eq!(
+        (pl.frames, pl.input_waits, pl.idle_cycles),
+        (4, 0, 0),
+        "{pl:?}"
+    );
+    let one: Vec<_> = frames
+        .iter()
+        .map(|f| core.detect(f, &cfg, 0).unwrap())
+        .collect();
+    let serial = model.pl_counters(0);
+    assert_eq!((serial.frames, serial.input_waits), (8, 4), "{serial:?}");
+    assert!(serial.idle_cycles > 0);
+    for (a, b) in one.iter().zip(&two) {
+        let b = b.as_ref().unwrap();
+        assert!(!a.corners.is_empty());
+        assert_eq!(a.corners, b.corners);
+    }
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}

@@ -1,0 +1,148 @@
+#!/usr/bin/env bash
+# The host's cost per frame on the Zynq-7000's Cortex-A9, as counted work: user-space
+# instructions per frame under qemu-arm, with the device model's own instructions left
+# out (scripts/qemu-plugin/insncount.c counts those between harrier_model_enter and
+# harrier_model_leave apart), and the driver's counters (cache lines cleaned and
+# invalidated, bytes copied) for a 1241x376 frame (data/images/wide_sail_1241x376.png),
+# one frame at a time (before issue 17) and two in flight (copied in; and in place, from
+# a DMA-capable source).
+#
+#   scripts/host-cost-arm.sh            # writes docs/bench/host-arm.json (minutes)
+#   scripts/host-cost-arm.sh --smoke    # a 64x48 frame, checks the counts (seconds; CI)
+#
+# Per frame = (counts of a run of N frames - counts of a run of 3) / (N - 3): the frames
+# of the steady state, without start-up and the first use of each buffer half.
+# Needs: gcc, the armv7 target, gcc-arm-linux-gnueabihf, qemu-user (7.2: -plugin), python3.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+smoke=0
+out=docs/bench/host-arm.json
+case "${1:-}" in
+    --smoke) smoke=1 ;;
+    "") ;;
+    *) echo "usage: $0 [--smoke]" >&2; exit 2 ;;
+esac
+target=armv7-unknown-linux-gnueabihf
+for tool in gcc arm-linux-gnueabihf-gcc arm-linux-gnueabihf-nm qemu-arm python3; do
+    command -v "$tool" >/dev/null || { echo "host-cost-arm: $tool is not installed" >&2; exit 1; }
+done
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+gcc -O2 -shared -fPIC -fvisibility=hidden -Wall -Wextra -Werror \
+    -o "$work/libinsncount.so" scripts/qemu-plugin/insncount.c
+# Not position-independent, so that the symbols' addresses are the run's.
+cargo rustc --quiet --release --target "$target" -p harrier-driver --example host_cost \
+    -- -C relocation-model=static -C strip=none
+bin="${CARGO_TARGET_DIR:-target}/$target/release/examples/host_cost"
+sym() { arm-linux-gnueabihf-nm "$bin" | awk -v s="$1" '$3 == s { print "0x" $1 }'; }
+enter="$(sym harrier_model_enter)"
+leave="$(sym harrier_model_leave)"
+[ -n "$enter" ] && [ -n "$leave" ] || { echo "host-cost-arm: no model markers in $bin" >&2; exit 1; }
+
+if [ "$smoke" = 1 ]; then
+    w=64; h=48; n=4
+else
+    w=1241; h=376; n=8
+fi
+# The frame: the PNG's 8-bit grey pixels (a smoke run takes its top-left corner).
+python3 - data/images/wide_sail_1241x376.png "$work/frame.raw" "$w" "$h" <<'PY'
+import struct, sys, zlib
+src, dst, w, h = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+d = open(src, "rb").read()
+assert d[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG"
+i, idat = 8, b""
+while i < len(d):
+    n, = struct.unpack(">I", d[i:i + 4]); t = d[i + 4:i + 8]; c = d[i + 8:i + 8 + n]; i += 12 + n
+    if t == b"IHDR":
+        W, H, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", c)
+        assert (depth, colour, interlace) == (8, 0, 0), "an 8-bit grey, non-interlaced PNG"
+    elif t == b"IDAT":
+        idat += c
+raw, rows, prev = zlib.decompress(idat), [], bytearray(W)
+for y in range(H):
+    f, line = raw[y * (W + 1)], bytearray(raw[y * (W + 1) + 1:(y + 1) * (W + 1)])
+    for x in range(W):
+        a = line[x - 1] if x else 0
+        b = prev[x]
+        c = prev[x - 1] if x else 0
+        if f == 1: line[x] = (line[x] + a) & 255
+        elif f == 2: line[x] = (line[x] + b) & 255
+        elif f == 3: line[x] = (line[x] + (a + b) // 2) & 255
+        elif f == 4:
+            p = a + b - c; pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+            line[x] = (line[x] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
+    rows.append(bytes(line)); prev = line
+assert w <= W and h <= H
+open(dst, "wb").write(b"".join(r[:w] for r in rows[:h]))
+PY
+
+run() { # mode frames
+    qemu-arm -L /usr/arm-linux-gnueabihf \
+        -plugin "$work/libinsncount.so,enter=$enter,leave=$leave,out=$work/count-$1-$2.txt" \
+        "$bin" "$work/frame.raw" "$w" "$h" "$2" "$1" > "$work/drv-$1-$2.json"
+}
+for mode in serial pingpong inplace; do
+    run "$mode" 3
+    run "$mode" "$n"
+done
+command="scripts/host-cost-arm.sh"
+[ "$smoke" = 1 ] && command="$command --smoke"
+python3 - "$work" "$n" "$w" "$h" "$smoke" "$out" "$command" <<'PY'
+import json, sys
+work, n, w, h, smoke, out, command = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5] == "1", sys.argv[6], sys.argv[7]
+def counts(mode, frames):
+    c = dict(l.split() for l in open(f"{work}/count-{mode}-{frames}.txt"))
+    return {k: int(v) for k, v in c.items()}
+res = {}
+for mode in ["serial", "pingpong", "inplace"]:
+    a, b = counts(mode, 3), counts(mode, n)
+    drv = json.loads(open(f"{work}/drv-{mode}-{n}.json").read())
+    assert drv["violations"] == 0 and drv["frames_ok"] == n, drv
+    k = n - 3
+    res[mode] = {
+        "user_instructions_per_frame": (b["total"] - a["total"]) // k,
+        "outside_model_instructions_per_frame": (b["outside"] - a["outside"]) // k,
+        "lines_cleaned_per_frame": drv["lines_cleaned_per_frame"],
+        "lines_invalidated_per_frame": drv["lines_invalidated_per_frame"],
+        "user_copy_bytes_per_frame": drv["user_copy_bytes_per_frame"],
+        "s2mm_bytes_per_frame": drv["s2mm_bytes_per_frame"],
+        "corners_per_frame": drv["corners_per_frame"],
+    }
+    assert b["entries"] > a["entries"] > 0, (mode, a, b)
+    assert 0 < res[mode]["outside_model_instructions_per_frame"] < res[mode]["user_instructions_per_frame"], res[mode]
+lines = -(-w * h // 32)
+for mode, r in res.items():
+    print(f"host-cost-arm: {w}x{h} {mode}: {r}")
+pp, ip, se = res["pingpong"], res["inplace"], res["serial"]
+# What the driver must hold to (issue 17): the pixels copied once in a copying mode and
+# never in place; lines maintained within the frame's lines plus the bytes received.
+assert se["user_copy_bytes_per_frame"] == w * h + se["s2mm_bytes_per_frame"], se
+assert pp["user_copy_bytes_per_frame"] == w * h + pp["s2mm_bytes_per_frame"], pp
+assert ip["user_copy_bytes_per_frame"] == ip["s2mm_bytes_per_frame"], ip
+assert ip["lines_cleaned_per_frame"] == 0 and pp["lines_cleaned_per_frame"] == lines, (ip, pp)
+for r in res.values():
+    assert r["lines_cleaned_per_frame"] + r["lines_invalidated_per_frame"] <= lines + r["s2mm_bytes_per_frame"], r
+if smoke:
+    print("host-cost-arm --smoke: the plugin counts, the markers split, the driver's counters hold")
+    sys.exit(0)
+doc = {
+    "frame": f"{w}x{h}",
+    # The headline: two frames in flight from a DMA-capable source (no copy of the frame).
+    **{k: ip[k] for k in ["user_instructions_per_frame", "outside_model_instructions_per_frame",
+                          "lines_cleaned_per_frame", "lines_invalidated_per_frame",
+                          "user_copy_bytes_per_frame"]},
+    "command": command,
+    "mode": "inplace: Core::submit_in_place + Core::complete, two frames in flight",
+    "before": dict(se, mode="serial: Core::run_frame_report, the frame copied in, one frame in flight"),
+    "pingpong_copy": dict(pp, mode="pingpong: Core::submit + Core::complete, the frame copied in, two in flight"),
+    "s2mm_bytes_per_frame": ip["s2mm_bytes_per_frame"],
+    "corners_per_frame": ip["corners_per_frame"],
+    "counted": f"(run of {n} frames - run of 3) / {n - 3}, qemu-arm 7.2 with scripts/qemu-plugin/insncount.c; "
+               "outside the model: without the instructions between harrier_model_enter and harrier_model_leave",
+    "goal": {"outside_model_instructions_per_frame_max": 50000,
+             "lines_maintained_max": lines + ip["s2mm_bytes_per_frame"],
+             "user_copy_bytes_of_the_frame": 0},
+}
+open(out, "w").write(json.dumps(doc, indent=2) + "\n")
+print(f"host-cost-arm: wrote {out}")
+PY
