@@ -140,6 +140,10 @@ struct Flight {
     /// The frame's report is already decided: an error (a fault was its, or it was
     /// abandoned).
     failed: Option<DriverError>,
+    /// Run again after a recovery: the core may still hold records of frames from
+    /// before it (the frame behind the failed one may have run), which its S2MM would
+    /// take first; their end-of-frame number gives them away.
+    rerun: bool,
 }
 
 /// The registers and interrupts of a core, apart from its buffers (so that a buffer can
@@ -780,6 +784,7 @@ impl Core {
             lines: self.lines().since(lines0),
             copied: self.copied() - copied0,
             failed: None,
+            rerun: false,
         });
         if let Err(e) = self.pump() {
             self.fault(e);
@@ -820,7 +825,16 @@ impl Core {
                     }
                     let l = self.lines().since(l0);
                     self.flights[i].lines += l;
-                    if let Some(no) = self.flights[i].frame_no {
+                    if self.flights[i].rerun && self.stale(i)? {
+                        self.hw.stats.stale_transfers += 1;
+                        let f = &mut self.flights[i];
+                        f.s2mm = Stage::Pending;
+                        f.records_at = None;
+                        f.bytes = 0;
+                    }
+                    if let (Stage::Done, Some(no)) =
+                        (self.flights[i].s2mm, self.flights[i].frame_no)
+                    {
                         self.hw.mark = no.wrapping_add(1);
                     }
                     moved = true;
@@ -933,6 +947,30 @@ impl Core {
                 Err(e)
             }
         }
+    }
+
+    /// True if what flight `i`'s S2MM took ends with the end-of-frame record of a frame
+    /// before it (left in the core from before a recovery): dropped, and S2MM armed again.
+    fn stale(&mut self, i: usize) -> Result<bool> {
+        let f = &self.flights[i];
+        let (Some(at), Some(no)) = (f.records_at, f.frame_no) else {
+            return Ok(false);
+        };
+        if f.bytes < RECORD_BYTES || f.bytes % RECORD_BYTES != 0 {
+            return Ok(false);
+        }
+        let mut end = [0u8; RECORD_BYTES];
+        self.output.read(at + f.bytes - RECORD_BYTES, &mut end)?;
+        let frame = u32::from_le_bytes([end[0], end[1], end[2], end[3]]);
+        let older = end[15] == harrier_sim::record::KIND_END && (no.wrapping_sub(frame) as i32) > 0;
+        if older {
+            log::info!(
+                "{}: dropped {} stale bytes (frame {frame}) before frame {no}'s records",
+                self.name,
+                f.bytes
+            );
+        }
+        Ok(older)
     }
 
     /// Waits until the oldest frame's S2MM has taken its end-of-frame record.
@@ -1123,6 +1161,7 @@ impl Core {
             let l = self.lines().since(l0);
             let f = &mut self.flights[i];
             f.lines += l;
+            f.rerun = true;
             f.mm2s = Stage::Pending;
             f.s2mm = Stage::Pending;
             f.frame_no = None;

@@ -164,11 +164,18 @@ fn a_hung_frame_times_out_and_the_frame_behind_it_runs_again() {
 
 #[test]
 fn a_dma_error_on_the_first_frame_is_its_report_and_the_second_runs() {
-    for (channel, fault) in [
-        (Channel::S2mm, DmaFault::Slave),
-        (Channel::Mm2s, DmaFault::Decode),
+    // With the model's DMA latency at 0 the second frame has run (its records queued in
+    // the core behind the first's, which S2MM could not take) before the driver sees the
+    // error: after the recovery its S2MM takes those stale records first, drops them by
+    // their frame number, and takes the frame's own.
+    for (channel, fault, latency) in [
+        (Channel::S2mm, DmaFault::Slave, 200),
+        (Channel::Mm2s, DmaFault::Decode, 200),
+        (Channel::S2mm, DmaFault::Slave, 0),
+        (Channel::Mm2s, DmaFault::Decode, 0),
     ] {
         let (mut core, model) = one_core(fast(), &cfg());
+        model.set_latency(0, Duration::from_micros(latency));
         let (a, b) = (squares(W, H, 3), squares(W, H, 4));
         model.inject(0, Fault::DmaError { channel, fault });
         core.submit(&a).unwrap();
