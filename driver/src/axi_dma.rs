@@ -295,6 +295,32 @@ impl AxiDma {
         }
     }
 
+    /// Soft reset through one channel's DMACR (PG021: either channel's Reset resets the
+    /// whole engine); waits for both channels' Reset bits to clear and returns how long
+    /// that took. `harrier selftest --board` resets through each channel in turn.
+    pub fn reset_channel(&mut self, ch: Channel, timeout: Duration) -> Result<Duration> {
+        let r = self.regs();
+        r.write(ch.cr(), bits::CR_RESET);
+        let t0 = Instant::now();
+        loop {
+            let busy = (r.control(Channel::Mm2s) | r.control(Channel::S2mm)) & bits::CR_RESET != 0;
+            if !busy {
+                return Ok(t0.elapsed());
+            }
+            if t0.elapsed() > timeout {
+                return Err(self.timeout(
+                    match ch {
+                        Channel::Mm2s => "the DMA soft reset through MM2S_DMACR to finish",
+                        Channel::S2mm => "the DMA soft reset through S2MM_DMACR to finish",
+                    },
+                    timeout,
+                    0,
+                ));
+            }
+            std::thread::yield_now();
+        }
+    }
+
     /// Stops both channels (RS = 0, interrupts off) without waiting.
     pub fn halt(&mut self) {
         let r = self.regs();

@@ -81,6 +81,20 @@ pub fn least_request_for(pll_hz: u64, divisor: u64) -> u64 {
 /// ZedBoard, Zybo Z7-20, ZC706 and Mini-ITX at 33,333,333 x 30, PYNQ-Z2 at 50 MHz x 20.
 pub const BOARD_IO_PLLS_HZ: [u64; 2] = [33_333_333 * 30, 50_000_000 * 20];
 
+/// The shipped overlays' `assigned-clock-rates` for FCLK0 (bitstreams/harrier-overlay.dtso,
+/// harrier-boot-overlay.dtso): the least request that gets /6 of a 1 GHz IO PLL.
+pub const OVERLAY_REQUEST_HZ: u64 = 166_666_667;
+
+/// A known board's IO PLL and the divisor (div0 x div1) that give exactly `measured_hz`
+/// (`DIV_ROUND_UP(pll, divisor)`), if one does.
+pub fn board_division(measured_hz: u64) -> Option<(u64, u64)> {
+    BOARD_IO_PLLS_HZ.iter().find_map(|&pll| {
+        (1..=DIVIDER_MAX * DIVIDER_MAX)
+            .find(|&d| pll.div_ceil(d) == measured_hz)
+            .map(|d| (pll, d))
+    })
+}
+
 /// Why FCLK0 runs at `measured_hz` rather than near `expected_hz`, if a board's IO PLL
 /// divided by the two dividers gives exactly `measured_hz`: the divisor it is, the one
 /// `expected_hz` needs, and the least request that gets it.
@@ -150,6 +164,14 @@ mod tests {
         ] {
             assert_eq!(kernel_rate(pll, asked), kernel, "asked {asked}");
         }
+    }
+
+    #[test]
+    fn a_board_rate_is_identified() {
+        assert_eq!(board_division(166_666_665), Some((ZEDBOARD_IO_PLL, 6)));
+        assert_eq!(board_division(142_857_143), Some((PYNQ_Z2_IO_PLL, 7)));
+        assert_eq!(board_division(144_444_443), None);
+        assert_eq!(kernel_rate(PYNQ_Z2_IO_PLL, OVERLAY_REQUEST_HZ), 166_666_667);
     }
 
     #[test]

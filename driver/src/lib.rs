@@ -34,6 +34,7 @@ pub mod dmabuf;
 pub mod error;
 pub mod fclk;
 pub mod file;
+pub mod first_board;
 pub mod fpga;
 pub mod hal;
 pub mod harris;

@@ -99,6 +99,33 @@ pub fn probe_with(
     pl_paths: &PlPaths,
     manifest: Option<&Manifest>,
 ) -> ProbeReport {
+    probe_impl(sysfs_root, dev_root, pl_paths, manifest, true)
+}
+
+/// The devices only: UIO, u-dma-buf, their sizes and this user's access to them, and the
+/// manifest's cores against them; no PL check, no FPGA manager required, no other kernel
+/// driver looked for (`harrier selftest --board` checks those in steps of their own).
+pub fn probe_devices(
+    sysfs_root: &Path,
+    dev_root: &Path,
+    manifest: Option<&Manifest>,
+) -> ProbeReport {
+    probe_impl(
+        sysfs_root,
+        dev_root,
+        &PlPaths::under(sysfs_root),
+        manifest,
+        false,
+    )
+}
+
+fn probe_impl(
+    sysfs_root: &Path,
+    dev_root: &Path,
+    pl_paths: &PlPaths,
+    manifest: Option<&Manifest>,
+    pl_and_drivers: bool,
+) -> ProbeReport {
     let mut r = ProbeReport {
         sysfs_root: sysfs_root.into(),
         dev_root: dev_root.into(),
@@ -161,13 +188,13 @@ pub fn probe_with(
         check_access(&dev_root.join(&b.name), &mut r.problems);
     }
     if let Some(m) = manifest {
-        if !r.fpga_managers.is_empty() {
+        if pl_and_drivers && !r.fpga_managers.is_empty() {
             match pl::check(pl_paths, m.pl_clock_hz) {
                 Ok(s) => r.pl = Some(s),
                 Err(e) => r.problems.push(e.to_string()),
             }
         }
-        if r.fpga_managers.is_empty() {
+        if pl_and_drivers && r.fpga_managers.is_empty() {
             r.missing.push(format!(
                 "{}: no FPGA manager (cannot load {})",
                 fm.display(),
@@ -176,6 +203,9 @@ pub fn probe_with(
         }
         for c in &m.cores {
             for (what, base) in [("DMA", c.dma_base), ("core", c.core_base)] {
+                if !pl_and_drivers {
+                    break;
+                }
                 if let Some(conflict) = foreign_driver_at(sysfs_root, base) {
                     r.problems
                         .push(format!("{}: {what} at {base:#x}: {conflict}", c.name));

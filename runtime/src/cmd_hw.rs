@@ -7,7 +7,7 @@ use anyhow::{anyhow, bail, Context, Result};
 
 use harrier_driver::fpga::{FpgaPaths, OverlayPlan, RealFs};
 use harrier_driver::os::{LinuxPlatform, PlPaths};
-use harrier_driver::{selftest, Board, Manifest};
+use harrier_driver::{first_board, selftest, Board, Manifest};
 
 /// Where the driver looks on a Zynq (the roots are options so that a fake tree can stand in).
 #[derive(clap::Args, Debug)]
@@ -170,14 +170,41 @@ pub struct SelftestArgs {
     /// The bitstream manifest (default: $HARRIER_MANIFEST, else /etc/harrier/manifest.toml).
     #[arg(long)]
     pub manifest: Option<PathBuf>,
-    /// Run on the driver's device model (five cores) instead of the board.
+    /// Run on the driver's device model (five cores) instead of the board; with --board,
+    /// steps 4 and 5 run on a device model of the manifest's cores (steps 1 to 3 still
+    /// read the roots).
     #[arg(long)]
     pub device_model: bool,
+    /// The first-board checklist (docs/bringup.md): 1 the kernel config, 2 the PL clock,
+    /// 3 the overlay's devices, 4 each DMA's soft reset, 5 the built-in frame; a report
+    /// saved as JSON and text (--report).
+    #[arg(long)]
+    pub board: bool,
+    /// Where --board saves its report (JSON; the text form beside it as .txt)
+    /// [default: ./harrier-first-board-<UTC date and time>.json].
+    #[arg(long, requires = "board")]
+    pub report: Option<PathBuf>,
+    /// --board: a kernel .config to read instead of /proc/config.gz or
+    /// /boot/config-$(uname -r).
+    #[arg(long, requires = "board")]
+    pub kernel_config: Option<PathBuf>,
+    /// --board: the proc root (config.gz, meminfo, cmdline).
+    #[arg(long, default_value = "/proc", requires = "board")]
+    pub proc: PathBuf,
+    /// --board: where config-$(uname -r) is looked for.
+    #[arg(long, default_value = "/boot", requires = "board")]
+    pub boot: PathBuf,
+    /// --board: the configfs mount (device-tree/overlays).
+    #[arg(long, default_value = "/sys/kernel/config", requires = "board")]
+    pub configfs: PathBuf,
     #[command(flatten)]
     pub roots: Roots,
 }
 
 pub fn selftest(args: &SelftestArgs) -> Result<()> {
+    if args.board {
+        return board_check(args);
+    }
     let mut board = if args.device_model {
         Board::open_model(5)?.0
     } else {
@@ -202,4 +229,98 @@ pub fn selftest(args: &SelftestArgs) -> Result<()> {
         bail!("selftest failed: a core's records differ from harrier-sim or it did not run");
     }
     Ok(())
+}
+
+/// `harrier selftest --board`: the five steps, the report saved, exit 1 on a failed step.
+fn board_check(args: &SelftestArgs) -> Result<()> {
+    let path = args
+        .manifest
+        .clone()
+        .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from(harrier_runtime::backend::fpga::DEFAULT_MANIFEST));
+    let text =
+        harrier_runtime::config::read_bounded(&path, harrier_runtime::config::MAX_CONFIG_FILE)
+            .map_err(anyhow::Error::from)
+            .with_context(|| {
+                format!(
+                    "cannot use manifest {} (--manifest, or $HARRIER_MANIFEST)",
+                    path.display()
+                )
+            })?;
+    let manifest = Manifest::parse(&text)
+        .with_context(|| format!("cannot use manifest {}", path.display()))?;
+    let (now, stamp) = utc_now();
+    let out = args
+        .report
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("harrier-first-board-{stamp}.json")));
+    let txt = out.with_extension("txt");
+    let env = first_board::Env {
+        sysfs_root: args.roots.sysfs.clone(),
+        dev_root: args.roots.dev.clone(),
+        proc_root: args.proc.clone(),
+        boot_dir: args.boot.clone(),
+        kernel_config: args.kernel_config.clone(),
+        pl: args.roots.pl(),
+        configfs: args.configfs.clone(),
+        ..first_board::Env::linux()
+    };
+    let path_s = path.display().to_string();
+    let mut report = if args.device_model {
+        let model = harrier_driver::DeviceModel::new(&manifest);
+        first_board::run(&env, &manifest, &path_s, Some(text), &model, "device-model")
+    } else {
+        let mut platform = LinuxPlatform::with_roots(&args.roots.sysfs, &args.roots.dev);
+        platform.pl = args.roots.pl();
+        first_board::run(&env, &manifest, &path_s, Some(text), &platform, "linux")
+    };
+    report.harrier = format!("harrier {}", env!("CARGO_PKG_VERSION"));
+    report.generated = now;
+    let shown = report.to_string();
+    println!("{shown}");
+    let json = serde_json::to_string_pretty(&report)? + "\n";
+    std::fs::write(&out, json)
+        .with_context(|| format!("cannot write the report {}", out.display()))?;
+    std::fs::write(&txt, shown + "\n")
+        .with_context(|| format!("cannot write the report {}", txt.display()))?;
+    println!(
+        "report: {} and {} (attach both to the first-board issue)",
+        out.display(),
+        txt.display()
+    );
+    if !report.failed_steps.is_empty() {
+        bail!(
+            "selftest --board: step {} failed (each FAIL line above has its fix)",
+            report
+                .failed_steps
+                .iter()
+                .map(u32::to_string)
+                .collect::<Vec<_>>()
+                .join(", step ")
+        );
+    }
+    Ok(())
+}
+
+/// Now in UTC: ISO 8601 (`2026-12-23T13:05:09Z`) and a file-name stamp (`2026-12-23T130509Z`).
+fn utc_now() -> (String, String) {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    let (hh, mm, ss) = (rem / 3600, rem / 60 % 60, rem % 60);
+    // Howard Hinnant's civil_from_days.
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (
+        format!("{y:04}-{m:02}-{d:02}T{hh:02}:{mm:02}:{ss:02}Z"),
+        format!("{y:04}-{m:02}-{d:02}T{hh:02}{mm:02}{ss:02}Z"),
+    )
 }

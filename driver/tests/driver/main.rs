@@ -5,6 +5,7 @@ mod bitstreams;
 mod board_faults;
 mod clock;
 mod faults;
+mod first_board;
 mod helpers;
 mod host_path;
 mod model_regs;
