@@ -105,6 +105,8 @@ initramfs() { # initramfs MODE
     [ "$(od -An -tx1 -j18 -N1 /bin/busybox | tr -d ' ')" = 28 ] \
         || { log "/bin/busybox is not ARM (apt-get install busybox-static:armhf)"; exit 1; }
     cp "$here/guest/init" "$ir/init"
+    # The kernel's config where Debian installs it (harrier selftest --board reads it).
+    mkdir -p "$ir/boot" && cp "$kdir/.config" "$ir/boot/config-$(cat "$kdir/include/config/kernel.release" 2>/dev/null || make -s -C "$kdir" kernelrelease)"
     cp "$CARGO_TARGET_DIR/$target/release/harrier" "$guest_bin" "$ir/harrier/"
     mv "$ir/harrier/$(basename "$guest_bin")" "$ir/harrier/guest-tests"
     ${cross}strip --strip-debug "$ir/harrier/harrier" "$ir/harrier/guest-tests"
@@ -197,9 +199,9 @@ expect_tests() { # MODE NAME...: each must PASS (or XFAIL) in MODE's log
     done
 }
 expect_tests boot boot-cma-pool boot-overlay-devices pl-programmed fclk0-enabled harrier-probe fclk-model user-grant user-probe user-core-open \
-    driver-os-layer v4l2-grey v4l2-yuyv
+    driver-os-layer v4l2-grey v4l2-yuyv board-selftest
 expect_tests runtime runtime-overlay-amba_pl runtime-gone-after-old runtime-unprogrammed-refused \
-    runtime-bad-bitstream-refused pl-programmed runtime-overlay-apply runtime-overlay-devices runtime-fclk0 runtime-probe \
+    runtime-bad-bitstream-refused pl-programmed runtime-overlay-apply runtime-overlay-devices runtime-fclk0 runtime-probe runtime-board-selftest \
     runtime-user-grant runtime-user-no-fclkcfg runtime-user-probe runtime-overlay-remove runtime-gone-after-remove runtime-overlay-reapply \
     runtime-overlay-devices-again runtime-overlay-remove-again harrier-load-refused
 expect_tests dma dma-driver-bound dma-conflict-named dma-fixed-uio
