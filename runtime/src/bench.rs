@@ -8,6 +8,7 @@
 
 mod cv2;
 pub mod harness;
+pub mod limits;
 pub mod opencv;
 pub mod report;
 pub mod warp;

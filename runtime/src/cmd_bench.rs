@@ -61,6 +61,14 @@ pub struct BenchArgs {
     /// without --input), one warp of each kind, three shifts: for CI.
     #[arg(long)]
     pub quick: bool,
+    /// The board whose DDR bandwidth and A9 clock the PROJECTION's DDR and host limits use:
+    /// pynq-z2 (16-bit DDR3), zedboard, zybo-z7-20, zc706, mini-itx.
+    #[arg(long, default_value = "pynq-z2")]
+    pub projection_board: String,
+    /// The host's counted work per frame on the A9 (the PROJECTION's host limit); absent:
+    /// the host limit is null, "not counted".
+    #[arg(long, default_value = "docs/bench/host-arm.json")]
+    pub host_counts: PathBuf,
     /// Score threshold in score units (hw/SPEC.md §4).
     #[arg(long, allow_hyphen_values = true, default_value_t = spec::DEFAULT_THRESHOLD.to_string())]
     pub threshold: String,
@@ -144,6 +152,8 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
         },
         quality: a.opencv_quality,
         device_model: a.device_model,
+        projection_board: harrier_runtime::bench::limits::board(&a.projection_board)?,
+        host_counts: harrier_runtime::bench::limits::HostCounts::load(&a.host_counts)?,
     };
     let pb = if a.no_progress || a.quick {
         ProgressBar::hidden()

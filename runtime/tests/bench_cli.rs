@@ -178,8 +178,13 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
         assert!(p["name"].as_str().unwrap().starts_with("PROJECTION"));
         // The manifests' PL clock (bitstreams/manifest*.toml: 166,666,666 Hz).
         assert_eq!(p["clock_hz"], 166_666_666.0);
-        let fps = 5.0 * 166_666_666.0 / p["cycles_per_frame"].as_f64().unwrap();
-        assert!((p["fps"].as_f64().unwrap() - fps).abs() < 1e-6 * fps);
+        let pl = 5.0 * 166_666_666.0 / p["cycles_per_frame"].as_f64().unwrap();
+        assert!((p["limits"]["pl"]["fps"].as_f64().unwrap() - pl).abs() < 1e-6 * pl);
+        // The projection is the least limit counted; the host's is not counted here.
+        assert_projection_is_the_minimum(p);
+        assert!(p["limits"]["host"]["fps"].is_null(), "{p}");
+        assert_eq!(p["limits"]["host"]["reason"], "not counted");
+        assert_eq!(p["board"], "pynq-z2");
     }
     for f in [
         "README.md",
@@ -373,4 +378,96 @@ fn rtl_reports_its_simulated_cycles() {
     assert!(p
         .iter()
         .any(|p| p["from"] == "rtl" && p["projected"] == true));
+}
+
+/// `fps` is the minimum of the non-null limits, and `bound_by` names it.
+fn assert_projection_is_the_minimum(p: &Value) {
+    let mut least = (String::new(), f64::INFINITY);
+    for k in ["pl", "ddr", "host"] {
+        let l = &p["limits"][k];
+        assert!(l["arithmetic"].is_string(), "{k}: {l}");
+        if let Some(f) = l["fps"].as_f64() {
+            if f < least.1 {
+                least = (k.to_string(), f);
+            }
+        } else {
+            assert!(l["reason"].is_string(), "{k}: {l}");
+        }
+    }
+    assert_eq!(p["fps"].as_f64().unwrap(), least.1, "{p}");
+    assert_eq!(p["bound_by"], least.0.as_str(), "{p}");
+    assert!(p["corners_per_frame"].as_f64().unwrap() >= 0.0);
+}
+
+/// With the host's counts (docs/bench/host-arm.json's schema) the host limit is their
+/// arithmetic, on the board asked for; the projection is still the minimum.
+#[test]
+fn the_projection_is_the_least_of_pl_ddr_and_host() {
+    let dir = tempfile::tempdir().unwrap();
+    let counts = dir.path().join("host-arm.json");
+    std::fs::write(
+        &counts,
+        r#"{"frame":"1241x376","user_instructions_per_frame":90000000,"outside_model_instructions_per_frame":2000000,"lines_cleaned_per_frame":14582,"lines_invalidated_per_frame":18,"user_copy_bytes_per_frame":484536,"command":"test"}"#,
+    )
+    .unwrap();
+    let run = |board: &str| {
+        let out = harrier(&[
+            "bench",
+            "--quick",
+            "--no-opencv",
+            "--backends",
+            "sim",
+            "--json",
+            "-",
+            "--input",
+            &image("skimage_camera.png"),
+            "--projection-board",
+            board,
+            "--host-counts",
+            counts.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        v["projections"][0].clone()
+    };
+    let p = run("zedboard");
+    assert_eq!(p["board"], "zedboard");
+    // 2 A9 x 666,666,667 Hz / (2,000,000 + 14,600 lines x 50 cycles) = 488.4 frames/s;
+    // syscalls not counted in this file: left out, and said so.
+    let host = 2.0 * 666_666_667.0 / (2_000_000.0 + 14_600.0 * 50.0);
+    assert!(
+        (p["limits"]["host"]["fps"].as_f64().unwrap() - host).abs() < 1e-6 * host,
+        "{p}"
+    );
+    assert!(p["limits"]["host"]["reason"]
+        .as_str()
+        .unwrap()
+        .contains("syscalls not counted"));
+    assert_eq!(p["bound_by"], "host");
+    assert_projection_is_the_minimum(&p);
+    // The DDR limit: the zedboard's 32-bit DDR3-1066 peak over the bytes a 256x192 frame
+    // moves: MM2S's pixels, S2MM's records, and the host's copy of both (read and written).
+    let corners = p["corners_per_frame"].as_f64().unwrap();
+    let (pixels, records) = (256.0 * 192.0, 16.0 * (corners + 1.0));
+    let bytes = pixels + records + 2.0 * (pixels + records);
+    let ddr = 4.0 * 1_066_666_666.0 / bytes;
+    assert!(
+        (p["limits"]["ddr"]["fps"].as_f64().unwrap() - ddr).abs() < 1e-6 * ddr,
+        "{p}"
+    );
+    // An unknown board is refused.
+    let out = harrier(&[
+        "bench",
+        "--quick",
+        "--projection-board",
+        "zynq",
+        "--backends",
+        "sim",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown --projection-board"));
 }

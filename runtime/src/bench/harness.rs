@@ -16,6 +16,7 @@ use serde::Serialize;
 use harrier_sim::{reference, Config};
 
 use super::cv2;
+use super::limits::{self, BoardDdr, HostCounts, Limits};
 use super::opencv::{self, OpencvStyle};
 use super::warp::{self, Warp};
 use crate::backend::{self, Backend, BackendKind, OpenOptions};
@@ -101,6 +102,10 @@ pub struct Options {
     pub repeats: usize,
     /// Also run real OpenCV through python3 (skipped with a note when it is missing).
     pub opencv: bool,
+    /// The board of the projection's DDR and host limits.
+    pub projection_board: &'static BoardDdr,
+    /// The host's counted work (`docs/bench/host-arm.json`), if measured.
+    pub host_counts: Option<HostCounts>,
 }
 
 /// The machine the figures come from.
@@ -297,12 +302,20 @@ pub struct Projection {
     pub clock_hz: f64,
     /// Mean cycles per frame.
     pub cycles_per_frame: f64,
-    /// `cores · f / cycles`.
+    /// The least of the counted limits (`limits`): `cores · f / cycles` when the PL binds.
     pub fps: f64,
     /// `fps · mean pixels per frame / 1e6`.
     pub mpix_s: f64,
     /// The arithmetic, written out.
     pub arithmetic: String,
+    /// The three limits: PL, DDR and host, each with its arithmetic (null: not counted).
+    pub limits: Limits,
+    /// Which limit `fps` is: `pl`, `ddr` or `host`.
+    pub bound_by: String,
+    /// The board whose DDR and A9 the DDR and host limits use (`--projection-board`).
+    pub board: String,
+    /// The corners a frame the records are counted from (the backend's mean).
+    pub corners_per_frame: f64,
 }
 
 /// One point of a precision/recall curve: (threshold, precision, recall).
@@ -871,7 +884,18 @@ pub fn run(
             .shift_errors
             .push((name.into(), sc.shift_errors));
         if let Some(c) = timed[0].1.cycles {
-            let fps = PL_CORES as f64 * PL_CLOCK_HZ / c;
+            let corners =
+                first.iter().map(|d| d.corners.len()).sum::<usize>() as f64 / first.len() as f64;
+            let (limits, fps, bound_by) = limits::project(
+                PL_CORES,
+                PL_CLOCK_HZ,
+                c,
+                pixels,
+                corners,
+                o.projection_board,
+                o.host_counts.as_ref(),
+            );
+            let show = |l: &limits::Limit| l.fps.map_or("null".into(), |f| format!("{f:.1}"));
             report.projections.push(Projection {
                 name: format!(
                     "PROJECTION: {PL_CORES} cores at {:.2} MHz (from {name} cycles)",
@@ -885,8 +909,16 @@ pub fn run(
                 fps,
                 mpix_s: fps * pixels / 1e6,
                 arithmetic: format!(
-                    "{PL_CORES} x {PL_CLOCK_HZ:.0} Hz / {c:.0} cycles = {fps:.1} frames/s"
+                    "min(pl {}, ddr {}, host {}) = {fps:.1} frames/s, bound by {bound_by} (pl: {})",
+                    show(&limits.pl),
+                    show(&limits.ddr),
+                    show(&limits.host),
+                    limits.pl.arithmetic
                 ),
+                bound_by: bound_by.into(),
+                board: o.projection_board.name.into(),
+                corners_per_frame: corners,
+                limits,
             });
         }
     }

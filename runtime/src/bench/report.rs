@@ -474,16 +474,38 @@ pub fn write(r: &Report, first: &Frame, dir: &Path, command: &str) -> Result<()>
         r.settings.get("opencv_quality").map(|v| v.to_string()).unwrap_or_default())?;
     if !r.projections.is_empty() {
         writeln!(md, "## PROJECTION (not measured)\n")?;
-        writeln!(md, "Frames/s that {PL_CORES} cores at the PL clock would give, from a cycle count: frames/s = cores x f / cycles. No board ran these.\n")?;
+        writeln!(md, "Frames/s that {PL_CORES} cores at the PL clock would give: the least of three limits, PL (cores x f / cycles), DDR (the board's peak bandwidth, bus width x transfer rate, x efficiency {} / the bytes a frame moves: MM2S input, S2MM records, the host's copy) and host (the A9's counted work per frame from docs/bench/host-arm.json with named cycle costs; null, not counted, without it) (runtime/src/bench/limits.rs). No board ran these.\n", super::limits::DDR_EFFICIENCY)?;
         writeln!(
             md,
-            "| row | cycles/frame | frames/s | Mpixel/s | arithmetic |\n|---|---|---|---|---|"
+            "| row | board | cycles/frame | PL frames/s | DDR frames/s | host frames/s | frames/s | bound by | Mpixel/s |\n|---|---|---|---|---|---|---|---|---|"
         )?;
+        let show = |l: &super::limits::Limit| {
+            l.fps.map_or_else(
+                || format!("- ({})", l.reason.as_deref().unwrap_or("null")),
+                |f| format!("{f:.1}"),
+            )
+        };
         for p in &r.projections {
             writeln!(
                 md,
-                "| {} | {:.0} | {:.1} | {:.1} | {} |",
-                p.name, p.cycles_per_frame, p.fps, p.mpix_s, p.arithmetic
+                "| {} | {} | {:.0} | {} | {} | {} | {:.1} | **{}** | {:.1} |",
+                p.name,
+                p.board,
+                p.cycles_per_frame,
+                show(&p.limits.pl),
+                show(&p.limits.ddr),
+                show(&p.limits.host),
+                p.fps,
+                p.bound_by,
+                p.mpix_s
+            )?;
+        }
+        writeln!(md)?;
+        for p in &r.projections {
+            writeln!(
+                md,
+                "- {}: PL {}; DDR {}; host {}",
+                p.name, p.limits.pl.arithmetic, p.limits.ddr.arithmetic, p.limits.host.arithmetic
             )?;
         }
         writeln!(md)?;
