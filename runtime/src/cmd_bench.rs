@@ -23,6 +23,7 @@ use harrier_sim::{spec, Config};
     group(ArgGroup::new("harness").multiple(true).conflicts_with("cost").args([
         "input", "raw", "limit", "backends", "threads", "json", "report", "quick",
         "threshold", "k", "opencv_quality", "no_progress", "repeats", "warmup", "no_opencv",
+        "projection_board", "host_counts",
     ])),
     group(ArgGroup::new("cost").multiple(true).args([
         "runtime_cost", "backend", "cores", "cameras", "frames", "size",
