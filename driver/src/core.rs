@@ -107,6 +107,9 @@ pub struct Core {
     /// The two-frame queue ([`Core::submit`]): oldest first.
     flights: std::collections::VecDeque<Flight>,
     next_ticket: u64,
+    /// When the last frame left the queue: the frame behind it is timed from then at the
+    /// earliest, so it is not charged for the time its predecessor's drain took.
+    front_since: Option<Instant>,
 }
 
 /// Where a channel's transfer for a queued frame is.
@@ -214,6 +217,7 @@ impl Core {
             poisoned: None,
             flights: std::collections::VecDeque::new(),
             next_ticket: 1,
+            front_since: None,
         };
         core.hw.mark = core.hw.harris.counters().frames;
         core.reset()?;
@@ -916,6 +920,7 @@ impl Core {
             }
         }
         let mut f = self.flights.pop_front().expect("checked");
+        self.front_since = Some(Instant::now());
         if let Some(e) = f.failed.take() {
             self.release(&mut f);
             self.hw.stats.frames_failed += 1;
@@ -973,9 +978,11 @@ impl Core {
         Ok(older)
     }
 
-    /// Waits until the oldest frame's S2MM has taken its end-of-frame record.
+    /// Waits until the oldest frame's S2MM has taken its end-of-frame record, at most
+    /// `timeout` from its MM2S start or from the previous frame's completion, the later.
     fn wait_front(&mut self) -> Result<()> {
-        let start = self.flights[0].started.unwrap_or_else(Instant::now);
+        let started = self.flights[0].started.unwrap_or_else(Instant::now);
+        let start = self.front_since.map_or(started, |t| t.max(started));
         let deadline = start + self.hw.options.timeout;
         let irq = self.hw.options.wait == WaitMode::Interrupt;
         loop {

@@ -339,3 +339,26 @@ fn a_frame_a_device_wrote_into_the_slot_is_submitted_without_a_copy() {
     );
     assert!(model.violations().is_empty(), "{:?}", model.violations());
 }
+
+#[test]
+fn the_frame_behind_is_timed_from_its_predecessors_completion() {
+    // Frame 1's input is armed at frame 0's last input beat, then waits out frame 0's
+    // tail: its records come two tails after its MM2S start. With a timeout between one
+    // and two tails, it is on time only if its clock starts when frame 0 is done.
+    let tail = Duration::from_millis(500);
+    let opts = CoreOptions {
+        timeout: Duration::from_millis(800),
+        ..fast()
+    };
+    let (mut core, model) = one_core(opts, &cfg());
+    model.set_tail(0, tail);
+    let px: Vec<Vec<u8>> = (0..2).map(|n| squares(W, H, n)).collect();
+    let t0 = Instant::now();
+    core.submit(&px[0]).unwrap();
+    core.submit(&px[1]).unwrap();
+    check(&core.complete().unwrap(), &px[0], 0);
+    check(&core.complete().unwrap(), &px[1], 1);
+    assert!(t0.elapsed() >= 2 * tail, "{:?}", t0.elapsed());
+    assert_eq!(core.stats().frames_failed, 0);
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}

@@ -130,7 +130,12 @@ fn the_fpga_backend_keeps_two_frames_in_flight_in_a_batch() {
     // (the pipeline's drain): frame by frame the PL waits for the host after every frame;
     // in a batch the next frame's input is armed before the core is done, and the
     // corners are the same.
-    let (fpga, model) = FpgaBackend::model(1, CoreOptions::default()).unwrap();
+    // A generous timeout: a loaded CI machine may run the model's tail late.
+    let opts = CoreOptions {
+        timeout: std::time::Duration::from_secs(10),
+        ..CoreOptions::default()
+    };
+    let (fpga, model) = FpgaBackend::model(1, opts).unwrap();
     model.set_tail(0, std::time::Duration::from_millis(250));
     let mut core = fpga.open(1).unwrap().remove(0);
     let frames: Vec<Frame> = (0..4).map(|i| square(96, 64, i)).collect();

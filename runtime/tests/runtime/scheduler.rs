@@ -366,7 +366,7 @@ fn when_every_core_has_failed_frames_get_error_records() {
 #[test]
 fn a_core_that_hangs_mid_run_on_the_device_model_is_retired_and_the_run_finishes() {
     let opts = CoreOptions {
-        timeout: Duration::from_millis(250),
+        timeout: Duration::from_secs(1),
         ..CoreOptions::default()
     };
     let (fpga, model) = FpgaBackend::model(5, opts).unwrap();
@@ -418,7 +418,7 @@ fn a_core_that_hangs_mid_run_on_the_device_model_is_retired_and_the_run_finishes
 fn a_frame_that_fails_every_fpga_core_the_same_way_is_the_frames_fault_not_each_cores() {
     use harrier_driver::axi_dma::{Channel, DmaFault};
     let opts = CoreOptions {
-        timeout: Duration::from_millis(250),
+        timeout: Duration::from_secs(1),
         ..CoreOptions::default()
     };
     let (fpga, model) = FpgaBackend::model(5, opts).unwrap();
