@@ -637,17 +637,21 @@ impl Core {
     /// records; where neither does (the rare frame with nearly MAX_CORNERS corners) it
     /// is armed once those records are read.
     pub fn depth(&self) -> usize {
-        match self.config {
-            None => 0,
-            Some(cfg) => {
-                if cfg.pixels() <= self.half_input() {
-                    2
-                } else {
-                    1
-                }
-            }
+        self.config.map_or(0, |cfg| self.depth_for(&cfg))
+    }
+
+    /// Frames the queue would hold at once for frames of `cfg` (its [`Core::depth`] once
+    /// configured so): [`Core::MAX_DEPTH`] where a frame fits half the input buffer, else 1.
+    pub fn depth_for(&self, cfg: &Config) -> usize {
+        if cfg.pixels() <= self.half_input() {
+            Self::MAX_DEPTH
+        } else {
+            1
         }
     }
+
+    /// The most frames the queue holds: one in each half of the input buffer.
+    pub const MAX_DEPTH: usize = 2;
 
     /// Frames submitted and not yet completed.
     pub fn in_flight(&self) -> usize {

@@ -48,10 +48,13 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime};
 
-use crossbeam_channel::{bounded, never, select, unbounded, Receiver, Sender, TrySendError};
+use crossbeam_channel::{
+    bounded, never, select, unbounded, Receiver, Sender, TryRecvError, TrySendError,
+};
 use harrier_sim::{spec, Config};
 
 use crate::backend::{Backend, BackendError, Core, CoreError, FailureKind};
+use crate::detection::Detection;
 use crate::frame::Frame;
 use crate::queue::{Policy, ResultQueue};
 use crate::result::{DropReason, FrameResult, Outcome, Timings};
@@ -303,6 +306,8 @@ enum Event {
         height: u32,
         outcome: Outcome,
         frame: Option<Frame>,
+        /// The core's resets so far.
+        resets: u64,
     },
     Failed {
         core: usize,
@@ -501,7 +506,11 @@ impl Scheduler {
             .map(|a| Arc::new(AdaptiveThreshold::new(a, cfg.settings.threshold)));
         let mut slots = Vec::new();
         for (i, core) in cores.into_iter().enumerate() {
-            let (wtx, wrx) = bounded::<Ticketed>(1);
+            // A core that holds several frames gets one more, waiting at its worker: the
+            // worker submits it as soon as a frame is done, before the dispatcher hears.
+            let depth = core.depth().max(1);
+            let room = if depth > 1 { depth + 1 } else { 1 };
+            let (wtx, wrx) = bounded::<Ticketed>(room);
             let ev = ev_tx.clone();
             let settings = cfg.settings;
             let selection = cfg.selection;
@@ -511,7 +520,8 @@ impl Scheduler {
             })?;
             slots.push(Slot {
                 tx: Some(wtx),
-                busy: false,
+                queued: 0,
+                room,
                 join: Some(join),
                 suspect: None,
             });
@@ -572,113 +582,252 @@ pub(crate) fn spawn<T: Send + 'static>(
 
 fn worker(
     id: usize,
-    mut core: Box<dyn Core>,
+    core: Box<dyn Core>,
     rx: Receiver<Ticketed>,
     events: Sender<Event>,
     settings: Settings,
     selection: Selection,
     keep_frames: bool,
 ) {
-    let mut resets = 0u64;
-    for t in rx {
+    let depth = core.depth();
+    let mut w = Worker {
+        id,
+        core,
+        events,
+        settings,
+        selection,
+        keep_frames,
+        resets: 0,
+    };
+    if depth <= 1 {
+        for t in rx {
+            if let Some(job) = w.take(t) {
+                let res = w.guarded(|c| c.detect(&job.frame, &job.cfg, job.number));
+                let since = job.started;
+                w.finish(job, res, since);
+            }
+        }
+    } else {
+        w.run_queued(rx, depth);
+    }
+}
+
+/// A core's worker thread: it runs the frames the dispatcher gives it and reports each.
+struct Worker {
+    id: usize,
+    core: Box<dyn Core>,
+    events: Sender<Event>,
+    settings: Settings,
+    selection: Selection,
+    keep_frames: bool,
+    resets: u64,
+}
+
+/// A frame a worker took: decoded, with its registers.
+struct Taken {
+    meta: Meta,
+    failed_on: Vec<usize>,
+    frame: Frame,
+    cfg: Config,
+    number: u32,
+    started: Instant,
+}
+
+impl Worker {
+    /// Decodes the frame (a file that does not decode is its error record).
+    fn take(&self, t: Ticketed) -> Option<Taken> {
         let started = Instant::now();
         let frame = match t.input.load() {
             Ok(f) => f,
             Err(e) => {
-                send_done(
-                    &events,
-                    id,
+                self.send_done(
                     t.meta,
                     started,
+                    Duration::ZERO,
                     (0, 0),
                     Outcome::Error(e),
                     None,
                 );
-                continue;
+                return None;
             }
         };
         let cfg = Config::new(frame.width, frame.height)
             .with_threshold(t.meta.threshold)
-            .with_k(settings.k)
-            .with_max_corners(settings.max_corners);
-        let number = t.meta.seq as u32;
-        let run =
-            |core: &mut Box<dyn Core>| match std::panic::catch_unwind(AssertUnwindSafe(|| {
-                core.detect(&frame, &cfg, number)
-            })) {
-                Ok(r) => r,
-                Err(_) => Err(CoreError::Device {
-                    core: id,
-                    message: "the backend panicked".into(),
-                }),
-            };
-        let mut res = run(&mut core);
-        // A frame the core refuses is the frame's fault: no reset, no retry.
-        match &res {
-            Err(e) if !matches!(e, CoreError::BadFrame { .. }) => {
-                log::warn!("core {id}: {e}; resetting and retrying the frame");
-                resets += 1;
-                res = match core.reset() {
-                    Ok(()) => run(&mut core),
+            .with_k(self.settings.k)
+            .with_max_corners(self.settings.max_corners);
+        Some(Taken {
+            number: t.meta.seq as u32,
+            meta: t.meta,
+            failed_on: t.failed_on,
+            frame,
+            cfg,
+            started,
+        })
+    }
+
+    /// Calls the core; a panic in the backend is the core's error.
+    fn guarded<R>(
+        &mut self,
+        f: impl FnOnce(&mut Box<dyn Core>) -> Result<R, CoreError>,
+    ) -> Result<R, CoreError> {
+        match std::panic::catch_unwind(AssertUnwindSafe(|| f(&mut self.core))) {
+            Ok(r) => r,
+            Err(_) => Err(CoreError::Device {
+                core: self.id,
+                message: "the backend panicked".into(),
+            }),
+        }
+    }
+
+    /// Reports a frame's result. A failure (not the frame's own refusal) resets the core
+    /// and runs the frame again once; a second failure goes to the dispatcher. `since`:
+    /// when the core began on it (its time on the core runs from then).
+    fn finish(&mut self, job: Taken, mut res: Result<Detection, CoreError>, since: Instant) {
+        if let Err(e) = &res {
+            if !matches!(e, CoreError::BadFrame { .. }) {
+                log::warn!("core {}: {e}; resetting and retrying the frame", self.id);
+                self.resets += 1;
+                res = match self.guarded(|c| c.reset()) {
+                    Ok(()) => self.guarded(|c| c.detect(&job.frame, &job.cfg, job.number)),
                     Err(e) => Err(e),
                 };
             }
-            _ => {}
         }
-        let size = (frame.width, frame.height);
-        let (outcome, kept) = match res {
+        let on_core = since.elapsed();
+        let size = (job.frame.width, job.frame.height);
+        let (outcome, frame) = match res {
             Ok(mut det) => {
-                selection.apply(&mut det);
-                (Outcome::Corners(det), keep_frames.then_some(frame))
+                self.selection.apply(&mut det);
+                (Outcome::Corners(det), self.keep_frames.then_some(job.frame))
             }
             Err(CoreError::BadFrame { message, .. }) => (Outcome::Error(message), None),
             Err(error) => {
-                let job = Ticketed {
-                    meta: t.meta,
-                    input: FrameInput::Ready(frame),
-                    failed_on: t.failed_on,
-                };
-                let _ = events.send(Event::Failed {
-                    core: id,
-                    job,
-                    error,
-                    resets,
-                });
                 // The core stays open: the dispatcher retires it (closing this channel)
                 // or, if the frame was at fault, gives it frames again.
-                continue;
+                let _ = self.events.send(Event::Failed {
+                    core: self.id,
+                    job: Ticketed {
+                        meta: job.meta,
+                        input: FrameInput::Ready(job.frame),
+                        failed_on: job.failed_on,
+                    },
+                    error,
+                    resets: self.resets,
+                });
+                return;
             }
         };
-        send_done(&events, id, t.meta, started, size, outcome, kept);
+        self.send_done(job.meta, job.started, on_core, size, outcome, frame);
     }
-}
 
-/// Reports a frame's outcome from a worker thread (the receiver may be gone at shutdown).
-fn send_done(
-    events: &Sender<Event>,
-    core: usize,
-    meta: Meta,
-    started: Instant,
-    (width, height): (u32, u32),
-    outcome: Outcome,
-    frame: Option<Frame>,
-) {
-    let _ = events.send(Event::Done {
-        core,
-        meta,
-        started,
-        on_core: started.elapsed(),
-        width,
-        height,
-        outcome,
-        frame,
-    });
+    /// Reports a frame's outcome (the receiver may be gone at shutdown).
+    fn send_done(
+        &self,
+        meta: Meta,
+        started: Instant,
+        on_core: Duration,
+        (width, height): (u32, u32),
+        outcome: Outcome,
+        frame: Option<Frame>,
+    ) {
+        let _ = self.events.send(Event::Done {
+            core: self.id,
+            meta,
+            started,
+            on_core,
+            width,
+            height,
+            outcome,
+            frame,
+            resets: self.resets,
+        });
+    }
+
+    /// A core that holds `depth` frames: the next frame is submitted while the core
+    /// computes the current one, so that its input is ready when the core is (the fpga
+    /// backend: the PL never waits for the host).
+    fn run_queued(&mut self, rx: Receiver<Ticketed>, depth: usize) {
+        let mut flying: VecDeque<Taken> = VecDeque::new();
+        let mut last_done = Instant::now();
+        let mut open = true;
+        loop {
+            if open && flying.len() < depth {
+                let next = if flying.is_empty() {
+                    rx.recv().ok()
+                } else {
+                    match rx.try_recv() {
+                        Ok(t) => Some(t),
+                        Err(TryRecvError::Empty) => None,
+                        Err(TryRecvError::Disconnected) => {
+                            open = false;
+                            None
+                        }
+                    }
+                };
+                if flying.is_empty() && next.is_none() {
+                    return;
+                }
+                if let Some(t) = next {
+                    let Some(job) = self.take(t) else { continue };
+                    // New registers wait for the frames in flight under the old ones; a
+                    // frame the core holds fewer of (a large one) waits for room.
+                    if flying.back().is_some_and(|f| f.cfg != job.cfg) {
+                        self.complete_all(&mut flying, &mut last_done);
+                    }
+                    let room = self.core.depth_for(&job.cfg).clamp(1, depth);
+                    while flying.len() >= room {
+                        self.complete_front(&mut flying, &mut last_done);
+                    }
+                    match self.guarded(|c| c.submit(&job.frame, &job.cfg, job.number)) {
+                        Ok(()) => flying.push_back(job),
+                        Err(e) => {
+                            // Its retry resets the core: the frames ahead finish first.
+                            self.complete_all(&mut flying, &mut last_done);
+                            self.finish(job, Err(e), Instant::now());
+                            last_done = Instant::now();
+                        }
+                    }
+                    continue;
+                }
+            }
+            if flying.is_empty() {
+                return;
+            }
+            self.complete_front(&mut flying, &mut last_done);
+        }
+    }
+
+    fn complete_all(&mut self, flying: &mut VecDeque<Taken>, last_done: &mut Instant) {
+        while !flying.is_empty() {
+            self.complete_front(flying, last_done);
+        }
+    }
+
+    /// Takes the oldest frame's result. Its time on the core runs from when the frame
+    /// ahead was done (it waited behind it before that).
+    fn complete_front(&mut self, flying: &mut VecDeque<Taken>, last_done: &mut Instant) {
+        let job = flying.pop_front().expect("a frame in flight");
+        let since = job.started.max(*last_done);
+        let res = self.guarded(|c| c.complete());
+        if matches!(&res, Err(e) if !matches!(e, CoreError::BadFrame { .. })) {
+            // The retry resets the core, which would lose the frames behind: they finish
+            // first (the core runs them again after its own fault).
+            *last_done = Instant::now();
+            self.complete_all(flying, last_done);
+        }
+        self.finish(job, res, since);
+        *last_done = Instant::now();
+    }
 }
 
 #[derive(Debug)]
 struct Slot {
     tx: Option<Sender<Ticketed>>,
-    busy: bool,
+    /// Frames given to the core and not yet back.
+    queued: usize,
+    /// How many it may be given at once: [`Core::depth`], and one more waiting at its
+    /// worker if that is more than one.
+    room: usize,
     join: Option<JoinHandle<()>>,
     /// Out of the pool while another core runs the frame it failed.
     suspect: Option<Suspect>,
@@ -725,6 +874,11 @@ impl Dispatcher {
         self.alive(i) && self.slots[i].suspect.is_none()
     }
 
+    /// The core can take another frame now.
+    fn has_room(&self, i: usize) -> bool {
+        self.slots[i].queued < self.slots[i].room
+    }
+
     fn any_usable(&self) -> bool {
         (0..self.slots.len()).any(|i| self.usable(i))
     }
@@ -735,10 +889,14 @@ impl Dispatcher {
         match self.assignment {
             Assignment::Pool => {
                 // Round robin from the core after the last one given a frame, so that
-                // every core is used (and a sick one is found) even when one could do all.
-                let c = (0..n)
-                    .map(|k| (self.next_core + k) % n)
-                    .find(|&i| self.usable(i) && !self.slots[i].busy && !failed_on.contains(&i))?;
+                // every core is used (and a sick one is found) even when one could do all;
+                // an idle core first, then one with room for a frame behind its current.
+                let order = (0..n).map(|k| (self.next_core + k) % n);
+                let ok = |i: usize| self.usable(i) && !failed_on.contains(&i);
+                let c = order
+                    .clone()
+                    .find(|&i| ok(i) && self.slots[i].queued == 0)
+                    .or_else(|| order.clone().find(|&i| ok(i) && self.has_room(i)))?;
                 self.next_core = (c + 1) % n;
                 Some(c)
             }
@@ -758,7 +916,7 @@ impl Dispatcher {
                         self.camera_core.insert(camera, c);
                     }
                 }
-                (!self.slots[c].busy).then_some(c)
+                self.has_room(c).then_some(c)
             }
         }
     }
@@ -791,11 +949,11 @@ impl Dispatcher {
                 continue;
             };
             let t = self.held.remove(i).expect("index");
-            self.slots[c].busy = true;
+            self.slots[c].queued += 1;
             self.inflight += 1;
             if let Err(e) = self.slots[c].tx.as_ref().expect("live core").send(t) {
                 // The worker is gone (it cannot be: it only exits when told).
-                self.slots[c].busy = false;
+                self.slots[c].queued -= 1;
                 self.inflight -= 1;
                 self.held.insert(i, e.into_inner());
                 self.slots[c].tx = None;
@@ -810,7 +968,7 @@ impl Dispatcher {
         match self.assignment {
             Assignment::Pool => {
                 !self.any_usable()
-                    || (0..self.slots.len()).any(|i| self.usable(i) && !self.slots[i].busy)
+                    || (0..self.slots.len()).any(|i| self.usable(i) && self.has_room(i))
             }
             Assignment::PerCamera => true,
         }
@@ -827,12 +985,14 @@ impl Dispatcher {
                 height,
                 outcome,
                 frame,
+                resets,
             } => {
-                self.slots[core].busy = false;
+                self.slots[core].queued -= 1;
                 self.inflight -= 1;
                 {
                     let mut s = self.stats.lock().expect("stats lock");
                     s.cores[core].frames += 1;
+                    s.cores[core].resets = resets;
                     s.cores[core].busy += on_core;
                 }
                 // Another core's verdict on a frame a suspect failed: corners convict the
@@ -861,7 +1021,7 @@ impl Dispatcher {
                 error,
                 resets,
             } => {
-                self.slots[core].busy = false;
+                self.slots[core].queued -= 1;
                 self.inflight -= 1;
                 {
                     let mut s = self.stats.lock().expect("stats lock");
@@ -904,6 +1064,13 @@ impl Dispatcher {
                     return;
                 }
                 job.failed_on.push(core);
+                if !self.usable(core) {
+                    // A frame that was queued behind the one that made this core a suspect
+                    // (or retired it): it goes on to another core, and the core's verdict
+                    // still waits on that first frame.
+                    self.held.push_front(job);
+                    return;
+                }
                 let other = (0..self.slots.len()).any(|i| i != core && self.usable(i));
                 if other {
                     log::warn!(
@@ -952,13 +1119,12 @@ impl Dispatcher {
         self.retire(core, s.error);
     }
 
-    /// Takes a core out of the pool for good (its worker ends). With no core left in the
+    /// Takes a core out of the pool for good. With no core left in the
     /// pool, suspects cannot be cleared by anyone: they go too.
     fn retire(&mut self, core: usize, why: String) {
+        // Its worker ends once it has reported the frames still queued at it (joined at
+        // the end of the run: a frame there may take a timeout or two).
         self.slots[core].tx = None;
-        if let Some(j) = self.slots[core].join.take() {
-            let _ = j.join();
-        }
         log::error!(
             "core {core} failed twice ({why}); taken out of the pool, {} left",
             (0..self.slots.len()).filter(|&i| self.usable(i)).count()

@@ -109,7 +109,13 @@ impl Backend for FpgaBackend {
         Ok(cores
             .drain(..n)
             .enumerate()
-            .map(|(id, core)| Box::new(FpgaCore { id, core }) as Box<dyn Core>)
+            .map(|(id, core)| {
+                Box::new(FpgaCore {
+                    id,
+                    core,
+                    sizes: Default::default(),
+                }) as Box<dyn Core>
+            })
             .collect())
     }
 }
@@ -119,6 +125,8 @@ impl Backend for FpgaBackend {
 pub struct FpgaCore {
     id: usize,
     core: harrier_driver::Core,
+    /// The sizes of the submitted frames, oldest first (their detections' width and height).
+    sizes: std::collections::VecDeque<(u32, u32)>,
 }
 
 impl FpgaCore {
@@ -198,58 +206,51 @@ impl Core for FpgaCore {
         Ok(self.detection(frame, &rep))
     }
 
-    /// Two frames in flight (`Core::submit` / `Core::complete`): the next frame is copied
-    /// into the other half of the input buffer and cleaned while the core computes the
-    /// current one, and its MM2S starts when the current one's completes. A frame's fault
-    /// is its own result; the driver runs the frame behind it again.
-    fn detect_batch(
-        &mut self,
-        frames: &[(&Frame, Config, u32)],
-    ) -> Vec<Result<Detection, CoreError>> {
-        let mut out: Vec<Option<Result<Detection, CoreError>>> =
-            (0..frames.len()).map(|_| None).collect();
-        let mut flying = std::collections::VecDeque::new();
-        let complete =
-            |this: &mut Self,
-             flying: &mut std::collections::VecDeque<usize>,
-             out: &mut Vec<Option<Result<Detection, CoreError>>>| {
-                if let Some(i) = flying.pop_front() {
-                    let r = this.core.complete().map_err(|e| this.err(e));
-                    out[i] = Some(r.map(|rep| this.detection(frames[i].0, &rep)));
-                }
-            };
-        for (i, (frame, cfg, _)) in frames.iter().enumerate() {
-            if let Err(e) = self.admit(frame, cfg) {
-                out[i] = Some(Err(e));
-                continue;
-            }
-            if self.core.config() != Some(cfg) {
-                while !flying.is_empty() {
-                    complete(self, &mut flying, &mut out);
-                }
-                if let Err(e) = self.core.configure(cfg) {
-                    out[i] = Some(Err(self.err(e)));
-                    continue;
-                }
-            }
-            while flying.len() >= self.core.depth().max(1) {
-                complete(self, &mut flying, &mut out);
-            }
-            match self.core.submit(&frame.pixels) {
-                Ok(_) => flying.push_back(i),
-                Err(e) => out[i] = Some(Err(self.err(e))),
-            }
+    fn depth(&self) -> usize {
+        harrier_driver::Core::MAX_DEPTH
+    }
+
+    fn depth_for(&self, cfg: &Config) -> usize {
+        self.core.depth_for(cfg)
+    }
+
+    /// The frame is copied into its half of the input buffer and cleaned; its MM2S starts
+    /// now or at the IOC of the frame ahead.
+    fn submit(&mut self, frame: &Frame, cfg: &Config, _frame_number: u32) -> Result<(), CoreError> {
+        self.admit(frame, cfg)?;
+        if self.core.config() != Some(cfg) {
+            self.core.configure(cfg).map_err(|e| self.err(e))?;
         }
-        while !flying.is_empty() {
-            complete(self, &mut flying, &mut out);
-        }
-        out.into_iter()
-            .map(|r| r.expect("every frame has a result"))
-            .collect()
+        self.core.submit(&frame.pixels).map_err(|e| self.err(e))?;
+        self.sizes.push_back((frame.width, frame.height));
+        Ok(())
+    }
+
+    fn complete(&mut self) -> Result<Detection, CoreError> {
+        let Some((width, height)) = self.sizes.pop_front() else {
+            return Err(CoreError::Device {
+                core: self.id,
+                message: "complete with no frame submitted".into(),
+            });
+        };
+        let rep = self.core.complete().map_err(|e| self.err(e))?;
+        Ok(detection_from_records(
+            "fpga",
+            width,
+            height,
+            &rep.records,
+            rep.counters.detected,
+        ))
     }
 
     fn reset(&mut self) -> Result<(), CoreError> {
-        self.core.recover().map_err(|e| self.err(e))
+        let r = self.core.recover().map_err(|e| self.err(e));
+        // Frames still in flight were abandoned by the recovery: their reports go.
+        while self.core.in_flight() > 0 {
+            let _ = self.core.complete();
+        }
+        self.sizes.clear();
+        r
     }
 
     fn check(&mut self, cfg: &Config) -> Result<(), CoreError> {

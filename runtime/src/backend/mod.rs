@@ -185,8 +185,9 @@ pub enum BackendError {
     },
 }
 
-/// One core: takes a frame, gives its corners. A core processes one frame at a time; the
-/// scheduler owns it on one worker thread.
+/// One core: takes a frame, gives its corners. The scheduler owns it on one worker thread.
+/// A core holds one frame at a time ([`Core::detect`]) or, if its [`Core::depth`] is more
+/// than one, up to that many ([`Core::submit`], then [`Core::complete`] oldest first).
 pub trait Core: Send + Debug {
     /// The core's index within its backend (0-based).
     fn id(&self) -> usize;
@@ -198,19 +199,77 @@ pub trait Core: Send + Debug {
         cfg: &Config,
         frame_number: u32,
     ) -> Result<Detection, CoreError>;
-    /// Runs several frames and returns their results in order. The default runs them one
-    /// by one; a core that keeps two frames in flight (the fpga backend: the next frame's
-    /// input is ready and armed while the core computes the current one) overrides it.
+    /// Runs several frames and returns their results in order: one by one, or with
+    /// [`Core::depth`] frames in flight (the fpga backend: the next frame's input is ready
+    /// and armed while the core computes the current one). A frame's error is its own.
     fn detect_batch(
         &mut self,
         frames: &[(&Frame, Config, u32)],
     ) -> Vec<Result<Detection, CoreError>> {
-        frames
-            .iter()
-            .map(|(f, cfg, n)| self.detect(f, cfg, *n))
+        let depth = self.depth();
+        if depth <= 1 {
+            return frames
+                .iter()
+                .map(|(f, cfg, n)| self.detect(f, cfg, *n))
+                .collect();
+        }
+        let mut out: Vec<Option<Result<Detection, CoreError>>> =
+            (0..frames.len()).map(|_| None).collect();
+        let mut flying = std::collections::VecDeque::new();
+        for (i, (frame, cfg, n)) in frames.iter().enumerate() {
+            // New registers wait for the frames in flight under the old ones.
+            let new_cfg = flying.back().is_some_and(|&j: &usize| frames[j].1 != *cfg);
+            let room = self.depth_for(cfg).clamp(1, depth);
+            while !flying.is_empty() && (new_cfg || flying.len() >= room) {
+                let j = flying.pop_front().expect("not empty");
+                out[j] = Some(self.complete());
+            }
+            match self.submit(frame, cfg, *n) {
+                Ok(()) => flying.push_back(i),
+                Err(e) => out[i] = Some(Err(e)),
+            }
+        }
+        for j in flying {
+            out[j] = Some(self.complete());
+        }
+        out.into_iter()
+            .map(|r| r.expect("every frame has a result"))
             .collect()
     }
-    /// Puts the core back into a known state after an error.
+    /// How many frames the core can hold at once: with more than one, the scheduler hands
+    /// it frames with [`Core::submit`] and takes their results with [`Core::complete`].
+    fn depth(&self) -> usize {
+        1
+    }
+    /// How many frames with these registers it holds at once (at most [`Core::depth`]; the
+    /// fpga backend: one where a frame does not fit half its input buffer).
+    fn depth_for(&self, _cfg: &Config) -> usize {
+        self.depth()
+    }
+    /// Queues a frame behind those in flight (at most [`Core::depth`] in all, with the
+    /// same registers: the scheduler completes the others before a frame with new ones).
+    /// Only a core whose depth is more than one is asked.
+    fn submit(
+        &mut self,
+        _frame: &Frame,
+        _cfg: &Config,
+        _frame_number: u32,
+    ) -> Result<(), CoreError> {
+        Err(CoreError::Device {
+            core: self.id(),
+            message: "this core takes one frame at a time (depth 1): use detect".into(),
+        })
+    }
+    /// The result of the oldest submitted frame (its error is its own: the frames behind
+    /// it stay queued).
+    fn complete(&mut self) -> Result<Detection, CoreError> {
+        Err(CoreError::Device {
+            core: self.id(),
+            message: "complete with no frame submitted".into(),
+        })
+    }
+    /// Puts the core back into a known state after an error (frames still in flight are
+    /// lost: the scheduler completes them first).
     fn reset(&mut self) -> Result<(), CoreError> {
         Ok(())
     }

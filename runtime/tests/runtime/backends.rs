@@ -138,6 +138,10 @@ fn the_fpga_backend_keeps_two_frames_in_flight_in_a_batch() {
     let (fpga, model) = FpgaBackend::model(1, opts).unwrap();
     model.set_tail(0, std::time::Duration::from_millis(250));
     let mut core = fpga.open(1).unwrap().remove(0);
+    // Two where a frame fits half the 4 MiB input buffer; a larger one runs alone.
+    assert_eq!(core.depth(), 2);
+    assert_eq!(core.depth_for(&harrier_sim::Config::new(96, 64)), 2);
+    assert_eq!(core.depth_for(&harrier_sim::Config::new(2048, 1100)), 1);
     let frames: Vec<Frame> = (0..4).map(|i| square(96, 64, i)).collect();
     let cfg = harrier_sim::Config::new(96, 64).with_threshold(1000);
     let batch: Vec<_> = frames.iter().map(|f| (f, cfg, 0)).collect();

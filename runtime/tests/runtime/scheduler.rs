@@ -543,3 +543,95 @@ fn the_consumer_stream_is_async() {
     }
     handle.join();
 }
+
+/// The fpga backend holds two frames per core: the scheduler submits the next frame while
+/// the core computes the current one (and keeps a third waiting at the worker), so that
+/// on the device model, with each frame's records 100 ms behind its last input beat, the
+/// PL does not wait for the host between frames; one frame at a time it waits after each.
+#[test]
+fn the_scheduler_keeps_two_frames_in_flight_on_an_fpga_core() {
+    let opts = CoreOptions {
+        timeout: Duration::from_secs(10),
+        ..CoreOptions::default()
+    };
+    let (fpga, model) = FpgaBackend::model(1, opts).unwrap();
+    model.set_tail(0, Duration::from_millis(100));
+    let (submit, results, handle) =
+        Scheduler::start(&fpga, SchedulerConfig::with_cores(1)).unwrap();
+    let frames = 8u64;
+    let f = std::thread::spawn(move || {
+        for seq in 0..frames {
+            let job = Job::new(0, seq, square(96, 64, seq as u32 % 4));
+            submit.submit(job).unwrap();
+        }
+    });
+    let out: Vec<FrameResult> = results.collect();
+    f.join().unwrap();
+    check_accounting(&out, 1, frames);
+    let sw = SoftwareBackend::sim();
+    let mut sim = sw.open(1).unwrap().remove(0);
+    for r in &out {
+        let frame = square(96, 64, r.seq as u32 % 4);
+        let cfg = Config::new(96, 64).with_threshold(r.threshold);
+        let want = sim.detect(&frame, &cfg, 0).unwrap();
+        assert!(!want.corners.is_empty());
+        assert_eq!(r.corners(), &want.corners[..], "frame {}", r.seq);
+    }
+    let pl = model.pl_counters(0);
+    assert_eq!(pl.frames, frames);
+    // The first frame may reach the worker alone (the second not yet dispatched): at
+    // most that one wait; one frame at a time is a wait after every frame (7).
+    assert!(pl.input_waits <= 1, "{pl:?}");
+    let s = handle.join();
+    assert_eq!(s.completed, frames);
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
+
+/// A fault with two frames in flight on an fpga core: the frame it belongs to is retried
+/// after a reset, the frame behind it is kept (the driver ran it again), and every frame
+/// has its corners, in order, on the one core.
+#[test]
+fn a_fault_with_two_frames_in_flight_loses_neither_frame() {
+    use harrier_driver::axi_dma::{Channel, DmaFault};
+    let opts = CoreOptions {
+        timeout: Duration::from_secs(10),
+        ..CoreOptions::default()
+    };
+    let (fpga, model) = FpgaBackend::model(1, opts).unwrap();
+    model.set_tail(0, Duration::from_millis(50));
+    let (submit, results, handle) =
+        Scheduler::start(&fpga, SchedulerConfig::with_cores(1)).unwrap();
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+    let f = std::thread::spawn(move || {
+        for seq in 0..10u64 {
+            if seq == 4 {
+                go_rx.recv().unwrap();
+            }
+            submit
+                .submit(Job::new(0, seq, square(96, 64, seq as u32 % 4)))
+                .unwrap();
+        }
+    });
+    let mut out = Vec::new();
+    for r in results {
+        out.push(r);
+        if out.len() == 2 {
+            // Frames 2 and 3 are at the core (one running, one behind or waiting): the
+            // next S2MM transfer fails.
+            model.inject(
+                0,
+                harrier_driver::Fault::DmaError {
+                    channel: Channel::S2mm,
+                    fault: DmaFault::Slave,
+                },
+            );
+            go_tx.send(()).unwrap();
+        }
+    }
+    f.join().unwrap();
+    check_accounting(&out, 1, 10);
+    assert!(out.iter().all(|r| r.corners().len() == 4), "{out:?}");
+    let s = handle.join();
+    assert_eq!((s.completed, s.errors, s.active_cores()), (10, 0, 1));
+    assert_eq!(s.cores[0].resets, 1, "{s:?}");
+}
