@@ -115,10 +115,11 @@ for mode, r in res.items():
     print(f"host-cost-arm: {w}x{h} {mode}: {r}")
 pp, ip, se = res["pingpong"], res["inplace"], res["serial"]
 # What the driver must hold to (issue 17): the pixels copied once in a copying mode and
-# never in place; lines maintained within the frame's lines plus the bytes received.
-assert se["user_copy_bytes_per_frame"] == w * h + se["s2mm_bytes_per_frame"], se
-assert pp["user_copy_bytes_per_frame"] == w * h + pp["s2mm_bytes_per_frame"], pp
-assert ip["user_copy_bytes_per_frame"] == ip["s2mm_bytes_per_frame"], ip
+# never in place, the records never (decoded where S2MM put them); lines maintained within
+# the frame's lines plus the bytes received.
+assert se["user_copy_bytes_per_frame"] == w * h, se
+assert pp["user_copy_bytes_per_frame"] == w * h, pp
+assert ip["user_copy_bytes_per_frame"] == 0, ip
 assert ip["lines_cleaned_per_frame"] == 0 and pp["lines_cleaned_per_frame"] == lines, (ip, pp)
 for r in res.values():
     assert r["lines_cleaned_per_frame"] + r["lines_invalidated_per_frame"] <= lines + r["s2mm_bytes_per_frame"], r

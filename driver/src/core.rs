@@ -62,8 +62,10 @@ pub struct CoreStats {
     pub stale_transfers: u64,
     /// Cache lines the frames' DMA buffers had maintained (input and output).
     pub lines: CacheLines,
-    /// Bytes the CPU copied into and out of the DMA buffers (the frames' pixels in, their
-    /// records out; none for a frame submitted in place, [`Core::submit_in_place`]).
+    /// Bytes the CPU copied into and out of the DMA buffers: the frames' pixels in (none
+    /// for a frame submitted in place, [`Core::submit_in_place`]). The records are decoded
+    /// where S2MM wrote them ([`DmaBuffer::read_with`]): not copied, unless the memory
+    /// cannot be read in place.
     pub copied_bytes: u64,
 }
 
@@ -426,10 +428,8 @@ impl Core {
         lease.reclaim(bytes)?;
         self.hw.dma.ack(Channel::S2mm);
         if bytes > 0 {
-            let mut raw = vec![0u8; bytes];
-            self.output.read(0, &mut raw)?;
             self.hw.stats.stale_transfers += 1;
-            match decode_frame(&raw) {
+            match self.output.read_with(0, bytes, decode_frame)? {
                 Ok(r) => log::info!(
                     "{}: dropped the {} records of abandoned frame {} (status {:#x})",
                     self.name,
@@ -564,13 +564,15 @@ impl Core {
                 found: bytes as u64,
             });
         }
-        let mut raw = vec![0u8; bytes];
-        self.output.read(0, &mut raw)?;
-        let records = decode_frame(&raw).map_err(|source| DriverError::Records {
-            core: self.name.clone(),
-            bytes,
-            source,
-        })?;
+        // Decoded where S2MM put them (no copy).
+        let records = self
+            .output
+            .read_with(0, bytes, decode_frame)?
+            .map_err(|source| DriverError::Records {
+                core: self.name.clone(),
+                bytes,
+                source,
+            })?;
         let counters = self.hw.harris.counters();
         let status = self.hw.harris.status();
         self.hw.harris.clear_done();
@@ -1060,10 +1062,11 @@ impl Core {
                 found: bytes as u64,
             });
         }
-        let mut raw = vec![0u8; bytes];
-        self.output.read(off, &mut raw)?;
+        // Decoded where S2MM put them (no copy; a memory that cannot be read in place
+        // copies, and that counts).
+        let decoded = self.output.read_with(off, bytes, decode_frame);
         f.copied += self.copied() - c0;
-        let records = decode_frame(&raw).map_err(|source| DriverError::Records {
+        let records = decoded?.map_err(|source| DriverError::Records {
             core: self.name.clone(),
             bytes,
             source,

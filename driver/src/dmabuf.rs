@@ -309,6 +309,23 @@ impl DmaBuffer {
         Ok(())
     }
 
+    /// Runs `f` on the bytes `offset..offset+len` where they are: a mapped buffer's own
+    /// bytes, not a copy (what a copy took, if the memory cannot be read in place, counts
+    /// in [`DmaBuffer::copied`]). Refused, as [`DmaBuffer::read`], on a range lent to the
+    /// device.
+    pub fn read_with<R>(&self, offset: usize, len: usize, f: impl FnOnce(&[u8]) -> R) -> Result<R> {
+        self.check(offset, len)?;
+        self.check_not_lent(offset, len)?;
+        let (mut f, mut out) = (Some(f), None);
+        let copied = self.mem.read_in_place(offset, len, &mut |b| {
+            if let Some(f) = f.take() {
+                out = Some(f(b));
+            }
+        })?;
+        self.copied.set(self.copied.get() + copied as u64);
+        Ok(out.expect("DmaMemory::read_in_place calls its closure once"))
+    }
+
     /// Copies bytes into the buffer.
     pub fn write(&mut self, offset: usize, data: &[u8]) -> Result<()> {
         self.check(offset, data.len())?;

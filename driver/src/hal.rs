@@ -57,6 +57,16 @@ pub trait DmaMemory: Send + fmt::Debug {
     fn size(&self) -> usize;
     /// Copies `out.len()` bytes from `offset` out of the buffer.
     fn read(&self, offset: usize, out: &mut [u8]) -> Result<()>;
+    /// Calls `f` once with the bytes `offset..offset+len`, read where they are (a mapped
+    /// buffer's own bytes: no copy) and returns the bytes copied to do it: 0 in place,
+    /// `len` for this default, which copies them out first. Like [`DmaMemory::read`], only
+    /// for bytes the device does not write meanwhile ([`crate::DmaBuffer`] sees to it).
+    fn read_in_place(&self, offset: usize, len: usize, f: &mut dyn FnMut(&[u8])) -> Result<usize> {
+        let mut copy = vec![0u8; len];
+        self.read(offset, &mut copy)?;
+        f(&copy);
+        Ok(len)
+    }
     /// Copies `data` into the buffer at `offset`.
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<()>;
     /// Hands `offset..offset+len` to the device before a transfer: for

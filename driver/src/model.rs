@@ -1413,6 +1413,24 @@ impl DmaMemory for ModelBuffer {
         Ok(())
     }
 
+    fn read_in_place(&self, offset: usize, len: usize, f: &mut dyn FnMut(&[u8])) -> Result<usize> {
+        // As `read`, but `f` reads the region where it is (the mapping's bytes on a
+        // board); the lock and the checks are the model's.
+        let model = cost::guard();
+        let mut d = lock(&self.ddr);
+        let r = self.region(&mut d);
+        let stale = Region::any(&r.dev_dirty, offset, len);
+        drop(model);
+        f(&r.data[offset..offset + len]);
+        let _model = cost::guard();
+        if stale {
+            d.violations
+                .push(format!("CPU read {} before sync_for_cpu", self.name));
+        }
+        drop(d);
+        Ok(0)
+    }
+
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<()> {
         let model = cost::guard();
         let mut d = lock(&self.ddr);

@@ -27,8 +27,10 @@ pub mod flags {
     pub const ALL: u16 = OVERFLOW | SHORT_FRAME | LONG_FRAME | BAD_CONFIG | ABORTED;
 }
 
-/// One corner as the core reports it.
+/// One corner as the core reports it. Laid out as the record's first 12 bytes (on a
+/// little-endian CPU the decoder's stores are the record's words).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(C)]
 pub struct CornerRecord {
     /// Integer column of the local maximum.
     pub x: u16,
@@ -212,37 +214,54 @@ pub fn decode_frame(bytes: &[u8]) -> Result<FrameRecords, DecodeError> {
 }
 
 /// A well-formed frame's records, or `None` (then [`decode_frame_checked`] says why).
+///
+/// The end-of-frame record first (its count against the bytes), then two tight passes
+/// over the corner records, each record read as little-endian words: one that checks
+/// them all, branch-free (word 3 and the sub-pixel offsets OR-ed into two flags looked at
+/// once, at the end), and one that builds the vector (an exact-size `collect`, no
+/// per-record capacity check). On a Cortex-A9 (armv7, qemu-arm) that is ~13 instructions
+/// a record against ~35 of one pass that pushes (docs/history.md).
 fn decode_frame_fast(bytes: &[u8]) -> Option<FrameRecords> {
     if bytes.len() % RECORD_BYTES != 0 || bytes.is_empty() {
         return None;
     }
     let (body, last) = bytes.split_at(bytes.len() - RECORD_BYTES);
-    let clamp = crate::spec::SUBPIXEL_CLAMP as u16;
-    let mut corners = Vec::with_capacity(body.len() / RECORD_BYTES);
-    for chunk in body.chunks_exact(RECORD_BYTES) {
-        let lo = u64::from_le_bytes(chunk[0..8].try_into().ok()?);
-        let hi = u64::from_le_bytes(chunk[8..16].try_into().ok()?);
-        // Bytes 12..15 zero and the kind byte a corner's.
-        if hi >> 32 != (KIND_CORNER as u64) << 24 {
-            return None;
-        }
-        let dx = (lo >> 32) as u16 as i16;
-        let dy = (lo >> 48) as u16 as i16;
-        if dx.unsigned_abs() > clamp || dy.unsigned_abs() > clamp {
-            return None;
-        }
-        corners.push(CornerRecord {
-            x: lo as u16,
-            y: (lo >> 16) as u16,
-            dx,
-            dy,
-            score: hi as u32,
-        });
-    }
-    let end = match decode_record(last.try_into().ok()?, corners.len()).ok()? {
-        Record::End(end) if end.corners as usize == corners.len() => end,
+    let n = body.len() / RECORD_BYTES;
+    let end = match decode_record(last.try_into().ok()?, n).ok()? {
+        Record::End(end) if end.corners as usize == n => end,
         _ => return None,
     };
+    // Word 3 of a corner record: bytes 12..15 zero, byte 15 the kind.
+    const CORNER_WORD3: u32 = (KIND_CORNER as u32) << 24;
+    const CLAMP: i32 = crate::spec::SUBPIXEL_CLAMP;
+    // |d| > CLAMP, as one unsigned compare.
+    let out_of_clamp = |d: i16| ((d as i32 + CLAMP) as u32 > 2 * CLAMP as u32) as u32;
+    let word =
+        |c: &[u8; RECORD_BYTES], i: usize| u32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
+    let (mut bad_word3, mut bad_offset) = (0u32, 0u32);
+    for c in body.chunks_exact(RECORD_BYTES) {
+        let c: &[u8; RECORD_BYTES] = c.try_into().ok()?;
+        let (w1, w3) = (word(c, 4), word(c, 12));
+        bad_word3 |= w3 ^ CORNER_WORD3;
+        bad_offset |= out_of_clamp(w1 as u16 as i16) | out_of_clamp((w1 >> 16) as u16 as i16);
+    }
+    if (bad_word3 | bad_offset) != 0 {
+        return None;
+    }
+    let corners = body
+        .chunks_exact(RECORD_BYTES)
+        .map(|c| {
+            let c: &[u8; RECORD_BYTES] = c.try_into().expect("chunks_exact");
+            let (w0, w1, w2) = (word(c, 0), word(c, 4), word(c, 8));
+            CornerRecord {
+                x: w0 as u16,
+                y: (w0 >> 16) as u16,
+                dx: w1 as u16 as i16,
+                dy: (w1 >> 16) as u16 as i16,
+                score: w2,
+            }
+        })
+        .collect();
     Some(FrameRecords { corners, end })
 }
 

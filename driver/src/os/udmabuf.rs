@@ -315,6 +315,20 @@ impl DmaMemory for UdmaBuf {
         Ok(())
     }
 
+    fn read_in_place(&self, offset: usize, len: usize, f: &mut dyn FnMut(&[u8])) -> Result<usize> {
+        self.check(offset, len)?;
+        // SAFETY: `check` proved `offset + len <= size`, the mapping's length; the mapping
+        // is readable (both modes map it PROT_READ | PROT_WRITE; the uncached one is
+        // Normal non-cacheable, where any load works) and lives as long as `self`, which
+        // the slice cannot outlive (it is only lent to `f`). Nothing writes these bytes
+        // while `f` runs: the CPU's writes need `&mut self`, and the DMA writes only a
+        // range lent to it, which `DmaBuffer` refuses to read (and lending needs
+        // `&mut DmaBuffer`, which cannot coexist with the `&self` of this read).
+        let bytes = unsafe { std::slice::from_raw_parts(self.map.as_ptr().add(offset), len) };
+        f(bytes);
+        Ok(0)
+    }
+
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<()> {
         self.check(offset, data.len())?;
         // SAFETY: as in `read`: in bounds of the live mapping, no overlap with `data`,

@@ -3,8 +3,11 @@
 
 use harrier_driver::dmabuf::{lines_spanned, CACHE_LINE};
 use harrier_driver::os::{udmabuf, CacheMode, UdmaBuf};
-use harrier_driver::{CacheLines, DeviceModel, DmaBuffer, DmaMemory, Manifest, Platform};
-use harrier_sim::Config;
+use harrier_driver::{
+    CacheLines, DeviceModel, Direction, DmaBuffer, DmaMemory, DriverError, Manifest, Platform,
+};
+use harrier_sim::record::{encode_frame, CornerRecord, DecodeError, EndOfFrame};
+use harrier_sim::{decode_frame, Config};
 
 use crate::helpers::*;
 
@@ -110,4 +113,121 @@ fn the_write_combine_path_drains_the_l2_store_buffer_through_the_kernel() {
     buf.lend_for_write(0, 4096).unwrap().reclaim(512).unwrap();
     assert_eq!(read(sys.join("sync_for_device")), "0");
     assert_eq!(read(sys.join("sync_for_cpu")), "0");
+}
+
+/// A memory that cannot lend its bytes in place: `DmaMemory::read_in_place`'s default.
+#[derive(Debug)]
+struct Copying(Box<dyn DmaMemory>);
+
+impl DmaMemory for Copying {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+    fn phys_addr(&self) -> u64 {
+        self.0.phys_addr()
+    }
+    fn size(&self) -> usize {
+        self.0.size()
+    }
+    fn read(&self, offset: usize, out: &mut [u8]) -> harrier_driver::Result<()> {
+        self.0.read(offset, out)
+    }
+    fn write(&mut self, offset: usize, data: &[u8]) -> harrier_driver::Result<()> {
+        self.0.write(offset, data)
+    }
+    fn sync_for_device(
+        &mut self,
+        offset: usize,
+        len: usize,
+        dir: Direction,
+    ) -> harrier_driver::Result<()> {
+        self.0.sync_for_device(offset, len, dir)
+    }
+    fn sync_for_cpu(&mut self, offset: usize, len: usize) -> harrier_driver::Result<()> {
+        self.0.sync_for_cpu(offset, len)
+    }
+}
+
+#[test]
+fn records_are_decoded_where_they_are_and_never_while_lent() {
+    let corner = CornerRecord {
+        x: 700,
+        y: 300,
+        dx: -128,
+        dy: 128,
+        score: 0xDEAD_BEEF,
+    };
+    let end = EndOfFrame {
+        frame: 9,
+        corners: 2,
+        cycles: 1234,
+        status: 0,
+    };
+    let frame = encode_frame(&[corner, corner], &end);
+    let fs = FakeSys::new();
+    fs.add_udmabuf("harrier-out0", 0x3F00_0000, 1 << 16, false);
+    let info = udmabuf::find(&fs.sys(), "harrier-out0").unwrap();
+    let model = DeviceModel::new(&Manifest::model(1));
+    let mems: Vec<(&str, Box<dyn DmaMemory>, u64)> = vec![
+        (
+            "u-dma-buf, cached",
+            Box::new(UdmaBuf::open(info.clone(), &fs.dev(), CacheMode::Cached).unwrap()),
+            0,
+        ),
+        (
+            "the model's DDR",
+            model.open_buffer("harrier-out0").unwrap(),
+            0,
+        ),
+        (
+            "a memory that copies",
+            Box::new(Copying(model.open_buffer("harrier-in0").unwrap())),
+            frame.len() as u64,
+        ),
+    ];
+    for (what, mem, copies) in mems {
+        let mut buf = DmaBuffer::new(mem);
+        buf.write(48, &frame).unwrap();
+        let c0 = buf.copied();
+        let got = buf.read_with(48, frame.len(), decode_frame).unwrap();
+        assert_eq!(got.unwrap().corners, [corner, corner], "{what}");
+        assert_eq!(buf.copied() - c0, copies, "{what}: bytes copied to decode");
+        // A bad record is still an error.
+        buf.write(48 + 16 + 15, &[0x42]).unwrap();
+        assert!(
+            matches!(
+                buf.read_with(48, frame.len(), decode_frame).unwrap(),
+                Err(DecodeError::Malformed {
+                    index: 1,
+                    kind: 0x42
+                })
+            ),
+            "{what}"
+        );
+        let size = buf.size();
+        assert!(matches!(
+            buf.read_with(size - 8, 16, |b| b.len()),
+            Err(DriverError::BufferTooSmall { .. })
+        ));
+        // Not while the device owns the range.
+        let lent = buf.lend_range(0, 4096, Direction::FromDevice).unwrap();
+        assert!(matches!(
+            buf.read_with(48, 16, |b| b.len()),
+            Err(DriverError::Queue { .. })
+        ));
+        buf.reclaim_range(lent, 0).unwrap();
+        assert_eq!(buf.read_with(48, 16, |b| b.len()).unwrap(), 16);
+    }
+    // The write-combined mapping reads in place too (the same memory).
+    let u = UdmaBuf::open(info, &fs.dev(), CacheMode::Uncached).unwrap();
+    let mut seen = Vec::new();
+    assert_eq!(
+        u.read_in_place(48, 32, &mut |b| seen.extend_from_slice(b))
+            .unwrap(),
+        0
+    );
+    let mut written = frame[..32].to_vec();
+    written[31] = 0x42;
+    assert_eq!(seen, written, "what the cached mapping's last round wrote");
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
 }

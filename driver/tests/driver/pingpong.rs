@@ -124,13 +124,10 @@ fn two_frames_in_flight_the_pl_never_waits_and_the_records_are_bit_exact() {
     }
     let st = core.stats();
     assert_eq!((st.frames_ok, st.frames_failed, st.recoveries), (6, 0, 0));
-    let sum: u64 = reports
-        .iter()
-        .map(|r| (W * H) as u64 + r.s2mm_bytes as u64)
-        .sum();
+    let sum: u64 = reports.iter().map(|_| (W * H) as u64).sum();
     assert_eq!(
         st.copied_bytes, sum,
-        "the pixels in and the records out, once each"
+        "the pixels in, once each; the records decoded where S2MM put them"
     );
     assert!(model.violations().is_empty(), "{:?}", model.violations());
     // The one-at-a-time path still runs on the same core.
@@ -319,7 +316,6 @@ fn the_default_corner_cap_keeps_two_frames_in_flight() {
 fn a_frame_a_device_wrote_into_the_slot_is_submitted_without_a_copy() {
     let (mut core, model) = one_core(fast(), &cfg());
     let px: Vec<Vec<u8>> = (0..4).map(|n| squares(W, H, n)).collect();
-    let mut copied = 0;
     for (n, p) in px.iter().enumerate() {
         let (buf, off, phys, cap) = core.next_input().unwrap();
         assert!(cap >= p.len() && phys % 8 == 0);
@@ -330,12 +326,12 @@ fn a_frame_a_device_wrote_into_the_slot_is_submitted_without_a_copy() {
         if n >= 2 {
             assert_eq!(rep.lines.cleaned, 0, "the CPU wrote none of it");
         }
-        copied += rep.s2mm_bytes as u64;
+        assert!(rep.s2mm_bytes > 0);
     }
     assert_eq!(
         core.stats().copied_bytes,
-        copied,
-        "only the records are copied"
+        0,
+        "nothing is copied: the pixels are in place, the records decoded where they are"
     );
     assert!(model.violations().is_empty(), "{:?}", model.violations());
 }
