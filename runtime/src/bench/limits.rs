@@ -6,8 +6,12 @@
 //! - **DDR**: the board's peak DDR bandwidth (bus width x transfer rate, [`BOARDS`]) x
 //!   [`DDR_EFFICIENCY`] / the bytes a frame moves: the input MM2S reads (width x height),
 //!   the records S2MM writes (16 x (corners + 1), the corners the backend found), and the
-//!   host's copy (the driver writes the pixels into the u-dma-buf input buffer and reads the
-//!   records back: each byte read once and written once).
+//!   host's share: the pixels it copies into the u-dma-buf input buffer (read once and
+//!   written once) and the records it decodes where S2MM wrote them (read once). The host
+//!   path is the one the host counts were made on: the share of the frame they copy
+//!   (`user_copy_bytes_per_frame` over the counted frame's pixels: 0 in place, 1 copied in);
+//!   without counts, the copy `harrier run`/`serve` make today. The source's own write of
+//!   the frame (a camera's DMA, a decoder) is left out: it is the same on either path.
 //! - **host**: the A9's cycles per frame from counted work in `docs/bench/host-arm.json`
 //!   (user-space instructions outside the model, cache lines cleaned and invalidated, and
 //!   syscalls when the file counts them), each turned into cycles by a named assumption
@@ -134,12 +138,35 @@ pub struct HostCounts {
 }
 
 impl HostCounts {
+    /// The share of the frame's pixels the counted host path copies (0: in place, 1: the
+    /// whole frame copied in), from the counted frame's size (`frame`, `WxH`).
+    pub fn copied_share(&self) -> Result<f64> {
+        let (w, h) = self
+            .frame
+            .split_once('x')
+            .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
+            .filter(|&(w, h)| w > 0 && h > 0)
+            .with_context(|| format!("host counts: frame {:?} is not WxH", self.frame))?;
+        let share = self.user_copy_bytes_per_frame / (w as f64 * h as f64);
+        if !(0.0..=1.0).contains(&share) {
+            bail!(
+                "host counts: {} bytes copied of a {w}x{h} frame",
+                self.user_copy_bytes_per_frame
+            );
+        }
+        Ok(share)
+    }
+
     /// Reads the file; `Ok(None)` if it is not there.
     pub fn load(path: &Path) -> Result<Option<HostCounts>> {
         match std::fs::read_to_string(path) {
-            Ok(text) => Ok(Some(serde_json::from_str(&text).with_context(|| {
-                format!("cannot use the host counts {}", path.display())
-            })?)),
+            Ok(text) => {
+                let h: HostCounts = serde_json::from_str(&text)
+                    .with_context(|| format!("cannot use the host counts {}", path.display()))?;
+                h.copied_share()
+                    .with_context(|| format!("cannot use the host counts {}", path.display()))?;
+                Ok(Some(h))
+            }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
             Err(e) => Err(e).with_context(|| format!("cannot read {}", path.display())),
         }
@@ -175,17 +202,18 @@ pub struct DdrBytes {
     pub mm2s_read: f64,
     /// S2MM writes the records.
     pub s2mm_write: f64,
-    /// The host's copy: pixels into the input buffer, records out of the output buffer, each
-    /// read once and written once.
+    /// The host's share: the pixels it copies in (read once, written once) and the records
+    /// it decodes where S2MM wrote them (read once).
     pub host_copy: f64,
     /// The sum.
     pub total: f64,
 }
 
-/// The bytes a frame of `pixels` with `corners` corners moves (mean values allowed).
-pub fn ddr_bytes(pixels: f64, corners: f64) -> DdrBytes {
+/// The bytes a frame of `pixels` with `corners` corners moves (mean values allowed) when
+/// the host copies `copied_share` of its pixels in (0: in place, 1: copied).
+pub fn ddr_bytes(pixels: f64, corners: f64, copied_share: f64) -> DdrBytes {
     let records = RECORD_BYTES as f64 * (corners + 1.0);
-    let host_copy = 2.0 * (pixels + records);
+    let host_copy = 2.0 * copied_share * pixels + records;
     DdrBytes {
         mm2s_read: pixels,
         s2mm_write: records,
@@ -213,13 +241,20 @@ pub fn project(
         ),
         reason: None,
     };
-    let b = ddr_bytes(pixels, corners);
+    // The host path of the counts (checked when they were loaded), else the copy path.
+    let (share, path) = match host.map(|h| h.copied_share().unwrap_or(1.0)) {
+        Some(0.0) => (0.0, "in place, as counted"),
+        Some(s) if s < 1.0 => (s, "partly copied, as counted"),
+        Some(s) => (s, "copied in, as counted"),
+        None => (1.0, "copied in: no host counts"),
+    };
+    let b = ddr_bytes(pixels, corners, share);
     let bw = board.peak_bytes_per_s() * DDR_EFFICIENCY;
     let ddr_fps = bw / b.total;
     let ddr = Limit {
         fps: Some(ddr_fps),
         arithmetic: format!(
-            "{}: {} bits x {:.2} MT/s = {:.1} MB/s peak x efficiency {DDR_EFFICIENCY} / ({:.0} MM2S + {:.0} S2MM + {:.0} host copy = {:.0} bytes a frame) = {ddr_fps:.1} frames/s",
+            "{}: {} bits x {:.2} MT/s = {:.1} MB/s peak x efficiency {DDR_EFFICIENCY} / ({:.0} MM2S + {:.0} S2MM + {:.0} host ({path}) = {:.0} bytes a frame) = {ddr_fps:.1} frames/s",
             board.name,
             board.bus_bits,
             board.transfers_per_s / 1e6,
@@ -294,21 +329,25 @@ mod tests {
     #[test]
     fn a_kitti_frame_by_hand() {
         // 1241x376 = 466,616 pixels, 1,119 corners: records 16 x 1,120 = 17,920 bytes;
-        // host copy 2 x (466,616 + 17,920) = 969,072; total 1,453,608 bytes a frame.
-        let b = ddr_bytes(466_616.0, 1119.0);
+        // copied in, the host's share 2 x 466,616 + 17,920 = 951,152; total 1,435,688
+        // bytes a frame. In place: 17,920, total 502,456.
+        let b = ddr_bytes(466_616.0, 1119.0, 1.0);
         assert_eq!(
             (b.mm2s_read, b.s2mm_write, b.host_copy, b.total),
-            (466_616.0, 17_920.0, 969_072.0, 1_453_608.0)
+            (466_616.0, 17_920.0, 951_152.0, 1_435_688.0)
         );
-        // PL: 5 x 166,666,666 / 467,925 = 1,780.91 frames/s; DDR on a PYNQ-Z2:
-        // 2,133,333,332 / 1,453,608 = 1,467.61 frames/s: the DDR binds.
+        let b = ddr_bytes(466_616.0, 1119.0, 0.0);
+        assert_eq!((b.host_copy, b.total), (17_920.0, 502_456.0));
+        // PL: 5 x 166,666,666 / 467,925 = 1,780.91 frames/s; DDR on a PYNQ-Z2, no host
+        // counts (the copy path): 2,133,333,332 / 1,435,688 = 1,485.93 frames/s: the DDR binds.
         let (l, fps, by) = project(5, 166_666_666.0, 467_925.0, 466_616.0, 1119.0, pynq(), None);
         assert!((l.pl.fps.unwrap() - 1780.9122).abs() < 1e-3, "{:?}", l.pl);
-        assert!((l.ddr.fps.unwrap() - 1467.6125).abs() < 1e-3, "{:?}", l.ddr);
+        assert!((l.ddr.fps.unwrap() - 1485.9310).abs() < 1e-3, "{:?}", l.ddr);
+        assert!(l.ddr.arithmetic.contains("copied in: no host counts"));
         assert_eq!(l.host.fps, None);
         assert_eq!(l.host.reason.as_deref(), Some("not counted"));
         assert_eq!((fps, by), (l.ddr.fps.unwrap(), "ddr"));
-        // On a ZedBoard (twice the bus): 2,935.2 frames/s of DDR; the PL binds.
+        // On a ZedBoard (twice the bus): 2,971.9 frames/s of DDR; the PL binds.
         let (l, fps, by) = project(
             5,
             166_666_666.0,
@@ -318,7 +357,7 @@ mod tests {
             board("zedboard").unwrap(),
             None,
         );
-        assert!((l.ddr.fps.unwrap() - 2935.2251).abs() < 1e-3);
+        assert!((l.ddr.fps.unwrap() - 2971.8620).abs() < 1e-3);
         assert_eq!((fps, by), (l.pl.fps.unwrap(), "pl"));
     }
 
@@ -330,7 +369,7 @@ mod tests {
             outside_model_instructions_per_frame: 1_000_000.0,
             lines_cleaned_per_frame: 14_582.0,
             lines_invalidated_per_frame: 18.0,
-            user_copy_bytes_per_frame: 484_536.0,
+            user_copy_bytes_per_frame: 466_616.0,
             syscalls_per_frame: Some(10.0),
             command: "test".into(),
         };
@@ -368,5 +407,34 @@ mod tests {
         );
         assert!((l.host.fps.unwrap() - 2.0 * 650e6 / 1_730_000.0).abs() < 1e-9);
         assert!(l.host.reason.unwrap().contains("syscalls not counted"));
+        // The DDR limit follows the counted path: copied in (the whole frame), or in place,
+        // where the PYNQ-Z2's DDR allows 2,133,333,332 / 502,456 = 4,245.8 frames/s.
+        assert!((l.ddr.fps.unwrap() - 1485.9310).abs() < 1e-3, "{:?}", l.ddr);
+        let h = HostCounts {
+            user_copy_bytes_per_frame: 0.0,
+            ..h
+        };
+        let (l, _, _) = project(
+            5,
+            166_666_666.0,
+            467_925.0,
+            466_616.0,
+            1119.0,
+            pynq(),
+            Some(&h),
+        );
+        assert!((l.ddr.fps.unwrap() - 4245.8112).abs() < 1e-3, "{:?}", l.ddr);
+        assert!(l.ddr.arithmetic.contains("in place, as counted"));
+        // Counts that copy more than their frame, or name no frame size, are refused.
+        let bad = HostCounts {
+            user_copy_bytes_per_frame: 1e6,
+            ..h.clone()
+        };
+        assert!(bad.copied_share().is_err());
+        let bad = HostCounts {
+            frame: "kitti".into(),
+            ..h
+        };
+        assert!(bad.copied_share().is_err());
     }
 }
