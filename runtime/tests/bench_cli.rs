@@ -438,7 +438,7 @@ fn the_projection_is_the_least_of_pl_ddr_and_host() {
     let counts = dir.path().join("host-arm.json");
     std::fs::write(
         &counts,
-        r#"{"frame":"1241x376","user_instructions_per_frame":90000000,"outside_model_instructions_per_frame":2000000,"lines_cleaned_per_frame":14582,"lines_invalidated_per_frame":18,"user_copy_bytes_per_frame":484536,"command":"test"}"#,
+        r#"{"frame":"1241x376","user_instructions_per_frame":90000000,"outside_model_instructions_per_frame":2000000,"lines_cleaned_per_frame":14582,"lines_invalidated_per_frame":18,"user_copy_bytes_per_frame":466616,"command":"test"}"#,
     )
     .unwrap();
     let run = |board: &str| {
@@ -481,10 +481,11 @@ fn the_projection_is_the_least_of_pl_ddr_and_host() {
     assert_eq!(p["bound_by"], "host");
     assert_projection_is_the_minimum(&p);
     // The DDR limit: the zedboard's 32-bit DDR3-1066 peak over the bytes a 256x192 frame
-    // moves: MM2S's pixels, S2MM's records, and the host's copy of both (read and written).
+    // moves: MM2S's pixels, S2MM's records, and the host's share on the counted path
+    // (copied in: the pixels read and written; the records read once where S2MM wrote them).
     let corners = p["corners_per_frame"].as_f64().unwrap();
     let (pixels, records) = (256.0 * 192.0, 16.0 * (corners + 1.0));
-    let bytes = pixels + records + 2.0 * (pixels + records);
+    let bytes = pixels + records + 2.0 * pixels + records;
     let ddr = 4.0 * 1_066_666_666.0 / bytes;
     assert!(
         (p["limits"]["ddr"]["fps"].as_f64().unwrap() - ddr).abs() < 1e-6 * ddr,
