@@ -35,7 +35,6 @@ pub mod error;
 pub mod fclk;
 pub mod file;
 pub mod first_board;
-pub mod fpga;
 pub mod hal;
 pub mod harris;
 pub mod manifest;
@@ -52,6 +51,8 @@ pub use crate::hal::{Direction, DmaMemory, Interrupt, Platform, RegisterWindow, 
 pub use crate::harris::{Counters, Identity};
 pub use crate::manifest::{CoreEntry, Manifest};
 pub use crate::model::{DeviceModel, Fault, PlCounters};
+/// Bitstream loading (the FPGA manager, configfs overlays): kernel interfaces, in `os/`.
+pub use crate::os::fpga;
 pub use crate::os::LinuxPlatform;
 
 /// Compile-time check that a `Core` can move to another thread.

@@ -10,7 +10,7 @@ use nix::unistd::{access, AccessFlags};
 
 use crate::manifest::Manifest;
 use crate::os::pl::{self, PlPaths, PlStatus};
-use crate::os::sysfs::read_attr;
+use crate::os::sysfs;
 use crate::os::{udmabuf, uio, UdmaBufInfo, UioInfo};
 
 /// What one core of the manifest found.
@@ -161,15 +161,7 @@ fn probe_impl(
         Ok(v) => r.buffers = v,
         Err(e) => r.problems.push(e.to_string()),
     }
-    let fm = pl_paths.sysfs_root.join("class/fpga_manager");
-    if let Ok(entries) = std::fs::read_dir(&fm) {
-        for ent in entries.flatten() {
-            let name = ent.file_name().to_string_lossy().into_owned();
-            let state = read_attr(&ent.path().join("state")).unwrap_or_else(|e| format!("? ({e})"));
-            r.fpga_managers.push((name, state));
-        }
-        r.fpga_managers.sort();
-    }
+    r.fpga_managers = sysfs::fpga_managers(&pl_paths.sysfs_root);
     // Access is checked on the devices the manifest needs (without one: the harrier
     // ones); another driver's root-only /dev/uio* is none of our business.
     let wanted = |name: &str| match manifest {
@@ -197,7 +189,7 @@ fn probe_impl(
         if pl_and_drivers && r.fpga_managers.is_empty() {
             r.missing.push(format!(
                 "{}: no FPGA manager (cannot load {})",
-                fm.display(),
+                pl_paths.sysfs_root.join("class/fpga_manager").display(),
                 m.bitstream
             ));
         }
@@ -265,23 +257,9 @@ pub const UIO_DRIVER: &str = "uio_pdrv_genirq";
 /// the engines and takes their interrupts, and the UIO node for the same registers never
 /// binds (its `request_mem_region`/`request_irq` fail).
 pub fn foreign_driver_at(sysfs_root: &Path, base: u64) -> Option<String> {
-    let prefix = format!("{base:x}.");
-    let dir = sysfs_root.join("bus/platform/devices");
-    let mut found: Vec<(String, String)> = std::fs::read_dir(dir)
-        .ok()?
-        .flatten()
-        .filter_map(|e| {
-            let dev = e.file_name().to_string_lossy().into_owned();
-            if !dev.starts_with(&prefix) {
-                return None;
-            }
-            let target = std::fs::read_link(e.path().join("driver")).ok()?;
-            let driver = target.file_name()?.to_string_lossy().into_owned();
-            (driver != UIO_DRIVER).then_some((dev, driver))
-        })
-        .collect();
-    found.sort();
-    let (dev, driver) = found.into_iter().next()?;
+    let (dev, driver) = sysfs::platform_drivers(sysfs_root, &format!("{base:x}."))
+        .into_iter()
+        .find(|(_, driver)| driver != UIO_DRIVER)?;
     Some(format!(
         "{dev} is bound to the kernel driver {driver}, not {UIO_DRIVER}: it owns the registers and the interrupt, so the UIO device cannot have them (remove the node from the base tree: PetaLinux's system-user.dtsi `/delete-node/`, docs/bringup.md)"
     ))

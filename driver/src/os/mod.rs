@@ -2,6 +2,7 @@
 //! the FPGA manager is in [`crate::fpga`]). Every path is under a configurable root, so
 //! the tests run it against a fake sysfs tree and device files in a temporary folder.
 
+pub mod fpga;
 pub mod pl;
 pub mod sysfs;
 pub mod udmabuf;

@@ -62,6 +62,43 @@ pub fn write_attr(path: &Path, value: &str) -> Result<()> {
         .map_err(|e| DriverError::io(path, e))
 }
 
+/// The FPGA managers under `<sysfs>/class/fpga_manager` and their `state`, sorted (none if
+/// the class is not there).
+pub fn fpga_managers(sysfs_root: &Path) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(sysfs_root.join("class/fpga_manager")) {
+        for ent in entries.flatten() {
+            let name = ent.file_name().to_string_lossy().into_owned();
+            let state = read_attr(&ent.path().join("state")).unwrap_or_else(|e| format!("? ({e})"));
+            out.push((name, state));
+        }
+        out.sort();
+    }
+    out
+}
+
+/// The platform devices whose name starts with `prefix` (`<sysfs>/bus/platform/devices`)
+/// and the kernel driver bound to each, sorted (a device with no driver is left out).
+pub fn platform_drivers(sysfs_root: &Path, prefix: &str) -> Vec<(String, String)> {
+    let Ok(entries) = std::fs::read_dir(sysfs_root.join("bus/platform/devices")) else {
+        return Vec::new();
+    };
+    let mut found: Vec<(String, String)> = entries
+        .flatten()
+        .filter_map(|e| {
+            let dev = e.file_name().to_string_lossy().into_owned();
+            if !dev.starts_with(prefix) {
+                return None;
+            }
+            let target = std::fs::read_link(e.path().join("driver")).ok()?;
+            let driver = target.file_name()?.to_string_lossy().into_owned();
+            Some((dev, driver))
+        })
+        .collect();
+    found.sort();
+    found
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
