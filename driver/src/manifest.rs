@@ -229,6 +229,20 @@ impl Manifest {
     }
 }
 
+/// A UIO device or u-dma-buf buffer of harrier's: one that `manifest` names (without a
+/// manifest, any whose name starts with `harrier`).
+pub fn names_device(manifest: Option<&Manifest>, name: &str) -> bool {
+    match manifest {
+        Some(m) => m.cores.iter().any(|c| {
+            crate::os::uio::name_matches(name, &c.core_uio)
+                || crate::os::uio::name_matches(name, &c.dma_uio)
+                || name == c.input_buffer
+                || name == c.output_buffer
+        }),
+        None => name.starts_with("harrier"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -164,15 +164,7 @@ fn probe_impl(
     r.fpga_managers = sysfs::fpga_managers(&pl_paths.sysfs_root);
     // Access is checked on the devices the manifest needs (without one: the harrier
     // ones); another driver's root-only /dev/uio* is none of our business.
-    let wanted = |name: &str| match manifest {
-        Some(m) => m.cores.iter().any(|c| {
-            uio::name_matches(name, &c.core_uio)
-                || uio::name_matches(name, &c.dma_uio)
-                || name == c.input_buffer
-                || name == c.output_buffer
-        }),
-        None => name.starts_with("harrier"),
-    };
+    let wanted = |name: &str| crate::manifest::names_device(manifest, name);
     for u in r.uio.iter().filter(|u| wanted(&u.name)) {
         check_access(&u.dev_path(dev_root), &mut r.problems);
     }

@@ -417,15 +417,7 @@ pub fn check_no_users(
     dev_root: &Path,
     manifest: Option<&Manifest>,
 ) -> Result<()> {
-    let ours = |name: &str| match manifest {
-        Some(m) => m.cores.iter().any(|c| {
-            uio::name_matches(name, &c.core_uio)
-                || uio::name_matches(name, &c.dma_uio)
-                || name == c.input_buffer
-                || name == c.output_buffer
-        }),
-        None => name.starts_with("harrier"),
-    };
+    let ours = |name: &str| crate::manifest::names_device(manifest, name);
     let mut devices: Vec<(String, PathBuf)> = Vec::new();
     if sysfs_root.join("class/uio").is_dir() {
         for u in uio::list(sysfs_root)? {

@@ -544,18 +544,25 @@ fn the_consumer_stream_is_async() {
     handle.join();
 }
 
+/// One fpga core on the device model whose frames spend `tail` between their last input
+/// beat and their records (the pipeline's drain), with a timeout a loaded machine meets.
+fn one_fpga_core_with_tail(tail: Duration) -> (FpgaBackend, harrier_driver::DeviceModel) {
+    let opts = CoreOptions {
+        timeout: Duration::from_secs(10),
+        ..CoreOptions::default()
+    };
+    let (fpga, model) = FpgaBackend::model(1, opts).unwrap();
+    model.set_tail(0, tail);
+    (fpga, model)
+}
+
 /// The fpga backend holds two frames per core: the scheduler submits the next frame while
 /// the core computes the current one (and keeps a third waiting at the worker), so that
 /// on the device model, with each frame's records 100 ms behind its last input beat, the
 /// PL does not wait for the host between frames; one frame at a time it waits after each.
 #[test]
 fn the_scheduler_keeps_two_frames_in_flight_on_an_fpga_core() {
-    let opts = CoreOptions {
-        timeout: Duration::from_secs(10),
-        ..CoreOptions::default()
-    };
-    let (fpga, model) = FpgaBackend::model(1, opts).unwrap();
-    model.set_tail(0, Duration::from_millis(100));
+    let (fpga, model) = one_fpga_core_with_tail(Duration::from_millis(100));
     let (submit, results, handle) =
         Scheduler::start(&fpga, SchedulerConfig::with_cores(1)).unwrap();
     let frames = 8u64;
@@ -593,12 +600,7 @@ fn the_scheduler_keeps_two_frames_in_flight_on_an_fpga_core() {
 #[test]
 fn a_fault_with_two_frames_in_flight_loses_neither_frame() {
     use harrier_driver::axi_dma::{Channel, DmaFault};
-    let opts = CoreOptions {
-        timeout: Duration::from_secs(10),
-        ..CoreOptions::default()
-    };
-    let (fpga, model) = FpgaBackend::model(1, opts).unwrap();
-    model.set_tail(0, Duration::from_millis(50));
+    let (fpga, model) = one_fpga_core_with_tail(Duration::from_millis(50));
     let (submit, results, handle) =
         Scheduler::start(&fpga, SchedulerConfig::with_cores(1)).unwrap();
     let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
