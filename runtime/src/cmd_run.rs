@@ -2,8 +2,6 @@
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -14,7 +12,7 @@ use harrier_runtime::output::{OutputFormat, ResultWriter};
 use harrier_runtime::pipeline::{self, Feed};
 use harrier_runtime::queue::Policy;
 use harrier_runtime::result::{FrameResult, Outcome};
-use harrier_runtime::scheduler::{Assignment, Scheduler, SchedulerConfig, Settings, Stats};
+use harrier_runtime::scheduler::{Assignment, SchedulerConfig, Settings, Stats};
 use harrier_runtime::source;
 use harrier_runtime::vo::{AdaptiveConfig, Bucket, Selection};
 use harrier_sim::{spec, Config};
@@ -190,9 +188,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
             .context("cannot write the output")?;
 
     let started = Instant::now();
-    let (submit, results, handle) = Scheduler::start(backend.as_ref(), cfg)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    let feeders = pipeline::spawn_feeds(feeds, submit, stop.clone())?;
+    let pipeline::Parts {
+        results,
+        handle,
+        stop,
+        feeders,
+    } = pipeline::start(backend.as_ref(), cfg, feeds)?.into_parts();
 
     let pb = if args.no_progress {
         ProgressBar::hidden()
@@ -229,7 +230,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     // thread count (the scheduler keeps order within a camera only).
     let mut merge = Interleave::new(args.input.len());
     let mut feeders: Vec<Option<std::thread::JoinHandle<u64>>> =
-        feeders.into_iter().map(Some).collect();
+        feeders.into_iter().map(|(_, f)| Some(f)).collect();
     let mut panicked = Vec::new();
     let mut joined = |cam: usize, h: std::thread::JoinHandle<u64>| match h.join() {
         Ok(n) => n,

@@ -124,7 +124,7 @@ pub struct Running {
     /// The scheduler's counters.
     pub handle: Handle,
     stop: Arc<AtomicBool>,
-    feeders: Vec<JoinHandle<u64>>,
+    feeders: Vec<(u32, JoinHandle<u64>)>,
 }
 
 impl Running {
@@ -138,16 +138,42 @@ impl Running {
         self.stop.clone()
     }
 
+    /// Everything, for a consumer that watches each camera's feeder itself (`harrier run`
+    /// merges the cameras as each one ends; `harrier serve` reports a feeder that fails):
+    /// the results, the scheduler, the stop flag, and each camera's feeder (it returns the
+    /// frames it submitted).
+    pub fn into_parts(self) -> Parts {
+        Parts {
+            results: self.results,
+            handle: self.handle,
+            stop: self.stop,
+            feeders: self.feeders,
+        }
+    }
+
     /// Splits into the results and a [`Finish`] to wait on once they are read.
     pub fn split(self) -> (Results, Finish) {
         (
             self.results,
             Finish {
                 handle: self.handle,
-                feeders: self.feeders,
+                feeders: self.feeders.into_iter().map(|(_, f)| f).collect(),
             },
         )
     }
+}
+
+/// A running pipeline taken apart ([`Running::into_parts`]).
+#[derive(Debug)]
+pub struct Parts {
+    /// The results, in order per camera.
+    pub results: Results,
+    /// The scheduler's counters and its end.
+    pub handle: Handle,
+    /// Set to stop the sources.
+    pub stop: Arc<AtomicBool>,
+    /// Each camera's id and its feeder thread, in the order of the feeds.
+    pub feeders: Vec<(u32, JoinHandle<u64>)>,
 }
 
 /// The end of a run: wait for it after reading the results.
@@ -171,7 +197,8 @@ impl Finish {
     }
 }
 
-/// Starts the sources on a scheduler of `backend`.
+/// Starts the sources on a scheduler of `backend`: the one way `harrier run` and `harrier
+/// serve` build their pipeline.
 pub fn start(
     backend: &dyn Backend,
     cfg: SchedulerConfig,
@@ -179,7 +206,11 @@ pub fn start(
 ) -> Result<Running, BackendError> {
     let (submit, results, handle) = Scheduler::start(backend, cfg)?;
     let stop = Arc::new(AtomicBool::new(false));
-    let feeders = spawn_feeds(feeds, submit, stop.clone())?;
+    let ids: Vec<u32> = feeds.iter().map(|f| f.camera).collect();
+    let feeders = ids
+        .into_iter()
+        .zip(spawn_feeds(feeds, submit, stop.clone())?)
+        .collect();
     Ok(Running {
         results,
         handle,

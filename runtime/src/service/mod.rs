@@ -34,7 +34,7 @@ use crate::pipeline::{self, Feed};
 use crate::protocol::{
     self, code, CameraInfo, FrameMsg, Message, MessageReader, ReadError, StatsMsg,
 };
-use crate::scheduler::{Handle, Scheduler, SchedulerConfig, Stats};
+use crate::scheduler::{Handle, SchedulerConfig, Stats};
 use crate::source;
 
 mod admission;
@@ -177,14 +177,14 @@ pub async fn run(
     sc.settings = cfg.settings()?;
     sc.selection = cfg.selection()?;
     sc.adaptive = cfg.adaptive();
-    let (submit, results, handle) = Scheduler::start(backend.as_ref(), sc)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    let ids: Vec<u32> = feeds.iter().map(|f| f.camera).collect();
-    let mut feeders: Vec<Option<(u32, std::thread::JoinHandle<u64>)>> = ids
-        .into_iter()
-        .zip(pipeline::spawn_feeds(feeds, submit, stop.clone())?)
-        .map(Some)
-        .collect();
+    let pipeline::Parts {
+        results,
+        handle,
+        stop,
+        feeders,
+    } = pipeline::start(backend.as_ref(), sc, feeds)?.into_parts();
+    let mut feeders: Vec<Option<(u32, std::thread::JoinHandle<u64>)>> =
+        feeders.into_iter().map(Some).collect();
     log::info!(
         "serving {} cameras on {} x{cores}",
         cameras.len(),

@@ -370,19 +370,24 @@ fn harrier_serve_stops_cleanly_on_sigterm() {
         ),
     )
     .unwrap();
-    let child = crate::harrier()
-        .args(["serve", "--config"])
-        .arg(&conf)
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    // Killed if the test fails: no server outlives it.
+    let mut child = crate::hostile::Served(
+        crate::harrier()
+            .args(["serve", "--config"])
+            .arg(&conf)
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
     let pid = child.id();
-    for _ in 0..200 {
+    // A generous start: a loaded machine may take seconds.
+    for _ in 0..1200 {
         if sock.exists() {
             break;
         }
         std::thread::sleep(Duration::from_millis(25));
     }
+    assert!(sock.exists(), "harrier serve started");
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -410,9 +415,15 @@ fn harrier_serve_stops_cleanly_on_sigterm() {
         }
         assert!(shutdown, "clients are told");
     });
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let mut err = String::new();
+    use std::io::Read;
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(child.wait().unwrap().success(), "{err}");
     assert!(err.contains("SIGTERM") && err.contains("stopped"), "{err}");
     assert!(!sock.exists());
 }
