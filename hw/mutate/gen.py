@@ -8,6 +8,9 @@
       the unmutated core's log: every checked frame's records equal model::run_stream's bytes
       (the end-of-frame record's cycles field too when the frame ran without stalls and
       was not longer than W·H)
+  gen.py candidates --family hunt|hunt2|hunt3 --first I --count N --rtl hw/rtl --out DIR
+      DIR/script.txt of search candidates I..I+N-1 (see hunt), for a survivor hunt: run the
+      harness on it with mutsel 0 for DIR/golden.log, then each survivor against it
 
 The core is built as the formal jobs build it (MAX_WIDTH 32, MAX_HEIGHT 16, MIN_SIZE 2,
 FIFO_DEPTH 4): frames are at most 32x16; frames the model calls BAD but this build takes
@@ -55,6 +58,133 @@ def build_legal(w, h, k):
     return MIN_SIZE <= w <= MAX_W and MIN_SIZE <= h <= MAX_H and k < 16384
 
 
+# Three families of candidate frames (deterministic in i) that a search for the sweep's survivors
+# drew from (issue 18): `gen.py candidates --family hunt --first 0 --count 1800 --rtl hw/rtl --out
+# DIR` writes a script of them (the stall seed of candidate i is i), each survivor ran on it
+# (`harness DIR/script.txt ID DIR/golden.log`), and script() keeps the candidates that killed one
+# (the search's finds, at its end)
+def hunt(i):
+    """Search family 1, candidate i (extreme contrast: binary noise, checkers, impulses, blocks,
+    stripes, quadrants; k, THRESHOLD, MAX_CORNERS, stalls): (name, w, h, pix, thr, k, mc, stall)"""
+    r = random.Random(90000 + i)
+    fam = i % 9
+    w = r.choice((32, 32, 32, 32, 31, 28, 24, 17, 16))
+    h = 16
+    kk = r.choice((0, 0, 1, 2621, 16383, 16383, r.randrange(16384)))
+    thr, mc, st = 0, 8192, (0, 0)
+    lv = lambda: r.choice((0, 0, 255, 255, r.randrange(256)))
+    if fam == 0:
+        p = r.choice((0.1, 0.25, 0.5, 0.75, 0.9))
+        pix = [255 * (r.random() < p) for _ in range(w * h)]
+        name = f"binary noise p {p}"
+    elif fam == 1:
+        cx, cy, ox, oy = r.randrange(1, 6), r.randrange(1, 6), r.randrange(6), r.randrange(6)
+        a, b = r.choice(((0, 255), (255, 0), (0, 128), (r.randrange(256), r.randrange(256))))
+        pix = [(a, b)[((x + ox) // cx + (y + oy) // cy) & 1] for y in range(h) for x in range(w)]
+        name = f"checker {cx}x{cy}"
+    elif fam == 2:
+        bg = r.choice((0, 255, 128, r.randrange(256)))
+        fg = r.choice((0, 255)) if bg == 128 else 255 - bg if r.random() < 0.8 else r.randrange(256)
+        pts = {(r.randrange(w), r.randrange(h)) for _ in range(r.randrange(1, 6))}
+        pix = [fg if (x, y) in pts else bg for y in range(h) for x in range(w)]
+        name = f"impulses {len(pts)}"
+    elif fam == 3:
+        pix = [lv() for _ in range(w * h)]
+        for _ in range(r.randrange(1, 5)):
+            x0, y0, x1, y1 = r.randrange(w), r.randrange(h), r.randrange(w), r.randrange(h)
+            c = lv()
+            for y in range(min(y0, y1), max(y0, y1) + 1):
+                for x in range(min(x0, x1), max(x0, x1) + 1):
+                    pix[y * w + x] = c
+        name = "blocks"
+    elif fam == 4:
+        pix = [r.randrange(256) for _ in range(w * h)]
+        thr = (1 << r.randrange(32)) + r.randrange(1 << 10)
+        name = "noise thr"
+    elif fam == 5:
+        pix = [255 * r.randrange(2) for _ in range(w * h)]
+        thr = r.choice((0, 1 << r.randrange(20, 31), r.randrange(1 << 31)))
+        mc = r.choice((1, 2, 3, 4, 8192))
+        name = "binary thr mc"
+    elif fam == 6:
+        vert = r.random() < 0.5
+        cuts = sorted(r.sample(range(1, 16), r.randrange(1, 6)))
+        cl = [lv() for _ in range(len(cuts) + 1)]
+        band = lambda t: cl[sum(t >= c for c in cuts)]
+        pix = [band(x if vert else y) for y in range(h) for x in range(w)]
+        name = "stripes"
+    elif fam == 7:
+        pix = [0] * (w * h)
+        a, b, c, d = lv(), lv(), lv(), lv()
+        px, py = r.randrange(4, w - 4), r.randrange(4, h - 4)
+        pix = [(a, b, c, d)[(x >= px) + 2 * (y >= py)] for y in range(h) for x in range(w)]
+        name = "quadrant"
+    else:
+        pix = [255 * r.randrange(2) for _ in range(w * h)]
+        st = r.choice(((0, 90), (0, 97), (50, 50), (10, 95), (90, 0)))
+        name = "binary stalls"
+    return name, w, h, pix, thr, kk, mc, st
+
+
+def hunt2(i):
+    """Search family 2, candidate i: corners of random contrast for the fit (quadrants, checkers,
+    rectangles, dots of random levels)"""
+    r = random.Random(70000 + i)
+    fam = i % 4
+    w, h = 32, 16
+    kk = r.choice((0, 0, 1, 100, 2621, r.randrange(16384)))
+    if fam == 0:
+        a, b, c, d = (r.randrange(256) for _ in range(4))
+        px, py = r.randrange(6, 26), r.randrange(5, 11)
+        pix = [(a, b, c, d)[(x >= px) + 2 * (y >= py)] for y in range(h) for x in range(w)]
+        name = "quadrant levels"
+    elif fam == 1:
+        cx, cy, ox, oy = r.randrange(3, 11), r.randrange(3, 11), r.randrange(11), r.randrange(11)
+        a = r.randrange(256); b = r.randrange(256)
+        pix = [(a, b)[((x + ox) // cx + (y + oy) // cy) & 1] for y in range(h) for x in range(w)]
+        name = "checker levels"
+    elif fam == 2:
+        pix = [r.randrange(256)] * (w * h)
+        for _ in range(r.randrange(1, 4)):
+            x0, y0 = r.randrange(w), r.randrange(h)
+            x1, y1 = x0 + r.randrange(2, 12), y0 + r.randrange(2, 8)
+            c = r.randrange(256)
+            for y in range(y0, min(h, y1)):
+                for x in range(x0, min(w, x1)):
+                    pix[y * w + x] = c
+        name = "rectangles levels"
+    else:
+        pts = [(r.randrange(4, 28), r.randrange(3, 13), r.randrange(-255, 256)) for _ in range(r.randrange(1, 5))]
+        bg = r.randrange(256)
+        pix = [max(0, min(255, bg + sum(v * (abs(x - px) <= 1 and abs(y - py) <= 1) for px, py, v in pts)))
+               for y in range(h) for x in range(w)]
+        name = "dots levels"
+    return name, w, h, pix, 0, kk, 8192, (0, 0)
+
+
+def hunt3(i):
+    """Search family 3, candidate i: images symmetric about a half-pixel axis or point with their detail
+    near it, so that equal scores pair up at local maxima (the NMS's raster tie rule)"""
+    r = random.Random(50000 + i)
+    w, h = 32, 16
+    kind = ("x", "y", "point")[i % 3]
+    ax, ay = r.randrange(12, 21), r.randrange(7, 10)
+    bg = r.randrange(256)
+    base = [bg] * (w * h)
+    for y in range(h):
+        for x in range(w):
+            if abs(x - ax) <= 4 and abs(y - ay) <= 4 and r.random() < 0.6:
+                base[y * w + x] = r.choice((0, 255, r.randrange(256)))
+    def px(x, y):
+        mx = 2 * ax - 1 - x if kind != "y" else x
+        my = 2 * ay - 1 - y if kind != "x" else y
+        if 0 <= mx < w and 0 <= my < h and (my, mx) < (y, x):
+            return base[my * w + mx]
+        return base[y * w + x]
+    pix = [px(x, y) for y in range(h) for x in range(w)]
+    return f"ties {kind}", w, h, pix, 0, r.choice((0, 1, 2621, 16383)), 8192, (0, 0)
+
+
 def script(a):
     R = register_map(os.path.join(a.rtl, "harris_regs.vh"))
     reg = {n[4:]: v for n, v in R.items() if n.startswith("REG_") and not n.endswith("_RESET")}
@@ -88,11 +218,11 @@ def script(a):
         rd("STATUS")
         L("irq")
 
-    def frame(pix, c, stall=(0, 0), at=None, check=True, name=None):
+    def frame(pix, c, stall=(0, 0), at=None, check=True, name=None, seed=None):
         nframe[0] += 1
         fname = f"f{nframe[0]:03d}.bin"
         open(os.path.join(a.out, "frames", fname), "wb").write(bytes(pix))
-        L(f"stall {stall[0]} {stall[1]} {nframe[0]}")
+        L(f"stall {stall[0]} {stall[1]} {nframe[0] if seed is None else seed}")
         L(f"taps {c['w'] & 0xFFFF} {c['h'] & 0xFFFF}")
         rd("FRAMES")
         idx = len([x for x in lines if x.startswith("frame ")])
@@ -257,9 +387,102 @@ def script(a):
     for at in range(500, 513):
         frame(noise(32, 16, 1100 + at), cfg(32, 16, thr=0), at=(at, EN | IRQ_EN | SOFT), name=f"soft reset at {at}")
         frame(noise(32, 16, 1200 + at), cfg(32, 16, thr=0), name=f"after soft reset at {at}")
+    # (appended after the sweep's 371 frames, so that their results stand; issue 18's survivors)
+    # a byte a strobe keeps, with bit 7 set: 0xFF in every byte, then a write of 0 to the rest
+    for n in ("WIDTH", "HEIGHT", "THRESHOLD", "K", "MAX_CORNERS"):
+        for s_ in (0xE, 0xD, 0xB, 0x7):
+            wr(n, 0xFFFFFFFF); wr(n, 0, s_); rd(n)
+    # BREADY held high between writes (AXI allows it before BVALID): BVALID must fall after its
+    # handshake, or the next write is never taken
+    L("bready 1")
+    for v in (0x11, 0x22, 0x33):
+        wr("THRESHOLD", v); rd("THRESHOLD")
+    frame(noise(32, 16, 1350), cfg(32, 16, thr=0), name="bready held high")
+    L("bready 0")
+    # transfers of 2 and 3 bytes: the core is idle when they arrive, so the input skid buffer's
+    # second register holds beat 2, TLAST on it (a SHORT frame)
+    for n in (2, 3):
+        frame(noise(32, 16, 1300 + n)[:n], cfg(32, 16, thr=0), name=f"transfer of {n}")
+    # THRESHOLD 2^b + 1000: its bit b decides whether corners of everyday scores (> 1000,
+    # < 2^b + 1000) are reported
+    for b in range(10, 32):
+        frame(noise(32, 16, 1400 + b), cfg(32, 16, thr=(1 << b) + 1000, k=0), name=f"threshold 2^{b} + 1000")
+    # ties: images symmetric about a half-pixel axis or point have equal scores in pairs, one
+    # column, one row or one diagonal step apart: the NMS's strict (before) and non-strict (after)
+    # comparisons decide which of the two is the corner
+    srng = random.Random(19)
+    for j in range(24):
+        w, kind = (32, 31, 30, 29)[j % 4], ("x", "y", "point")[j % 3]
+        ax, ay = srng.randrange(10, w - 9), srng.randrange(6, 11)  # the axes x = ax - 1/2, y = ay - 1/2
+        base = [srng.choice((0, 255, srng.randrange(256))) for _ in range(w * 16)]
+
+        def sym(x, y, base=base, w=w, kind=kind, ax=ax, ay=ay):
+            mx = 2 * ax - 1 - x if kind != "y" else x
+            my = 2 * ay - 1 - y if kind != "x" else y
+            if 0 <= mx < w and 0 <= my < 16 and (my, mx) < (y, x):
+                return base[my * w + mx]
+            return base[y * w + x]
+        frame(pattern(w, 16, sym), cfg(w, 16, thr=0, k=srng.choice((0, 1, 2621, 16383))), name=f"ties {kind} {j}")
+    # low-contrast corners (one quadrant c brighter, a 1-level texture): scores f0 in [2^10, 2^11)
+    # (c 32..36) and [2^14, 2^15) (c 61..70), where the fit's rounding shift s = bitlen(f0) - 14
+    # is 0 and 1: its rounding of the sums' odd values, and the bit lengths by byte
+    lrng = random.Random(20)
+    for j in range(48):
+        c = lrng.choice((32, 33, 34, 35, 36)) if j % 2 else lrng.randrange(61, 71)
+        px, py, o = lrng.randrange(8, 24), lrng.randrange(6, 10), j % 4
+        bg = lrng.randrange(0, 255 - c - 1)
+        tex = random.Random(2000 + j)
+        quad = [bg + c * (((x >= px) ^ (o & 1)) and ((y >= py) ^ (o >> 1))) + tex.randrange(2)
+                for y in range(16) for x in range(32)]
+        frame(quad, cfg(32, 16, thr=0, k=lrng.choice((0, 1, 2621, 8000))), name=f"low-contrast corner {c} {j}")
+    # SOFT_RESET (without ENABLE: the end-of-frame record at once) in the cycles after a corner
+    # record fills the record FIFO's 2 places under backpressure (the input stops there, so the
+    # write follows the beat it stopped at): the aborted frame's end-of-frame record is pushed
+    # regardless of room, the FIFO holds 3 (its count's bit 1 on the way down)
+    bars = lambda x, y: 255 * (x >= 6 and x % 4 == 2 and 6 <= y <= 9)  # 10 corners, 4 slots apart
+    frame(pattern(32, 16, bars), cfg(32, 16, thr=0), name="bars")
+    for at in range(448, 512):
+        frame(pattern(32, 16, bars), cfg(32, 16, thr=0), stall=(0, 99), at=(at, SOFT), name=f"soft reset at {at}, FIFO full")
+        frame(noise(32, 16, 1500 + at), cfg(32, 16, thr=0), name=f"after soft reset at {at}, FIFO full")
+    # a hardware reset after a write of WIDTH, HEIGHT or K (the AXI-Lite slave's address and data
+    # registers keep it): the range checks must be those of the reset values (WIDTH, HEIGHT 0:
+    # BAD; K 2621: legal), then the other registers written
+    for last in ("HEIGHT", "WIDTH", "K"):
+        wr("WIDTH", 32); wr("HEIGHT", 16); wr("K", 100); wr(last, {"WIDTH": 32, "HEIGHT": 16, "K": 16384}[last])
+        L("reset 4")
+        c = dict(w=0 if last == "WIDTH" else 32, h=0 if last == "HEIGHT" else 16, thr=R["REG_THRESHOLD_RESET"],
+                 k=R["REG_K_RESET"], mc=R["REG_MAX_CORNERS_RESET"])
+        for n in ("WIDTH", "HEIGHT"):
+            if n != last:
+                wr(n, c[n[0].lower()])
+        wr("CONTROL", EN | IRQ_EN)
+        frame(noise(32, 16, 1600), c, name=f"after reset, {last} written before it")
+    # the search's finds (see hunt; stall seed i as in the search): each the frame a survivor was
+    # first killed in there (hunt2(147) kills hunt(1141)'s mutant too, found first)
+    for fam_, i in (("hunt", 638), ("hunt", 1141), ("hunt2", 147), ("hunt3", 141)):
+        name, w, h, pix, thr, k, mc, st = {"hunt": hunt, "hunt2": hunt2, "hunt3": hunt3}[fam_](i)
+        frame(pix, cfg(w, h, thr=thr, k=k, mc=mc), stall=st, seed=i, name=f"{fam_}({i}): {name}")
     open(os.path.join(a.out, "script.txt"), "w").write("\n".join(lines) + "\n")
     json.dump(checks, open(os.path.join(a.out, "checks.json"), "w"), indent=1)
     print(f"gen.py: {nframe[0]} frames, {len(checks)} checked against harrier-sim, {len(lines)} commands")
+
+
+def candidates(a):
+    R = register_map(os.path.join(a.rtl, "harris_regs.vh"))
+    reg = {n[4:]: v for n, v in R.items() if n.startswith("REG_") and not n.endswith("_RESET")}
+    fam = {"hunt": hunt, "hunt2": hunt2, "hunt3": hunt3}[a.family]
+    os.makedirs(os.path.join(a.out, "frames"), exist_ok=True)
+    lines = ["reset 4"]
+    for i in range(a.first, a.first + a.count):
+        name, w, h, pix, thr, k, mc, st = fam(i)
+        open(os.path.join(a.out, "frames", f"c{i}.bin"), "wb").write(bytes(pix))
+        for n, v in (("WIDTH", w), ("HEIGHT", h), ("THRESHOLD", thr), ("K", k), ("MAX_CORNERS", mc),
+                     ("CONTROL", (1 << R["CONTROL_ENABLE_LSB"]) | (1 << R["CONTROL_IRQ_EN_LSB"]))):
+            lines.append(f"w {reg[n]:x} {v:x} f")
+        lines += [f"stall {st[0]} {st[1]} {i}", f"taps {w} {h}", f"frame frames/c{i}.bin",
+                  f"r {reg['STATUS']:x}", f"w {reg['STATUS']:x} {1 << R['STATUS_DONE_LSB']:x} f"]
+    open(os.path.join(a.out, "script.txt"), "w").write("\n".join(lines) + "\n")
+    print(f"gen.py: {a.count} {a.family} candidates from {a.first}")
 
 
 def check(a):
@@ -302,11 +525,15 @@ def check(a):
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("cmd", choices=["script", "check"])
-    p.add_argument("--rtl"); p.add_argument("--expect", required=True); p.add_argument("--images")
+    p.add_argument("cmd", choices=["script", "check", "candidates"])
+    p.add_argument("--rtl"); p.add_argument("--expect"); p.add_argument("--images")
     p.add_argument("--out", required=True); p.add_argument("--log")
+    p.add_argument("--family", choices=["hunt", "hunt2", "hunt3"], default="hunt")
+    p.add_argument("--first", type=int, default=0); p.add_argument("--count", type=int, default=100)
     a = p.parse_args()
-    script(a) if a.cmd == "script" else check(a)
+    if a.cmd != "candidates" and not a.expect:
+        p.error("--expect is required")
+    {"script": script, "check": check, "candidates": candidates}[a.cmd](a)
 
 
 if __name__ == "__main__":

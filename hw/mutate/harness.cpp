@@ -9,7 +9,8 @@
 //                                   # at the first difference, both lines on stdout and exit 1
 //
 // Commands (one a line): reset N | w ADDR DATA [STRB] | r ADDR | irq | idle N
-//   | stall GAP_PCT STALL_PCT SEED | taps W H | frame FILE [at BEATS ADDR DATA]
+//   | stall GAP_PCT STALL_PCT SEED | taps W H | frame FILE [at BEATS ADDR DATA] | bready 0|1
+// `bready 1` holds BREADY high between writes too (AXI lets a master assert it before BVALID).
 // `frame` streams FILE's bytes as one transfer (TLAST on the last) and waits for the end-of-frame
 // record (a beat with TLAST) after its last byte; `at` writes ADDR once BEATS bytes are taken.
 // The stage outputs (Ix, Iy; Sxx, Syy, Sxy; the score: the wires the co-simulation taps, made
@@ -61,7 +62,7 @@ static bool src_on = false;
 // AXI-Lite master: one operation at a time
 enum { A_IDLE, A_W, A_B, A_AR, A_R };
 static int ax = A_IDLE;
-static bool aw_done, w_done;
+static bool aw_done, w_done, bready_hold = false;
 static uint32_t a_addr, a_data, a_strb, r_data, r_resp, b_resp;
 static bool eof_seen_beat = false;
 static bool timed_out = false;
@@ -107,7 +108,7 @@ static void tick() {
     t->s_axil_wvalid = ax == A_W && !w_done;
     t->s_axil_wdata = a_data;
     t->s_axil_wstrb = a_strb;
-    t->s_axil_bready = ax == A_B;
+    t->s_axil_bready = ax == A_B || bready_hold;
     t->s_axil_arvalid = ax == A_AR;
     t->s_axil_araddr = a_addr;
     t->s_axil_rready = ax == A_R;
@@ -169,6 +170,7 @@ int main(int argc, char** argv) {
         else if (op == "idle") { int n; ss >> n; for (int i = 0; i < n; i++) tick(); }
         else if (op == "stall") { ss >> gap_pct >> stall_pct >> lcg; }
         else if (op == "taps") { ss >> tap_w >> tap_h; }
+        else if (op == "bready") { int v = 0; ss >> v; bready_hold = v != 0; }
         else if (op == "irq") { out("irq %u\n", (unsigned)t->irq); }
         else if (op == "w") {
             uint32_t a, d, s = 0xf; ss >> std::hex >> a >> d; if (!(ss >> s)) s = 0xf;

@@ -5,7 +5,8 @@
 
 Yosys' modes: inv flips the bit; const0/const1 tie it; cnot0/cnot1 flip it when another bit of
 the same port (ctrlbit) is 0/1. A mutant is a no-op when the bit it ties is already that
-constant, or when the bit its cnot listens to is a constant that never flips it: read from the
+constant, or when the bit its cnot listens to is a constant that never flips it, or when the bit
+it ties is x (undefined: any constant is one of the unmutated netlist's behaviours): read from the
 elaborated design's connections (a cell port bit wired to a constant, directly or through module
 level connections). Only these; reachable-state arguments (a counter bit never set) stay manual.
 """
@@ -26,7 +27,10 @@ def parse_sig(s, widths):
         return [("c", str((int(s) >> i) & 1)) for i in range(32)]
     m = re.fullmatch(r"(\d+)'([01xz]+)", s)
     if m:
-        return [("c", ch) for ch in reversed(m.group(2))]
+        v = m.group(2)
+        # a short value is extended by its first bit if that is x or z (RTLIL's "2'x"), else by 0
+        v = v.rjust(int(m.group(1)), v[0] if v[0] in "xz" else "0")
+        return [("c", ch) for ch in reversed(v)]
     m = re.fullmatch(r"(\S+) \[(\d+)(?::(\d+))?\]", s)
     if m:
         hi = int(m.group(2)); lo = int(m.group(3)) if m.group(3) else hi
@@ -93,6 +97,11 @@ def main():
             continue  # a sigspec this parser does not take apart (e.g. 2'x): no claim
         if mode in ("const0", "const1") and bit(bits[pb]) == mode[-1]:
             print(f"{n}\tstatic: {port}[{pb}] of this cell is the constant {mode[-1]} already")
+        elif mode in ("const0", "const1") and bit(bits[pb]) == "x":
+            # Yosys' proc writes x where a branch leaves an intermediate signal undefined: the
+            # unmutated netlist may take any value there, so tying it is one of its own behaviours
+            print(f"{n}\tstatic: {port}[{pb}] of this cell is x (undefined in the netlist), "
+                  f"so tying it to {mode[-1]} refines it: no behaviour the unmutated core lacks")
         if mode in ("cnot0", "cnot1"):
             v = bit(bits[cb])
             if v is not None and v != mode[-1] and v in "01":
