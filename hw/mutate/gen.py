@@ -218,19 +218,24 @@ def script(a):
         rd("STATUS")
         L("irq")
 
-    def frame(pix, c, stall=(0, 0), at=None, check=True, name=None, seed=None):
+    def frame(pix, c, stall=(0, 0), at=None, check=True, name=None, seed=None, then=None):
         nframe[0] += 1
         fname = f"f{nframe[0]:03d}.bin"
         open(os.path.join(a.out, "frames", fname), "wb").write(bytes(pix))
+        if then is not None:  # a second transfer right behind (one frame command, two frames)
+            fname2 = f"f{nframe[0]:03d}b.bin"
+            open(os.path.join(a.out, "frames", fname2), "wb").write(bytes(then))
         L(f"stall {stall[0]} {stall[1]} {nframe[0] if seed is None else seed}")
         L(f"taps {c['w'] & 0xFFFF} {c['h'] & 0xFFFF}")
         rd("FRAMES")
         idx = len([x for x in lines if x.startswith("frame ")])
-        L(f"frame frames/{fname}" + (f" at {at[0]} {reg['CONTROL']:x} {at[1]:x}" if at else ""))
+        L(f"frame frames/{fname}" + (f" at {at[0]} {reg['CONTROL']:x} {at[1]:x}" if at else "")
+          + (f" then frames/{fname2}" if then is not None else ""))
         ok = check and at is None and model_legal(c["w"], c["h"], c["k"]) and \
             build_legal(c["w"], c["h"], c["k"]) == model_legal(c["w"], c["h"], c["k"])
         if ok:
-            checks.append(dict(frame=idx, file=fname, stalls=list(stall), name=name, **c))
+            checks.append(dict(frame=idx, file=fname, stalls=list(stall), name=name,
+                               then=fname2 if then is not None else None, **c))
         after()
 
     def noise(w, h, seed):
@@ -462,6 +467,12 @@ def script(a):
     for fam_, i in (("hunt", 638), ("hunt", 1141), ("hunt2", 147), ("hunt3", 141)):
         name, w, h, pix, thr, k, mc, st = {"hunt": hunt, "hunt2": hunt2, "hunt3": hunt3}[fam_](i)
         frame(pix, cfg(w, h, thr=thr, k=k, mc=mc), stall=st, seed=i, name=f"{fam_}({i}): {name}")
+    # two transfers back to back (as a DMA queue sends them): the second's first beat is waiting
+    # when the first's end-of-frame record leaves S_RUN, so the core starts it in S_IDLE's first
+    # cycle; both frames' records are checked against harrier-sim
+    for j, (w, img) in enumerate(((32, None), (32, "skimage_camera.png"), (24, None))):
+        first = noise(w, 16, 1700 + j) if img is None else gray(a.expect, a.images, a.out, img, 30, 40, w, 16)
+        frame(first, cfg(w, 16, thr=0), then=noise(w, 16, 1750 + j), name=f"back to back {j}")
     open(os.path.join(a.out, "script.txt"), "w").write("\n".join(lines) + "\n")
     json.dump(checks, open(os.path.join(a.out, "checks.json"), "w"), indent=1)
     print(f"gen.py: {nframe[0]} frames, {len(checks)} checked against harrier-sim, {len(lines)} commands")
@@ -509,6 +520,9 @@ def check(a):
         fr = frames[c["frame"]]
         pix = open(os.path.join(a.out, "frames", c["file"]), "rb").read()
         want = bytearray(expect_run(a.expect, pix, c["w"], c["h"], c["thr"], c["k"], c["mc"], fr["frames_before"]))
+        if c.get("then"):  # the second transfer: the next frame number, the same registers
+            pix2 = open(os.path.join(a.out, "frames", c["then"]), "rb").read()
+            want += expect_run(a.expect, pix2, c["w"], c["h"], c["thr"], c["k"], c["mc"], fr["frames_before"] + 1)
         got = bytearray(b"".join(v.to_bytes(8, "little") for v in fr["beats"]))
         # cycles (SPEC.md §6): the model's is the ideal count; exact only without stalls, and
         # not for a long transfer (its flush runs while the extra beats are dropped)

@@ -9,10 +9,12 @@
 //                                   # at the first difference, both lines on stdout and exit 1
 //
 // Commands (one a line): reset N | w ADDR DATA [STRB] | r ADDR | irq | idle N
-//   | stall GAP_PCT STALL_PCT SEED | taps W H | frame FILE [at BEATS ADDR DATA] | bready 0|1
+//   | stall GAP_PCT STALL_PCT SEED | taps W H | frame FILE [at BEATS ADDR DATA | then FILE2]
+//   | bready 0|1
 // `bready 1` holds BREADY high between writes too (AXI lets a master assert it before BVALID).
 // `frame` streams FILE's bytes as one transfer (TLAST on the last) and waits for the end-of-frame
-// record (a beat with TLAST) after its last byte; `at` writes ADDR once BEATS bytes are taken.
+// record (a beat with TLAST) after its last byte; `at` writes ADDR once BEATS bytes are taken;
+// `then` streams FILE2 right behind FILE (its own TLAST; back to back, as a DMA queue does).
 // The stage outputs (Ix, Iy; Sxx, Syy, Sxy; the score: the wires the co-simulation taps, made
 // ports by run.sh's `expose`) are sampled in every enabled cycle, by their tag's window centre,
 // inside the region where SPEC.md defines them for a W x H frame (`taps W H`; Ix, Iy: 3 from the
@@ -57,7 +59,7 @@ static uint32_t rnd() { lcg = lcg * 1103515245u + 12345u; return (lcg >> 16) & 0
 
 // stream source
 static std::vector<uint8_t> src;
-static size_t src_i = 0;
+static size_t src_i = 0, src_mid = 0;  // src_mid: the end of the first of two transfers
 static bool src_on = false;
 // AXI-Lite master: one operation at a time
 enum { A_IDLE, A_W, A_B, A_AR, A_R };
@@ -100,7 +102,7 @@ static void tick() {
     bool in_v = src_on && src_i < src.size() && !(gap_pct && (rnd() % 100) < gap_pct);
     t->s_axis_tvalid = in_v;
     t->s_axis_tdata = in_v ? src[src_i] : 0;
-    t->s_axis_tlast = in_v && src_i + 1 == src.size();
+    t->s_axis_tlast = in_v && (src_i + 1 == src.size() || src_i + 1 == src_mid);
     bool rdy = !(stall_pct && (rnd() % 100) < stall_pct);
     t->m_axis_tready = rdy;
     t->s_axil_awvalid = ax == A_W && !aw_done;
@@ -182,10 +184,21 @@ int main(int argc, char** argv) {
         } else if (op == "frame") {
             std::string file, at; ss >> file;
             long at_beats = -1; uint32_t at_addr = 0, at_data = 0;
-            if (ss >> at) ss >> std::dec >> at_beats >> std::hex >> at_addr >> at_data;
+            std::string file2;
+            if (ss >> at) {
+                if (at == "then") ss >> file2;
+                else ss >> std::dec >> at_beats >> std::hex >> at_addr >> at_data;
+            }
             std::ifstream bf(dir + file, std::ios::binary);
             if (!bf) { fprintf(stderr, "harness: cannot read %s\n", (dir + file).c_str()); return 2; }
             src.assign(std::istreambuf_iterator<char>(bf), std::istreambuf_iterator<char>());
+            src_mid = 0;
+            if (!file2.empty()) {
+                std::ifstream bf2(dir + file2, std::ios::binary);
+                if (!bf2) { fprintf(stderr, "harness: cannot read %s\n", (dir + file2).c_str()); return 2; }
+                src_mid = src.size();
+                src.insert(src.end(), std::istreambuf_iterator<char>(bf2), std::istreambuf_iterator<char>());
+            }
             sum_d = sum_s = sum_r = Sum();
             src_i = 0; src_on = true; eof_seen_beat = false;
             uint64_t c0 = cyc, limit = 8 * src.size() + 4000;
