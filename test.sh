@@ -25,8 +25,12 @@ kbuild=$!
 set +m
 trap 'kill -- -"$kbuild" 2>/dev/null || true' EXIT
 
-step "Rust workspace (harrier-sim, harrier-driver, harrier-runtime, harrier-rtl)"
+step "Rust workspace (harrier-sim, harrier-driver, harrier-runtime, harrier-bench, harrier, harrier-rtl)"
 cargo test --workspace
+# The Zynq build without the bench feature links no plotting crate (cargo's resolved graph).
+if cargo tree -q -p harrier --no-default-features -e normal --prefix none | grep -E '^(plotters|harrier-bench) '; then
+  echo "harrier --no-default-features links the plotting (above)"; exit 1
+fi
 
 step "the Python package: pip install ./python (maturin, this target dir), pytest python/tests"
 # The dev profile: the dependencies cargo test just built are reused (release would build
@@ -40,7 +44,8 @@ step "the driver against the Verilated core behind the device model"
 cargo test -p harrier-driver --features rtl --test driver rtl
 
 step "the runtime's rtl backend: the behavioural suite and harrier detect --backend rtl"
-cargo test -p harrier-runtime --features rtl --test detect_cli --test runtime --test bench_cli
+cargo test -p harrier-runtime --features rtl --test runtime
+cargo test -p harrier --features rtl --test detect_cli --test cli --test bench_cli
 
 step "harrier-sim for armv7 under qemu-arm (the fast path's portable build against the oracle)"
 cargo test -p harrier-sim --target armv7-unknown-linux-gnueabihf

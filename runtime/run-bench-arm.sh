@@ -9,7 +9,7 @@ target=armv7-unknown-linux-gnueabihf
 for tool in arm-linux-gnueabihf-gcc qemu-arm python3; do
     command -v "$tool" >/dev/null || { echo "run-bench-arm: $tool is not installed" >&2; exit 1; }
 done
-cargo build --release --target "$target" -p harrier-runtime
+cargo build --release --target "$target" -p harrier
 bin="${CARGO_TARGET_DIR:-target}/$target/release/harrier"
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT

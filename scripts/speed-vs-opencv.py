@@ -89,7 +89,7 @@ def model_round(speed, raw):
 def build():
     env = dict(os.environ)
     target = env.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target"))
-    subprocess.run(["cargo", "build", "--release", "-q", "-p", "harrier-runtime", "--bin", "harrier"],
+    subprocess.run(["cargo", "build", "--release", "-q", "-p", "harrier", "--bin", "harrier"],
                    cwd=ROOT, check=True)
     subprocess.run(["cargo", "build", "--release", "-q", "-p", "harrier-sim", "--example", "speed"],
                    cwd=ROOT, check=True)

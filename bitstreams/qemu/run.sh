@@ -40,7 +40,7 @@ done
 # harrier (with the v4l2 source: bindgen needs libclang and the armhf headers) and the
 # driver's guest tests, for the Cortex-A9.
 export BINDGEN_EXTRA_CLANG_ARGS_armv7_unknown_linux_gnueabihf="--sysroot=/usr/arm-linux-gnueabihf"
-cargo build -q --release --target $target -p harrier-runtime --features v4l2
+cargo build -q --release --target $target -p harrier --no-default-features --features v4l2
 guest_bin=$(cargo test -q --release --target $target -p harrier-driver --test guest --no-run \
     --message-format=json | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n1)
 [ -x "$guest_bin" ] || { log "no guest test binary"; exit 1; }

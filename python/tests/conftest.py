@@ -23,7 +23,7 @@ def find_harrier():
     built = [p for p in (target / "release" / "harrier", target / "debug" / "harrier") if p.exists()]
     if not built:
         pytest.fail(
-            "no harrier binary: build it (cargo build --release -p harrier-runtime) "
+            "no harrier binary: build it (cargo build --release -p harrier) "
             "or set HARRIER_BIN"
         )
     return max(built, key=lambda p: p.stat().st_mtime)

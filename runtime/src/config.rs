@@ -474,3 +474,15 @@ impl ServiceConfig {
         })
     }
 }
+
+/// A `--threshold` that is not a score (hw/SPEC.md §4: an integer 0..=4294967295).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid threshold '{0}': expected an integer from 0 to 4294967295")]
+pub struct InvalidThreshold(pub String);
+
+/// Parses a score threshold as the command line gives it (surrounding blanks allowed).
+pub fn parse_threshold(s: &str) -> Result<u32, InvalidThreshold> {
+    s.trim()
+        .parse::<u32>()
+        .map_err(|_| InvalidThreshold(s.to_string()))
+}

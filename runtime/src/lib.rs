@@ -3,26 +3,28 @@
 //! The runtime around the harrier Harris cores: backends behind one trait (`sim`, `cpu`,
 //! `fpga`, `null`), the five-core [scheduler], frame [sources](source), the consumer API a
 //! visual-odometry front end reads (an async `Stream` of per-frame results, with
-//! [VO selection](vo)), the feature [service] and its wire [protocol], and the `harrier` CLI.
+//! [VO selection](vo)), the feature [service] and its wire [protocol]. The `harrier` CLI (crate `harrier`, in
+//! cli/) and the benchmark harness (`harrier-bench`, in bench/) are built on it.
 //!
 //! In process, a VO consumer reads corners like this:
 //!
 //! ```
 //! use futures::StreamExt;
 //! use harrier_runtime::backend::SoftwareBackend;
-//! use harrier_runtime::pipeline::{self, Feed};
+//! use harrier_runtime::pipeline::{self, Feed, Plan};
 //! use harrier_runtime::scheduler::SchedulerConfig;
 //! use harrier_runtime::{source, vo};
 //!
 //! let mut cfg = SchedulerConfig::with_cores(5);
 //! cfg.selection.bucket = Some(vo::Bucket { width: 50, height: 50, per_bucket: 2 });
-//! let feeds = vec![Feed {
+//! let backend = SoftwareBackend::sim();
+//! let plan = Plan::new(&backend, cfg).feed(Feed {
 //!     camera: 0,
 //!     source: source::open("synthetic:squares:320x240:4", None).unwrap(),
 //!     limit: None,
 //!     fps: None,
-//! }];
-//! let (results, finish) = pipeline::start(&SoftwareBackend::sim(), cfg, feeds).unwrap().split();
+//! });
+//! let (results, finish) = pipeline::start(plan).unwrap().split();
 //! let rt = tokio::runtime::Builder::new_current_thread().build().unwrap();
 //! rt.block_on(async {
 //!     let mut stream = results.into_stream();
@@ -56,7 +58,6 @@
 //! ```
 
 pub mod backend;
-pub mod bench;
 pub mod client;
 pub mod config;
 pub mod detection;

@@ -35,7 +35,7 @@ pub fn render(frame: &Frame, det: &Detection) -> RgbImage {
 
 /// The image format an overlay file's extension names: PNG or JPEG, else an error (so that
 /// `x.jpg` never holds a PNG).
-pub fn format_for(path: &Path) -> anyhow::Result<ImageFormat> {
+pub fn format_for(path: &Path) -> Result<ImageFormat, UnknownFormat> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -43,9 +43,11 @@ pub fn format_for(path: &Path) -> anyhow::Result<ImageFormat> {
     match ext.as_deref() {
         Some("png") => Ok(ImageFormat::Png),
         Some("jpg" | "jpeg") => Ok(ImageFormat::Jpeg),
-        _ => anyhow::bail!(
-            "cannot write overlay {}: expected a .png, .jpg or .jpeg name",
-            path.display()
-        ),
+        _ => Err(UnknownFormat(path.to_path_buf())),
     }
 }
+
+/// An overlay file name that names neither PNG nor JPEG.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("cannot write overlay {}: expected a .png, .jpg or .jpeg name", .0.display())]
+pub struct UnknownFormat(pub std::path::PathBuf);

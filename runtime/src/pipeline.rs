@@ -197,14 +197,48 @@ impl Finish {
     }
 }
 
-/// Starts the sources on a scheduler of `backend`: the one way `harrier run` and `harrier
-/// serve` build their pipeline.
-pub fn start(
-    backend: &dyn Backend,
-    cfg: SchedulerConfig,
-    feeds: Vec<Feed>,
-) -> Result<Running, BackendError> {
-    let (submit, results, handle) = Scheduler::start(backend, cfg)?;
+/// What a pipeline is made of: the one input of [`start`].
+///
+/// The backend, the scheduler (its cores, assignment, queue policy, the core settings and the
+/// VO selection: [`SchedulerConfig`]), and the cameras that feed it. Where the results go is
+/// the caller's: it reads [`Running::results`] (`harrier run` writes them to a file,
+/// `harrier serve` to its clients, `harrier bench` times them).
+#[derive(Debug)]
+pub struct Plan<'a> {
+    /// The cores' kind (opened `scheduler.cores` times).
+    pub backend: &'a dyn Backend,
+    /// The scheduler's configuration.
+    pub scheduler: SchedulerConfig,
+    /// One per camera.
+    pub feeds: Vec<Feed>,
+}
+
+impl<'a> Plan<'a> {
+    /// A plan of `backend` under `scheduler`, with no camera yet.
+    pub fn new(backend: &'a dyn Backend, scheduler: SchedulerConfig) -> Self {
+        Plan {
+            backend,
+            scheduler,
+            feeds: Vec::new(),
+        }
+    }
+
+    /// Adds a camera.
+    pub fn feed(mut self, feed: Feed) -> Self {
+        self.feeds.push(feed);
+        self
+    }
+}
+
+/// Starts a [`Plan`]: its sources on a scheduler of its backend. The one way `harrier run`,
+/// `harrier serve` and `harrier bench` build their pipeline.
+pub fn start(plan: Plan<'_>) -> Result<Running, BackendError> {
+    let Plan {
+        backend,
+        scheduler,
+        feeds,
+    } = plan;
+    let (submit, results, handle) = Scheduler::start(backend, scheduler)?;
     let stop = Arc::new(AtomicBool::new(false));
     let ids: Vec<u32> = feeds.iter().map(|f| f.camera).collect();
     let feeders = ids

@@ -251,6 +251,22 @@ pub fn files_source(description: String, files: Vec<PathBuf>) -> Source {
     }
 }
 
+/// Frames already in memory, in order (`NAME#index`; what `harrier bench` times).
+pub fn frames_source(name: String, frames: Vec<Frame>) -> Source {
+    Source {
+        description: name.clone(),
+        len: Some(frames.len()),
+        frames: Box::new(frames.into_iter().enumerate().map(move |(i, f)| {
+            Ok(SourceFrame {
+                source: format!("{name}#{i}"),
+                input: FrameInput::Ready(f),
+                capture: SystemTime::now(),
+            })
+        })),
+        notes: Vec::new(),
+    }
+}
+
 /// Raw 8-bit frames of `w * h` bytes from a reader.
 pub fn raw_reader(name: String, mut r: Box<dyn Read + Send>, w: u32, h: u32) -> Source {
     let n = w as usize * h as usize;

@@ -1,14 +1,15 @@
 //! The OS layer: the only code that touches the kernel (sysfs, `/dev/uio*`, u-dma-buf,
-//! the FPGA manager is in [`crate::fpga`]). Every path is under a configurable root, so
+//! `/proc`, the FPGA manager and overlays in [`fpga`]). Every path is under a configurable root, so
 //! the tests run it against a fake sysfs tree and device files in a temporary folder.
 
 pub mod fpga;
 pub mod pl;
+pub mod procfs;
 pub mod sysfs;
 pub mod udmabuf;
 pub mod uio;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use crate::error::Result;
 use crate::hal::{DmaMemory, Platform, UioHandle};
@@ -63,4 +64,9 @@ impl Platform for LinuxPlatform {
         let info = udmabuf::find(&self.sysfs_root, name)?;
         Ok(Box::new(UdmaBuf::open(info, &self.dev_root, self.cache)?))
     }
+}
+
+/// A path is there (a dangling symlink counts: it names what is missing).
+pub fn exists(p: &Path) -> bool {
+    p.symlink_metadata().is_ok()
 }

@@ -1,6 +1,6 @@
 //! The `rtl` backend: the Verilated Harris core (`hw/harrier-rtl`), one per worker thread.
 //!
-//! Built with `--features rtl` (`cargo run -p harrier-runtime --features rtl -- detect IMG
+//! Built with `--features rtl` (`cargo run -p harrier --features rtl -- detect IMG
 //! --backend rtl`); without it the variant does not exist.
 
 use harrier_sim::record::FrameRecords;

@@ -30,15 +30,14 @@ use tokio::time::Instant;
 
 use crate::backend::{self, OpenOptions};
 use crate::config::ServiceConfig;
-use crate::pipeline::{self, Feed};
-use crate::protocol::{
-    self, code, CameraInfo, FrameMsg, Message, MessageReader, ReadError, StatsMsg,
-};
+use crate::pipeline::{self, Feed, Plan};
+use crate::protocol::{self, code, CameraInfo, Message, MessageReader, ReadError, StatsMsg};
 use crate::scheduler::{Handle, SchedulerConfig, Stats};
 use crate::source;
 
 mod admission;
 mod client;
+mod distribute;
 mod listen;
 
 use admission::*;
@@ -130,7 +129,95 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
 ) -> Result<ServiceReport, ServiceError> {
     cfg.check()?;
-    // Sources.
+    let (feeds, cameras) = open_cameras(&cfg)?;
+    let backend = backend::open(
+        cfg.pipeline.backend,
+        &OpenOptions {
+            device_model: cfg.pipeline.device_model,
+            manifest: cfg.pipeline.manifest.clone(),
+        },
+    )?;
+    let scheduler = scheduler_config(&cfg, backend.as_ref())?;
+    let cores = scheduler.cores;
+    let pipeline::Parts {
+        results,
+        handle,
+        stop,
+        feeders,
+    } = pipeline::start(Plan {
+        backend: backend.as_ref(),
+        scheduler,
+        feeds,
+    })?
+    .into_parts();
+    log::info!(
+        "serving {} cameras on {} x{cores}",
+        cameras.len(),
+        backend.name()
+    );
+    let shared = Arc::new(Shared::new(
+        &cfg.service,
+        cameras,
+        handle,
+        listeners.token.clone(),
+    ));
+
+    // Accept loops stop when `accepting` turns false.
+    let (accept_tx, accept_rx) = watch::channel(true);
+    let mut tasks = tokio::task::JoinSet::new();
+    let Listeners { unix, tcp, .. } = listeners;
+    let (unix, socket_file) = match unix {
+        Some((ul, f)) => (Some(ul), Some(f)),
+        None => (None, None),
+    };
+    if let Some(ul) = unix {
+        tasks.spawn(accept_clients(ul, shared.clone(), accept_rx.clone()));
+    }
+    if let Some(tl) = tcp {
+        tasks.spawn(accept_clients(tl, shared.clone(), accept_rx.clone()));
+    }
+    let mut run = Serving {
+        dist: distribute::spawn(results, shared.clone()),
+        dist_done: false,
+        feeders: feeders.into_iter().map(Some).collect(),
+        faults: Vec::new(),
+        shared,
+    };
+    run.watch(shutdown).await;
+
+    // Shutdown: everything below is bounded by the grace.
+    let grace = Duration::from_secs_f64(cfg.service.shutdown_grace_s);
+    let deadline = Instant::now() + grace;
+    log::info!("shutting down: finishing the frames in flight (grace {grace:?})");
+    stop.store(true, Ordering::Relaxed);
+    run.finish_frames(deadline, grace).await;
+    let Serving { shared, faults, .. } = run;
+    shared.stopping.store(true, Ordering::Relaxed);
+    shared.tell_all(&Message::Shutdown {
+        reason: "the service is stopping".into(),
+    });
+    let _ = accept_tx.send(false);
+    let served = shared.next_id.load(Ordering::Relaxed);
+    if tokio::time::timeout_at(deadline, async {
+        while tasks.join_next().await.is_some() {}
+    })
+    .await
+    .is_err()
+    {
+        log::warn!("some clients did not finish reading in {grace:?}; closing them");
+        tasks.abort_all();
+    }
+    drop(socket_file);
+    let stats = shared.handle.stats();
+    Ok(ServiceReport {
+        stats,
+        clients: served,
+        faults,
+    })
+}
+
+/// The cameras of the configuration: each one's feed and what clients are told of it.
+fn open_cameras(cfg: &ServiceConfig) -> Result<(Vec<Feed>, Vec<CameraInfo>), ServiceError> {
     let mut feeds = Vec::new();
     let mut cameras = Vec::new();
     for (i, c) in cfg.cameras.iter().enumerate() {
@@ -156,18 +243,19 @@ pub async fn run(
             fps: c.fps,
         });
     }
-    // Backend and scheduler.
-    let backend = backend::open(
-        cfg.pipeline.backend,
-        &OpenOptions {
-            device_model: cfg.pipeline.device_model,
-            manifest: cfg.pipeline.manifest.clone(),
-        },
-    )?;
+    Ok((feeds, cameras))
+}
+
+/// The scheduler of `[pipeline]`: the cores (the backend's default when not given), the
+/// assignment, the queues, the core settings and the VO selection.
+fn scheduler_config(
+    cfg: &ServiceConfig,
+    backend: &dyn backend::Backend,
+) -> Result<SchedulerConfig, ServiceError> {
     let cores = cfg
         .pipeline
         .cores
-        .unwrap_or_else(|| backend::default_cores(backend.as_ref(), false));
+        .unwrap_or_else(|| backend::default_cores(backend, false));
     let mut sc = SchedulerConfig::with_cores(cores);
     sc.assignment = cfg.pipeline.assignment;
     sc.policy = cfg.pipeline.policy;
@@ -177,200 +265,116 @@ pub async fn run(
     sc.settings = cfg.settings()?;
     sc.selection = cfg.selection()?;
     sc.adaptive = cfg.adaptive();
-    let pipeline::Parts {
-        results,
-        handle,
-        stop,
-        feeders,
-    } = pipeline::start(backend.as_ref(), sc, feeds)?.into_parts();
-    let mut feeders: Vec<Option<(u32, std::thread::JoinHandle<u64>)>> =
-        feeders.into_iter().map(Some).collect();
-    log::info!(
-        "serving {} cameras on {} x{cores}",
-        cameras.len(),
-        backend.name()
-    );
+    Ok(sc)
+}
 
-    let svc = &cfg.service;
-    let shared = Arc::new(Shared {
-        clients: Mutex::new(HashMap::new()),
-        cameras,
-        handle,
-        client_queue: svc.client_queue,
-        next_id: AtomicU64::new(0),
-        stopping: AtomicBool::new(false),
-        slots: Mutex::new(SlotCounts::default()),
-        limits: SlotLimits {
-            total: svc.max_clients,
-            tcp: svc.max_clients.saturating_sub(svc.unix_reserved_clients),
-            per_uid: svc.max_clients_per_uid,
-            per_address: svc.max_clients_per_address,
-        },
-        token: listeners.token.clone(),
-        queued_bytes: Arc::new(AtomicUsize::new(0)),
-        client_queue_bytes: svc.client_queue_bytes,
-        queue_bytes: svc.queue_bytes,
-        rate: svc.client_messages_per_s,
-        deadlines: Deadlines {
-            hello: Duration::from_secs_f64(svc.hello_timeout_s),
-            subscribe: Duration::from_secs_f64(svc.subscribe_timeout_s),
-            message: Duration::from_secs_f64(svc.message_timeout_s),
-            write: Duration::from_secs_f64(svc.write_timeout_s),
-        },
-    });
-
-    // Accept loops stop when `accepting` turns false.
-    let (accept_tx, accept_rx) = watch::channel(true);
-    let mut tasks = tokio::task::JoinSet::new();
-    let Listeners { unix, tcp, .. } = listeners;
-    let (unix, socket_file) = match unix {
-        Some((ul, f)) => (Some(ul), Some(f)),
-        None => (None, None),
-    };
-    if let Some(ul) = unix {
-        tasks.spawn(accept_clients(ul, shared.clone(), accept_rx.clone()));
+impl Shared {
+    fn new(
+        svc: &crate::config::Listen,
+        cameras: Vec<CameraInfo>,
+        handle: Handle,
+        token: Option<String>,
+    ) -> Self {
+        Shared {
+            clients: Mutex::new(HashMap::new()),
+            cameras,
+            handle,
+            client_queue: svc.client_queue,
+            next_id: AtomicU64::new(0),
+            stopping: AtomicBool::new(false),
+            slots: Mutex::new(SlotCounts::default()),
+            limits: SlotLimits {
+                total: svc.max_clients,
+                tcp: svc.max_clients.saturating_sub(svc.unix_reserved_clients),
+                per_uid: svc.max_clients_per_uid,
+                per_address: svc.max_clients_per_address,
+            },
+            token,
+            queued_bytes: Arc::new(AtomicUsize::new(0)),
+            client_queue_bytes: svc.client_queue_bytes,
+            queue_bytes: svc.queue_bytes,
+            rate: svc.client_messages_per_s,
+            deadlines: Deadlines {
+                hello: Duration::from_secs_f64(svc.hello_timeout_s),
+                subscribe: Duration::from_secs_f64(svc.subscribe_timeout_s),
+                message: Duration::from_secs_f64(svc.message_timeout_s),
+                write: Duration::from_secs_f64(svc.write_timeout_s),
+            },
+        }
     }
-    if let Some(tl) = tcp {
-        tasks.spawn(accept_clients(tl, shared.clone(), accept_rx.clone()));
-    }
+}
 
-    // The distributor: every result to every subscribed client.
-    let mut dist = {
-        let sh = shared.clone();
-        tokio::spawn(async move {
-            let mut retired = 0usize;
-            while let Some(r) = results.recv_async().await {
-                let bytes = Arc::new(protocol::encode(&Message::Frame(FrameMsg::from_result(&r))));
-                let clients: Vec<Arc<ClientSlot>> = sh
-                    .clients
-                    .lock()
-                    .expect("clients")
-                    .values()
-                    .cloned()
-                    .collect();
-                for c in clients {
-                    let want = match &*c.subs.lock().expect("subs") {
-                        None => false,
-                        Some(s) => s.is_empty() || s.contains(&r.camera),
-                    };
-                    if !want {
-                        continue;
-                    }
-                    let queued = Charged::new(bytes.clone(), &c.queued_bytes, &sh)
-                        .is_some_and(|f| c.frames.try_send(Outgoing::Frame(f)).is_ok());
-                    if !queued {
-                        c.counts.dropped.fetch_add(1, Ordering::Relaxed);
-                    }
-                }
-                let st = sh.handle.stats();
-                let now_retired: Vec<_> = st.cores.iter().filter(|c| c.retired.is_some()).collect();
-                if now_retired.len() > retired {
-                    retired = now_retired.len();
-                    let msg = Message::Error {
-                        code: code::CORE_RETIRED,
-                        message: format!(
-                            "{} of {} cores taken out of the pool: {}",
-                            retired,
-                            st.cores.len(),
-                            now_retired
-                                .iter()
-                                .map(|c| format!(
-                                    "core {}: {}",
-                                    c.id,
-                                    c.retired.as_deref().unwrap_or("")
-                                ))
-                                .collect::<Vec<_>>()
-                                .join("; ")
-                        ),
-                    };
-                    sh.tell_all(&msg);
-                }
-            }
-        })
-    };
+/// The service between its start and its shutdown: the distributor and the camera
+/// feeders it watches, and the faults found.
+struct Serving {
+    shared: Arc<Shared>,
+    dist: tokio::task::JoinHandle<()>,
+    dist_done: bool,
+    feeders: Vec<Option<(u32, std::thread::JoinHandle<u64>)>>,
+    faults: Vec<String>,
+}
 
-    // Serve until the signal, watching the feeders and the distributor meanwhile.
-    let mut faults = Vec::new();
-    let mut dist_done = false;
-    tokio::pin!(shutdown);
-    let mut tick = tokio::time::interval(Duration::from_millis(200));
-    loop {
-        tokio::select! {
-            _ = &mut shutdown => break,
-            r = &mut dist, if !dist_done => {
-                dist_done = true;
-                if let Err(e) = r {
-                    let why = format!("the distributor died ({}); no more frames can be served", panic_text(e));
-                    fault(&shared, &mut faults, why);
-                    break;
-                }
-            }
-            _ = tick.tick() => {
-                for f in feeders.iter_mut() {
-                    if f.as_ref().is_some_and(|(_, h)| h.is_finished()) {
-                        let (cam, h) = f.take().expect("feeder");
-                        if let Err(e) = h.join() {
-                            let why = format!("camera {cam} stopped: its feeder panicked ({})", panic_text(e));
-                            fault(&shared, &mut faults, why);
-                        }
+impl Serving {
+    /// Serves until `shutdown`, or until the distributor dies; a feeder that panics is a
+    /// fault told to every client.
+    async fn watch(&mut self, shutdown: impl Future<Output = ()>) {
+        tokio::pin!(shutdown);
+        let mut tick = tokio::time::interval(Duration::from_millis(200));
+        loop {
+            tokio::select! {
+                _ = &mut shutdown => break,
+                r = &mut self.dist, if !self.dist_done => {
+                    self.dist_done = true;
+                    if let Err(e) = r {
+                        let why = format!("the distributor died ({}); no more frames can be served", panic_text(e));
+                        fault(&self.shared, &mut self.faults, why);
+                        break;
                     }
                 }
+                _ = tick.tick() => self.reap_feeders(false),
             }
         }
     }
 
-    // Shutdown: everything below is bounded by the grace.
-    let grace = Duration::from_secs_f64(cfg.service.shutdown_grace_s);
-    let deadline = Instant::now() + grace;
-    log::info!("shutting down: finishing the frames in flight (grace {grace:?})");
-    stop.store(true, Ordering::Relaxed);
-    // The scheduler drains once the feeders have dropped their submitters; a feeder stuck
-    // in a read (a silent FIFO, a camera) is left behind, and so is what it holds.
-    if !dist_done && tokio::time::timeout_at(deadline, &mut dist).await.is_err() {
-        let why = format!(
-            "the sources or cores did not stop within the grace of {grace:?}; \
-             the frames in flight are abandoned"
-        );
-        log::warn!("{why}");
-        faults.push(why);
-        dist.abort();
-    }
-    for (cam, h) in feeders.into_iter().flatten() {
-        if h.is_finished() {
-            if let Err(e) = h.join() {
-                fault(
-                    &shared,
-                    &mut faults,
-                    format!(
+    /// Joins the feeders that have ended (`all`: and forgets the rest, stuck in a read),
+    /// reporting a panic as a fault.
+    fn reap_feeders(&mut self, all: bool) {
+        for f in self.feeders.iter_mut() {
+            if f.as_ref().is_some_and(|(_, h)| h.is_finished()) {
+                let (cam, h) = f.take().expect("feeder");
+                if let Err(e) = h.join() {
+                    let why = format!(
                         "camera {cam} stopped: its feeder panicked ({})",
                         panic_text(e)
-                    ),
-                );
+                    );
+                    fault(&self.shared, &mut self.faults, why);
+                }
+            } else if all {
+                f.take();
             }
         }
     }
-    shared.stopping.store(true, Ordering::Relaxed);
-    shared.tell_all(&Message::Shutdown {
-        reason: "the service is stopping".into(),
-    });
-    let _ = accept_tx.send(false);
-    let served = shared.next_id.load(Ordering::Relaxed);
-    if tokio::time::timeout_at(deadline, async {
-        while tasks.join_next().await.is_some() {}
-    })
-    .await
-    .is_err()
-    {
-        log::warn!("some clients did not finish reading in {grace:?}; closing them");
-        tasks.abort_all();
+
+    /// After the sources were told to stop: the frames in flight finish and go out, until
+    /// `deadline`. The scheduler drains once the feeders have dropped their submitters; a
+    /// feeder stuck in a read (a silent FIFO, a camera) is left behind, and so is what it
+    /// holds.
+    async fn finish_frames(&mut self, deadline: Instant, grace: Duration) {
+        if !self.dist_done
+            && tokio::time::timeout_at(deadline, &mut self.dist)
+                .await
+                .is_err()
+        {
+            let why = format!(
+                "the sources or cores did not stop within the grace of {grace:?}; \
+                 the frames in flight are abandoned"
+            );
+            log::warn!("{why}");
+            self.faults.push(why);
+            self.dist.abort();
+        }
+        self.reap_feeders(true);
     }
-    drop(socket_file);
-    let stats = shared.handle.stats();
-    Ok(ServiceReport {
-        stats,
-        clients: served,
-        faults,
-    })
 }
 
 /// Logs a fault, tells every client, records it for the report.

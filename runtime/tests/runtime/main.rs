@@ -1,11 +1,8 @@
-//! The runtime's integration tests (one binary; see each module).
+//! The runtime library's integration tests (one binary; see each module; the `harrier`
+//! binary's are in cli/tests).
 
 mod backends;
-mod cli;
-mod hostile;
 mod scheduler;
-mod service;
-mod soak;
 mod vo;
 
 use std::path::PathBuf;
@@ -15,11 +12,6 @@ use harrier_runtime::frame::Frame;
 /// The shared data folder.
 pub fn data() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data")
-}
-
-/// The `harrier` binary.
-pub fn harrier() -> std::process::Command {
-    std::process::Command::new(env!("CARGO_BIN_EXE_harrier"))
 }
 
 /// A bright square (4 corners) on a dark field, offset by `shift` px.

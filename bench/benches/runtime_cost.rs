@@ -5,8 +5,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
+use harrier_bench::measure;
 use harrier_runtime::backend::SoftwareBackend;
-use harrier_runtime::bench::measure;
 
 fn cost(c: &mut Criterion) {
     let mut g = c.benchmark_group("runtime_cost");

@@ -9,9 +9,9 @@ use anyhow::{bail, Context, Result};
 use clap::ArgGroup;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use crate::harness::{self, Options};
+use crate::{measure, report};
 use harrier_runtime::backend::{self, BackendKind, OpenOptions};
-use harrier_runtime::bench::harness::{self, Options};
-use harrier_runtime::bench::{measure, report};
 use harrier_runtime::frame::Frame;
 use harrier_runtime::scheduler::{FrameInput, Settings};
 use harrier_runtime::source::{self, parse_size, Pattern};
@@ -116,7 +116,7 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
         return runtime_cost(a);
     }
     let list = harness::parse_list(&a.backends)?;
-    let threshold = crate::parse_threshold(&a.threshold)?;
+    let threshold = harrier_runtime::config::parse_threshold(&a.threshold)?;
     let Some(k) = Config::k_from_f64(a.k) else {
         bail!("invalid k {}: expected a real number in [0, 0.25)", a.k);
     };
@@ -153,8 +153,8 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
         },
         quality: a.opencv_quality,
         device_model: a.device_model,
-        projection_board: harrier_runtime::bench::limits::board(&a.projection_board)?,
-        host_counts: harrier_runtime::bench::limits::HostCounts::load(&a.host_counts)?,
+        projection_board: crate::limits::board(&a.projection_board)?,
+        host_counts: crate::limits::HostCounts::load(&a.host_counts)?,
     };
     let pb = if a.no_progress || a.quick {
         ProgressBar::hidden()

@@ -799,9 +799,7 @@ fn a_feeder_that_cannot_pace_reports_it_instead_of_dying_silently() {
         fps: Some(1e-300),
     };
     let run = pipeline::start(
-        &SoftwareBackend::sim(),
-        SchedulerConfig::with_cores(1),
-        vec![feed],
+        pipeline::Plan::new(&SoftwareBackend::sim(), SchedulerConfig::with_cores(1)).feed(feed),
     )
     .unwrap();
     let (results, finish) = run.split();
@@ -1359,9 +1357,10 @@ fn the_socket_gets_its_group_and_a_world_writable_mode_is_warned() {
 
 #[test]
 fn the_shipped_unit_runs_serve_unprivileged() {
-    let unit =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("harrier.service"))
-            .unwrap();
+    let unit = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../runtime/harrier.service"),
+    )
+    .unwrap();
     let key = |k: &str| {
         unit.lines()
             .filter_map(|l| l.strip_prefix(k))
@@ -1384,7 +1383,7 @@ fn the_shipped_unit_runs_serve_unprivileged() {
         Served(
             harrier()
                 .args(["serve", "--config"])
-                .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("harrier.toml"))
+                .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../runtime/harrier.toml"))
                 .arg("--socket")
                 .arg(&sock)
                 .uid(NOBODY)

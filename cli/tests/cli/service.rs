@@ -120,7 +120,7 @@ async fn rust_and_python_clients_then_shutdown_mid_stream() {
     }
 
     // The Python client (standard library only) reads the same service.
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python_client.py");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../runtime/examples/python_client.py");
     let out = tokio::process::Command::new("python3")
         .arg(&script)
         .arg("--socket")

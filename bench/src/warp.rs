@@ -1,7 +1,7 @@
 //! The known transformations of the repeatability measure, and the synthetic scene of the
 //! sub-pixel shift measure.
 
-use crate::frame::Frame;
+use harrier_runtime::frame::Frame;
 
 /// A known change of a frame: geometric (an affine map about the frame's centre) and
 /// photometric (gain, offset, seeded Gaussian noise).

@@ -10,9 +10,9 @@ use anyhow::{Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::harness::{Machine, Report, Row, MIN_P99_SAMPLES, PL_CORES};
-use crate::frame::Frame;
-use crate::overlay;
+use crate::harness::{Machine, Report, Row, MIN_P99_SAMPLES, PL_CORES};
+use harrier_runtime::frame::Frame;
+use harrier_runtime::overlay;
 
 type Plot = Result<(), Box<dyn std::error::Error>>;
 
@@ -500,7 +500,7 @@ pub fn write(r: &Report, first: &Frame, dir: &Path, command: &str) -> Result<()>
     )?;
     if !r.projections.is_empty() {
         writeln!(md, "## PROJECTION (not measured)\n")?;
-        writeln!(md, "Frames/s that {PL_CORES} cores at the PL clock would give: the least of three limits, PL (cores x f / cycles), DDR (the board's peak bandwidth, bus width x transfer rate, x efficiency {} / the bytes a frame moves: MM2S input, S2MM records, the host's share on the counted path: the pixels it copies in, read and written, and the records it reads) and host (the A9's counted work per frame from docs/bench/host-arm.json with named cycle costs; null, not counted, without it) (runtime/src/bench/limits.rs). No board ran these.\n", super::limits::DDR_EFFICIENCY)?;
+        writeln!(md, "Frames/s that {PL_CORES} cores at the PL clock would give: the least of three limits, PL (cores x f / cycles), DDR (the board's peak bandwidth, bus width x transfer rate, x efficiency {} / the bytes a frame moves: MM2S input, S2MM records, the host's share on the counted path: the pixels it copies in, read and written, and the records it reads) and host (the A9's counted work per frame from docs/bench/host-arm.json with named cycle costs; null, not counted, without it) (bench/src/limits.rs). No board ran these.\n", super::limits::DDR_EFFICIENCY)?;
         writeln!(
             md,
             "| row | board | cycles/frame | PL frames/s | DDR frames/s | host frames/s | frames/s | bound by | Mpixel/s |\n|---|---|---|---|---|---|---|---|---|"

@@ -1,3 +1,9 @@
+//! # harrier-bench
+//!
+//! `harrier bench`, as a library the `harrier` binary links behind its default `bench`
+//! feature (the only crate that pulls the plotting): the command's arguments and its two
+//! modes are in [`cli`].
+//!
 //! The runtime's own cost: frames through the scheduler on a backend that answers at once
 //! (`null`), so that what is measured is the queues, the dispatcher, the reordering and the
 //! buffers: the budget is 50 µs a frame, so that one ARM core keeps five hardware cores
@@ -6,6 +12,7 @@
 //! The benchmark harness against CPU Harris (`harrier bench --input ... --backends ...`)
 //! is in [`harness`], its report in [`report`].
 
+pub mod cli;
 mod cv2;
 pub mod harness;
 pub mod limits;
@@ -15,9 +22,9 @@ pub mod warp;
 
 use std::time::{Duration, Instant};
 
-use crate::backend::Backend;
-use crate::frame::Frame;
-use crate::scheduler::{Job, Scheduler, SchedulerConfig};
+use harrier_runtime::backend::Backend;
+use harrier_runtime::frame::Frame;
+use harrier_runtime::scheduler::{Job, Scheduler, SchedulerConfig};
 
 /// What [`measure`] found.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -9,7 +9,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use harrier_runtime::backend::{self, BackendKind, OpenOptions};
 use harrier_runtime::output::{OutputFormat, ResultWriter};
-use harrier_runtime::pipeline::{self, Feed};
+use harrier_runtime::pipeline::{self, Feed, Plan};
 use harrier_runtime::queue::Policy;
 use harrier_runtime::result::{FrameResult, Outcome};
 use harrier_runtime::scheduler::{Assignment, SchedulerConfig, Settings, Stats};
@@ -193,7 +193,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
         handle,
         stop,
         feeders,
-    } = pipeline::start(backend.as_ref(), cfg, feeds)?.into_parts();
+    } = pipeline::start(Plan {
+        backend: backend.as_ref(),
+        scheduler: cfg,
+        feeds,
+    })?
+    .into_parts();
 
     let pb = if args.no_progress {
         ProgressBar::hidden()

@@ -1,4 +1,6 @@
-//! `harrier`: the command line of the harrier runtime.
+//! `harrier`: the command line of the harrier runtime (a thin layer over the
+//! `harrier-runtime` library; `harrier bench` is the `harrier-bench` crate, behind the
+//! default `bench` feature).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -12,7 +14,6 @@ use harrier_runtime::frame::Frame;
 use harrier_runtime::overlay;
 use harrier_sim::{spec, Config};
 
-mod cmd_bench;
 mod cmd_hw;
 mod cmd_kernel;
 mod cmd_run;
@@ -46,7 +47,16 @@ enum Command {
     /// Benchmark backends on images (throughput, latency, quality against the float
     /// reference and OpenCV, repeatability), or with --runtime-cost the runtime's own cost
     /// per frame.
-    Bench(cmd_bench::BenchArgs),
+    #[cfg(feature = "bench")]
+    Bench(harrier_bench::cli::BenchArgs),
+    /// Benchmark backends (this harrier was built without the `bench` feature: it says how
+    /// to get it).
+    #[cfg(not(feature = "bench"))]
+    #[command(disable_help_flag = true)]
+    Bench {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        rest: Vec<String>,
+    },
     /// Look for the harrier devices (UIO, u-dma-buf, FPGA manager) and check them.
     Probe(cmd_hw::ProbeArgs),
     /// Load a bitstream through the Linux FPGA manager.
@@ -112,13 +122,7 @@ impl From<LocatorArg> for harrier_sim::Locator {
 }
 
 pub(crate) fn parse_threshold(s: &str) -> Result<u32> {
-    match s.trim().parse::<u32>() {
-        Ok(t) => Ok(t),
-        Err(_) => bail!(
-            "invalid threshold '{s}': expected an integer from 0 to {}",
-            u32::MAX
-        ),
-    }
+    Ok(harrier_runtime::config::parse_threshold(s)?)
 }
 
 fn detect(args: &DetectArgs) -> Result<()> {
@@ -201,7 +205,14 @@ fn main() -> ExitCode {
         Command::Detect(args) => detect(args),
         Command::Run(args) => cmd_run::run(args),
         Command::Serve(args) => cmd_serve::serve(args),
-        Command::Bench(args) => cmd_bench::bench(args),
+        #[cfg(feature = "bench")]
+        Command::Bench(args) => harrier_bench::cli::bench(args),
+        #[cfg(not(feature = "bench"))]
+        Command::Bench { .. } => Err(anyhow::anyhow!(
+            "this harrier was built without the benchmark harness (the `bench` feature, on by \
+             default; the Zynq build leaves it out): build it with `cargo build -p harrier \
+             --features bench`, or run `harrier bench` on the host"
+        )),
         Command::Probe(args) => cmd_hw::probe(args),
         Command::Load(args) => cmd_hw::load(args),
         Command::Selftest(args) => cmd_hw::selftest(args),

@@ -3,9 +3,9 @@
 
 use harrier_sim::{opencv_style, Config};
 
-use crate::backend::{Backend, BackendError, Core, CoreError};
-use crate::detection::{Corner, Detection, FrameInfo};
-use crate::frame::Frame;
+use harrier_runtime::backend::{Backend, BackendError, Core, CoreError};
+use harrier_runtime::detection::{Corner, Detection, FrameInfo};
+use harrier_runtime::frame::Frame;
 
 /// OpenCV's Harris recipe on CPU threads; `quality` is the threshold as a share of the
 /// frame's largest response (OpenCV's units are not the pipeline's score units).

@@ -9,15 +9,15 @@ use std::process::{Command, Stdio};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 
-use super::harness::Timed;
-use crate::detection::{Corner, Detection, FrameInfo};
-use crate::frame::Frame;
+use crate::harness::Timed;
+use harrier_runtime::detection::{Corner, Detection, FrameInfo};
+use harrier_runtime::frame::Frame;
 
 /// The row's name.
 pub const NAME: &str = "opencv";
 
 /// The script, built in so that an installed `harrier` needs only python3 and OpenCV.
-const SCRIPT: &str = include_str!("../../../scripts/opencv-harris.py");
+const SCRIPT: &str = include_str!("../../scripts/opencv-harris.py");
 
 /// What OpenCV gave: per thread count the timings, per frame the corners `(x, y, R)`.
 #[derive(Debug)]
