@@ -39,6 +39,8 @@ mod admission;
 mod client;
 mod distribute;
 mod listen;
+#[cfg(test)]
+mod tests;
 
 use admission::*;
 use client::*;

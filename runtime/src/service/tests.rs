@@ -11,9 +11,11 @@ use crate::config::Listen;
 /// A service's shared state over a one-core null scheduler (kept running by the submitter
 /// returned beside it), with `svc`'s limits.
 fn shared(svc: &Listen) -> (Arc<Shared>, crate::scheduler::Submitter) {
-    let (submit, _results, handle) =
-        crate::scheduler::Scheduler::start(&SoftwareBackend::null(), SchedulerConfig::with_cores(1))
-            .expect("the null backend opens");
+    let (submit, _results, handle) = crate::scheduler::Scheduler::start(
+        &SoftwareBackend::null(),
+        SchedulerConfig::with_cores(1),
+    )
+    .expect("the null backend opens");
     let cameras = vec![CameraInfo {
         id: 0,
         width: 64,
@@ -23,8 +25,9 @@ fn shared(svc: &Listen) -> (Arc<Shared>, crate::scheduler::Submitter) {
     (Arc::new(Shared::new(svc, cameras, handle, None)), submit)
 }
 
-/// One connection served by [`client`] on an in-memory stream: the client's end.
-fn connect(sh: &Arc<Shared>) -> (DuplexStream, watch::Sender<bool>) {
+/// One connection served by [`client`] on an in-memory stream, its server side started
+/// (waiting for the first byte) at the current instant: the client's end.
+async fn connect(sh: &Arc<Shared>) -> (DuplexStream, watch::Sender<bool>) {
     let (ours, theirs) = tokio::io::duplex(1 << 16);
     let (stop_tx, stop_rx) = watch::channel(true);
     let peer = Peer::Unix {
@@ -33,6 +36,9 @@ fn connect(sh: &Arc<Shared>) -> (DuplexStream, watch::Sender<bool>) {
         pid: None,
     };
     tokio::spawn(client(theirs, peer, sh.clone(), stop_rx));
+    // The test's runtime has one thread: yielding lets the connection start now, not at
+    // the test's next await (which may be a jump of the clock).
+    tokio::task::yield_now().await;
     (ours, stop_tx)
 }
 
@@ -50,7 +56,7 @@ async fn next(r: &mut MessageReader, s: &mut DuplexStream) -> Option<Message> {
 
 /// The first Error the server sends (what came before it is skipped), and when.
 async fn first_error(s: &mut DuplexStream) -> (u16, String, Instant) {
-    let mut r = MessageReader::new();
+    let mut r = MessageReader::with_limit(protocol::MAX_MESSAGE);
     while let Some(m) = next(&mut r, s).await {
         if let Message::Error { code, message } = m {
             return (code, message, Instant::now());
@@ -64,7 +70,7 @@ async fn a_silent_client_is_cut_at_the_hello_deadline_not_before() {
     let svc = Listen::default();
     let (sh, _keep) = shared(&svc);
     let start = Instant::now();
-    let (mut s, _stop) = connect(&sh);
+    let (mut s, _stop) = connect(&sh).await;
     let (code, message, at) = first_error(&mut s).await;
     assert_eq!(code, code::TIMEOUT, "{message}");
     assert!(message.contains("no Hello"), "{message}");
@@ -79,7 +85,7 @@ async fn a_client_that_never_subscribes_is_cut_at_the_subscribe_deadline() {
         ..Listen::default()
     };
     let (sh, _keep) = shared(&svc);
-    let (mut s, _stop) = connect(&sh);
+    let (mut s, _stop) = connect(&sh).await;
     let hello = Message::Hello {
         version: protocol::VERSION,
         client: "slow".into(),
@@ -102,7 +108,7 @@ async fn a_message_begun_and_not_finished_is_cut_at_the_message_deadline() {
         ..Listen::default()
     };
     let (sh, _keep) = shared(&svc);
-    let (mut s, _stop) = connect(&sh);
+    let (mut s, _stop) = connect(&sh).await;
     let hello = Message::Hello {
         version: protocol::VERSION,
         client: "half".into(),
