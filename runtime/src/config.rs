@@ -294,12 +294,16 @@ impl ServiceConfig {
         Ok(Some(token.to_string()))
     }
 
-    /// Checks the values.
-    pub fn check(&self) -> Result<(), ConfigError> {
+    /// Checks the values; what the pipeline is derived from them (so that it is derived
+    /// once, by the check that vouches for it).
+    pub fn check(&self) -> Result<Derived, ConfigError> {
         self.socket_mode()?;
         self.socket_gid()?;
-        self.settings()?;
-        self.selection()?;
+        let derived = Derived {
+            settings: self.settings()?,
+            selection: self.selection()?,
+            adaptive: self.adaptive(),
+        };
         if let Some(a) = self.service.tcp {
             if !a.ip().is_loopback() {
                 return Err(ConfigError::Invalid(format!(
@@ -405,7 +409,7 @@ impl ServiceConfig {
                 in_range(&format!("camera {i} fps"), f, MIN_FPS, MAX_FPS)?;
             }
         }
-        Ok(())
+        Ok(derived)
     }
 
     /// The socket's group id, if `service.socket_group` names one.
@@ -438,7 +442,7 @@ impl ServiceConfig {
     }
 
     /// The core registers.
-    pub fn settings(&self) -> Result<Settings, ConfigError> {
+    fn settings(&self) -> Result<Settings, ConfigError> {
         let k = Config::k_from_f64(self.pipeline.k).ok_or_else(|| {
             ConfigError::Invalid(format!(
                 "pipeline.k = {}: expected [0, 0.25)",
@@ -453,7 +457,7 @@ impl ServiceConfig {
     }
 
     /// The VO selection.
-    pub fn selection(&self) -> Result<Selection, ConfigError> {
+    fn selection(&self) -> Result<Selection, ConfigError> {
         let bucket = match &self.vo.bucket {
             Some(b) => Some(Bucket::parse(b).ok_or_else(|| {
                 ConfigError::Invalid(format!("vo.bucket = {b:?}: expected \"WxH:N\""))
@@ -467,12 +471,23 @@ impl ServiceConfig {
     }
 
     /// The adaptive threshold.
-    pub fn adaptive(&self) -> Option<AdaptiveConfig> {
+    fn adaptive(&self) -> Option<AdaptiveConfig> {
         self.vo.target_corners.map(|target| AdaptiveConfig {
             target,
             ..Default::default()
         })
     }
+}
+
+/// What [`ServiceConfig::check`] derives for the scheduler from `[pipeline]` and `[vo]`.
+#[derive(Debug, Clone)]
+pub struct Derived {
+    /// The core registers.
+    pub settings: Settings,
+    /// The VO selection.
+    pub selection: Selection,
+    /// The adaptive threshold.
+    pub adaptive: Option<AdaptiveConfig>,
 }
 
 /// A `--threshold` that is not a score (hw/SPEC.md §4: an integer 0..=4294967295).

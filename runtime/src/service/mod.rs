@@ -130,7 +130,7 @@ pub async fn run(
     listeners: Listeners,
     shutdown: impl Future<Output = ()>,
 ) -> Result<ServiceReport, ServiceError> {
-    cfg.check()?;
+    let derived = cfg.check()?;
     let (feeds, cameras) = open_cameras(&cfg)?;
     let backend = backend::open(
         cfg.pipeline.backend,
@@ -139,7 +139,7 @@ pub async fn run(
             manifest: cfg.pipeline.manifest.clone(),
         },
     )?;
-    let scheduler = scheduler_config(&cfg, backend.as_ref())?;
+    let scheduler = scheduler_config(&cfg, derived, backend.as_ref());
     let cores = scheduler.cores;
     let pipeline::Parts {
         results,
@@ -252,8 +252,9 @@ fn open_cameras(cfg: &ServiceConfig) -> Result<(Vec<Feed>, Vec<CameraInfo>), Ser
 /// assignment, the queues, the core settings and the VO selection.
 fn scheduler_config(
     cfg: &ServiceConfig,
+    derived: crate::config::Derived,
     backend: &dyn backend::Backend,
-) -> Result<SchedulerConfig, ServiceError> {
+) -> SchedulerConfig {
     let cores = cfg
         .pipeline
         .cores
@@ -264,10 +265,10 @@ fn scheduler_config(
     if let Some(d) = cfg.pipeline.queue_depth {
         sc.queue_depth = d;
     }
-    sc.settings = cfg.settings()?;
-    sc.selection = cfg.selection()?;
-    sc.adaptive = cfg.adaptive();
-    Ok(sc)
+    sc.settings = derived.settings;
+    sc.selection = derived.selection;
+    sc.adaptive = derived.adaptive;
+    sc
 }
 
 impl Shared {
