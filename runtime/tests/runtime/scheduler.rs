@@ -637,3 +637,46 @@ fn a_fault_with_two_frames_in_flight_loses_neither_frame() {
     assert_eq!((s.completed, s.errors, s.active_cores()), (10, 0, 1));
     assert_eq!(s.cores[0].resets, 1, "{s:?}");
 }
+
+// Moved from the service's hostile-client tests (issue 10's Medium 9): a library test.
+// ---- Medium 9: drop-oldest with keep_frames ----
+
+#[test]
+fn dropped_frames_give_back_their_pixels() {
+    use std::time::Instant;
+
+    use harrier_runtime::backend::SoftwareBackend;
+    use harrier_runtime::queue::Policy;
+    use harrier_runtime::result::Outcome;
+    use harrier_runtime::scheduler::{Job, Scheduler, SchedulerConfig};
+    let mut cfg = SchedulerConfig::with_cores(1);
+    cfg.policy = Policy::DropOldest;
+    cfg.keep_frames = true;
+    cfg.output_depth = 4;
+    let (submit, results, handle) = Scheduler::start(&SoftwareBackend::sim(), cfg).unwrap();
+    // A stalled consumer: nothing is read until every frame is in. Each frame is let
+    // through the core before the next (counters, not timing), so all reach the output.
+    let n = 100;
+    for seq in 0..n {
+        submit
+            .submit(Job::new(0, seq, square(64, 64, (seq % 4) as u32)))
+            .unwrap();
+        let t = Instant::now();
+        while handle.stats().accounted() < seq + 1 && t.elapsed() < Duration::from_secs(20) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    drop(submit);
+    let out: Vec<_> = results.collect();
+    handle.join();
+    assert_eq!(out.len() as u64, n);
+    let with_pixels = out.iter().filter(|r| r.frame.is_some()).count();
+    assert!(
+        with_pixels <= 4 + 1,
+        "{with_pixels} frames kept their pixels"
+    );
+    assert!(out
+        .iter()
+        .filter(|r| matches!(r.outcome, Outcome::Dropped(_)))
+        .all(|r| r.frame.is_none()));
+}
