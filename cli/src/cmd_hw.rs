@@ -181,7 +181,7 @@ pub struct SelftestArgs {
     #[arg(long)]
     pub board: bool,
     /// Where --board saves its report (JSON; the text form beside it as .txt)
-    /// [default: ./harrier-first-board-<UTC date and time>.json].
+    /// [default: ./harrier-first-board-YYYY-MM-DDTHHMMSSZ.json, the UTC time].
     #[arg(long, requires = "board")]
     pub report: Option<PathBuf>,
     /// --board: a kernel .config to read instead of /proc/config.gz or

@@ -354,7 +354,7 @@ pub enum DriverError {
     /// one-at-a-time call ([`crate::Core::run_frame`], `configure`, `reset`) with frames in flight.
     ///
     /// Fix: keep at most [`crate::Core::depth`] frames submitted; complete them (or
-    /// [`crate::Core::abandon`] them) before a one-at-a-time call.
+    /// abandon them) before a one-at-a-time call.
     #[error("{core}: {what}")]
     Queue {
         /// The core.

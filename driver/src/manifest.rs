@@ -20,8 +20,8 @@ pub const MAX_MANIFEST_FILE: u64 = 1 << 20;
 /// The device model's PL clock (the shipped design's FCLK0, 1000 MHz / 6).
 pub const MODEL_PL_CLOCK_HZ: u64 = 166_666_666;
 
-/// The GIC interrupt ID (SPI + 32) of the Zynq-7000's IRQ_F2P[n]: [7:0] are 61..68,
-/// [15:8] are 84..91 (UG585, table 7-4).
+/// The GIC interrupt ID (SPI + 32) of the Zynq-7000's `IRQ_F2P[n]`: `[7:0]` are 61..68,
+/// `[15:8]` are 84..91 (UG585, table 7-4).
 pub fn gic_of_irq_f2p(n: u32) -> u32 {
     if n < 8 {
         61 + n

@@ -108,7 +108,7 @@ impl Kernel {
         self.n
     }
 
-    /// K[row][col].
+    /// `K[row][col]`.
     pub fn at(&self, row: usize, col: usize) -> f64 {
         self.values[row * self.n + col]
     }
@@ -227,9 +227,9 @@ pub struct Quantised {
     pub tw: u32,
     /// The kernel's scale: K ≈ 2^-shift · K_int (may be negative).
     pub shift: i32,
-    /// U[r][j]: term r, tap j (row j of the window, 0 the top).
+    /// `U[r][j]`: term r, tap j (row j of the window, 0 the top).
     pub u: Vec<Vec<i32>>,
-    /// V[r][k]: term r, tap k (column k, 0 the left).
+    /// `V[r][k]`: term r, tap k (column k, 0 the left).
     pub v: Vec<Vec<i32>>,
 }
 
@@ -357,7 +357,7 @@ impl Quantised {
     }
 
     /// What `conv_factored` with these taps outputs for every slot of a pixel stream of
-    /// rows of `width` pixels: for slot s (its newest pixel), Σ_{j,k} K[j][k] ·
+    /// rows of `width` pixels: for slot s (its newest pixel), `Σ_{j,k} K[j][k]` ·
     /// pix[s − (N−1−j)·width − (N−1−k)], computed the RTL's way (each term's vertical
     /// sums, then its horizontal pass, then the sum of the terms); `None` until the window
     /// lies inside the stream. Exact: every intermediate fits i64 for N ≤ 31, tw ≤ 18.
