@@ -6,6 +6,7 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 rtl="$here/rtl"
+study="$here/study"  # the area study's reference designs (hw/AREA.md), not part of the core
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target-rtl}"
 work="$CARGO_TARGET_DIR/hw-tests"
 mkdir -p "$work"
@@ -17,23 +18,27 @@ core_srcs=(pipe_delay pipe_shift line_buffer axis_skid axil_slave harris_regs ha
 area_srcs=(add_tree max_tree and_tree conv_factored conv_naive nms_slide nms_factored nms_naive)
 srcs=()
 for m in "${core_srcs[@]}"; do srcs+=("$rtl/$m.v"); done
-for m in "${area_srcs[@]}"; do [[ -f "$rtl/$m.v" ]] && srcs+=("$rtl/$m.v"); done
+for m in "${area_srcs[@]}"; do srcs+=("$study/$m.v"); done
+# every .v of hw/rtl and hw/study is in one of the lists (a new file must be added to one)
+for f in "$rtl"/*.v "$study"/*.v; do
+    printf '%s\n' "${srcs[@]}" | grep -qxF "$f" || { echo "$f is in neither core_srcs nor area_srcs"; exit 1; }
+done
 
 step() { printf '\n== %s\n' "$*"; }
 
-step "verilator --lint-only -Wall, every module as top"
+step "verilator --lint-only -Wall, every module as top (hw/rtl, hw/study)"
 for f in "${srcs[@]}"; do
     m="$(basename "$f" .v)"
-    verilator --lint-only -Wall -I"$rtl" --top-module "$m" "${srcs[@]}"
+    verilator --lint-only -Wall -I"$rtl" -I"$study" --top-module "$m" "${srcs[@]}"
     echo "  $m: clean"
 done
 
-step "iverilog -g2005: all RTL and the test benches"
+step "iverilog -g2005: all RTL and the test benches (hw/tb, hw/study/tb)"
 iverilog -g2005 -Wall -I"$rtl" -o "$work/harris_core.vvp" -s harris_core "${srcs[@]}"
-for tb in "$here"/tb/*/tb_*.v; do
+for tb in "$here"/tb/*/tb_*.v "$study"/tb/*/tb_*.v; do
     [[ -f "$tb" ]] || continue
     name="$(basename "$tb" .v)"
-    iverilog -g2005 -I"$rtl" -I"$(dirname "$tb")" -s "$name" -o "$work/$name.vvp" "$tb" "${srcs[@]}"
+    iverilog -g2005 -I"$rtl" -I"$study" -I"$(dirname "$tb")" -s "$name" -o "$work/$name.vvp" "$tb" "${srcs[@]}"
     out="$(cd "$(dirname "$tb")" && vvp -n "$work/$name.vvp")"
     echo "$out" | tail -1
     echo "$out" | grep -q "PASS" || { echo "$name failed"; exit 1; }
@@ -63,7 +68,7 @@ step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh" 
 step "cocotb + cocotbext-axi on Icarus against harrier-sim (hw/cocotb)"; "$here/cocotb/run.sh"
 step "mutation sample: Yosys mutate on harris_core, every mutant killed (hw/mutate, hw/README.md)"
 "$here/mutate/run.sh" --ci
-step "area: low-rank conv_factored against harrier-sim, quick synthesis (hw/AREA.md)"; "$here/synth/area-ci.sh"
+step "area: low-rank conv_factored against harrier-sim, quick synthesis of hw/study (hw/AREA.md)"; "$here/synth/area-ci.sh"
 
 step "cargo test -p harrier-rtl --features rtl (bit-exact co-simulation)"
 cd "$root"

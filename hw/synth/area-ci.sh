@@ -4,5 +4,5 @@
 # the factored designs are smaller than the naive ones where the paper says so.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-"$here/../tb/lowrank/run.sh"
+"$here/../study/tb/lowrank/run.sh"
 "$here/area.sh" --quick

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Synthesises one module of hw/rtl for the Zynq-7000 (xc7) with Yosys and checks that
-# it has no latches and that its line buffers went to block RAM.
+# Synthesises one module of hw/rtl (the core) or hw/study (the area study's reference
+# designs, hw/AREA.md; read together with hw/rtl, whose line_buffer and pipe_* they use)
+# for the Zynq-7000 (xc7) with Yosys and checks that it has no latches and that its line
+# buffers went to block RAM.
 #   usage: synth.sh TOP LOG [PARAM=VALUE ...]
 # With SYNTH_JSON=FILE in the environment the design is flattened and its netlist written there.
 # Prints LUT, FF, DSP48E1 and BRAM (RAMB18E1/RAMB36E1) counts, then the units of Vivado's
@@ -10,9 +12,14 @@
 set -euo pipefail
 top="$1"; log="$2"; shift 2
 rtl="$(cd "$(dirname "${BASH_SOURCE[0]}")/../rtl" && pwd)"
+study="$(cd "$rtl/../study" && pwd)"
 chparams=""
 for p in "$@"; do chparams+=" -set ${p%%=*} ${p#*=}"; done
 files="$(ls "$rtl"/*.v | tr '\n' ' ')"
+if [[ ! -f "$rtl/$top.v" ]]; then
+    [[ -f "$study/$top.v" ]] || { echo "synth.sh: no module file $top.v in $rtl or $study" >&2; exit 2; }
+    files+="$(ls "$study"/*.v | tr '\n' ' ')"
+fi
 script="read_verilog -I$rtl $files; "
 [[ -n "$chparams" ]] && script+="chparam$chparams $top; "
 if [[ -n "${SYNTH_JSON:-}" ]]; then

@@ -2,7 +2,7 @@
 //! separable terms by SVD, quantises each rank to `conv_factored`'s coefficient format
 //! (signed TW-bit taps, one power-of-two scale) and prints the approximation error of
 //! every k. The factoring and the model are `harrier_sim::kernel` (the bit-exact model of
-//! `hw/rtl/conv_factored.v` lives with the other models).
+//! `hw/study/conv_factored.v` lives with the other models).
 
 use std::io::{Read, Write};
 use std::path::PathBuf;

@@ -1,4 +1,4 @@
-//! Writes the vectors of hw/tb/lowrank: for kernels that are not separable, the quantised
+//! Writes the vectors of hw/study/tb/lowrank: for kernels that are not separable, the quantised
 //! low-rank taps ([`harrier_sim::kernel`]), a pixel stream (a crop of a shared photo and a
 //! 0/255 checkerboard, the widest sums) and what `conv_factored` must output for every
 //! slot, from the model.

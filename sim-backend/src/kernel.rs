@@ -1,5 +1,5 @@
 //! The paper's method for a convolution kernel that is not separable, and the bit-exact
-//! model of `hw/rtl/conv_factored.v`.
+//! model of `hw/study/conv_factored.v`.
 //!
 //! A kernel K (N x N, N odd) is factored by its singular value decomposition into rank-1
 //! terms σᵣ uᵣ ⊗ vᵣ ([`factor`]); the first k terms are the best rank-k approximation.

@@ -6,7 +6,7 @@
 // ports, same exact result, same line buffers with an output register): an N x N register
 // window, one registered multiply per kernel tap (DSP48 A/B and M registers) and a
 // registered adder tree over the N^2 products. It exists to be synthesised beside
-// conv_factored (hw/AREA.md) and as its reference in hw/tb/conv.
+// conv_factored (hw/AREA.md) and as its reference in hw/study/tb/conv.
 //
 // out = sum_{j,k} K[j][k] * pix(row j, column k), row 0 and column 0 the oldest, of the
 // window whose newest pixel was presented LAT = 4 + clog2(N*N) enabled cycles earlier.

@@ -33,7 +33,7 @@ module nms_naive #(
             for (t = v; t > 1; t = (t + 5) / 6) levels = levels + 1;
         end
     endfunction
-    /* verilator lint_off UNUSEDPARAM */  // read by the test bench (hw/tb/nms)
+    /* verilator lint_off UNUSEDPARAM */  // read by the test bench (hw/study/tb/nms)
     localparam integer LAT = 3 + levels(NC);
     /* verilator lint_on UNUSEDPARAM */
     initial begin

@@ -92,7 +92,7 @@ module nms_factored #(
     localparam integer S_H  = 1 + slide_lat(N);                          // row maximum
     localparam integer S_B  = (LOG == 0) ? S_H : S_H + LR + popcount(R) - 1;  // rows below
     localparam integer S_V  = S_B + ((LOG == 0) ? clog2(R) : slide_lat(R));  // all 4 maxima
-    /* verilator lint_off UNUSEDPARAM */  // read by the test bench (hw/tb/nms)
+    /* verilator lint_off UNUSEDPARAM */  // read by the test bench (hw/study/tb/nms)
     localparam integer LAT  = S_V + 2;
     /* verilator lint_on UNUSEDPARAM */
     localparam integer AMAX = S_B;    // the last stage that addresses a line buffer

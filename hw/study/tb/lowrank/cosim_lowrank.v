@@ -6,7 +6,7 @@
 // through the coefficient port, against harrier_sim::kernel's model on a kernel that is
 // not separable. The vectors (kernel.vh: N, RANK, TW, W, SLOTS, U, V; pix.hex;
 // expect.hex, x where the window is not yet inside the stream) are written by
-// `cargo run -p harrier-sim --example conv_vectors` (hw/tb/lowrank/run.sh). ce is low on
+// `cargo run -p harrier-sim --example conv_vectors` (hw/study/tb/lowrank/run.sh). ce is low on
 // about a fifth of the cycles. Exact comparison; every slot with a model value is checked.
 module cosim_lowrank;
 `include "kernel.vh"
