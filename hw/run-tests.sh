@@ -32,6 +32,12 @@ for f in "${srcs[@]}"; do
     verilator --lint-only -Wall -I"$rtl" -I"$study" --top-module "$m" "${srcs[@]}"
     echo "  $m: clean"
 done
+# conv_naive's folded form (SYM=1, the area runs' build), constant and programmable taps
+for g in "-GSYM=1" "-GSYM=1 -GPROG=1"; do
+    # shellcheck disable=SC2086
+    verilator --lint-only -Wall -I"$rtl" -I"$study" --top-module conv_naive $g "${srcs[@]}"
+    echo "  conv_naive $g: clean"
+done
 
 step "iverilog -g2005: all RTL and the test benches (hw/tb, hw/study/tb)"
 iverilog -g2005 -Wall -I"$rtl" -o "$work/harris_core.vvp" -s harris_core "${srcs[@]}"

@@ -4,11 +4,13 @@
   area.py taps N [TW]        the constant taps of the area runs: a sampled Gaussian,
                              sigma = R/2 (every tap non-zero), scaled to TW-bit signed,
                              as a Verilog literal for conv_factored's U and V
-  area.py core ROWS OUT      replaces OUT's harris_core row by the one in ROWS
-  area.py nms ROWS SKIPPED OUT
-                             replaces OUT's nms_* rows by those in ROWS, then writes
-                             area_fit.json and area.svg from the merged rows (the NMS
-                             skipped list from SKIPPED) and prints the tables
+  area.py merge ROWS SKIPPED OUT
+                             replaces OUT's rows of the same (design, n, coeffs) as a row
+                             of ROWS or SKIPPED (a partial run: area.sh --core, --nms,
+                             --conv, --shipped) by ROWS', then writes area_fit.json and
+                             area.svg from the merged rows and prints the tables
+  area.py core|nms ROWS SKIPPED OUT
+                             the same (the names of earlier versions)
   area.py report ROWS SKIPPED OUT [--quick]
                              ROWS: one JSON row a line (area.sh); writes OUT (area.json,
                              a list of rows), OUT's area_fit.json (log-log growth
@@ -32,14 +34,24 @@ def taps(n, tw=12):
 
 
 RES = ["lut", "ff", "dsp", "bram18", "bram36"]
-# (factored, naive, coeffs, resources) pairs where the paper's tables have factored < naive;
-# --quick asserts them (the paper: conv LUT 7.7x, FF 3.2x, DSP 1.7x at 5x5; NMS LUT 1.8x,
-# FF 1.2x at 7x7)
+# the units of Vivado's utilisation report: slice_lut = lut (LUT1-6) + srl + the LUTs of
+# lutram (hw/synth/synth.sh); in area.json beside RES (null in rows from before they were kept)
+VIVADO = ["srl", "lutram", "slice_lut"]
+KEEP = ["design", "n", "coeffs"] + RES + VIVADO
+# the shipped modules (hw/rtl): rows beside the reference designs, not fitted against N
+SHIPPED = {"harris_core", "harris_deriv", "harris_smooth", "harris_nms"}
+# (factored, naive, coeffs, resources, sizes) where the paper's tables have factored <
+# naive and ours must too; --quick asserts them (the paper: conv LUT 7.7x, FF 3.2x, DSP
+# 1.7x at 5x5; NMS LUT 1.8x, FF 1.2x at 7x7). The DSP count of conv_naive folded by the
+# Gaussian's symmetry is ceil(N/2)^2 against the factored form's 2N: 9 < 10 at N = 5, so
+# the factored form wins on DSP from N = 7 only (16 against 14).
 ORDER = [
-    ("conv_factored", "conv_naive", "constant", ["lut", "ff", "dsp"], [5, 7]),
-    ("conv_factored", "conv_naive", "programmable", ["lut", "ff", "dsp"], [5, 7]),
-    ("nms_factored", "nms_naive", None, ["lut", "ff"], [7]),
-    ("nms_logarithmic", "nms_naive", None, ["lut", "ff"], [7]),
+    ("conv_factored", "conv_naive", "constant", ["slice_lut", "ff"], [5, 7]),
+    ("conv_factored", "conv_naive", "constant", ["dsp"], [7]),
+    ("conv_factored", "conv_naive", "programmable", ["slice_lut", "ff"], [5, 7]),
+    ("conv_factored", "conv_naive", "programmable", ["dsp"], [7]),
+    ("nms_factored", "nms_naive", None, ["slice_lut", "ff"], [7]),
+    ("nms_logarithmic", "nms_naive", None, ["slice_lut", "ff"], [7]),
 ]
 
 
@@ -62,7 +74,7 @@ def fit(points):
 def series(rows):
     out = {}
     for r in rows:
-        if r["n"] is None:
+        if r["n"] is None or r["design"] in SHIPPED:
             continue
         out.setdefault((r["design"], r["coeffs"]), []).append(r)
     return {k: sorted(v, key=lambda r: r["n"]) for k, v in out.items()}
@@ -119,22 +131,32 @@ def svg(ser, path):
         f.write("\n".join(parts) + "\n")
 
 
+def key(r):
+    n = r["n"]
+    n = None if n in (None, "-") else int(n)
+    c = None if r["coeffs"] in (None, "-") else r["coeffs"]
+    return (r["design"], n, c)
+
+
 def report(rows_path, skipped_path, out, quick, merge=False):
     rows = load(rows_path)
     skipped = load(skipped_path)
-    keep = ["design", "n", "coeffs"] + RES
-    if merge:  # the committed rows of the other designs, then the new NMS ones
+    if merge:  # the committed rows of the other designs, the new ones in their places
         if not rows:
-            sys.exit(f"area: no NMS row synthesised, {out} left as it was")
+            sys.exit(f"area: no row synthesised, {out} left as it was")
+        new = {key(r): r for r in rows}
+        gone = {key(s_) for s_ in skipped}
         with open(out) as f:
-            rows = [r for r in json.load(f) if not r["design"].startswith("nms_")] + rows
+            old = json.load(f)
+        merged = [new.pop(key(r), r) for r in old if key(r) not in gone]
+        rows = merged + [r for r in rows if key(r) in new]
         fit_path = os.path.join(os.path.dirname(out) or ".", "area_fit.json")
         if os.path.exists(fit_path):
             with open(fit_path) as f:
                 skipped = [s_ for s_ in json.load(f).get("skipped", [])
-                           if not s_["design"].startswith("nms_")] + skipped
+                           if key(s_) not in gone and all(key(s_) != key(r) for r in rows)] + skipped
     with open(out, "w") as f:
-        json.dump([{k: r[k] for k in keep} for r in rows], f, indent=1)
+        json.dump([{k: r.get(k) for k in KEEP} for r in rows], f, indent=1)
         f.write("\n")
     ser = series(rows)
     base = os.path.dirname(out) or "."
@@ -149,30 +171,40 @@ def report(rows_path, skipped_path, out, quick, merge=False):
             f.write("\n")
         svg(ser, os.path.join(base, "area.svg"))
     # the tables
-    print("| design | N | taps | LUT | FF | DSP48E1 | RAMB18E1 | RAMB36E1 | s |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    def cell(r, k):
+        return "-" if r.get(k) is None else str(r[k])
+    print("| design | N | taps | LUT | SRL | LUTRAM | SLICE_LUT | FF | DSP48E1 | RAMB18E1 | RAMB36E1 | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['design']} | {r['n'] if r['n'] is not None else '-'} | {r['coeffs'] or '-'} "
-              f"| {r['lut']} | {r['ff']} | {r['dsp']} | {r['bram18']} | {r['bram36']} | {r.get('seconds', '-')} |")
+              + "".join(f"| {cell(r, k)} " for k in ["lut", "srl", "lutram", "slice_lut", "ff", "dsp",
+                                                    "bram18", "bram36", "seconds"]) + "|")
     print()
-    print("| factored / naive | N | taps | LUT | FF | DSP | BRAM36 eq. |")
-    print("|---|---|---|---|---|---|---|")
+    print("| factored / naive | N | taps | LUT | SLICE_LUT | FF | DSP | BRAM36 eq. |")
+    print("|---|---|---|---|---|---|---|---|")
     idx = {(r["design"], r["n"], r["coeffs"]): r for r in rows}
 
     def ratio(a, b):
+        if a is None or b is None:
+            return "-"
         return f"{b / a:.2f}x" if a > 0 else ("-" if b == 0 else "inf")
     fails = []
+    shown = set()
     for fd, nd, c, res, qns in ORDER:
         for n in sorted({r["n"] for r in rows if r["n"] is not None}):
             f_, n_ = idx.get((fd, n, c)), idx.get((nd, n, c))
             if not f_ or not n_:
                 continue
             bf, bn = f_["bram36"] + f_["bram18"] / 2, n_["bram36"] + n_["bram18"] / 2
-            print(f"| {fd} / {nd} | {n} | {c or '-'} | {ratio(f_['lut'], n_['lut'])} "
-                  f"| {ratio(f_['ff'], n_['ff'])} | {ratio(f_['dsp'], n_['dsp'])} | {ratio(bf, bn)} |")
+            if (fd, nd, c, n) not in shown:
+                shown.add((fd, nd, c, n))
+                print(f"| {fd} / {nd} | {n} | {c or '-'} | {ratio(f_['lut'], n_['lut'])} "
+                      f"| {ratio(f_.get('slice_lut'), n_.get('slice_lut'))} "
+                      f"| {ratio(f_['ff'], n_['ff'])} | {ratio(f_['dsp'], n_['dsp'])} | {ratio(bf, bn)} |")
             if n in qns:
-                fails += [f"{fd} {res_} {f_[res_]} >= {nd} {n_[res_]} at N={n} ({c or '-'})"
-                          for res_ in res if not f_[res_] < n_[res_]]
+                fails += [f"{fd} {res_} {f_.get(res_)} >= {nd} {n_.get(res_)} at N={n} ({c or '-'})"
+                          for res_ in res
+                          if f_.get(res_) is None or n_.get(res_) is None or not f_[res_] < n_[res_]]
     if skipped:
         print()
         for s_ in skipped:
@@ -191,18 +223,7 @@ def report(rows_path, skipped_path, out, quick, merge=False):
 if __name__ == "__main__":
     if sys.argv[1:2] == ["taps"]:
         print(taps(int(sys.argv[2]), int(sys.argv[3]) if len(sys.argv) > 3 else 12))
-    elif sys.argv[1:2] == ["core"]:
-        new = load(sys.argv[2])
-        if not new:
-            sys.exit("area: harris_core did not synthesise")
-        with open(sys.argv[3]) as f:
-            old = [r for r in json.load(f) if r["design"] != "harris_core"]
-        keep = ["design", "n", "coeffs"] + RES
-        with open(sys.argv[3], "w") as f:
-            json.dump(old + [{k: r[k] for k in keep} for r in new], f, indent=1)
-            f.write("\n")
-        print(f"area: harris_core row of {sys.argv[3]} replaced: {new[0]}")
-    elif sys.argv[1:2] == ["nms"]:
+    elif sys.argv[1:2] in (["merge"], ["core"], ["nms"]) and len(sys.argv) == 5:
         report(sys.argv[2], sys.argv[3], sys.argv[4], False, merge=True)
     elif sys.argv[1:2] == ["report"]:
         report(sys.argv[2], sys.argv[3], sys.argv[4], "--quick" in sys.argv[5:])

@@ -1,10 +1,14 @@
 #!/usr/bin/env bash
 # The area comparison of the paper's tables (hw/AREA.md): the factored against the naive
-# N x N convolution, constant and programmable taps, and the logarithmic and factored
-# against the naive N x N NMS, each synthesised alone with Yosys `synth_xilinx -family xc7`
-# (hw/synth/synth.sh: 2048-column line buffers, 8-bit pixels, 12-bit taps, 32-bit
-# scores), plus harris_core as it is in this tree.
-#   usage: area.sh [--quick | --core | --nms] [--resume] [OUT]
+# N x N convolution (the naive one folded by the kernel's mirror symmetry, SYM=1),
+# constant and programmable taps, and the logarithmic and factored against the naive N x N
+# NMS (the reference designs of hw/study), each synthesised alone with Yosys
+# `synth_xilinx -family xc7` (hw/synth/synth.sh: 2048-column line buffers, 8-bit pixels,
+# 12-bit taps, 32-bit scores), beside the shipped modules harris_deriv (7x7), harris_smooth
+# (5x5, its horizontal pass) and harris_nms (5x5) and harris_core as they are in this tree.
+# Every row counts LUT1-6, FF, DSP48E1, block RAM, SRL and LUT RAM cells and SLICE_LUT =
+# LUT1-6 + SRL + LUT RAM, the unit of Vivado's utilisation report (synth.sh).
+#   usage: area.sh [--quick | --core | --nms | --conv | --shipped] [--resume] [OUT]
 #     full:    conv and NMS N = 3 5 7 11 15 21; writes OUT (default hw/build/area.json), area_fit.json
 #              (log-log growth exponents) and area.svg beside it; prints the tables
 #     --quick: the convolutions at N = 5 7, the NMS at 7, no harris_core; OUT defaults to
@@ -15,6 +19,9 @@
 #     --nms:   synthesise the NMS designs only (the logarithmic and factored forms at every
 #              N first, then nms_naive by growing N) and replace their rows in OUT;
 #              area_fit.json and area.svg are rewritten from the merged rows
+#     --conv:  the same for the convolutions (conv_factored, conv_naive, every N, both tap modes)
+#     --shipped: the same for harris_deriv, harris_smooth, harris_nms and the three NMS
+#              designs at the shipped NMS's N = 5 (beside it, from the same run)
 # Logs: $CARGO_TARGET_DIR/area/*.log (CARGO_TARGET_DIR defaults to target-rtl). A
 # synthesis that takes longer than AREA_LIMIT seconds (1200) is recorded as skipped.
 set -euo pipefail
@@ -24,6 +31,9 @@ quick=0 resume=0 core=0 nms=0
 if [[ "${1:-}" == "--quick" ]]; then quick=1; shift; fi
 if [[ "${1:-}" == "--core" ]]; then core=1; shift; fi
 if [[ "${1:-}" == "--nms" ]]; then nms=1; shift; fi
+conv=0 shipped=0
+if [[ "${1:-}" == "--conv" ]]; then conv=1; shift; fi
+if [[ "${1:-}" == "--shipped" ]]; then shipped=1; shift; fi
 if [[ "${1:-}" == "--resume" ]]; then resume=1; shift; fi
 logs="${CARGO_TARGET_DIR:-$root/target-rtl}/area"
 [[ $quick == 1 ]] && logs+="-quick"
@@ -35,7 +45,11 @@ else
 fi
 mkdir -p "$(dirname "$out")"
 rows="$logs/rows.jsonl" skipped="$logs/skipped.jsonl"
+# a partial run keeps its rows apart: the full run's stay for --resume
+if [[ $core == 1 ]]; then rows="$logs/core.jsonl" skipped="$logs/core-skipped.jsonl"; fi
 if [[ $nms == 1 ]]; then rows="$logs/nms.jsonl" skipped="$logs/nms-skipped.jsonl"; fi
+if [[ $conv == 1 ]]; then rows="$logs/conv.jsonl" skipped="$logs/conv-skipped.jsonl"; fi
+if [[ $shipped == 1 ]]; then rows="$logs/shipped.jsonl" skipped="$logs/shipped-skipped.jsonl"; fi
 if [[ $resume == 0 ]]; then : >"$rows"; : >"$skipped"; fi
 limit="${AREA_LIMIT:-1200}"  # seconds a synthesis may take (2 shared cores)
 
@@ -67,10 +81,8 @@ row() {
 }
 
 if [[ $core == 1 ]]; then
-    rows="$logs/core.jsonl"  # the full run's rows stay for --resume
-    : >"$rows"
     row harris_core - harris_core -
-    exec python3 "$here/area.py" core "$rows" "$out"
+    exec python3 "$here/area.py" merge "$rows" "$skipped" "$out"
 fi
 
 nms_rows() {  # the factored forms at every size first: nms_naive grows fastest
@@ -84,17 +96,38 @@ nms_rows() {  # the factored forms at every size first: nms_naive grows fastest
 }
 if [[ $nms == 1 ]]; then
     nms_rows
-    exec python3 "$here/area.py" nms "$rows" "$skipped" "$out"
+    exec python3 "$here/area.py" merge "$rows" "$skipped" "$out"
 fi
 
-for n in "${sizes[@]}"; do
-    taps="$(python3 "$here/area.py" taps "$n")"
-    for d in conv_factored conv_naive; do
-        row "$d" constant "$d" "$n" "N=$n" "U=$taps" "V=$taps"
-        row "$d" programmable "$d" "$n" "N=$n" PROG=1
+conv_rows() {  # conv_naive with SYM=1: the Gaussian's mirror symmetry folded (hw/AREA.md)
+    for n in "${sizes[@]}"; do
+        taps="$(python3 "$here/area.py" taps "$n")"
+        row conv_factored constant conv_factored "$n" "N=$n" "U=$taps" "V=$taps"
+        row conv_factored programmable conv_factored "$n" "N=$n" PROG=1
+        row conv_naive constant conv_naive "$n" "N=$n" "U=$taps" "V=$taps" SYM=1
+        row conv_naive programmable conv_naive "$n" "N=$n" PROG=1 SYM=1
     done
-done
-[[ $quick == 1 ]] || row harris_core - harris_core -
+}
+shipped_rows() {  # the core's modules with their defaults (MAX_WIDTH 2048, NMS_LOG 1)
+    row harris_deriv constant harris_deriv 7
+    row harris_smooth constant harris_smooth 5
+    row harris_nms - harris_nms 5
+}
+if [[ $conv == 1 ]]; then
+    conv_rows
+    exec python3 "$here/area.py" merge "$rows" "$skipped" "$out"
+fi
+if [[ $shipped == 1 ]]; then
+    shipped_rows
+    nms_sizes=(5); nms_rows
+    exec python3 "$here/area.py" merge "$rows" "$skipped" "$out"
+fi
+
+conv_rows
+if [[ $quick == 0 ]]; then
+    row harris_core - harris_core -
+    shipped_rows
+fi
 nms_rows
 
 args=("$rows" "$skipped" "$out")
