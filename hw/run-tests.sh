@@ -10,10 +10,10 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target-rtl}"
 work="$CARGO_TARGET_DIR/hw-tests"
 mkdir -p "$work"
 
-# RTL sources in dependency order (the file list; harris_regs.vh is included)
+# RTL sources in dependency order (the file list; harris_regs.vh, harris_latency.vh are included)
 core_srcs=(pipe_delay pipe_shift line_buffer axis_skid axil_slave harris_regs harris_deriv
            harris_products harris_smooth harris_score harris_nms harris_qdiv harris_fit
-           harris_core)
+           harris_frame harris_recpack harris_recfifo harris_serial harris_core)
 area_srcs=(add_tree max_tree and_tree conv_factored conv_naive nms_slide nms_factored nms_naive)
 srcs=()
 for m in "${core_srcs[@]}"; do srcs+=("$rtl/$m.v"); done
@@ -56,7 +56,7 @@ SYNTH_JSON="$work/harris_core.json" "$here/synth/synth.sh" harris_core "$work/sy
 "$here/synth/timing.sh" --self-test
 # gated under the pessimistic model (hw/synth/xc7_sta.py): the goal is every path <= 5.4 ns
 # (timing.sh's default, 90% of 6.0); not met yet (hw/README.md lists the paths), so CI holds
-# today's 7.89 ns: a path over 8.0 ns fails
+# 8.0 ns (today's worst path: 6.97 ns): a path over 8.0 ns fails
 MAX_PATH_NS=8.0 "$here/synth/timing.sh" "$work/harris_core.json"
 
 step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh" --soft-reset

@@ -30,9 +30,11 @@ NMS_BUILDS = (0, 1)
 FF_TYPES = {"$dff", "$dffe", "$sdff", "$sdffe", "$sdffce", "$adff", "$adffe", "$aldff",
             "$aldffe", "$dffsr", "$dffsre", "$ff"}
 # the modules under harris_core that hold state but have no ce: the control side (bus,
-# registers, input skid), which runs every cycle by design. Any other stateful module
+# registers, input skid, frame controller, record FIFO, serializer), which runs every cycle by
+# design. Any other stateful module
 # without a ce input is an error (a datapath enable under another name would escape)
-CONTROL = {"axil_slave", "harris_regs", "axis_skid"}
+CONTROL = {"axil_slave", "harris_regs", "axis_skid", "harris_frame", "harris_recfifo",
+           "harris_serial"}
 BAD_TYPES = {"$mem", "$mem_v2", "$memrd", "$memrd_v2", "$memwr", "$memwr_v2", "$meminit",
              "$meminit_v2", "$dlatch", "$adlatch", "$dlatchsr", "$sr"}
 

@@ -28,8 +28,6 @@ module harris_core_parts #(
     parameter integer FIFO_DEPTH = 4,
     parameter integer NMS_LOG    = 1,
     parameter integer PART       = 1,
-    parameter integer TAG_LAT    = 61,  // deriv 6 + products 8 + smooth 3 + score 11 + NMS 10 + fit 23
-    parameter integer NMS_LAT    = 38,  // the same to the NMS's output (no fit)
     parameter integer EOF_PUSH   = 1,   // cycles waited for push_eof (1: pushed at once)
     parameter integer EOF_OUT    = 7,   // cycles from push_eof to its TLAST beat on m_axis
                                         // (the smallest that is inductive: 6 fails)
@@ -39,6 +37,11 @@ module harris_core_parts #(
 );
     localparam integer FAW = $clog2(FIFO_DEPTH);
     `include "harris_regs.vh"
+    `include "harris_latency.vh"  // the stages' latencies (generated from spec.rs)
+    // slots from tag0 to the NMS's output, and on through the fit to pay (r_fin)
+    localparam integer NMS_LAT = LATENCY_DERIV + LATENCY_PRODUCTS + LATENCY_SMOOTH
+                               + LATENCY_SCORE + LATENCY_NMS;
+    localparam integer TAG_LAT = NMS_LAT + LATENCY_FIT;
     `include "harris_core_dut.vh"
 
     // one reset at the start; after it, any input and any register writes (the AXI rules
@@ -48,7 +51,7 @@ module harris_core_parts #(
     always @(*) assume (rst == !past_valid);
 
     // ---------------------------------------------------------------- taps
-    wire [1:0]  tap_state;                 // dut.state: S_IDLE 0, S_RUN 1, S_BAD 2
+    wire [1:0]  tap_state;                 // dut.frame.state: S_IDLE 0, S_RUN 1, S_BAD 2
     wire        tap_ce, tap_eof_seen, tap_fin_issued, tap_fin_slot, tap_dropping;
     wire        tap_ce_dp, tap_feeding;
     wire        tap_bad_w, tap_bad_h, tap_bad_k;  // dut.regs.bad_*: the registered range checks
@@ -56,7 +59,7 @@ module harris_core_parts #(
     wire [15:0] tap_x, tap_y, tap_w, tap_h, tap_k, tap_wm1, tap_hm1, tap_hp1;
     wire [33:0] tap_tag0;                  // dut.tag0: {live, fin, y, x} of the slot entering
     wire [33:0] tap_tag5;                  // dut.tag5: the NMS's output tag
-    wire [1:0]  tap_pay;                   // dut.pay[1:0]: {live, fin} leaving the fit's delay
+    wire [1:0]  tap_pay;                   // dut.pack.pay[1:0]: {live, fin} leaving the fit's delay
     wire        tap_crst;                  // dut.crst: the datapath's reset
     wire        tap_push_eof, tap_pop;
     wire [FAW:0] tap_fifo_count;

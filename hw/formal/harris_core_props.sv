@@ -144,7 +144,7 @@ module harris_core_props #(
     // Yosys 0.71 resolves no hierarchical references; other jobs leave them unused
     wire tap_ce;      // dut.ce: the datapath advances one slot
     wire tap_corner;  // dut.n_corner: the NMS output (cut to a free value there)
-    wire [1:0] tap_state;  // dut.state: S_IDLE = 0, else a frame is in the core
+    wire [1:0] tap_state;  // dut.frame.state: S_IDLE = 0, else a frame is in the core
     wire tap_busy = tap_state != 2'd0;
 
     // harris_nms's corners are at least 3 slots apart (proved on harris_nms alone:
@@ -222,8 +222,8 @@ module harris_core_props #(
     // `fin_fed`) and reaches r_fin 61 slots on, in the same frame (part 2). So records come
     // a few cycles after a short legal frame's input, not 61 slots later, and BMC reaches
     // corner records and legal end-of-frame records with the framing checks above
-    wire       tap_feeding;  // dut.feeding
-    wire [1:0] tap_pay;      // dut.pay[1:0]: {live, fin}
+    wire       tap_feeding;  // dut.frame.feeding
+    wire [1:0] tap_pay;      // dut.pack.pay[1:0]: {live, fin}
     generate if (PAY_CUT > 0) begin : pay_cut
         always @(*) if (!rst && tap_ce && tap_pay == 2'b11) assume (!tap_feeding);
         // a legal frame's end-of-frame record: no BAD, LONG, SHORT, ABORTED (status bits 4:1)

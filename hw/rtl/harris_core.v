@@ -4,11 +4,15 @@
 
 // harris_core: one Harris corner core (hw/SPEC.md), one pixel per clock.
 //
-//   s_axis (8-bit pixels) -> skid -> frame control -> derivatives (7x7, factored)
-//     -> G, products -> smoothing (5x5, factored) -> score -> threshold + 5x5 NMS
-//     -> sub-pixel fit (pipelined divider) -> record packer -> FIFO -> 2 beats/record
-//     -> m_axis (64-bit records)
+//   s_axis (8-bit pixels) -> axis_skid -> harris_frame (frame control) -> harris_deriv
+//     (7x7, factored) -> harris_products (G, products) -> harris_smooth (5x5, factored)
+//     -> harris_score -> harris_nms (threshold + 5x5 NMS) -> harris_fit (sub-pixel fit,
+//     pipelined divider) -> harris_recpack (records) -> harris_recfifo (FIFO)
+//     -> harris_serial (2 beats/record) -> m_axis (64-bit records)
 //   s_axil -> axil_slave -> harris_regs
+//
+// This module only composes them: the registered reset, the datapath reset (SOFT_RESET)
+// and the core's latency, the sum of its parts' (harris_latency.vh, from spec.rs).
 //
 // Every datapath register advances on one clock enable `ce`, one slot per enabled
 // cycle; a slot is a raster position, carried along as a tag (column, row, live, fin).
@@ -68,12 +72,18 @@ module harris_core #(
     localparam integer AW    = $clog2(MAX_WIDTH);
     localparam integer FAW   = $clog2(FIFO_DEPTH);
     localparam integer TAG_W = 34;
+`include "harris_latency.vh"  // the parts' latencies (generated from spec.rs)
     localparam [31:0] CAPS_VALUE = DERIV_SIZE | (SMOOTH_SIZE << 8) | (NMS_SIZE << 16)
                                  | (8 << 24) | (NMS_LOG << 28);
     localparam [31:0] MAX_SIZE_VALUE = MAX_WIDTH | (MAX_HEIGHT << 16);
-    // Cycles from the first beat accepted on s_axis to the first slot, plus from the
-    // end-of-frame push to its last beat accepted, with no stalls (SPEC.md §6).
-    localparam integer CYCLE_ADJ = 6;
+    // The core's latency (SPEC.md §6, spec::tail_cycles): the cycles a frame of W x H
+    // pixels takes beyond W·H + W when nothing stalls, composed of its parts' latencies
+    // (harris_latency.vh, generated from spec.rs). Its stage outputs are a slot's values
+    // DATAPATH_LATENCY enabled cycles after its tag enters.
+    localparam integer DATAPATH_LATENCY = LATENCY_DERIV + LATENCY_PRODUCTS + LATENCY_SMOOTH
+                                        + LATENCY_SCORE + LATENCY_NMS + LATENCY_FIT;
+    localparam integer PIPE_LATENCY = LATENCY_SKID + LATENCY_FRAME + LATENCY_FIN
+                                    + DATAPATH_LATENCY + LATENCY_RECFIFO + LATENCY_SERIAL;
 
     initial begin
         if (MAX_WIDTH < 16 || MAX_WIDTH > 16384 || MAX_HEIGHT < 16 || MAX_HEIGHT > 16384) begin
@@ -86,6 +96,11 @@ module harris_core #(
         end
         if (FIFO_DEPTH < 4 || (1 << FAW) != FIFO_DEPTH) begin
             $error("harris_core: FIFO_DEPTH must be a power of 2, >= 4 (instance %m)");
+            $finish;
+        end
+        if (PIPE_LATENCY != SPEC_PIPE_LATENCY) begin
+            $error("harris_core: the parts' latencies sum to %0d, spec::PIPE_LATENCY is %0d (instance %m)",
+                   PIPE_LATENCY, SPEC_PIPE_LATENCY);
             $finish;
         end
         if (MIN_SIZE < 1 || MIN_SIZE > 16) begin
@@ -108,8 +123,8 @@ module harris_core #(
     wire        ctrl_enable, ctrl_irq_en, soft_reset, clear_counters;
     wire [15:0] cfg_width, cfg_height, cfg_k;
     wire [31:0] cfg_threshold, cfg_max_corners;
-    reg  [4:0]  st_flags;
-    reg  [31:0] cnt_frames, cnt_corners, cnt_detected, cnt_cycles, cnt_size_errors;
+    wire [4:0]  st_flags;
+    wire [31:0] cnt_frames, cnt_corners, cnt_detected, cnt_cycles, cnt_size_errors;
     wire        st_busy;
     wire        done_set;
     wire        bad_cfg;   // WIDTH, HEIGHT or K out of range: checked and registered in harris_regs
@@ -166,44 +181,40 @@ module harris_core #(
     assign s_axis_tready = skid_s_ready && ctrl_enable;
 
     // ------------------------------------------------------------------ frame control
-    localparam [1:0] S_IDLE = 2'd0, S_RUN = 2'd1, S_BAD = 2'd2;
-    reg  [1:0]  state, state_nx;
-    reg  [15:0] w, h, k;
-    reg  [15:0] wm1, hm1, hp1;    // w - 1, h - 1, h + 1: equality tests only on the slot path
-    reg         feeding_nx, eof_seen_nx;
-    reg         feeding, room;    // y < h and the input has not ended early (the rest is
-                                  // padding); the FIFO has room (registered, so that ce is
-                                  // one LUT from registers)
-    reg  [31:0] thr, maxc, frame_no;
-    reg  [15:0] x, y;             // next slot
-    reg         dropping, fin_issued, eof_seen;
-    reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
-    reg  [31:0] emitted, detected, cyc;
-    reg  [FAW:0] fifo_count;
+    // A sum of the parts that is not spec.rs's stops elaboration in every tool (Verilator,
+    // Icarus, Yosys): the instance below names a module that does not exist.
+    generate if (PIPE_LATENCY != SPEC_PIPE_LATENCY) begin : g_latency_drift
+        harris_core_PIPE_LATENCY_is_not_spec_rs_PIPE_LATENCY latency_drift ();
+    end endgenerate
 
-    localparam [FAW:0] FIFO_FULL = FIFO_DEPTH[FAW:0];
-    // room: one cycle old, so one fewer free entry (only output backpressure notices)
-    localparam integer FIFO_ROOM_I = FIFO_DEPTH - 3;
-    localparam [FAW:0] FIFO_ROOM = FIFO_ROOM_I[FAW:0];
-    wire src_ok     = !feeding || in_valid;
     wire ce /*verilator public_flat_rd*/;
-    assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
-    // The same enable for the datapath's ~6,500 CE/EN/WE pins, predicted: a register loaded
-    // with next cycle's ce (ce_nx, from the control registers' next values), so that no LUT
-    // sits between a register and those pins. Vivado replicates it to loads of at most
-    // max_fanout each (Yosys merges identical registers, so copies are Vivado's to make;
-    // hw/synth/xc7_sta.py costs the net as replicated). The control logic keeps its own ce.
-    (* max_fanout = 400 *) reg ce_dp;
-    wire take       = ce && feeding;
-    wire row_end    = x == wm1;
-    wire last_pix   = row_end && (y == hm1);
-    wire drop_take  = dropping && in_valid;
-    assign in_ready = take || drop_take || (state == S_BAD);
-
-    wire fin_slot = (x == 16'd0) && (y == hp1) && !fin_issued;
-    wire [7:0] pix = feeding ? in_data : 8'd0;
-    wire [TAG_W-1:0] tag0 = {!fin_issued, fin_slot, y, x};
-
+    wire ce_dp;  // harris_frame's register (max_fanout there: Vivado replicates it)
+    wire [7:0] pix;
+    wire [TAG_W-1:0] tag0;
+    wire [15:0] w, h, k;
+    wire [31:0] thr;
+    wire room, room_nx, fifo_not_full;
+    wire r_corner, r_fin;
+    wire push_corner, push_eof;
+    wire [15:0] eof_status;
+    wire [31:0] eof_cycles, emitted, frame_no;
+    harris_frame #(.TAG_W(TAG_W)) frame (
+        .clk(clk), .rst(rst_l),
+        .ctrl_enable(ctrl_enable), .soft_reset(soft_reset), .clear_counters(clear_counters),
+        .bad_cfg(bad_cfg), .cfg_width(cfg_width), .cfg_height(cfg_height), .cfg_k(cfg_k),
+        .cfg_threshold(cfg_threshold), .cfg_max_corners(cfg_max_corners),
+        .in_data(in_data), .in_valid(in_valid), .in_valid_nx(in_valid_nx), .in_last(in_last),
+        .in_ready(in_ready),
+        .room(room), .room_nx(room_nx), .not_full(fifo_not_full),
+        .ce(ce), .ce_dp(ce_dp), .pix(pix), .tag0(tag0),
+        .w(w), .h(h), .k(k), .thr(thr), .r_corner(r_corner), .r_fin(r_fin),
+        .push_corner(push_corner), .push_eof(push_eof), .eof_status(eof_status),
+        .eof_cycles(eof_cycles), .emitted(emitted), .frame_no(frame_no),
+        .st_busy(st_busy), .st_flags(st_flags), .cnt_frames(cnt_frames),
+        .cnt_corners(cnt_corners), .cnt_detected(cnt_detected), .cnt_cycles(cnt_cycles),
+        .cnt_size_errors(cnt_size_errors)
+    );
+    wire unused_k = &{1'b0, k[15:14]};
 
     // ------------------------------------------------------------------ datapath
     // Stage outputs are marked public for the co-simulation taps (Verilator only).
@@ -251,240 +262,33 @@ module harris_core #(
         .clk(clk), .rst(crst), .ce(ce_dp), .win(n_win), .corner(n_corner && tag5[33]),
         .off_x(off_x), .off_y(off_y)
     );
-    localparam integer FIT_LATENCY = 23;  // harris_fit's stages
-    localparam integer PAY_W = 1 + 16 + 16 + 32 + 2;
-    wire [PAY_W-1:0] pay;
-    // the control bits (corner, fin, live) reset; the record fields in shift registers
-    pipe_delay #(.WIDTH(3), .DEPTH(FIT_LATENCY)) pay_c (
-        .clk(clk), .rst(crst), .ce(ce_dp),
-        .din({n_corner && tag5[33], tag5[33:32]}), .dout({pay[PAY_W-1], pay[1:0]})
-    );
-    pipe_shift #(.WIDTH(PAY_W-3), .DEPTH(FIT_LATENCY)) pay_d (
-        .clk(clk), .ce(ce_dp), .din({n_cx, n_cy, n_score}), .dout(pay[PAY_W-2:2])
-    );
-    wire        r_corner = pay[PAY_W-1];
-    wire [15:0] r_cx     = pay[PAY_W-2 -: 16];
-    wire [15:0] r_cy     = pay[PAY_W-18 -: 16];
-    wire [31:0] r_score  = pay[33:2];
-    wire        r_fin    = pay[0] && pay[1];
     wire unused_tag = &{1'b0, tag5[31:0]};
 
     // ------------------------------------------------------------------ records
-    wire [127:0] corner_rec = {8'hC1, 24'd0, r_score, off_y, off_x, r_cy, r_cx};
-    wire [31:0]  eof_cycles = cyc + CYCLE_ADJ;
-    wire         overflow   = detected > emitted;
-    wire [15:0]  eof_status = {11'd0, fflags[4:1], overflow};
-    wire [127:0] eof_rec    = {8'hEF, 8'd1, eof_status, eof_cycles, emitted, frame_no};
+    wire [128:0] push_word;
+    harris_recpack pack (
+        .clk(clk), .rst(crst), .ce(ce_dp),
+        .corner(n_corner && tag5[33]), .ctl(tag5[33:32]),
+        .cx(n_cx), .cy(n_cy), .cscore(n_score), .off_x(off_x), .off_y(off_y),
+        .r_corner(r_corner), .r_fin(r_fin),
+        .push_eof(push_eof), .eof_status(eof_status), .eof_cycles(eof_cycles),
+        .emitted(emitted), .frame_no(frame_no), .push_word(push_word)
+    );
 
-    // emitted < maxc, one cycle old: corner records are >= 3 slots apart and none comes
-    // in a frame's first cycles, so the compare's carry chain is off the push path
-    reg  below_max;
-    always @(posedge clk) below_max <= emitted < maxc;
-    wire push_corner = ce && r_corner && below_max;
-    wire push_eof    = (state == S_RUN) && eof_seen && !dropping && (fifo_count < FIFO_FULL);
-    // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
-    wire in_open     = (state == S_BAD) || (state == S_RUN && (feeding || dropping));
-    wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
-    wire abort_drop  = in_open && !(in_valid && in_last && in_ready) && ctrl_enable;
-
-    // the control registers that ce is formed from, as next-state functions (ce_nx)
-    always @(*) begin
-        state_nx    = state;
-        eof_seen_nx = eof_seen;
-        feeding_nx  = feeding;
-        case (state)
-            S_IDLE: if (ctrl_enable && in_valid) begin
-                feeding_nx  = 1'b1;
-                eof_seen_nx = 1'b0;
-                state_nx    = bad_cfg ? S_BAD : S_RUN;
-            end
-            S_BAD: if (in_valid && in_last) begin
-                eof_seen_nx = 1'b1;
-                state_nx    = S_RUN;
-            end
-            default: begin  // S_RUN
-                if (ce) begin
-                    if (row_end && y == hm1) feeding_nx = 1'b0;
-                    if (take && in_last && !last_pix) feeding_nx = 1'b0;  // the rest is padding
-                    if (r_fin) eof_seen_nx = 1'b1;
-                end
-                if (push_eof) state_nx = S_IDLE;
-            end
-        endcase
-        if (abort) begin
-            state_nx    = S_RUN;
-            eof_seen_nx = 1'b1;
-        end
-        if (rst_l) begin
-            state_nx    = S_IDLE;
-            eof_seen_nx = 1'b0;
-            feeding_nx  = 1'b0;
-        end
-    end
-    wire room_nx = rst_l || (fifo_count <= FIFO_ROOM);
-    wire ce_nx   = (state_nx == S_RUN) && !eof_seen_nx && (!feeding_nx || in_valid_nx) && room_nx;
-    always @(posedge clk) begin
-        state    <= state_nx;
-        eof_seen <= eof_seen_nx;
-        feeding  <= feeding_nx;
-        ce_dp    <= ce_nx;
-    end
-
-    always @(posedge clk) begin
-        if (rst_l) begin
-                dropping   <= 1'b0;
-            fin_issued <= 1'b0;
-            x          <= 16'd0;
-            y          <= 16'd0;
-            w          <= 16'd16;
-            h          <= 16'd16;
-            wm1        <= 16'd15;
-            hm1        <= 16'd15;
-            hp1        <= 16'd17;
-            k          <= 16'd0;
-            thr        <= 32'd0;
-            maxc       <= 32'd0;
-            frame_no   <= 32'd0;
-            fflags     <= 5'd0;
-            emitted    <= 32'd0;
-            detected   <= 32'd0;
-            cyc        <= 32'd0;
-        end else begin
-            if (state != S_IDLE) cyc <= cyc + 32'd1;
-            case (state)
-                S_IDLE: if (ctrl_enable && in_valid) begin
-                    w          <= cfg_width;
-                    h          <= cfg_height;
-                    wm1        <= cfg_width - 16'd1;
-                    hm1        <= cfg_height - 16'd1;
-                    hp1        <= cfg_height + 16'd1;
-                    k          <= cfg_k;
-                    thr        <= cfg_threshold;
-                    maxc       <= cfg_max_corners;
-                    frame_no   <= cnt_frames;
-                    x          <= 16'd0;
-                    y          <= 16'd0;
-                                dropping   <= 1'b0;
-                    fin_issued <= 1'b0;
-                    emitted    <= 32'd0;
-                    detected   <= 32'd0;
-                    cyc        <= 32'd0;
-                    fflags     <= bad_cfg ? 5'b01000 : 5'b00000;
-                end
-                S_BAD: begin end  // waits for TLAST (state_nx)
-                default: begin  // S_RUN
-                    if (ce) begin
-                        if (row_end) begin
-                            x <= 16'd0;
-                            y <= y + 16'd1;
-                        end else begin
-                            x <= x + 16'd1;
-                        end
-                        if (fin_slot) fin_issued <= 1'b1;
-                        if (take && in_last && !last_pix) begin
-                            fflags[1] <= 1'b1;  // SHORT_FRAME
-                        end
-                        if (take && !in_last && last_pix) begin
-                            dropping  <= 1'b1;
-                            fflags[2] <= 1'b1;  // LONG_FRAME
-                        end
-                        if (r_corner) detected <= detected + 32'd1;
-                        if (push_corner) emitted <= emitted + 32'd1;
-                    end
-                    if (drop_take && in_last) dropping <= 1'b0;
-                end
-            endcase
-            if (abort) begin
-                dropping  <= abort_drop;
-                fflags[4] <= 1'b1;  // ABORTED
-            end
-        end
-    end
-
-    // counters and last-frame status, updated with the end-of-frame record
-    always @(posedge clk) begin
-        if (rst_l) begin
-            st_flags        <= 5'd0;
-            cnt_frames      <= 32'd0;
-            cnt_corners     <= 32'd0;
-            cnt_detected    <= 32'd0;
-            cnt_cycles      <= 32'd0;
-            cnt_size_errors <= 32'd0;
-        end else begin
-            if (push_eof) begin
-                st_flags     <= eof_status[4:0];
-                cnt_frames   <= cnt_frames + 32'd1;
-                cnt_corners  <= emitted;
-                cnt_detected <= detected;
-                cnt_cycles   <= eof_cycles;
-                if (fflags[1] || fflags[2]) cnt_size_errors <= cnt_size_errors + 32'd1;
-            end
-            if (clear_counters) begin
-                cnt_frames      <= 32'd0;
-                cnt_size_errors <= 32'd0;
-            end
-        end
-    end
-    assign st_busy = state != S_IDLE;
-    wire unused_k = &{1'b0, k[15:14], fflags[0]};
-
-    // ------------------------------------------------------------------ record FIFO
-    reg  [128:0] fifo_mem [0:FIFO_DEPTH-1];
-    reg  [FAW-1:0] wr_ptr, rd_ptr;
-    wire push = push_corner || push_eof;
-    wire [128:0] push_word = push_eof ? {1'b1, eof_rec} : {1'b0, corner_rec};
-    wire [128:0] head = fifo_mem[rd_ptr];
-    wire [FAW:0] fifo_inc = fifo_count + 1'b1;
-    wire [FAW:0] fifo_dec = fifo_count - 1'b1;
-
-    reg         out_valid, out_last, hi_valid, hi_last;
-    reg  [63:0] out_data, hi_data;
-    wire out_free = !out_valid || m_axis_tready;
-    wire pop = out_free && !hi_valid && (fifo_count != 0);
-
-    always @(posedge clk) begin
-        if (push) fifo_mem[wr_ptr] <= push_word;
-    end
-    always @(posedge clk) begin
-        if (rst_l) begin
-            wr_ptr     <= {FAW{1'b0}};
-            rd_ptr     <= {FAW{1'b0}};
-            fifo_count <= {(FAW+1){1'b0}};
-            room       <= 1'b1;
-            out_valid  <= 1'b0;
-            hi_valid   <= 1'b0;
-        end else begin
-            if (push) wr_ptr <= wr_ptr + 1'b1;
-            if (pop) rd_ptr <= rd_ptr + 1'b1;
-            // count +- 1 are formed from the register, so that push and pop only select
-            if (push && !pop) fifo_count <= fifo_inc;
-            if (pop && !push) fifo_count <= fifo_dec;
-            room       <= fifo_count <= FIFO_ROOM;
-            if (out_free) begin
-                if (hi_valid) begin
-                    out_data  <= hi_data;
-                    out_last  <= hi_last;
-                    out_valid <= 1'b1;
-                    hi_valid  <= 1'b0;
-                end else if (fifo_count != 0) begin
-                    out_data  <= head[63:0];
-                    out_last  <= 1'b0;
-                    out_valid <= 1'b1;
-                    hi_data   <= head[127:64];
-                    hi_last   <= head[128];
-                    hi_valid  <= 1'b1;
-                end else begin
-                    out_valid <= 1'b0;
-                end
-            end
-        end
-    end
-
-    assign m_axis_tdata  = out_data;
-    assign m_axis_tkeep  = 8'hff;
-    assign m_axis_tvalid = out_valid;
-    assign m_axis_tlast  = out_last;
-    assign done_set      = out_valid && m_axis_tready && out_last;
+    // ------------------------------------------------------------------ record FIFO, m_axis
+    wire [128:0] head;
+    wire         fifo_nonempty, pop;
+    harris_recfifo #(.WIDTH(129), .DEPTH(FIFO_DEPTH)) fifo (
+        .clk(clk), .rst(rst_l), .push(push_corner || push_eof), .push_word(push_word),
+        .pop(pop), .head(head), .nonempty(fifo_nonempty), .not_full(fifo_not_full),
+        .room(room), .room_nx(room_nx)
+    );
+    harris_serial serial (
+        .clk(clk), .rst(rst_l), .head(head), .nonempty(fifo_nonempty), .pop(pop),
+        .m_axis_tdata(m_axis_tdata), .m_axis_tkeep(m_axis_tkeep),
+        .m_axis_tvalid(m_axis_tvalid), .m_axis_tready(m_axis_tready),
+        .m_axis_tlast(m_axis_tlast), .done_set(done_set)
+    );
 endmodule
 
 `resetall

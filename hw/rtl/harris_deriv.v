@@ -29,8 +29,8 @@ module harris_deriv #(
     output reg  signed [19:0]      iy,
     output wire [TAG_W-1:0]        tag_out
 );
-    // enabled cycles from pix to ix/iy: line buffer 2, vertical tree 2, horizontal tree 2
-    localparam integer LATENCY = 6;
+`include "harris_latency.vh"  // LATENCY_DERIV: line buffer 2, vertical tree 2, horizontal tree 2
+    localparam integer LATENCY = LATENCY_DERIV;  // enabled cycles from pix to ix/iy
 
     // ---- stages 0, 1: read the column (two registers), delay the pixel and the address
     wire [47:0] col;

@@ -28,9 +28,9 @@ module harris_products #(
     output wire signed [35:0]  vxy,
     output wire [TAG_W-1:0]    tag_out
 );
-    // G 1 and its delay 1 (beside the line buffer's read of 2, from the slot's own
-    // column), the multiplies 3 (A/B, M, P), the adder tree 3
-    localparam integer LATENCY = 8;
+`include "harris_latency.vh"  // LATENCY_PRODUCTS: G 1 and its delay 1 (beside the line buffer's
+    // read of 2, from the slot's own column), the multiplies 3 (A/B, M, P), the adder tree 3
+    localparam integer LATENCY = LATENCY_PRODUCTS;
     localparam integer GW = 17;  // |G| <= 40,800 < 2^16
 
     // ---- stage 0: rsym(v, 3) = sign(v) * ((|v| + 4) >> 3) = (v + 3 + [v >= 0]) >>> 3,

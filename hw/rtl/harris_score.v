@@ -28,11 +28,11 @@ module harris_score #(
     output reg  signed [31:0]  score,
     output wire [TAG_W-1:0]    tag_out
 );
-    localparam integer LATENCY = 11;
+`include "harris_latency.vh"
+    localparam integer LATENCY = LATENCY_SCORE;
     // The smoothed moments of a slot belong to the centre 5 columns left, 5 rows up
     // (3 for the derivative, 2 for the smoothing window) of that slot.
-    localparam integer OFFSET = 5;
-    localparam integer MARGIN = 5;
+    localparam integer OFFSET = 5, MARGIN = 5;
 
     // ---- 1: operand registers (the DSPs' A/B registers) and T
     reg signed [24:0] ac_a, ac_a2, bb_a, bb_a2;

@@ -23,8 +23,8 @@ module harris_smooth #(
     output reg  signed [24:0]  sxy,
     output wire [TAG_W-1:0]    tag_out
 );
-    localparam integer LATENCY = 3;  // pairs, sum, rounding
-    localparam integer SW = 41;      // |sum| < 256 * 2^31
+`include "harris_latency.vh"
+    localparam integer LATENCY = LATENCY_SMOOTH, SW = 41;  // pairs, sum, rounding; |sum| < 256 * 2^31
 
     wire signed [SW-1:0] v [0:2];
     assign v[0] = $signed({5'd0, vxx});

@@ -1,4 +1,5 @@
-//! Prints or writes the generated register-map files (`--write` updates them in place).
+//! Prints or writes the generated register-map files and the latency header
+//! (`hw/rtl/harris_latency.vh`, from `spec::LATENCY_PARTS`); `--write` updates them in place.
 
 use std::path::Path;
 
@@ -11,14 +12,22 @@ fn main() {
     let spec = root.join("hw/SPEC.md");
     let header = harrier_sim::regs::verilog_header();
     let table = harrier_sim::regs::markdown_table();
+    let lat_vh = root.join("hw/rtl/harris_latency.vh");
+    let latency = harrier_sim::spec::verilog_latency_header();
     if std::env::args().any(|a| a == "--write") {
         std::fs::write(&vh, header).expect("write harris_regs.vh");
+        std::fs::write(&lat_vh, latency).expect("write harris_latency.vh");
         let text = std::fs::read_to_string(&spec).expect("read SPEC.md");
         let (head, rest) = text.split_once(BEGIN).expect("BEGIN marker in SPEC.md");
         let (_, tail) = rest.split_once(END).expect("END marker in SPEC.md");
         std::fs::write(&spec, format!("{head}{BEGIN}{table}{END}{tail}")).expect("write SPEC.md");
-        println!("wrote {} and {}", vh.display(), spec.display());
+        println!(
+            "wrote {}, {} and {}",
+            vh.display(),
+            lat_vh.display(),
+            spec.display()
+        );
     } else {
-        print!("{header}\n{table}");
+        print!("{header}\n{latency}\n{table}");
     }
 }

@@ -62,12 +62,123 @@ pub fn rsym(v: i64, shift: u32) -> i64 {
     }
 }
 
+/// One part of the RTL core's latency: the `LATENCY_<name>` constant of
+/// `hw/rtl/harris_latency.vh`, which the module that implements it takes as its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LatencyPart {
+    /// The constant's suffix (`LATENCY_DERIV`).
+    pub name: &'static str,
+    /// Cycles (enabled cycles, slots, for the datapath's stages) with nothing stalled.
+    pub cycles: u32,
+    /// The module and what the cycles are.
+    pub doc: &'static str,
+}
+
+/// The parts of [`PIPE_LATENCY`], in pipeline order: the single source of the RTL's stage
+/// latencies. `hw/rtl/harris_latency.vh` is generated from this table
+/// (`cargo run -p harrier-sim --example regmap -- --write`; a test fails when it has
+/// drifted); the RTL modules take their latency from it and `harris_core` stops elaboration
+/// unless its sum of them is [`PIPE_LATENCY`]; the co-simulation measures it.
+pub const LATENCY_PARTS: [LatencyPart; 11] = [
+    LatencyPart {
+        name: "SKID",
+        cycles: 1,
+        doc: "axis_skid: an s_axis beat to the core's input register",
+    },
+    LatencyPart {
+        name: "FRAME",
+        cycles: 1,
+        doc: "harris_frame: a frame's first beat waits for RUN",
+    },
+    LatencyPart {
+        name: "FIN",
+        cycles: 1,
+        doc: "harris_frame: the flush slot that carries fin",
+    },
+    LatencyPart {
+        name: "DERIV",
+        cycles: 6,
+        doc: "harris_deriv: Sobel-7 Ix, Iy",
+    },
+    LatencyPart {
+        name: "PRODUCTS",
+        cycles: 8,
+        doc: "harris_products: G and the vertical pass of the products",
+    },
+    LatencyPart {
+        name: "SMOOTH",
+        cycles: 3,
+        doc: "harris_smooth: the horizontal pass and the rounding",
+    },
+    LatencyPart {
+        name: "SCORE",
+        cycles: 11,
+        doc: "harris_score: R and the region mask",
+    },
+    LatencyPart {
+        name: "NMS",
+        cycles: 10,
+        doc: "harris_nms: threshold and 5x5 NMS",
+    },
+    LatencyPart {
+        name: "FIT",
+        cycles: 23,
+        doc: "harris_fit: the sub-pixel fit (harris_qdiv inside)",
+    },
+    LatencyPart {
+        name: "RECFIFO",
+        cycles: 1,
+        doc: "harris_recfifo: a record pushed to the FIFO's head",
+    },
+    LatencyPart {
+        name: "SERIAL",
+        cycles: 3,
+        doc: "harris_serial: the head popped, then its two beats on m_axis",
+    },
+];
+
+const fn latency_sum(parts: &[LatencyPart]) -> u32 {
+    let mut i = 0;
+    let mut s = 0;
+    while i < parts.len() {
+        s += parts[i].cycles;
+        i += 1;
+    }
+    s
+}
+
 /// Cycles of the RTL (hw/rtl/harris_core.v) beyond one cycle per input slot and the
 /// row of flush, when nothing stalls (SPEC.md §6), as the co-simulation measures them:
-/// 2 cycles from s_axis into the core (skid buffer, frame start), 1 flush slot (the
-/// one that carries `fin`), 61 pipeline stages (derivatives 6, products 8, smoothing 3,
-/// score 11, NMS 10, sub-pixel fit 23), and 4 from the end-of-frame push to its last beat.
-pub const PIPE_LATENCY: u32 = 68;
+/// the sum of [`LATENCY_PARTS`]: 2 cycles from s_axis into the core (skid buffer, frame
+/// start), 1 flush slot (the one that carries `fin`), 61 pipeline stages (derivatives 6,
+/// products 8, smoothing 3, score 11, NMS 10, sub-pixel fit 23), and 4 from the
+/// end-of-frame push to its last beat (FIFO 1, serializer 3); 68.
+pub const PIPE_LATENCY: u32 = latency_sum(&LATENCY_PARTS);
+
+/// `hw/rtl/harris_latency.vh`: [`LATENCY_PARTS`] as Verilog constants, and their sum.
+pub fn verilog_latency_header() -> String {
+    let mut s = String::new();
+    s.push_str("// Generated from harrier-sim src/spec.rs: do not edit.\n");
+    s.push_str("// Regenerate: cargo run -p harrier-sim --example regmap -- --write\n");
+    s.push_str(
+        "// Cycles each part of the core adds to a frame without stalls (SPEC.md §6): the modules take\n\
+         // theirs from here, harris_core sums them and stops elaboration unless the sum is\n\
+         // SPEC_PIPE_LATENCY (spec::PIPE_LATENCY).\n",
+    );
+    // (a module uses some of them)
+    s.push_str("/* verilator lint_off UNUSEDPARAM */\n");
+    for p in LATENCY_PARTS {
+        s.push_str(&format!(
+            "localparam integer LATENCY_{} = {};  // {}\n",
+            p.name, p.cycles, p.doc
+        ));
+    }
+    s.push_str(&format!(
+        "localparam integer SPEC_PIPE_LATENCY = {PIPE_LATENCY};\n"
+    ));
+    s.push_str("/* verilator lint_on UNUSEDPARAM */\n");
+    s
+}
 
 /// Cycles between the last input pixel and the end-of-frame record's last beat when
 /// nothing stalls: one row of flush (the NMS window's last score row lies one row below

@@ -1,0 +1,282 @@
+`resetall
+`timescale 1ns / 1ps
+`default_nettype none
+
+// harris_frame: the frame controller of harris_core (SPEC.md §6). It takes a frame's
+// geometry and settings from the registers at its first beat, issues one slot (raster
+// position) per enabled cycle with its tag {live, fin, y, x}, W*H input slots (zeros after
+// an early TLAST) then W+1 flush slots, the last carrying `fin`; it decides when a corner
+// record and the end-of-frame record are pushed, flags short, long, bad and aborted frames,
+// drops a long frame's extra beats, and keeps the frame, corner and cycle counters.
+//
+// The clock enable `ce` falls only when the input has no beat or the record FIFO is nearly
+// full (`room`, registered there). `ce_dp` is the same enable for the datapath's pins,
+// predicted: a register loaded with next cycle's ce (`ce_nx`, formed from the next values
+// of the state, eof_seen, feeding, room and the input skid's valid), so that no LUT sits
+// between a register and those pins.
+//
+// SOFT_RESET (`abort`) wins over every other update of the state, eof_seen and the flags:
+// the frame in flight is closed by an ABORTED end-of-frame record, its input dropped up to
+// its TLAST while ENABLE is set.
+//
+// Latency: a frame's first beat at the input waits one cycle for RUN (LATENCY_FRAME), and
+// the frame has one flush slot more than the NMS needs, the one carrying fin (LATENCY_FIN).
+module harris_frame #(
+    parameter integer TAG_W = 34     // slot tag bits: {live, fin, y[15:0], x[15:0]}
+) (
+    input  wire                clk,
+    input  wire                rst,            // the core's registered reset
+
+    // registers (harris_regs)
+    input  wire                ctrl_enable,
+    input  wire                soft_reset,
+    input  wire                clear_counters,
+    input  wire                bad_cfg,        // WIDTH, HEIGHT or K out of range (registered)
+    input  wire [15:0]         cfg_width,
+    input  wire [15:0]         cfg_height,
+    input  wire [15:0]         cfg_k,
+    input  wire [31:0]         cfg_threshold,
+    input  wire [31:0]         cfg_max_corners,
+
+    // the input skid buffer's output
+    input  wire [7:0]          in_data,
+    input  wire                in_valid,
+    input  wire                in_valid_nx,    // its valid next cycle
+    input  wire                in_last,
+    output wire                in_ready,
+
+    // the record FIFO
+    input  wire                room,           // room for the records in flight (registered)
+    input  wire                room_nx,        // room next cycle
+    input  wire                not_full,
+
+    // the datapath
+    output wire                ce,             // a slot advances (the control logic's copy)
+    (* max_fanout = 400 *) output reg ce_dp,   // the same, registered (replicated by Vivado)
+    output wire [7:0]          pix,            // the slot's pixel (0 in padding and flush)
+    output wire [TAG_W-1:0]    tag0,           // the slot's tag {live, fin, y, x}
+    output reg  [15:0]         w,              // the frame's latched WIDTH, HEIGHT, K, THRESHOLD
+    output reg  [15:0]         h,
+    output reg  [15:0]         k,
+    output reg  [31:0]         thr,
+    input  wire                r_corner,       // a corner leaves the fit (beside its offsets)
+    input  wire                r_fin,          // the fin slot leaves the fit
+
+    // records (harris_recpack packs them)
+    output wire                push_corner,
+    output wire                push_eof,
+    output wire [15:0]         eof_status,
+    output wire [31:0]         eof_cycles,
+    output reg  [31:0]         emitted,        // corner records pushed this frame
+    output reg  [31:0]         frame_no,
+
+    // status and counters (harris_regs)
+    output wire                st_busy,
+    output reg  [4:0]          st_flags,
+    output reg  [31:0]         cnt_frames,
+    output reg  [31:0]         cnt_corners,
+    output reg  [31:0]         cnt_detected,
+    output reg  [31:0]         cnt_cycles,
+    output reg  [31:0]         cnt_size_errors
+);
+`include "harris_latency.vh"  // the parts' latencies (generated from spec.rs)
+    // Cycles from the first beat accepted on s_axis to the first slot, plus from the
+    // end-of-frame push to its last beat accepted, with no stalls (SPEC.md §6).
+    localparam integer CYCLE_ADJ = LATENCY_SKID + LATENCY_FRAME + LATENCY_RECFIFO + LATENCY_SERIAL;
+
+    initial begin
+        if (TAG_W != 34) begin
+            $error("harris_frame: TAG_W must be 34 (instance %m)");
+            $finish;
+        end
+    end
+
+    localparam [1:0] S_IDLE = 2'd0, S_RUN = 2'd1, S_BAD = 2'd2;
+    reg  [1:0]  state, state_nx;
+    reg  [15:0] wm1, hm1, hp1;    // w - 1, h - 1, h + 1: equality tests only on the slot path
+    reg         feeding_nx, eof_seen_nx;
+    reg         feeding;          // y < h and the input has not ended early (the rest is
+                                  // padding)
+    reg  [31:0] maxc;
+    reg  [15:0] x, y;             // next slot
+    reg         dropping, fin_issued, eof_seen;
+    reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
+    reg  [31:0] detected, cyc;
+
+    wire src_ok     = !feeding || in_valid;
+    assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
+    wire take       = ce && feeding;
+    wire row_end    = x == wm1;
+    wire last_pix   = row_end && (y == hm1);
+    wire drop_take  = dropping && in_valid;
+    assign in_ready = take || drop_take || (state == S_BAD);
+
+    wire fin_slot = (x == 16'd0) && (y == hp1) && !fin_issued;
+    assign pix  = feeding ? in_data : 8'd0;
+    assign tag0 = {!fin_issued, fin_slot, y, x};
+
+    // ------------------------------------------------------------------ records
+    assign eof_cycles   = cyc + CYCLE_ADJ;
+    wire   overflow     = detected > emitted;
+    assign eof_status   = {11'd0, fflags[4:1], overflow};
+
+    // emitted < maxc, one cycle old: corner records are >= 3 slots apart and none comes
+    // in a frame's first cycles, so the compare's carry chain is off the push path
+    reg  below_max;
+    always @(posedge clk) below_max <= emitted < maxc;
+    assign push_corner = ce_dp && r_corner && below_max;  // ce_dp == ce (slots' ce_copy): from registers
+    assign push_eof    = (state == S_RUN) && eof_seen && !dropping && not_full;
+    // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
+    wire in_open     = (state == S_BAD) || (state == S_RUN && (feeding || dropping));
+    wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
+    wire abort_drop  = in_open && !(in_valid && in_last && in_ready) && ctrl_enable;
+
+    // the control registers that ce is formed from, as next-state functions (ce_nx)
+    always @(*) begin
+        state_nx    = state;
+        eof_seen_nx = eof_seen;
+        feeding_nx  = feeding;
+        case (state)
+            S_IDLE: if (ctrl_enable && in_valid) begin
+                feeding_nx  = 1'b1;
+                eof_seen_nx = 1'b0;
+                state_nx    = bad_cfg ? S_BAD : S_RUN;
+            end
+            S_BAD: if (in_valid && in_last) begin
+                eof_seen_nx = 1'b1;
+                state_nx    = S_RUN;
+            end
+            default: begin  // S_RUN
+                if (ce) begin
+                    if (row_end && y == hm1) feeding_nx = 1'b0;
+                    if (take && in_last && !last_pix) feeding_nx = 1'b0;  // the rest is padding
+                    if (r_fin) eof_seen_nx = 1'b1;
+                end
+                if (push_eof) state_nx = S_IDLE;
+            end
+        endcase
+        if (abort) begin
+            state_nx    = S_RUN;
+            eof_seen_nx = 1'b1;
+        end
+        if (rst) begin
+            state_nx    = S_IDLE;
+            eof_seen_nx = 1'b0;
+            feeding_nx  = 1'b0;
+        end
+    end
+    // ce_nx = (state_nx == S_RUN) && !eof_seen_nx && (!feeding_nx || in_valid_nx) && room_nx
+    // written out by the state it comes from (equal in every state, Yosys equiv_simple: a BAD
+    // frame, an abort, the cycle setting eof_seen give no slot next), not waiting for state_nx
+    // (hw/synth/timing.sh: 6.60 ns to ce_nx, 7.73 ns before; `slots` proves ce_dp == ce)
+    wire ce_nx = !rst && room_nx && (
+        (state == S_IDLE && ctrl_enable && in_valid && !bad_cfg && in_valid_nx)
+        || (state == S_RUN && !eof_seen && !soft_reset && !(ce && r_fin)
+            && (!feeding || (ce && (last_pix || in_last)) || in_valid_nx)));
+    always @(posedge clk) begin
+        state    <= state_nx;
+        eof_seen <= eof_seen_nx;
+        feeding  <= feeding_nx;
+        ce_dp    <= ce_nx;
+    end
+
+    always @(posedge clk) begin
+        if (rst) begin
+            dropping   <= 1'b0;
+            fin_issued <= 1'b0;
+            x          <= 16'd0;
+            y          <= 16'd0;
+            w          <= 16'd16;
+            h          <= 16'd16;
+            wm1        <= 16'd15;
+            hm1        <= 16'd15;
+            hp1        <= 16'd17;
+            k          <= 16'd0;
+            thr        <= 32'd0;
+            maxc       <= 32'd0;
+            frame_no   <= 32'd0;
+            fflags     <= 5'd0;
+            emitted    <= 32'd0;
+            detected   <= 32'd0;
+            cyc        <= 32'd0;
+        end else begin
+            if (state != S_IDLE) cyc <= cyc + 32'd1;
+            case (state)
+                S_IDLE: if (ctrl_enable && in_valid) begin
+                    w          <= cfg_width;
+                    h          <= cfg_height;
+                    wm1        <= cfg_width - 16'd1;
+                    hm1        <= cfg_height - 16'd1;
+                    hp1        <= cfg_height + 16'd1;
+                    k          <= cfg_k;
+                    thr        <= cfg_threshold;
+                    maxc       <= cfg_max_corners;
+                    frame_no   <= cnt_frames;
+                    x          <= 16'd0;
+                    y          <= 16'd0;
+                    dropping   <= 1'b0;
+                    fin_issued <= 1'b0;
+                    emitted    <= 32'd0;
+                    detected   <= 32'd0;
+                    cyc        <= 32'd0;
+                    fflags     <= bad_cfg ? 5'b01000 : 5'b00000;
+                end
+                S_BAD: begin end  // waits for TLAST (state_nx)
+                default: begin  // S_RUN
+                    if (ce) begin
+                        if (row_end) begin
+                            x <= 16'd0;
+                            y <= y + 16'd1;
+                        end else begin
+                            x <= x + 16'd1;
+                        end
+                        if (fin_slot) fin_issued <= 1'b1;
+                        if (take && in_last && !last_pix) begin
+                            fflags[1] <= 1'b1;  // SHORT_FRAME
+                        end
+                        if (take && !in_last && last_pix) begin
+                            dropping  <= 1'b1;
+                            fflags[2] <= 1'b1;  // LONG_FRAME
+                        end
+                        if (r_corner) detected <= detected + 32'd1;
+                        if (push_corner) emitted <= emitted + 32'd1;
+                    end
+                    if (drop_take && in_last) dropping <= 1'b0;
+                end
+            endcase
+            if (abort) begin
+                dropping  <= abort_drop;
+                fflags[4] <= 1'b1;  // ABORTED
+            end
+        end
+    end
+
+    // counters and last-frame status, updated with the end-of-frame record
+    always @(posedge clk) begin
+        if (rst) begin
+            st_flags        <= 5'd0;
+            cnt_frames      <= 32'd0;
+            cnt_corners     <= 32'd0;
+            cnt_detected    <= 32'd0;
+            cnt_cycles      <= 32'd0;
+            cnt_size_errors <= 32'd0;
+        end else begin
+            if (push_eof) begin
+                st_flags     <= eof_status[4:0];
+                cnt_frames   <= cnt_frames + 32'd1;
+                cnt_corners  <= emitted;
+                cnt_detected <= detected;
+                cnt_cycles   <= eof_cycles;
+                if (fflags[1] || fflags[2]) cnt_size_errors <= cnt_size_errors + 32'd1;
+            end
+            if (clear_counters) begin
+                cnt_frames      <= 32'd0;
+                cnt_size_errors <= 32'd0;
+            end
+        end
+    end
+    assign st_busy = state != S_IDLE;
+    wire unused_flag = &{1'b0, fflags[0]};
+endmodule
+
+`resetall
