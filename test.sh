@@ -28,7 +28,9 @@ trap 'kill -- -"$kbuild" 2>/dev/null || true' EXIT
 step "Rust workspace (harrier-sim, harrier-driver, harrier-runtime, harrier-bench, harrier, harrier-rtl)"
 cargo test --workspace
 # The Zynq build without the bench feature links no plotting crate (cargo's resolved graph).
-if cargo tree -q -p harrier --no-default-features -e normal --prefix none | grep -E '^(plotters|harrier-bench) '; then
+zynq_deps="$(cargo tree -q -p harrier --no-default-features -e normal --prefix none)"
+grep -q '^harrier-runtime ' <<<"$zynq_deps"  # the graph was read
+if grep -E '^(plotters|harrier-bench) ' <<<"$zynq_deps"; then
   echo "harrier --no-default-features links the plotting (above)"; exit 1
 fi
 
