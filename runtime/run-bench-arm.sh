@@ -18,7 +18,9 @@ qemu-arm -L /usr/arm-linux-gnueabihf "$bin" bench --quick \
     --backends sim,cpu,opencv-style,fpga --device-model --threads 2 \
     --json "$out/bench.json" --report "$out/report"
 # the model's cycles for the quick mode's 256x192 crops: W·H + W + PIPE_LATENCY (SPEC §6)
-latency=$(sed -n 's/^pub const PIPE_LATENCY: u32 = \([0-9]*\);/\1/p' sim-backend/src/spec.rs)
+# (spec::PIPE_LATENCY, as the generated hw/rtl/harris_latency.vh carries it: drift-tested)
+latency=$(sed -n 's/^localparam integer SPEC_PIPE_LATENCY = \([0-9]*\);/\1/p' hw/rtl/harris_latency.vh)
+[[ -n "$latency" ]] || { echo "run-bench-arm: no SPEC_PIPE_LATENCY in hw/rtl/harris_latency.vh" >&2; exit 1; }
 python3 - "$out/bench.json" "$((256 * 192 + 256 + latency))" <<'PY'
 import json, sys
 v = json.load(open(sys.argv[1]))
