@@ -14,10 +14,11 @@ mkdir -p "$work"
 rtl="$root/hw/rtl"
 if [[ "${1:-}" == "--mutant" ]]; then
     rm -rf "$work/rtl-mutant"; cp -r "$rtl" "$work/rtl-mutant"; rtl="$work/rtl-mutant"
-    before="$(md5sum < "$rtl/harris_core.v")"
+    before="$(md5sum < "$rtl/harris_recfifo.v")"
     sed -i -e 's/room       <= fifo_count <= FIFO_ROOM;/room       <= 1'"'"'b1;/' \
-        -e 's/wire room_nx = rst_l || (fifo_count <= FIFO_ROOM);/wire room_nx = 1'"'"'b1;/' "$rtl/harris_core.v"
-    [[ "$(md5sum < "$rtl/harris_core.v")" != "$before" ]] || { echo "cocotb: mutant did not apply" >&2; exit 1; }
+        -e 's/assign room_nx  = rst || (fifo_count <= FIFO_ROOM);/assign room_nx  = 1'"'"'b1;/' "$rtl/harris_recfifo.v"
+    [[ "$(md5sum < "$rtl/harris_recfifo.v")" != "$before" ]] || { echo "cocotb: mutant did not apply" >&2; exit 1; }
+    grep -q "room_nx  = 1'b1" "$rtl/harris_recfifo.v" || { echo "cocotb: mutant applied in part" >&2; exit 1; }
 fi
 python3 -c 'import cocotb, cocotbext.axi' 2>/dev/null \
     || { echo "cocotb: python packages cocotb, cocotbext-axi missing (scripts/setup.sh)" >&2; exit 1; }
