@@ -51,6 +51,17 @@ pub(crate) fn message_dict<'py>(py: Python<'py>, m: &Message) -> PyResult<Bound<
             d.set_item("reason", reason)?;
             d
         }
+        Message::Patches(p) => {
+            let d = PyDict::new(py);
+            d.set_item("type", "patches")?;
+            d.set_item("camera", p.camera)?;
+            d.set_item("seq", p.seq)?;
+            let s = p.size as usize;
+            let arr = PyArray1::from_slice(py, &p.pixels[..p.count() * s * s])
+                .call_method1("reshape", ((p.count(), s, s),))?;
+            d.set_item("patches", arr)?;
+            d
+        }
         other => {
             // Client-to-server messages: a server does not send them.
             let d = PyDict::new(py);
@@ -187,13 +198,20 @@ impl Client {
         self.with_conn(py, |c| c.rt.block_on(c.client.subscribe(&cameras)))
     }
 
+    /// Ask for the `size` x `size` pixels around each corner: a "patches" message (its
+    /// "patches" an N x size x size uint8 array, one a corner of the frame before it)
+    /// after each frame with corners. `size` odd, at most the server's `max_patch`; 0 stops.
+    fn request_patches(&self, py: Python<'_>, size: u8) -> PyResult<()> {
+        self.with_conn(py, |c| c.rt.block_on(c.client.request_patches(size)))
+    }
+
     /// Ask for a Stats message (it comes among the frames).
     fn request_stats(&self, py: Python<'_>) -> PyResult<()> {
         self.with_conn(py, |c| c.rt.block_on(c.client.request_stats()))
     }
 
-    /// The next message from the server, as a dict with a "type" ("frame", "stats",
-    /// "lagged", "error", "shutdown"); None when the server has closed the connection.
+    /// The next message from the server, as a dict with a "type" ("frame", "patches",
+    /// "stats", "lagged", "error", "shutdown"); None when the server has closed the connection.
     /// Waits at most `timeout` seconds (None: as long as it takes), then raises TimeoutError;
     /// nothing is lost by a timeout.
     #[pyo3(signature = (timeout=None))]

@@ -32,6 +32,7 @@ pub(crate) fn frame_dict<'py>(
     d.set_item("camera", f.camera)?;
     d.set_item("seq", f.seq)?;
     d.set_item("capture_ns", f.capture_ns)?;
+    d.set_item("clock", f.clock.name())?;
     d.set_item("width", f.width)?;
     d.set_item("height", f.height)?;
     d.set_item("threshold", f.threshold)?;

@@ -1,6 +1,7 @@
 """harrier.Client against the real `harrier serve`."""
 
 import collections
+import os
 import signal
 import subprocess
 import time
@@ -75,7 +76,36 @@ def test_frames_from_the_service_are_the_models(service):
         got = f["corners"]
         assert np.array_equal(got["x"], want["x"]) and np.array_equal(got["y"], want["y"])
         assert np.array_equal(got["score"], want["score"].astype(np.float32).astype(np.float64))
-        assert f["core_us"] > 0 and f["capture_ns"] > 0
+        assert f["core_us"] > 0
+        # A folder without times.txt: each frame carries its file's modification time.
+        assert f["clock"] == "file"
+        assert f["capture_ns"] == os.stat(files[f["seq"]]).st_mtime_ns
+
+
+def test_patches_over_tcp_are_the_pixels_around_each_corner(service):
+    files = sorted(SEQ.glob("*.png"))
+    with harrier.Client(tcp=service.tcp, token=TOKEN) as c:
+        c.subscribe()
+        c.request_patches(5)
+        checked = 0
+        frame = None
+        while checked < 2:
+            m = c.next(timeout=30)
+            assert m is not None, "the service closed early"
+            if m["type"] == "frame":
+                frame = m
+            elif m["type"] == "patches":
+                assert frame is not None and (m["camera"], m["seq"]) == (frame["camera"], frame["seq"])
+                img = harrier.read_image(files[frame["seq"]])
+                h, w = img.shape
+                p = m["patches"]
+                assert p.dtype == np.uint8 and p.shape == (len(frame["corners"]), 5, 5)
+                for i, (x, y) in enumerate(zip(frame["corners"]["x"], frame["corners"]["y"])):
+                    cx, cy = int(np.floor(x + 0.5)), int(np.floor(y + 0.5))
+                    rows = np.clip(np.arange(cy - 2, cy + 3), 0, h - 1)
+                    cols = np.clip(np.arange(cx - 2, cx + 3), 0, w - 1)
+                    assert np.array_equal(p[i], img[np.ix_(rows, cols)]), (frame["seq"], i)
+                checked += 1
 
 
 def test_a_timeout_loses_nothing_and_close_is_final(service):

@@ -16,7 +16,8 @@ import socket
 import struct
 import sys
 
-VERSION = 1
+VERSION = 2
+CLOCKS = ["none", "realtime", "file", "monotonic", "sequence"]
 MAX_MESSAGE = 1 << 20
 
 HELLO, SUBSCRIBE, STATS_REQUEST, BYE, AUTH = 0x01, 0x02, 0x03, 0x04, 0x05
@@ -93,8 +94,10 @@ def recv_message(sock):
         r.done()
         return {"type": "welcome", "version": version, "server": server, "cameras": cams}
     if kind == FRAME:
-        (camera, seq, capture_ns, width, height, threshold, status, outcome, core,
-         detected, queued_us, core_us, total_us, n) = r.take("<IQQHHIHBBIIIII")
+        (camera, seq, capture_ns, clock, width, height, threshold, status, outcome, core,
+         detected, queued_us, core_us, total_us, n) = r.take("<IQQBHHIHBBIIIII")
+        if clock >= len(CLOCKS):
+            raise ProtocolError("unknown clock %d" % clock)
         if n * 12 > len(body) - r.i:
             raise ProtocolError("corner count exceeds the message")
         flat = r.take("<%df" % (3 * n)) if n else ()
@@ -104,6 +107,7 @@ def recv_message(sock):
         note = r.str()
         r.done()
         return {"type": "frame", "camera": camera, "seq": seq, "capture_ns": capture_ns,
+                "clock": CLOCKS[clock],
                 "width": width, "height": height, "threshold": threshold, "status": status,
                 "overflow": bool(status & 1),
                 "outcome": ["corners", "dropped", "error"][outcome] if outcome < 3 else outcome,

@@ -146,6 +146,12 @@ impl Client {
         .await
     }
 
+    /// Asks for the `size` x `size` pixels around each corner: a Patches message after each
+    /// Frame with corners (odd, at most the server's `service.max_patch`; 0 stops them).
+    pub async fn request_patches(&mut self, size: u8) -> Result<(), ClientError> {
+        self.send(&Message::PatchRequest { size }).await
+    }
+
     /// Asks for a Stats message (it comes among the frames).
     pub async fn request_stats(&mut self) -> Result<(), ClientError> {
         self.send(&Message::StatsRequest).await

@@ -87,6 +87,10 @@ pub struct Listen {
     /// Messages per second one client may send (bursts of twice as many); past it the
     /// client is told TOO_FAST and closed.
     pub client_messages_per_s: f64,
+    /// The largest pixel patch around each corner a client may ask for (PatchRequest; an
+    /// odd side in pixels, at most 63); 0 offers none. The service keeps each frame's
+    /// pixels until its result is sent when this is not 0.
+    pub max_patch: u8,
 }
 
 impl Default for Listen {
@@ -110,6 +114,7 @@ impl Default for Listen {
             client_queue_bytes: 4 << 20,
             queue_bytes: 32 << 20,
             client_messages_per_s: 100.0,
+            max_patch: 31,
         }
     }
 }
@@ -382,6 +387,13 @@ impl ServiceConfig {
             1.0,
             100_000.0,
         )?;
+        if s.max_patch != 0 && (s.max_patch % 2 == 0 || s.max_patch > crate::protocol::MAX_PATCH) {
+            return Err(ConfigError::Invalid(format!(
+                "service.max_patch = {}: an odd side of 1..={} pixels, or 0 for no patches",
+                s.max_patch,
+                crate::protocol::MAX_PATCH
+            )));
+        }
         in_range("service.shutdown_grace_s", s.shutdown_grace_s, 0.0, 60.0)?;
         for (name, v) in [
             ("service.subscribe_timeout_s", s.subscribe_timeout_s),

@@ -58,6 +58,7 @@
 //! ```
 
 pub mod backend;
+pub mod capture;
 pub mod client;
 pub mod config;
 pub mod detection;

@@ -1,18 +1,24 @@
 //! The files `harrier run` writes: JSON lines, or the compact binary corner file.
 //!
-//! The binary file (`docs/protocol.md`, "Corner files") is the 8 bytes `HRRF 1 0 0 0`
+//! The binary file (`docs/protocol.md`, "Corner files") is the 8 bytes `HRRF 2 0 0 0`
 //! then, per frame, a `u32` length and that many bytes: the frame's source (`u16` byte
 //! count and UTF-8) and then a protocol Frame message body (type byte `0x82` and payload),
 //! with the timings and the core id zeroed so that the file is the same for any thread
-//! count.
+//! count. The capture time and its clock are kept: they belong to the frame. Files of
+//! version 1 (no clock, the capture time zeroed) are still read.
 
 use std::io::Write;
 
 use crate::protocol::{self, FrameMsg, Message, ProtocolError};
 use crate::result::FrameResult;
 
-/// The first bytes of a corner file.
-pub const FILE_MAGIC: [u8; 8] = *b"HRRF\x01\x00\x00\x00";
+/// The first bytes of a corner file (file version 2: protocol 2's Frame body).
+pub const FILE_MAGIC: [u8; 8] = *b"HRRF\x02\x00\x00\x00";
+/// The first bytes of a version-1 file (protocol 1's Frame body: no clock byte).
+const FILE_MAGIC_V1: [u8; 8] = *b"HRRF\x01\x00\x00\x00";
+/// Where a protocol-2 Frame body has its clock byte: after the type byte, camera, seq and
+/// capture time.
+const CLOCK_AT: usize = 1 + 4 + 8 + 8;
 
 /// Output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -53,7 +59,6 @@ impl<W: Write> ResultWriter<W> {
                 m.core_us = 0;
                 m.total_us = 0;
                 m.core = 255;
-                m.capture_ns = 0;
                 let body = protocol::encode_body(&Message::Frame(m));
                 let mut src = r.source.clone();
                 src.truncate(u16::MAX as usize);
@@ -78,9 +83,11 @@ impl<W: Write> ResultWriter<W> {
 
 /// Reads a binary corner file back: `(source, frame)` per record.
 pub fn read_corner_file(bytes: &[u8]) -> Result<Vec<(String, FrameMsg)>, ProtocolError> {
-    if bytes.len() < 8 || bytes[..8] != FILE_MAGIC {
-        return Err(ProtocolError::BadMagic);
-    }
+    let v1 = match bytes.get(..8) {
+        Some(m) if m == FILE_MAGIC => false,
+        Some(m) if m == FILE_MAGIC_V1 => true,
+        _ => return Err(ProtocolError::BadMagic),
+    };
     let mut rest = &bytes[8..];
     let mut out = Vec::new();
     while !rest.is_empty() {
@@ -100,10 +107,81 @@ pub fn read_corner_file(bytes: &[u8]) -> Result<Vec<(String, FrameMsg)>, Protoco
             .get(2..2 + sl)
             .ok_or(ProtocolError::Truncated { kind: 0 })?;
         let src = String::from_utf8(src.to_vec()).map_err(|_| ProtocolError::Utf8)?;
-        match protocol::decode_body(&rec[2 + sl..])? {
+        let body = &rec[2 + sl..];
+        let decoded = if v1 {
+            // Version 1 had no clock (and zeroed the time): read it as clock 0, none.
+            let at = CLOCK_AT.min(body.len());
+            protocol::decode_body(&[&body[..at], &[0], &body[at..]].concat())?
+        } else {
+            protocol::decode_body(body)?
+        };
+        match decoded {
             Message::Frame(f) => out.push((src, f)),
             _ => return Err(ProtocolError::Range("record type")),
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::Clock;
+    use crate::protocol::WireOutcome;
+
+    fn frame(capture_ns: u64, clock: Clock) -> FrameMsg {
+        FrameMsg {
+            camera: 0,
+            seq: 7,
+            capture_ns,
+            clock,
+            width: 96,
+            height: 64,
+            threshold: 5000,
+            status: 0,
+            outcome: WireOutcome::Corners,
+            core: 255,
+            detected: 2,
+            queued_us: 0,
+            core_us: 0,
+            total_us: 0,
+            corners: vec![(10.5, 20.25, 99.0), (30.0, 40.0, 7.0)],
+            note: String::new(),
+        }
+    }
+
+    fn file(magic: [u8; 8], body: &[u8]) -> Vec<u8> {
+        let mut f = magic.to_vec();
+        f.extend_from_slice(&(2 + 3 + body.len() as u32).to_le_bytes());
+        f.extend_from_slice(&3u16.to_le_bytes());
+        f.extend_from_slice(b"a#7");
+        f.extend_from_slice(body);
+        f
+    }
+
+    #[test]
+    fn both_file_versions_read_back() {
+        let m = frame(103_699_000, Clock::Sequence);
+        let body = protocol::encode_body(&Message::Frame(m.clone()));
+        assert_eq!(
+            read_corner_file(&file(FILE_MAGIC, &body)).unwrap(),
+            vec![("a#7".to_string(), m.clone())]
+        );
+        // Version 1: the same body without its clock byte, the time zeroed.
+        let mut v1 = body.clone();
+        assert_eq!(v1.remove(CLOCK_AT), Clock::Sequence as u8);
+        v1[CLOCK_AT - 8..CLOCK_AT].fill(0);
+        assert_eq!(
+            read_corner_file(&file(FILE_MAGIC_V1, &v1)).unwrap(),
+            vec![("a#7".to_string(), frame(0, Clock::None))]
+        );
+        // A version-1 body read as version 2 is malformed, not silently shifted.
+        assert!(read_corner_file(&file(FILE_MAGIC, &v1)).is_err());
+        let mut v3 = FILE_MAGIC;
+        v3[4] = 3;
+        assert_eq!(
+            read_corner_file(&file(v3, &body)),
+            Err(ProtocolError::BadMagic)
+        );
+    }
 }

@@ -61,7 +61,7 @@ fn run_feed(feed: Feed, submit: Submitter, stop: Arc<AtomicBool>) -> u64 {
                     camera: feed.camera,
                     seq: 0,
                     source: format!("camera{}", feed.camera),
-                    capture: std::time::SystemTime::now(),
+                    capture: crate::capture::Capture::now(),
                     input: FrameInput::Failed(format!("fps {f} is out of range")),
                 });
                 return 1;
@@ -100,7 +100,7 @@ fn run_feed(feed: Feed, submit: Submitter, stop: Arc<AtomicBool>) -> u64 {
                 camera: feed.camera,
                 seq,
                 source: format!("camera{}#{seq}", feed.camera),
-                capture: std::time::SystemTime::now(),
+                capture: crate::capture::Capture::now(),
                 input: FrameInput::Failed(format!("{e:#}")),
             },
         };

@@ -1,6 +1,8 @@
 //! What the runtime hands a consumer for every frame: corners, or an explicit drop or error.
 
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
+
+use crate::capture::{Capture, Clock};
 
 use crate::detection::{Corner, Detection};
 
@@ -58,8 +60,8 @@ pub struct FrameResult {
     pub seq: u64,
     /// Where it came from (a file name, `camera0`, ...).
     pub source: String,
-    /// When it was captured (or read).
-    pub capture: SystemTime,
+    /// When it was captured, and on which clock.
+    pub capture: Capture,
     /// Frame width (0 if it could not be read).
     pub width: u32,
     /// Frame height.
@@ -97,12 +99,13 @@ impl FrameResult {
     pub fn overflow(&self) -> bool {
         self.detection().is_some_and(|d| d.overflow)
     }
-    /// Capture time in nanoseconds since the Unix epoch.
+    /// Capture time in nanoseconds on [`FrameResult::clock`].
     pub fn capture_ns(&self) -> u64 {
-        self.capture
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0)
+        self.capture.ns
+    }
+    /// The clock of the capture time.
+    pub fn clock(&self) -> Clock {
+        self.capture.clock
     }
     /// The line `harrier run` writes: the fields of `harrier detect --format json`, plus
     /// `source`, `seq` and `camera`; a dropped frame has `dropped`, a failed one `error`.
@@ -118,6 +121,8 @@ impl FrameResult {
             source: &'a str,
             seq: u64,
             camera: u32,
+            capture_ns: u64,
+            clock: Clock,
         }
         let line = Line {
             det: self.detection(),
@@ -132,6 +137,8 @@ impl FrameResult {
             source: &self.source,
             seq: self.seq,
             camera: self.camera,
+            capture_ns: self.capture.ns,
+            clock: self.capture.clock,
         };
         serde_json::to_string(&line).expect("serialisable")
     }

@@ -14,6 +14,12 @@
 //! | `synthetic:squares:640x480:100` | a generated pattern (`squares`, `checker`, `noise`), 100 frames (0: endless) |
 //! | `v4l2:/dev/video0` | a camera (feature `v4l2`) |
 //!
+//! Each frame carries a capture time on a named clock ([`crate::capture`]): a camera's
+//! buffer timestamp (`monotonic`); a folder's `times.txt`, in it or, for KITTI's
+//! `image_0/`, beside it (`sequence`); an image file's modification time (`file`); the
+//! time a raw frame was read (`realtime`); none for a synthetic pattern, which nothing
+//! captured (so that a run of one is the same every time).
+//!
 //! ```
 //! use harrier_runtime::source;
 //! let src = source::open("synthetic:squares:64x48:3", None).unwrap();
@@ -22,12 +28,11 @@
 //! assert_eq!(frames.len(), 3);
 //! ```
 
-use std::io::Read;
-use std::path::{Path, PathBuf};
-use std::time::SystemTime;
-
+use crate::capture::{self, Capture};
 use crate::frame::{Frame, FrameError};
 use crate::scheduler::FrameInput;
+use std::io::Read;
+use std::path::{Path, PathBuf};
 
 /// One frame from a source.
 #[derive(Debug)]
@@ -36,8 +41,8 @@ pub struct SourceFrame {
     pub source: String,
     /// The pixels, or the file to decode.
     pub input: FrameInput,
-    /// When it was captured (read).
-    pub capture: SystemTime,
+    /// When it was captured, and on which clock.
+    pub capture: Capture,
 }
 
 /// The frames of a source, in order.
@@ -82,6 +87,9 @@ pub enum SourceError {
         /// What is wrong.
         reason: String,
     },
+    /// A folder's `times.txt` does not fit its images.
+    #[error(transparent)]
+    Times(#[from] capture::TimesError),
     /// An I/O error.
     #[error("cannot open {path}")]
     Io {
@@ -159,7 +167,7 @@ pub fn open(spec: &str, raw: Option<(u32, u32)>) -> Result<Source, SourceError> 
         if files.is_empty() {
             return Err(SourceError::Empty(spec.into()));
         }
-        return Ok(files_source(format!("glob {spec}"), files));
+        return Ok(files_source(format!("glob {spec}"), files, None));
     }
     if path.is_dir() {
         let kitti = path.join("image_0");
@@ -181,7 +189,15 @@ pub fn open(spec: &str, raw: Option<(u32, u32)>) -> Result<Source, SourceError> 
         if files.is_empty() {
             return Err(SourceError::Empty(dir.display().to_string()));
         }
-        let mut s = files_source(format!("folder {}", dir.display()), files);
+        // A sequence's own times when it has them (KITTI), else each file's time.
+        let (times, what) = match capture::times_file(&dir) {
+            Some(t) => {
+                let times = capture::read_times(&t, files.len())?;
+                (Some(times), format!(", times from {}", t.display()))
+            }
+            None => (None, String::new()),
+        };
+        let mut s = files_source(format!("folder {}{what}", dir.display()), files, times);
         if !dangling.is_empty() {
             let names: Vec<String> = dangling
                 .iter()
@@ -206,6 +222,7 @@ pub fn open(spec: &str, raw: Option<(u32, u32)>) -> Result<Source, SourceError> 
         return Ok(files_source(
             format!("file {spec}"),
             vec![path.to_path_buf()],
+            None,
         ));
     }
     if path.exists() {
@@ -235,23 +252,34 @@ fn check_raw_size(spec: &str, w: u32, h: u32) -> Result<(), SourceError> {
     }
 }
 
-/// A list of image files, decoded later on the core threads.
-pub fn files_source(description: String, files: Vec<PathBuf>) -> Source {
+/// A list of image files, decoded later on the core threads, stamped with `times` (one a
+/// file) or else each file's modification time.
+pub fn files_source(
+    description: String,
+    files: Vec<PathBuf>,
+    times: Option<Vec<Capture>>,
+) -> Source {
+    let mut times = times.map(Vec::into_iter);
     Source {
         description,
         len: Some(files.len()),
-        frames: Box::new(files.into_iter().map(|p| {
+        frames: Box::new(files.into_iter().map(move |p| {
+            let capture = match times.as_mut().and_then(Iterator::next) {
+                Some(t) => t,
+                None => Capture::of_file(&p),
+            };
             Ok(SourceFrame {
                 source: p.display().to_string(),
                 input: FrameInput::File(p),
-                capture: SystemTime::now(),
+                capture,
             })
         })),
         notes: Vec::new(),
     }
 }
 
-/// Frames already in memory, in order (`NAME#index`; what `harrier bench` times).
+/// Frames already in memory, in order (`NAME#index`; what `harrier bench` times), with no
+/// capture time ([`Clock::None`](crate::capture::Clock::None)): they were never captured.
 pub fn frames_source(name: String, frames: Vec<Frame>) -> Source {
     Source {
         description: name.clone(),
@@ -260,7 +288,7 @@ pub fn frames_source(name: String, frames: Vec<Frame>) -> Source {
             Ok(SourceFrame {
                 source: format!("{name}#{i}"),
                 input: FrameInput::Ready(f),
-                capture: SystemTime::now(),
+                capture: Capture::NONE,
             })
         })),
         notes: Vec::new(),
@@ -311,7 +339,7 @@ pub fn raw_reader(name: String, mut r: Box<dyn Read + Send>, w: u32, h: u32) -> 
         Some(Frame::new(w, h, buf).map(|f| SourceFrame {
             source: format!("{name}#{i}"),
             input: FrameInput::Ready(f),
-            capture: SystemTime::now(),
+            capture: Capture::now(),
         }))
     });
     Source {
@@ -406,7 +434,7 @@ fn synthetic(spec: &str, rest: &str) -> Result<Source, SourceError> {
             Ok(SourceFrame {
                 source: format!("{name}#{i}"),
                 input: FrameInput::Ready(pattern_frame(pattern, w, h, i)),
-                capture: SystemTime::now(),
+                capture: Capture::NONE,
             })
         });
     Ok(Source {

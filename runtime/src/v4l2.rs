@@ -1,16 +1,17 @@
 //! A V4L2 camera source (cargo feature `v4l2`): GREY, or YUYV converted to luma (the Y
 //! bytes), memory-mapped streaming through the `v4l` crate. The capture runs on its own
 //! thread and hands frames on through a queue of two: a slow pipeline loses the oldest
-//! frames there, as a live camera must.
+//! frames there, as a live camera must. Each frame carries the driver's buffer timestamp
+//! when it is on `CLOCK_MONOTONIC` (vivid's and UVC's are), else the time it was dequeued.
 
-use std::time::SystemTime;
-
-use v4l::buffer::Type;
+use v4l::buffer::{Flags, Type};
 use v4l::io::mmap::Stream;
 use v4l::io::traits::CaptureStream;
-use v4l::video::Capture;
+use v4l::timestamp::Timestamp;
+use v4l::video::Capture as _;
 use v4l::{Device, FourCC};
 
+use crate::capture::Capture;
 use crate::frame::{Frame, FrameError};
 use crate::scheduler::FrameInput;
 use crate::source::{yuyv_to_luma, Source, SourceError, SourceFrame};
@@ -93,10 +94,7 @@ pub fn open(dev: &str) -> Result<Source, SourceError> {
                         luma.extend(yuyv_to_luma(line));
                     }
                 }
-                // The driver's timestamp is CLOCK_MONOTONIC, not wall time: the frame is
-                // stamped when it is dequeued.
-                let _ = meta;
-                let capture = SystemTime::now();
+                let capture = camera_time(meta.flags, meta.timestamp);
                 let item = Frame::new(w, h, luma).map(|f| SourceFrame {
                     source: format!("{name}#{index}"),
                     input: FrameInput::Ready(f),
@@ -119,4 +117,10 @@ pub fn open(dev: &str) -> Result<Source, SourceError> {
         frames: Box::new(rx.into_iter()),
         notes: Vec::new(),
     })
+}
+
+// time_t is i32 on armv7 and i64 on x86_64: the conversion is needed on one of them.
+#[allow(clippy::useless_conversion)]
+fn camera_time(flags: Flags, t: Timestamp) -> Capture {
+    Capture::of_v4l2_buffer(flags.bits(), i64::from(t.sec), i64::from(t.usec))
 }

@@ -68,8 +68,18 @@ fn run_is_identical_to_detect_frame_for_frame_and_deterministic_across_threads()
         let mut want: Value = serde_json::from_slice(&det.stdout).unwrap();
         // The frame number is the sequence number in a run, 0 for one image.
         want["frame"]["frame"] = i.into();
+        // No times.txt: the capture time is the file's modification time.
+        let mtime = std::fs::metadata(&file).unwrap().modified().unwrap();
+        let ns = mtime
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64;
+        assert_eq!(
+            (line["clock"].as_str(), line["capture_ns"].as_u64()),
+            (Some("file"), Some(ns))
+        );
         let obj = line.as_object_mut().unwrap();
-        for k in ["seq", "source", "camera"] {
+        for k in ["seq", "source", "camera", "capture_ns", "clock"] {
             obj.remove(k);
         }
         assert_eq!(line, want, "frame {i}");
@@ -95,6 +105,8 @@ fn the_binary_format_holds_the_same_corners() {
     assert_eq!(frames.len(), 3);
     for ((src, f), l) in frames.iter().zip(&json) {
         assert_eq!(src, l["source"].as_str().unwrap());
+        assert_eq!(f.capture_ns, l["capture_ns"].as_u64().unwrap());
+        assert_eq!(f.clock.name(), l["clock"].as_str().unwrap());
         let cs = l["corners"].as_array().unwrap();
         assert_eq!(f.corners.len(), cs.len());
         for (c, w) in f.corners.iter().zip(cs) {
@@ -127,6 +139,12 @@ fn raw_video_from_stdin_and_a_kitti_folder() {
             .unwrap();
         raw.extend_from_slice(&f.pixels);
     }
+    // KITTI's times.txt sits beside image_0/: seconds from the sequence's start.
+    std::fs::write(
+        kitti.join("times.txt"),
+        "0.000000e+00\n1.036990e-01\n2.073980e-01\n",
+    )
+    .unwrap();
     let a = dir.path().join("a.jsonl");
     let st = harrier()
         .args(["run", "--input"])
@@ -150,12 +168,67 @@ fn raw_video_from_stdin_and_a_kitti_folder() {
     let (la, lb) = (lines(&a), lines(&b));
     assert_eq!(la.len(), 3);
     assert_eq!(lb.len(), 3);
+    let times: Vec<_> = la
+        .iter()
+        .map(|l| l["capture_ns"].as_u64().unwrap())
+        .collect();
+    assert_eq!(times, [0, 103_699_000, 207_398_000]);
     for (x, y) in la.iter().zip(&lb) {
+        assert_eq!(x["clock"], "sequence");
+        // A pipe has no time of its own: the time harrier read the frame.
+        assert_eq!(y["clock"], "realtime");
+        assert!(y["capture_ns"].as_u64().unwrap() > 1_700_000_000_000_000_000);
         assert!(x["source"].as_str().unwrap().ends_with(".png"));
         assert!(y["source"].as_str().unwrap().starts_with("stdin#"));
         assert_eq!(x["corners"], y["corners"]);
         assert!(!x["corners"].as_array().unwrap().is_empty());
     }
+
+    // The folder given as image_0/ finds the same times; the binary file keeps them.
+    let c = dir.path().join("c.bin");
+    let st = harrier()
+        .args(["run", "--format", "bin", "--input"])
+        .arg(kitti.join("image_0"))
+        .arg("--out")
+        .arg(&c)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let frames = harrier_runtime::output::read_corner_file(&std::fs::read(&c).unwrap()).unwrap();
+    let got: Vec<_> = frames
+        .iter()
+        .map(|(_, f)| (f.capture_ns, f.clock.name()))
+        .collect();
+    assert_eq!(
+        got,
+        times.iter().map(|&t| (t, "sequence")).collect::<Vec<_>>()
+    );
+
+    // A times.txt that does not fit its images stops the run before any frame, saying where.
+    std::fs::write(kitti.join("times.txt"), "0.0\n0.1\n").unwrap();
+    let o = harrier()
+        .args(["run", "--input"])
+        .arg(&kitti)
+        .arg("--out")
+        .arg(dir.path().join("d.jsonl"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("times.txt has 2 times for 3 images"), "{err}");
+    std::fs::write(kitti.join("times.txt"), "0.0\n0.1\nsoon\n").unwrap();
+    let o = harrier()
+        .args(["run", "--input"])
+        .arg(&kitti)
+        .arg("--out")
+        .arg(dir.path().join("d.jsonl"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("times.txt:3: \"soon\" is not a time in seconds"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -686,6 +686,7 @@ fn messages_stay_within_the_limit() {
         camera: 0,
         seq: 0,
         capture_ns: 0,
+        clock: harrier_runtime::capture::Clock::None,
         width: 2048,
         height: 2048,
         threshold: 0,

@@ -458,3 +458,119 @@ async fn serve_on_the_fpga_backend_over_the_device_model() {
     let r = server.await.unwrap();
     assert_eq!(r.stats.accounted(), r.stats.submitted);
 }
+
+/// The next message that is not Lagged or Stats.
+async fn next_message(c: &mut Client) -> Message {
+    loop {
+        match within(c.next()).await.unwrap() {
+            Some(Message::Lagged { .. }) | Some(Message::Stats(_)) => {}
+            Some(m) => return m,
+            None => panic!("the server closed"),
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn patches_are_the_pixels_around_each_corner_of_the_frame_before() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("h.sock");
+    // `block`: every frame runs, so frame `seq` is the pattern's frame `seq`.
+    let cameras = "policy = \"block\"\n[[camera]]\nid = 0\nsource = \"synthetic:squares:96x64:0\"\nfps = 100\n";
+    let (stop, server, _) = start(config(&sock, "max_patch = 9", cameras)).await;
+    let mut c = Client::connect_unix(&sock, "patches").await.unwrap();
+    c.subscribe(&[]).await.unwrap();
+    // An even size and one above max_patch are refused; the connection goes on.
+    for bad in [4u8, 11] {
+        c.request_patches(bad).await.unwrap();
+        loop {
+            match next_message(&mut c).await {
+                Message::Error { code: k, message } => {
+                    assert_eq!(k, code::BAD_PATCH);
+                    assert!(message.contains(&format!("patch size {bad}")), "{message}");
+                    break;
+                }
+                Message::Frame(_) => {}
+                other => panic!("unexpected {other:?}"),
+            }
+        }
+    }
+    c.request_patches(7).await.unwrap();
+    let mut checked = 0;
+    while checked < 4 {
+        let Message::Frame(f) = next_message(&mut c).await else {
+            panic!("a frame first");
+        };
+        if f.corners.is_empty() {
+            continue;
+        }
+        // Frames already queued before the request have no patches; after it, each frame
+        // with corners is followed by its patches.
+        let p = match next_message(&mut c).await {
+            Message::Patches(p) => p,
+            Message::Frame(_) if checked == 0 => continue,
+            other => panic!("patches after frame {}: {other:?}", f.seq),
+        };
+        assert_eq!((p.camera, p.seq, p.size), (f.camera, f.seq, 7));
+        assert_eq!(p.count(), f.corners.len());
+        let px = harrier_runtime::source::pattern_frame(
+            harrier_runtime::source::Pattern::Squares,
+            96,
+            64,
+            f.seq,
+        )
+        .pixels;
+        for (i, &(x, y, _)) in f.corners.iter().enumerate() {
+            let (cx, cy) = (x.round() as i64, y.round() as i64);
+            let want: Vec<u8> = (cy - 3..=cy + 3)
+                .flat_map(|yy| (cx - 3..=cx + 3).map(move |xx| (xx, yy)))
+                .map(|(xx, yy)| px[(yy.clamp(0, 63) * 96 + xx.clamp(0, 95)) as usize])
+                .collect();
+            assert_eq!(
+                p.patch(i).unwrap(),
+                &want[..],
+                "frame {} corner {i} at ({x}, {y})",
+                f.seq
+            );
+        }
+        checked += 1;
+    }
+    // 0 stops them: within a few frames, frames with corners come without.
+    c.request_patches(0).await.unwrap();
+    let mut bare = 0;
+    for _ in 0..200 {
+        match next_message(&mut c).await {
+            Message::Frame(f) if !f.corners.is_empty() => bare += 1,
+            Message::Frame(_) => {}
+            Message::Patches(_) => bare = 0,
+            other => panic!("unexpected {other:?}"),
+        }
+        if bare == 3 {
+            break;
+        }
+    }
+    assert_eq!(bare, 3, "patches did not stop");
+    drop(c);
+    let _ = stop.send(());
+    within(server).await.unwrap();
+
+    // A server with max_patch = 0 offers none, and says so.
+    let sock = dir.path().join("h0.sock");
+    let (stop, server, _) = start(config(&sock, "max_patch = 0", cameras)).await;
+    let mut c = Client::connect_unix(&sock, "patches").await.unwrap();
+    c.subscribe(&[]).await.unwrap();
+    c.request_patches(7).await.unwrap();
+    loop {
+        match next_message(&mut c).await {
+            Message::Error { code: k, message } => {
+                assert_eq!(k, code::BAD_PATCH);
+                assert!(message.contains("offers no patches"), "{message}");
+                break;
+            }
+            Message::Frame(_) => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    drop(c);
+    let _ = stop.send(());
+    within(server).await.unwrap();
+}

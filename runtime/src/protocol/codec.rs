@@ -52,6 +52,18 @@ pub fn encode_body(m: &Message) -> Vec<u8> {
             w.u8(kind::AUTH);
             w.str(token);
         }
+        Message::PatchRequest { size } => {
+            w.u8(kind::PATCH_REQUEST);
+            w.u8(*size);
+        }
+        Message::Patches(p) => {
+            w.u8(kind::PATCHES);
+            w.u32(p.camera);
+            w.u64(p.seq);
+            w.u8(p.size);
+            w.u32(p.count() as u32);
+            w.0.extend_from_slice(&p.pixels[..p.count() * p.size as usize * p.size as usize]);
+        }
         Message::Welcome {
             version,
             server,
@@ -73,6 +85,7 @@ pub fn encode_body(m: &Message) -> Vec<u8> {
             w.u32(f.camera);
             w.u64(f.seq);
             w.u64(f.capture_ns);
+            w.u8(f.clock as u8);
             w.u16(f.width);
             w.u16(f.height);
             w.u32(f.threshold);
@@ -215,6 +228,24 @@ pub fn decode_body(body: &[u8]) -> Result<Message, ProtocolError> {
             Message::Subscribe { cameras }
         }
         kind::STATS_REQUEST => Message::StatsRequest,
+        kind::PATCH_REQUEST => Message::PatchRequest { size: r.u8()? },
+        kind::PATCHES => {
+            let (camera, seq, size) = (r.u32()?, r.u64()?, r.u8()?);
+            let n = r.u32()? as usize;
+            if size == 0 {
+                return Err(ProtocolError::Range("patch size"));
+            }
+            let bytes = n
+                .checked_mul(size as usize * size as usize)
+                .filter(|&b| b <= r.b.len())
+                .ok_or(ProtocolError::Truncated { kind: k })?;
+            Message::Patches(PatchesMsg {
+                camera,
+                seq,
+                size,
+                pixels: r.take(bytes)?.to_vec(),
+            })
+        }
         kind::BYE => Message::Bye,
         kind::AUTH => {
             let token = r.str()?;
@@ -246,6 +277,7 @@ pub fn decode_body(body: &[u8]) -> Result<Message, ProtocolError> {
             let camera = r.u32()?;
             let seq = r.u64()?;
             let capture_ns = r.u64()?;
+            let clock = Clock::from_wire(r.u8()?).ok_or(ProtocolError::Range("clock"))?;
             let width = r.u16()?;
             let height = r.u16()?;
             let threshold = r.u32()?;
@@ -274,6 +306,7 @@ pub fn decode_body(body: &[u8]) -> Result<Message, ProtocolError> {
                 camera,
                 seq,
                 capture_ns,
+                clock,
                 width,
                 height,
                 threshold,

@@ -6,17 +6,18 @@
 //!
 //! ```
 //! use harrier_runtime::protocol::{self, Message};
-//! let bytes = protocol::encode(&Message::Hello { version: 1, client: "vo".into() });
+//! let bytes = protocol::encode(&Message::Hello { version: 2, client: "vo".into() });
 //! let (msg, used) = protocol::decode_framed(&bytes).unwrap().unwrap();
 //! assert_eq!(used, bytes.len());
-//! assert_eq!(msg, Message::Hello { version: 1, client: "vo".into() });
+//! assert_eq!(msg, Message::Hello { version: 2, client: "vo".into() });
 //! ```
 
+use crate::capture::Clock;
 use crate::result::{FrameResult, Outcome};
 use crate::scheduler::Stats;
 
-/// The protocol version this build speaks.
-pub const VERSION: u16 = 1;
+/// The protocol version this build speaks (2: Frame carries the capture time's clock).
+pub const VERSION: u16 = 2;
 /// The four bytes that open a Hello.
 pub const MAGIC: [u8; 4] = *b"HRRR";
 /// The largest message body (type byte and payload), in bytes, either way.
@@ -24,7 +25,7 @@ pub const MAX_MESSAGE: usize = 1 << 20;
 /// The longest `note` of a Frame message, in bytes.
 pub const MAX_NOTE: usize = 1024;
 /// The bytes of a Frame body besides its corners and its note's text.
-const FRAME_FIXED: usize = 1 + 4 + 8 + 8 + 2 + 2 + 4 + 2 + 1 + 1 + 4 * 4 + 4 + 2;
+const FRAME_FIXED: usize = 1 + 4 + 8 + 8 + 1 + 2 + 2 + 4 + 2 + 1 + 1 + 4 * 4 + 4 + 2;
 /// The most corners one Frame message carries (87 291): a frame with more goes out as an
 /// `error` frame saying so, so that no message is ever larger than [`MAX_MESSAGE`].
 pub const MAX_FRAME_CORNERS: usize = (MAX_MESSAGE - FRAME_FIXED - MAX_NOTE) / 12;
@@ -35,6 +36,10 @@ pub const MAX_SUBSCRIBE: usize = 1024;
 pub const MAX_CLIENT_MESSAGE: usize = 64 << 10;
 /// The longest token in an Auth message, in bytes.
 pub const MAX_TOKEN: usize = 1024;
+/// The largest pixel patch a client may ask for (a side, in pixels; odd).
+pub const MAX_PATCH: u8 = 63;
+/// The bytes of a Patches body besides its pixels.
+const PATCHES_FIXED: usize = 1 + 4 + 8 + 1 + 4;
 
 /// Message type bytes.
 pub mod kind {
@@ -48,6 +53,8 @@ pub mod kind {
     pub const BYE: u8 = 0x04;
     /// Client, right after Hello on TCP: the token.
     pub const AUTH: u8 = 0x05;
+    /// Client: send the pixels around each corner (a Patches after each Frame).
+    pub const PATCH_REQUEST: u8 = 0x06;
     /// Server: accepted, and the cameras.
     pub const WELCOME: u8 = 0x81;
     /// Server: one frame's result.
@@ -60,6 +67,8 @@ pub mod kind {
     pub const ERROR: u8 = 0x85;
     /// Server: the service is stopping; no more frames follow.
     pub const SHUTDOWN: u8 = 0x86;
+    /// Server: the pixels around each corner of the Frame before it.
+    pub const PATCHES: u8 = 0x87;
 }
 
 /// Error codes in an Error message.
@@ -88,6 +97,9 @@ pub mod code {
     /// The client sent more messages than `service.client_messages_per_s` allows (the
     /// server disconnects).
     pub const TOO_FAST: u16 = 11;
+    /// A PatchRequest the server does not offer: an even size, or above
+    /// `service.max_patch` (it goes on, without patches).
+    pub const BAD_PATCH: u16 = 12;
 }
 
 /// What became of a frame, on the wire.
@@ -122,8 +134,10 @@ pub struct FrameMsg {
     pub camera: u32,
     /// Sequence number in the camera.
     pub seq: u64,
-    /// Capture time, ns since the Unix epoch.
+    /// Capture time, ns on `clock`.
     pub capture_ns: u64,
+    /// The clock of `capture_ns`.
+    pub clock: Clock,
     /// Frame width.
     pub width: u16,
     /// Frame height.
@@ -181,6 +195,7 @@ impl FrameMsg {
             camera: r.camera,
             seq: r.seq,
             capture_ns: r.capture_ns(),
+            clock: r.clock(),
             width: r.width.min(u16::MAX as u32) as u16,
             height: r.height.min(u16::MAX as u32) as u16,
             threshold: r.threshold,
@@ -326,6 +341,77 @@ pub enum Message {
         /// Why.
         reason: String,
     },
+    /// Client → server: after each Frame with corners, send a Patches message with the
+    /// `size` x `size` pixels around each corner (odd, at most the server's
+    /// `service.max_patch`; 0 stops them).
+    PatchRequest {
+        /// The patch side in pixels.
+        size: u8,
+    },
+    /// Server → client: the pixels around the corners of the Frame just sent.
+    Patches(PatchesMsg),
+}
+
+/// The pixels around a frame's corners: patch `i` is `size` x `size` bytes, row by row,
+/// centred on corner `i`'s nearest pixel, the frame's edge pixels repeated beyond it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PatchesMsg {
+    /// Camera id, as in the Frame.
+    pub camera: u32,
+    /// The Frame's sequence number.
+    pub seq: u64,
+    /// The side of a patch in pixels.
+    pub size: u8,
+    /// The patches, one after another (`size * size` bytes each): the Frame's first
+    /// corners, as many as fit one message ([`PatchesMsg::most`]).
+    pub pixels: Vec<u8>,
+}
+
+impl PatchesMsg {
+    /// The most patches of side `size` one message carries.
+    pub fn most(size: u8) -> usize {
+        (MAX_MESSAGE - PATCHES_FIXED) / (size as usize * size as usize).max(1)
+    }
+
+    /// The patches of side `size` around `corners` (`(x, y)`, the OpenCV convention) in a
+    /// `width` x `height` frame of `pixels`.
+    pub fn cut(
+        camera: u32,
+        seq: u64,
+        size: u8,
+        (width, height, pixels): (u32, u32, &[u8]),
+        corners: impl Iterator<Item = (f64, f64)>,
+    ) -> PatchesMsg {
+        let s = size as i64;
+        let (w, h) = (width as i64, height as i64);
+        let mut out = Vec::new();
+        for (x, y) in corners.take(Self::most(size)) {
+            let (cx, cy) = ((x + 0.5).floor() as i64, (y + 0.5).floor() as i64);
+            for dy in -(s / 2)..=s / 2 {
+                let row = (cy + dy).clamp(0, h - 1) * w;
+                for dx in -(s / 2)..=s / 2 {
+                    out.push(pixels[(row + (cx + dx).clamp(0, w - 1)) as usize]);
+                }
+            }
+        }
+        PatchesMsg {
+            camera,
+            seq,
+            size,
+            pixels: out,
+        }
+    }
+
+    /// How many patches it holds.
+    pub fn count(&self) -> usize {
+        self.pixels.len() / (self.size as usize * self.size as usize).max(1)
+    }
+
+    /// Patch `i`, row by row.
+    pub fn patch(&self, i: usize) -> Option<&[u8]> {
+        let n = self.size as usize * self.size as usize;
+        self.pixels.get(i * n..(i + 1) * n)
+    }
 }
 
 /// Why bytes are not a message.

@@ -26,6 +26,7 @@ fn samples() -> Vec<Message> {
             camera: 1,
             seq: 1 << 40,
             capture_ns: 123,
+            clock: Clock::Monotonic,
             width: 640,
             height: 480,
             threshold: 5000,
@@ -68,7 +69,47 @@ fn samples() -> Vec<Message> {
         Message::Auth {
             token: "0123456789abcdef".into(),
         },
+        Message::PatchRequest { size: 7 },
+        Message::Patches(PatchesMsg {
+            camera: 1,
+            seq: 1 << 40,
+            size: 3,
+            pixels: (0..18).collect(),
+        }),
     ]
+}
+
+#[test]
+fn patches_are_cut_around_the_nearest_pixel_with_the_edges_repeated() {
+    // A 6x4 frame whose pixel (x, y) is 10y + x.
+    let px: Vec<u8> = (0..4)
+        .flat_map(|y| (0..6).map(move |x| 10 * y + x))
+        .collect();
+    let p = PatchesMsg::cut(
+        2,
+        9,
+        3,
+        (6, 4, &px),
+        [(2.4, 1.6), (0.0, 0.0), (5.2, 3.49)].into_iter(),
+    );
+    assert_eq!((p.camera, p.seq, p.count()), (2, 9, 3));
+    // (2.4, 1.6) is nearest pixel (2, 2).
+    assert_eq!(p.patch(0).unwrap(), [11, 12, 13, 21, 22, 23, 31, 32, 33]);
+    // At the corner of the frame the edge repeats.
+    assert_eq!(p.patch(1).unwrap(), [0, 0, 1, 0, 0, 1, 10, 10, 11]);
+    assert_eq!(p.patch(2).unwrap(), [24, 25, 25, 34, 35, 35, 34, 35, 35]);
+    assert_eq!(p.patch(3), None);
+    // As many as fit one message, never a larger one.
+    let big = PatchesMsg::most(MAX_PATCH);
+    let q = PatchesMsg::cut(
+        0,
+        0,
+        MAX_PATCH,
+        (6, 4, &px),
+        std::iter::repeat_n((1.0, 1.0), big + 5),
+    );
+    assert_eq!(q.count(), big);
+    assert!(encode_body(&Message::Patches(q)).len() <= MAX_MESSAGE);
 }
 
 #[test]
@@ -105,9 +146,15 @@ fn malformed_inputs_are_errors() {
     ));
     // A frame claiming 2^32-1 corners does not allocate them.
     let mut b = encode_body(&samples()[5]);
-    let n_at = 1 + 4 + 8 + 8 + 2 + 2 + 4 + 2 + 1 + 1 + 4 * 4;
+    let n_at = 1 + 4 + 8 + 8 + 1 + 2 + 2 + 4 + 2 + 1 + 1 + 4 * 4;
     b[n_at..n_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
     assert!(decode_body(&b).is_err());
+    // A clock no version defines is refused, not guessed.
+    let mut b = encode_body(&samples()[5]);
+    let clock_at = 1 + 4 + 8 + 8;
+    assert_eq!(b[clock_at], Clock::Monotonic as u8);
+    b[clock_at] = 5;
+    assert_eq!(decode_body(&b), Err(ProtocolError::Range("clock")));
 }
 
 fn text() -> impl Strategy<Value = String> {
@@ -140,7 +187,7 @@ fn message() -> impl Strategy<Value = Message> {
             any::<u8>(),
             any::<u32>(),
         ),
-        (any::<u32>(), any::<u32>(), any::<u32>()),
+        (any::<u32>(), any::<u32>(), any::<u32>(), 0u8..5),
         proptest::collection::vec((any::<f32>(), any::<f32>(), any::<f32>()), 0..50),
         text(),
     )
@@ -148,7 +195,7 @@ fn message() -> impl Strategy<Value = Message> {
             |(
                 (camera, seq, capture_ns, width, height),
                 (threshold, status, o, core, detected),
-                (queued_us, core_us, total_us),
+                (queued_us, core_us, total_us, clock),
                 corners,
                 note,
             )| {
@@ -156,6 +203,7 @@ fn message() -> impl Strategy<Value = Message> {
                     camera,
                     seq,
                     capture_ns,
+                    clock: Clock::from_wire(clock).expect("0..5 are clocks"),
                     width,
                     height,
                     threshold,
@@ -222,6 +270,19 @@ fn message() -> impl Strategy<Value = Message> {
             .prop_map(|(dropped, total)| Message::Lagged { dropped, total }),
         (any::<u16>(), text()).prop_map(|(code, message)| Message::Error { code, message }),
         text().prop_map(|reason| Message::Shutdown { reason }),
+        any::<u8>().prop_map(|size| Message::PatchRequest { size }),
+        (any::<u32>(), any::<u64>(), 1u8..8, 0usize..6).prop_flat_map(|(camera, seq, size, n)| {
+            proptest::collection::vec(any::<u8>(), n * size as usize * size as usize).prop_map(
+                move |pixels| {
+                    Message::Patches(PatchesMsg {
+                        camera,
+                        seq,
+                        size,
+                        pixels,
+                    })
+                },
+            )
+        }),
     ]
 }
 
@@ -268,7 +329,7 @@ proptest! {
     }
 
     #[test]
-    fn mutated_messages_never_panic(i in 0usize..10, pos in any::<usize>(), val in any::<u8>()) {
+    fn mutated_messages_never_panic(i in 0usize..12, pos in any::<usize>(), val in any::<u8>()) {
         let mut b = encode(&samples()[i]);
         let p = pos % b.len();
         b[p] = val;

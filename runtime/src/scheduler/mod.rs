@@ -45,12 +45,13 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, unbounded, Receiver, Sender, TrySendError};
 use harrier_sim::{spec, Config};
 
 use crate::backend::{Backend, BackendError, Core, CoreError};
+use crate::capture::Capture;
 use crate::frame::Frame;
 use crate::queue::{Policy, ResultQueue};
 use crate::result::{DropReason, FrameResult, Outcome, Timings};
@@ -94,7 +95,7 @@ pub struct Job {
     /// Where it came from.
     pub source: String,
     /// When it was captured.
-    pub capture: SystemTime,
+    pub capture: Capture,
     /// The pixels.
     pub input: FrameInput,
 }
@@ -106,7 +107,7 @@ impl Job {
             camera,
             seq,
             source: format!("camera{camera}"),
-            capture: SystemTime::now(),
+            capture: Capture::now(),
             input: FrameInput::Ready(frame),
         }
     }
@@ -263,7 +264,7 @@ struct Meta {
     seq: u64,
     ticket: u64,
     source: String,
-    capture: SystemTime,
+    capture: Capture,
     submitted: Instant,
     threshold: u32,
 }

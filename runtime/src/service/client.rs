@@ -61,6 +61,8 @@ pub(super) struct ClientSlot {
     pub(super) counts: Arc<ClientCounts>,
     /// Bytes of frames queued for it (see [`Charged`]).
     pub(super) queued_bytes: Arc<AtomicUsize>,
+    /// The side of the patches it asked for (0: none).
+    pub(super) patch: AtomicU8,
 }
 
 impl ClientSlot {
@@ -148,6 +150,7 @@ pub(super) async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
         subs: Mutex::new(None),
         counts: Arc::new(ClientCounts::default()),
         queued_bytes: Arc::new(AtomicUsize::new(0)),
+        patch: AtomicU8::new(0),
     });
     let mut writer = tokio::spawn(writer(
         wr,
@@ -355,6 +358,31 @@ pub(super) async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                 {
                     log::info!("client {id}: its control queue is full (it does not read); disconnecting it");
                     break;
+                }
+                continue;
+            }
+            Message::PatchRequest { size } => {
+                let refused = if sh.max_patch == 0 {
+                    Some("this server offers no patches (service.max_patch = 0)".to_string())
+                } else if size != 0 && (size % 2 == 0 || size > sh.max_patch) {
+                    Some(format!(
+                        "patch size {size}: an odd side of 1..={} pixels, or 0 for none",
+                        sh.max_patch
+                    ))
+                } else {
+                    None
+                };
+                match refused {
+                    None => slot.patch.store(size, Ordering::Relaxed),
+                    Some(message) => {
+                        if !slot.tell(Message::Error {
+                            code: code::BAD_PATCH,
+                            message,
+                        }) {
+                            log::info!("client {id}: its control queue is full (it does not read); disconnecting it");
+                            break;
+                        }
+                    }
                 }
                 continue;
             }

@@ -1,11 +1,12 @@
 //! The distributor: every result of the pipeline to every subscribed client's bounded
-//! queue (a full queue loses that client's frame, counted), and a notice to all when a
-//! core is taken out of the pool.
+//! queue (a full queue loses that client's frame, counted), with the patches around its
+//! corners for the clients that asked, and a notice to all when a core is taken out of
+//! the pool.
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
-use crate::protocol::{self, code, FrameMsg, Message};
+use crate::protocol::{self, code, FrameMsg, Message, PatchesMsg};
 use crate::result::FrameResult;
 use crate::scheduler::Results;
 
@@ -23,9 +24,13 @@ pub(super) fn spawn(results: Results, sh: Arc<Shared>) -> tokio::task::JoinHandl
     })
 }
 
-/// One result, encoded once, to each client subscribed to its camera.
+/// One result, encoded once, to each client subscribed to its camera; a client that asked
+/// for patches gets the Frame and its Patches as one queued item (both or neither).
 fn to_subscribers(r: &FrameResult, sh: &Shared) {
-    let bytes = Arc::new(protocol::encode(&Message::Frame(FrameMsg::from_result(r))));
+    let msg = FrameMsg::from_result(r);
+    let bytes = Arc::new(protocol::encode(&Message::Frame(msg.clone())));
+    // Encoded once per patch size asked for.
+    let mut with_patches: Vec<(u8, Arc<Vec<u8>>)> = Vec::new();
     let clients: Vec<Arc<ClientSlot>> = sh
         .clients
         .lock()
@@ -41,7 +46,30 @@ fn to_subscribers(r: &FrameResult, sh: &Shared) {
         if !want {
             continue;
         }
-        let queued = Charged::new(bytes.clone(), &c.queued_bytes, sh)
+        let size = c.patch.load(Ordering::Relaxed);
+        let item = match (&r.frame, size) {
+            (Some(frame), 1..) if !msg.corners.is_empty() => {
+                match with_patches.iter().find(|(s, _)| *s == size) {
+                    Some((_, b)) => b.clone(),
+                    None => {
+                        let p = PatchesMsg::cut(
+                            msg.camera,
+                            msg.seq,
+                            size,
+                            (frame.width, frame.height, &frame.pixels),
+                            msg.corners.iter().map(|c| (c.0 as f64, c.1 as f64)),
+                        );
+                        let mut b = (*bytes).clone();
+                        b.extend_from_slice(&protocol::encode(&Message::Patches(p)));
+                        let b = Arc::new(b);
+                        with_patches.push((size, b.clone()));
+                        b
+                    }
+                }
+            }
+            _ => bytes.clone(),
+        };
+        let queued = Charged::new(item, &c.queued_bytes, sh)
             .is_some_and(|f| c.frames.try_send(Outgoing::Frame(f)).is_ok());
         if !queued {
             c.counts.dropped.fetch_add(1, Ordering::Relaxed);

@@ -19,7 +19,7 @@
 use std::collections::{HashMap, HashSet};
 use std::future::Future;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -114,6 +114,8 @@ struct Shared {
     queue_bytes: usize,
     /// Messages a second per client (and the burst).
     rate: f64,
+    /// The largest patch a client may ask for (0: none).
+    max_patch: u8,
 }
 
 impl Shared {
@@ -268,6 +270,8 @@ fn scheduler_config(
     sc.settings = derived.settings;
     sc.selection = derived.selection;
     sc.adaptive = derived.adaptive;
+    // The pixels stay with the result for the clients that ask for patches.
+    sc.keep_frames = cfg.service.max_patch > 0;
     sc
 }
 
@@ -297,6 +301,7 @@ impl Shared {
             client_queue_bytes: svc.client_queue_bytes,
             queue_bytes: svc.queue_bytes,
             rate: svc.client_messages_per_s,
+            max_patch: svc.max_patch,
             deadlines: Deadlines {
                 hello: Duration::from_secs_f64(svc.hello_timeout_s),
                 subscribe: Duration::from_secs_f64(svc.subscribe_timeout_s),
