@@ -28,11 +28,12 @@
 //! assert_eq!(frames.len(), 3);
 //! ```
 
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
 use crate::capture::{self, Capture};
 use crate::frame::{Frame, FrameError};
 use crate::scheduler::FrameInput;
-use std::io::Read;
-use std::path::{Path, PathBuf};
 
 /// One frame from a source.
 #[derive(Debug)]
