@@ -82,11 +82,14 @@ module axil_slave #(
                 rd_pending     <= 1'b1;
             end
             if (reg_rd) begin
-                s_axil_rdata  <= reg_rdata;
                 s_axil_rvalid <= 1'b1;
                 rd_pending    <= 1'b0;
             end
         end
+    end
+    // the read data, not reset (rvalid is): its enable is reg_rd alone
+    always @(posedge clk) begin
+        if (reg_rd) s_axil_rdata <= reg_rdata;
     end
 endmodule
 

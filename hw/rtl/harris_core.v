@@ -120,7 +120,7 @@ module harris_core #(
     wire [11:0] reg_waddr, reg_raddr;
     wire [31:0] reg_wdata, reg_rdata;
     wire [3:0]  reg_wstrb;
-    wire        ctrl_enable, ctrl_irq_en, soft_reset, clear_counters;
+    wire        ctrl_enable, ctrl_enable_nx, ctrl_irq_en, soft_reset, clear_counters;
     wire [15:0] cfg_width, cfg_height, cfg_k;
     wire [31:0] cfg_threshold, cfg_max_corners;
     wire [4:0]  st_flags;
@@ -149,8 +149,8 @@ module harris_core #(
         .clk(clk), .rst(rst_l),
         .reg_wr(reg_wr), .reg_waddr(reg_waddr), .reg_wdata(reg_wdata), .reg_wstrb(reg_wstrb),
         .reg_raddr(reg_raddr), .reg_rdata(reg_rdata),
-        .ctrl_enable(ctrl_enable), .ctrl_irq_en(ctrl_irq_en),
-        .soft_reset(soft_reset), .clear_counters(clear_counters),
+        .ctrl_enable(ctrl_enable), .ctrl_enable_nx(ctrl_enable_nx), .ctrl_irq_en(ctrl_irq_en),
+        .soft_reset(soft_reset), .soft_reset_nx(soft_reset_nx), .clear_counters(clear_counters),
         .cfg_width(cfg_width), .cfg_height(cfg_height), .cfg_threshold(cfg_threshold),
         .cfg_k(cfg_k), .cfg_max_corners(cfg_max_corners), .cfg_bad(bad_cfg), .irq(irq),
         .st_busy(st_busy), .st_done_set(done_set), .st_flags(st_flags),
@@ -162,7 +162,11 @@ module harris_core #(
     // FIFO and the output keep the stream protocol: the frame in flight is closed by an
     // ABORTED end-of-frame record behind the records already queued, and its input is
     // dropped up to TLAST (SPEC.md §6).
-    wire crst = rst_l || soft_reset;
+    // A register loaded with next cycle's value (the port's reset, SOFT_RESET's next value),
+    // so that no LUT sits between it and the datapath's R pins; replicated like rst_l.
+    wire soft_reset_nx;
+    (* max_fanout = 400 *) reg crst = 1'b1;   // == rst_l || soft_reset
+    always @(posedge clk) crst <= rst || soft_reset_nx;
 
     // ------------------------------------------------------------------ input
     wire [7:0] in_data;
@@ -171,8 +175,11 @@ module harris_core #(
     wire       skid_s_ready;
     // SOFT_RESET with ENABLE clear (the driver's quiesce, its DMA reset next) discards the
     // beats already taken: no drop to a TLAST that a disabled core could never take
+    // its reset, rst_l || (soft_reset && !ctrl_enable), a register loaded with its next value
+    reg skid_rst = 1'b1;
+    always @(posedge clk) skid_rst <= rst || (soft_reset_nx && !ctrl_enable_nx);
     axis_skid #(.DATA_WIDTH(8)) in_skid (
-        .clk(clk), .rst(rst_l || (soft_reset && !ctrl_enable)),
+        .clk(clk), .rst(skid_rst),
         .s_axis_tdata(s_axis_tdata), .s_axis_tvalid(s_axis_tvalid && ctrl_enable),
         .s_axis_tready(skid_s_ready), .s_axis_tlast(s_axis_tlast),
         .m_axis_tdata(in_data), .m_axis_tvalid(in_valid), .m_axis_tvalid_next(in_valid_nx),
@@ -195,12 +202,12 @@ module harris_core #(
     wire [31:0] thr;
     wire room, room_nx, fifo_not_full;
     wire r_corner, r_fin;
-    wire push_corner, push_eof;
+    wire push_corner, push_eof, rec_eof;
     wire [15:0] eof_status;
     wire [31:0] eof_cycles, emitted, frame_no;
     harris_frame #(.TAG_W(TAG_W)) frame (
         .clk(clk), .rst(rst_l),
-        .ctrl_enable(ctrl_enable), .soft_reset(soft_reset), .clear_counters(clear_counters),
+        .ctrl_enable(ctrl_enable), .ctrl_enable_nx(ctrl_enable_nx), .soft_reset(soft_reset), .clear_counters(clear_counters),
         .bad_cfg(bad_cfg), .cfg_width(cfg_width), .cfg_height(cfg_height), .cfg_k(cfg_k),
         .cfg_threshold(cfg_threshold), .cfg_max_corners(cfg_max_corners),
         .in_data(in_data), .in_valid(in_valid), .in_valid_nx(in_valid_nx), .in_last(in_last),
@@ -208,7 +215,7 @@ module harris_core #(
         .room(room), .room_nx(room_nx), .not_full(fifo_not_full),
         .ce(ce), .ce_dp(ce_dp), .pix(pix), .tag0(tag0),
         .w(w), .h(h), .k(k), .thr(thr), .r_corner(r_corner), .r_fin(r_fin),
-        .push_corner(push_corner), .push_eof(push_eof), .eof_status(eof_status),
+        .push_corner(push_corner), .push_eof(push_eof), .rec_eof(rec_eof), .eof_status(eof_status),
         .eof_cycles(eof_cycles), .emitted(emitted), .frame_no(frame_no),
         .st_busy(st_busy), .st_flags(st_flags), .cnt_frames(cnt_frames),
         .cnt_corners(cnt_corners), .cnt_detected(cnt_detected), .cnt_cycles(cnt_cycles),
@@ -271,7 +278,7 @@ module harris_core #(
         .corner(n_corner && tag5[33]), .ctl(tag5[33:32]),
         .cx(n_cx), .cy(n_cy), .cscore(n_score), .off_x(off_x), .off_y(off_y),
         .r_corner(r_corner), .r_fin(r_fin),
-        .push_eof(push_eof), .eof_status(eof_status), .eof_cycles(eof_cycles),
+        .push_eof(rec_eof), .eof_status(eof_status), .eof_cycles(eof_cycles),
         .emitted(emitted), .frame_no(frame_no), .push_word(push_word)
     );
 

@@ -29,7 +29,7 @@ module harris_deriv #(
     output reg  signed [19:0]      iy,
     output wire [TAG_W-1:0]        tag_out
 );
-`include "harris_latency.vh"  // LATENCY_DERIV: line buffer 2, vertical tree 2, horizontal tree 2
+`include "harris_latency.vh"  // LATENCY_DERIV: line buffer 2, vertical tree 3, horizontal tree 2
     localparam integer LATENCY = LATENCY_DERIV;  // enabled cycles from pix to ix/iy
 
     // ---- stages 0, 1: read the column (two registers), delay the pixel and the address
@@ -50,7 +50,9 @@ module harris_deriv #(
         end
     end
 
-    // ---- stages 2, 3: vertical pass. Rows oldest (r0, y-6) to newest (r6, y).
+    // ---- stages 2..4: vertical pass. Rows oldest (r0, y-6) to newest (r6, y). Stage 2
+    // forms the pair sums and differences, stage 3 their weights, stage 4 the sum: one
+    // carry chain a stage (hw/synth/timing.sh: 5.85 ns with the weights behind the pairs)
     wire signed [15:0] r0 = $signed({8'd0, col[47:40]});
     wire signed [15:0] r1 = $signed({8'd0, col[39:32]});
     wire signed [15:0] r2 = $signed({8'd0, col[31:24]});
@@ -59,17 +61,28 @@ module harris_deriv #(
     wire signed [15:0] r5 = $signed({8'd0, col[7:0]});
     wire signed [15:0] r6 = $signed({8'd0, p2});
     // s: 1 6 15 20 15 6 1 ; d: -1 -4 -5 0 5 4 1
-    wire signed [15:0] sb = r1 + r5, sc = r2 + r4, dc = r4 - r2;
+    reg  signed [15:0] sa_p, sb_p, sc_p, r3_p, da_p, db_p, dc_p;
+    always @(posedge clk) begin
+        if (ce) begin
+            sa_p <= r0 + r6;
+            sb_p <= r1 + r5;
+            sc_p <= r2 + r4;
+            r3_p <= r3;
+            da_p <= r6 - r0;
+            db_p <= r5 - r1;
+            dc_p <= r4 - r2;
+        end
+    end
     reg  signed [15:0] sa_q, sb_q, sc_q, st_q, da_q, db_q, dc_q;
     always @(posedge clk) begin
         if (ce) begin
-            sa_q <= r0 + r6;
-            sb_q <= (sb <<< 2) + (sb <<< 1);           // 6 (r1 + r5)
-            sc_q <= (sc <<< 4) - sc;                   // 15 (r2 + r4)
-            st_q <= (r3 <<< 4) + (r3 <<< 2);           // 20 r3
-            da_q <= r6 - r0;
-            db_q <= (r5 - r1) <<< 2;                   // 4 (r5 - r1)
-            dc_q <= (dc <<< 2) + dc;                   // 5 (r4 - r2)
+            sa_q <= sa_p;
+            sb_q <= (sb_p <<< 2) + (sb_p <<< 1);       // 6 (r1 + r5)
+            sc_q <= (sc_p <<< 4) - sc_p;               // 15 (r2 + r4)
+            st_q <= (r3_p <<< 4) + (r3_p <<< 2);       // 20 r3
+            da_q <= da_p;
+            db_q <= db_p <<< 2;                        // 4 (r5 - r1)
+            dc_q <= (dc_p <<< 2) + dc_p;               // 5 (r4 - r2)
         end
     end
     reg signed [15:0] vs, vd;
@@ -80,7 +93,7 @@ module harris_deriv #(
         end
     end
 
-    // ---- stages 4, 5: horizontal pass over the 7 newest column results
+    // ---- stages 5, 6: horizontal pass over the 7 newest column results
     reg signed [15:0] hs [0:5];
     reg signed [15:0] hd [0:5];
     integer i;

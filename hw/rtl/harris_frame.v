@@ -29,6 +29,7 @@ module harris_frame #(
 
     // registers (harris_regs)
     input  wire                ctrl_enable,
+    input  wire                ctrl_enable_nx, // its value next cycle
     input  wire                soft_reset,
     input  wire                clear_counters,
     input  wire                bad_cfg,        // WIDTH, HEIGHT or K out of range (registered)
@@ -65,6 +66,7 @@ module harris_frame #(
     // records (harris_recpack packs them)
     output wire                push_corner,
     output wire                push_eof,
+    output wire                rec_eof,        // the record to push is the end-of-frame one
     output wire [15:0]         eof_status,
     output wire [31:0]         eof_cycles,
     output reg  [31:0]         emitted,        // corner records pushed this frame
@@ -94,6 +96,9 @@ module harris_frame #(
     localparam [1:0] S_IDLE = 2'd0, S_RUN = 2'd1, S_BAD = 2'd2;
     reg  [1:0]  state, state_nx;
     reg  [15:0] wm1, hm1, hp1;    // w - 1, h - 1, h + 1: equality tests only on the slot path
+    reg  [15:0] wm2, hm2;         // w - 2, h - 2: row_end and last_row by their next values
+    reg         w_is1;            // w == 1 (a row of one slot: row_end stays)
+    reg         row_end, last_row; // x == wm1, y == hm1: registers, off the ce_nx path
     reg         feeding_nx, eof_seen_nx;
     reg         feeding;          // y < h and the input has not ended early (the rest is
                                   // padding)
@@ -101,13 +106,21 @@ module harris_frame #(
     reg  [15:0] x, y;             // next slot
     reg         dropping, fin_issued, eof_seen;
     reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
-    reg  [31:0] detected, cyc;
+    reg  [31:0] detected;
+    reg  [31:0] cyc;              // cycles since the frame start, plus CYCLE_ADJ
+    reg         overflow;         // a corner was detected but not pushed (MAX_CORNERS)
 
+    // Registers loaded with next cycle's value of a condition (predicted), so that the
+    // enables they drive leave a flip-flop: `start` (a frame's first beat in S_IDLE, the
+    // load enable of its geometry and settings), `eof_pend` (S_RUN, eof_seen, the input
+    // ended: the end-of-frame record waits for room), and ce_dp (== ce) for the frame's
+    // own counters (hw/synth/timing.sh)
+    reg  start, eof_pend, dropping_nx;
     wire src_ok     = !feeding || in_valid;
     assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
     wire take       = ce && feeding;
-    wire row_end    = x == wm1;
-    wire last_pix   = row_end && (y == hm1);
+    wire take_dp    = ce_dp && feeding;   // == take (ce_dp == ce)
+    wire last_pix   = row_end && last_row;
     wire drop_take  = dropping && in_valid;
     assign in_ready = take || drop_take || (state == S_BAD);
 
@@ -116,16 +129,23 @@ module harris_frame #(
     assign tag0 = {!fin_issued, fin_slot, y, x};
 
     // ------------------------------------------------------------------ records
-    assign eof_cycles   = cyc + CYCLE_ADJ;
-    wire   overflow     = detected > emitted;
+    // all registers: no carry chain between them and the record FIFO. overflow is
+    // detected > emitted, kept as it arises (a corner not pushed, emitted at MAX_CORNERS)
+    assign eof_cycles   = cyc;
     assign eof_status   = {11'd0, fflags[4:1], overflow};
 
     // emitted < maxc, one cycle old: corner records are >= 3 slots apart and none comes
     // in a frame's first cycles, so the compare's carry chain is off the push path
     reg  below_max;
     always @(posedge clk) below_max <= emitted < maxc;
-    assign push_corner = ce_dp && r_corner && below_max;  // ce_dp == ce (slots' ce_copy): from registers
-    assign push_eof    = (state == S_RUN) && eof_seen && !dropping && not_full;
+    // ce_rec_n: !ce_dp (== !ce) for the push alone, off ce_dp's 400-load net (inverted, so
+    // that synthesis does not merge it into ce_dp)
+    reg ce_rec_n;
+    assign push_corner = !ce_rec_n && r_corner && below_max;  // from registers
+    assign push_eof    = eof_pend && not_full;   // (state == S_RUN) && eof_seen && !dropping
+    // the record word's select: a corner is pushed only before eof_seen (ce), the end of
+    // the frame only after it, so eof_seen selects (a register, not push_eof's logic)
+    assign rec_eof     = eof_seen;
     // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
     wire in_open     = (state == S_BAD) || (state == S_RUN && (feeding || dropping));
     wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
@@ -136,10 +156,12 @@ module harris_frame #(
         state_nx    = state;
         eof_seen_nx = eof_seen;
         feeding_nx  = feeding;
+        dropping_nx = dropping;
         case (state)
-            S_IDLE: if (ctrl_enable && in_valid) begin
+            S_IDLE: if (start) begin   // ctrl_enable && in_valid
                 feeding_nx  = 1'b1;
                 eof_seen_nx = 1'b0;
+                dropping_nx = 1'b0;
                 state_nx    = bad_cfg ? S_BAD : S_RUN;
             end
             S_BAD: if (in_valid && in_last) begin
@@ -147,42 +169,51 @@ module harris_frame #(
                 state_nx    = S_RUN;
             end
             default: begin  // S_RUN
-                if (ce) begin
-                    if (row_end && y == hm1) feeding_nx = 1'b0;
-                    if (take && in_last && !last_pix) feeding_nx = 1'b0;  // the rest is padding
-                    if (r_fin) eof_seen_nx = 1'b1;
-                end
+            if (ce_dp) begin
+                if (last_pix) feeding_nx = 1'b0;
+                if (take_dp && in_last && !last_pix) feeding_nx = 1'b0;  // the rest is padding
+                if (take_dp && !in_last && last_pix) dropping_nx = 1'b1; // a long frame
+                if (r_fin) eof_seen_nx = 1'b1;
+            end
+                if (drop_take && in_last) dropping_nx = 1'b0;
                 if (push_eof) state_nx = S_IDLE;
             end
         endcase
         if (abort) begin
             state_nx    = S_RUN;
             eof_seen_nx = 1'b1;
+            dropping_nx = abort_drop;
         end
         if (rst) begin
             state_nx    = S_IDLE;
             eof_seen_nx = 1'b0;
             feeding_nx  = 1'b0;
+            dropping_nx = 1'b0;
         end
     end
     // ce_nx = (state_nx == S_RUN) && !eof_seen_nx && (!feeding_nx || in_valid_nx) && room_nx
     // written out by the state it comes from (equal in every state, Yosys equiv_simple: a BAD
     // frame, an abort, the cycle setting eof_seen give no slot next), not waiting for state_nx
     // (hw/synth/timing.sh: 6.60 ns to ce_nx, 7.73 ns before; `slots` proves ce_dp == ce)
+    // (hw/synth/timing.sh: 6.60 ns to ce_nx, 7.73 ns before; `slots` proves ce_dp == ce).
+    // In S_RUN with !eof_seen, ce is src_ok && room: written so, not through ce's net.
     wire ce_nx = !rst && room_nx && (
-        (state == S_IDLE && ctrl_enable && in_valid && !bad_cfg && in_valid_nx)
-        || (state == S_RUN && !eof_seen && !soft_reset && !(ce && r_fin)
-            && (!feeding || (ce && (last_pix || in_last)) || in_valid_nx)));
+        (state == S_IDLE && start && !bad_cfg && in_valid_nx)
+        || (state == S_RUN && !eof_seen && !soft_reset && !(src_ok && room && r_fin)
+            && (!feeding || (in_valid && room && (last_pix || in_last)) || in_valid_nx)));
     always @(posedge clk) begin
         state    <= state_nx;
         eof_seen <= eof_seen_nx;
         feeding  <= feeding_nx;
+        dropping <= dropping_nx;
         ce_dp    <= ce_nx;
+        ce_rec_n <= !ce_nx;
+        start    <= state_nx == S_IDLE && ctrl_enable_nx && in_valid_nx;
+        eof_pend <= state_nx == S_RUN && eof_seen_nx && !dropping_nx;
     end
 
     always @(posedge clk) begin
         if (rst) begin
-            dropping   <= 1'b0;
             fin_issued <= 1'b0;
             x          <= 16'd0;
             y          <= 16'd0;
@@ -191,6 +222,11 @@ module harris_frame #(
             wm1        <= 16'd15;
             hm1        <= 16'd15;
             hp1        <= 16'd17;
+            wm2        <= 16'd14;
+            hm2        <= 16'd14;
+            w_is1      <= 1'b0;
+            row_end    <= 1'b0;
+            last_row   <= 1'b0;
             k          <= 16'd0;
             thr        <= 32'd0;
             maxc       <= 32'd0;
@@ -198,55 +234,58 @@ module harris_frame #(
             fflags     <= 5'd0;
             emitted    <= 32'd0;
             detected   <= 32'd0;
-            cyc        <= 32'd0;
+            cyc        <= CYCLE_ADJ;
+            overflow   <= 1'b0;
         end else begin
             if (state != S_IDLE) cyc <= cyc + 32'd1;
-            case (state)
-                S_IDLE: if (ctrl_enable && in_valid) begin
-                    w          <= cfg_width;
-                    h          <= cfg_height;
-                    wm1        <= cfg_width - 16'd1;
-                    hm1        <= cfg_height - 16'd1;
-                    hp1        <= cfg_height + 16'd1;
-                    k          <= cfg_k;
-                    thr        <= cfg_threshold;
-                    maxc       <= cfg_max_corners;
-                    frame_no   <= cnt_frames;
-                    x          <= 16'd0;
-                    y          <= 16'd0;
-                    dropping   <= 1'b0;
-                    fin_issued <= 1'b0;
-                    emitted    <= 32'd0;
-                    detected   <= 32'd0;
-                    cyc        <= 32'd0;
-                    fflags     <= bad_cfg ? 5'b01000 : 5'b00000;
+            // start is S_IDLE's frame start, ce_dp (== ce) an S_RUN slot: the two exclude
+            if (start) begin
+                w          <= cfg_width;
+                h          <= cfg_height;
+                wm1        <= cfg_width - 16'd1;
+                hm1        <= cfg_height - 16'd1;
+                hp1        <= cfg_height + 16'd1;
+                wm2        <= cfg_width - 16'd2;
+                hm2        <= cfg_height - 16'd2;
+                w_is1      <= cfg_width == 16'd1;
+                row_end    <= cfg_width == 16'd1;
+                last_row   <= cfg_height == 16'd1;
+                k          <= cfg_k;
+                thr        <= cfg_threshold;
+                maxc       <= cfg_max_corners;
+                frame_no   <= cnt_frames;
+                x          <= 16'd0;
+                y          <= 16'd0;
+                fin_issued <= 1'b0;
+                emitted    <= 32'd0;
+                detected   <= 32'd0;
+                cyc        <= CYCLE_ADJ;
+                overflow   <= 1'b0;
+                fflags     <= bad_cfg ? 5'b01000 : 5'b00000;
+            end
+            if (ce_dp) begin
+                if (row_end) begin
+                    x        <= 16'd0;
+                    y        <= y + 16'd1;
+                    row_end  <= w_is1;          // x == wm1 with x = 0
+                    last_row <= y == hm2;       // y + 1 == hm1
+                end else begin
+                    x        <= x + 16'd1;
+                    row_end  <= x == wm2;       // x + 1 == wm1
                 end
-                S_BAD: begin end  // waits for TLAST (state_nx)
-                default: begin  // S_RUN
-                    if (ce) begin
-                        if (row_end) begin
-                            x <= 16'd0;
-                            y <= y + 16'd1;
-                        end else begin
-                            x <= x + 16'd1;
-                        end
-                        if (fin_slot) fin_issued <= 1'b1;
-                        if (take && in_last && !last_pix) begin
-                            fflags[1] <= 1'b1;  // SHORT_FRAME
-                        end
-                        if (take && !in_last && last_pix) begin
-                            dropping  <= 1'b1;
-                            fflags[2] <= 1'b1;  // LONG_FRAME
-                        end
-                        if (r_corner) detected <= detected + 32'd1;
-                        if (push_corner) emitted <= emitted + 32'd1;
-                    end
-                    if (drop_take && in_last) dropping <= 1'b0;
+                if (fin_slot) fin_issued <= 1'b1;
+                if (take_dp && in_last && !last_pix) begin
+                    fflags[1] <= 1'b1;  // SHORT_FRAME
                 end
-            endcase
+                if (take_dp && !in_last && last_pix) begin
+                    fflags[2] <= 1'b1;  // LONG_FRAME (dropping_nx)
+                end
+                if (r_corner) detected <= detected + 32'd1;
+                if (push_corner) emitted <= emitted + 32'd1;
+                if (r_corner && !below_max) overflow <= 1'b1;
+            end
             if (abort) begin
-                dropping  <= abort_drop;
-                fflags[4] <= 1'b1;  // ABORTED
+                fflags[4] <= 1'b1;  // ABORTED (dropping_nx: abort_drop)
             end
         end
     end
@@ -276,7 +315,8 @@ module harris_frame #(
         end
     end
     assign st_busy = state != S_IDLE;
-    wire unused_flag = &{1'b0, fflags[0]};
+    // wm1, hm1 are what row_end, last_row stand for (the formal harness taps them)
+    wire unused_flag = &{1'b0, fflags[0], wm1, hm1};
 endmodule
 
 `resetall

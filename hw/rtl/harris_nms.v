@@ -166,35 +166,55 @@ module harris_nms #(
         end
     endgenerate
 
-    // centre row at stage 9: s 6 slots behind stage 5, L 7..8, Rt 4..5; the centre
-    // a pipe_delay, so that tag8 leaves a flip-flop (it starts two carry chains)
-    pipe_delay #(.WIDTH(32), .DEPTH(6), .RST_BITS(0)) tag_d8 (
-        .clk(clk), .rst(rst), .ce(ce), .din(tag2), .dout(tag8)
+    // centre row at stage 9: s 6 slots behind stage 5, L 7..8, Rt 4..5. The centre's
+    // position is formed at stage 8 from the tag of stage 7 (x - 5, y - 5, whether it wraps
+    // to the previous row, both candidates), and its region test at stage 9 from those
+    // registers, so that no carry chain follows another (hw/synth/timing.sh)
+    wire [31:0] tag7;
+    pipe_delay #(.WIDTH(32), .DEPTH(5), .RST_BITS(0)) tag_d7 (
+        .clk(clk), .rst(rst), .ce(ce), .din(tag2), .dout(tag7)
     );
+    pipe_shift #(.WIDTH(32), .DEPTH(1)) tag_d8 (.clk(clk), .ce(ce), .din(tag7), .dout(tag8));
     localparam integer LIM_I = MARGIN + 1;
     localparam signed [17:0] OFF18 = OFFSET[17:0];
     localparam signed [17:0] LIM18 = LIM_I[17:0];
-    wire signed [17:0] xs = $signed({2'b00, tag8[15:0]}) - OFF18;
-    wire signed [17:0] ys = $signed({2'b00, tag8[31:16]}) - OFF18;
-    wire               wrap = xs < 0;
+    localparam signed [17:0] MAR18 = MARGIN[17:0];
+    reg  signed [17:0] xs8, ys8, xw8, ym8, wlim8, hlim8;
+    reg                wrap8;
+    always @(posedge clk) begin
+        if (ce) begin
+            xs8   <= $signed({2'b00, tag7[15:0]}) - OFF18;
+            ys8   <= $signed({2'b00, tag7[31:16]}) - OFF18;
+            xw8   <= $signed({2'b00, tag7[15:0]}) - OFF18 + $signed({2'b00, width});
+            ym8   <= $signed({2'b00, tag7[31:16]}) - OFF18 - 18'sd1;
+            wrap8 <= tag7[15:0] < OFFSET[15:0];
+            wlim8 <= $signed({2'b00, width}) - LIM18;
+            hlim8 <= $signed({2'b00, height}) - LIM18;
+        end
+    end
+    // the region tests of both candidates side by side, then the select
+    wire gx_s = xs8 >= MAR18 && xs8 <= wlim8;
+    wire gx_w = xw8 >= MAR18 && xw8 <= wlim8;
+    wire gy_s = ys8 >= MAR18 && ys8 <= hlim8;
+    wire gy_m = ym8 >= MAR18 && ym8 <= hlim8;
     reg  signed [31:0] s9, l9, r9;
-    reg  signed [17:0] ccx9, ccy9, wlim9, hlim9;
+    reg  signed [17:0] ccx9, ccy9;
+    reg                gx9, gy9;   // the centre lies in the region's columns, rows
     always @(posedge clk) begin
         if (ce) begin
             s9    <= csh[4];
             l9    <= smax(csh[5], csh[6]);
             r9    <= smax(csh[2], csh[3]);
-            ccx9  <= wrap ? xs + $signed({2'b00, width}) : xs;
-            ccy9  <= wrap ? ys - 18'sd1 : ys;
-            wlim9 <= $signed({2'b00, width}) - LIM18;
-            hlim9 <= $signed({2'b00, height}) - LIM18;
+            ccx9  <= wrap8 ? xw8 : xs8;
+            ccy9  <= wrap8 ? ym8 : ys8;
+            gx9   <= wrap8 ? gx_w : gx_s;
+            gy9   <= wrap8 ? gy_m : gy_s;
         end
     end
     pipe_shift #(.WIDTH(32), .DEPTH(1)) tag_d9 (.clk(clk), .ce(ce), .din(tag8), .dout(tag9));
 
     // ---- stage 10: the decision, the fit window
-    localparam signed [17:0] MAR18 = MARGIN[17:0];
-    wire in_region = ctl9[33] && ccx9 >= MAR18 && ccx9 <= wlim9 && ccy9 >= MAR18 && ccy9 <= hlim9;
+    wire in_region = ctl9[33] && gx9 && gy9;
     wire over_thr  = $signed({s9[31], s9}) > $signed({1'b0, threshold});
     wire win       = in_region && over_thr && (hmax <= s9) && (l9 < s9) && (r9 <= s9);
     always @(posedge clk) begin

@@ -28,8 +28,10 @@ module harris_regs #(
     output reg  [31:0] reg_rdata,
     // to the core
     output reg         ctrl_enable,
+    output wire        ctrl_enable_nx,  // its next value (the frame controller's start)
     output reg         ctrl_irq_en,
     output reg         soft_reset,      // one-cycle pulse
+    output wire        soft_reset_nx,   // its next value (the core's registered datapath reset)
     output reg         clear_counters,  // one-cycle pulse
     output reg  [15:0] cfg_width,
     output reg  [15:0] cfg_height,
@@ -73,11 +75,29 @@ module harris_regs #(
     localparam [15:0] MAX_W = MAX_SIZE_VALUE[15:0];
     localparam [15:0] MAX_H = MAX_SIZE_VALUE[31:16];
     localparam [15:0] MIN_S = MIN_SIZE[15:0];
+    // v > c for a constant c, bit by bit from the top: plain logic that the LUT mapper
+    // packs (a `>` becomes a carry chain behind the strobe merge)
+    function gt_c(input [15:0] v, input [15:0] c);
+        integer b;
+        reg eq;
+        begin
+            gt_c = 1'b0;
+            eq   = 1'b1;
+            for (b = 15; b >= 0; b = b - 1) begin
+                gt_c = gt_c || (eq && v[b] && !c[b]);
+                eq   = eq && (v[b] == c[b]);
+            end
+        end
+    endfunction
     function bad_size(input [15:0] v, input [15:0] max);
-        bad_size = (v < MIN_S) || (v > max);
+        bad_size = !gt_c(v, MIN_S - 16'd1) || gt_c(v, max);
     endfunction
     reg bad_w, bad_h, bad_k;
     assign cfg_bad = bad_w || bad_h || bad_k;
+    wire wr_control = reg_wr && (reg_waddr & 12'hffc) == REG_CONTROL && reg_wstrb[0];
+    assign ctrl_enable_nx = rst ? REG_CONTROL_RESET[CONTROL_ENABLE_LSB]
+                          : wr_control ? reg_wdata[CONTROL_ENABLE_LSB] : ctrl_enable;
+    assign soft_reset_nx = !rst && wr_control && reg_wdata[CONTROL_SOFT_RESET_LSB];
 
     always @(posedge clk) begin
         soft_reset     <= 1'b0;
@@ -117,7 +137,7 @@ module harris_regs #(
                     REG_THRESHOLD:   cfg_threshold <= merge(cfg_threshold, reg_wdata, reg_wstrb);
                     REG_K: begin
                         cfg_k <= m_k[15:0];
-                        bad_k <= m_k[15:0] > 16'd16383;
+                        bad_k <= gt_c(m_k[15:0], 16'd16383);
                     end
                     REG_MAX_CORNERS: cfg_max_corners <= merge(cfg_max_corners, reg_wdata, reg_wstrb);
                     default: ;  // read-only or unmapped: ignored

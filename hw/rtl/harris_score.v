@@ -59,8 +59,9 @@ module harris_score #(
     reg signed [24:0] tt_a, tt_a2;
     reg signed [17:0] tt_bl;
     reg signed [7:0]  tt_bh;
-    reg        [23:0] ta2, ta3, ta4, ta5;   // a = T >> 1, delayed for b(4a + 1)
-    reg               tb2, tb3, tb4, tb5;   // b = T & 1
+    reg        [23:0] ta2, ta3, ta4;        // a = T >> 1, delayed for b(4a + 1)
+    reg               tb2, tb3, tb4;        // b = T & 1
+    reg        [25:0] tba5;                 // b(4a + 1), registered: its select off the adder
     reg signed [42:0] tt_ml, tt_pl;
     reg signed [32:0] tt_mh, tt_ph;
     always @(posedge clk) begin
@@ -83,8 +84,7 @@ module harris_score #(
             tb3   <= tb2;
             ta4   <= ta3;
             tb4   <= tb3;
-            ta5   <= ta4;
-            tb5   <= tb4;
+            tba5  <= tb4 ? {ta4, 2'b01} : 26'd0;
             tt_ml <= tt_a * tt_bl;
             tt_mh <= tt_a2 * tt_bh;
             tt_pl <= tt_ml;
@@ -107,7 +107,7 @@ module harris_score #(
             bb  <= bb_s[47:0];
             det <= $signed({2'b00, ac}) - $signed({2'b00, bb});
             asq <= asq_s[47:0];
-            tt  <= {asq, 2'b00} + (tb5 ? {24'd0, ta5, 2'b01} : 50'd0);
+            tt  <= {asq, 2'b00} + {24'd0, tba5};
         end
     end
     wire unused_s = &{1'b0, ac_s[49:48], bb_s[49:48], asq_s[49:48]};
@@ -151,25 +151,34 @@ module harris_score #(
     end
     wire unused_k = &{1'b0, kt_p0[42:38], kt_p0[15:0], kt_p1[42:40]};
 
-    // ---- 11: R, the shift, the region mask
-    wire [TAG_W-1:0] tag2;
-    pipe_delay #(.WIDTH(TAG_W), .DEPTH(LATENCY - 1), .RST_BITS(2)) tag_d2 (
-        .clk(clk), .rst(rst), .ce(ce), .din(tag_in), .dout(tag2)
+    // ---- 11: R, the shift, the region mask. The region test is registered at stage 10
+    // from the tag of stage 9 (its compares off the score's path; HEIGHT is the frame's,
+    // latched while no slot advances)
+    wire [TAG_W-1:0] tag1x, tag2;
+    pipe_delay #(.WIDTH(TAG_W), .DEPTH(LATENCY - 2), .RST_BITS(2)) tag_d1 (
+        .clk(clk), .rst(rst), .ce(ce), .din(tag_in), .dout(tag1x)
     );
-    wire [15:0] xn = tag2[15:0];
-    wire [15:0] yn = tag2[31:16];
+    pipe_delay #(.WIDTH(TAG_W), .DEPTH(1), .RST_BITS(2)) tag_d2 (
+        .clk(clk), .rst(rst), .ce(ce), .din(tag1x), .dout(tag2)
+    );
+    wire [15:0] xn = tag1x[15:0];
+    wire [15:0] yn = tag1x[31:16];
     // centre = slot - OFFSET; a slot with xn < OFFSET has its centre at the right end of
     // the previous row, which lies outside the region (x >= W - MARGIN) anyway.
     localparam integer LO_I = OFFSET + MARGIN;
     localparam [15:0] LO = LO_I[15:0];
-    wire in_region = tag2[33] && (xn >= LO) && (yn >= LO) && (yn < height);
+    reg in_region;   // tag2's slot is in the region
+    always @(posedge clk) begin
+        if (rst) in_region <= 1'b0;
+        else if (ce) in_region <= tag1x[33] && (xn >= LO) && (yn >= LO) && (yn < height);
+    end
     wire signed [50:0] r = $signed({detq[49], detq}) - $signed({3'd0, ktt});
     wire signed [50:0] q = r >>> 17;
     always @(posedge clk) begin
         // the mask in the data path, not a reset: ce stays off R pins
         if (ce) score <= q[31:0] & {32{in_region}};
     end
-    wire unused_ok = &{1'b0, q[50:32], tag2[32]};
+    wire unused_ok = &{1'b0, q[50:32], tag1x[32], tag2[32]};
 
     pipe_delay #(.WIDTH(TAG_W), .DEPTH(1), .RST_BITS(2)) tag_d3 (
         .clk(clk), .rst(rst), .ce(ce), .din(tag2), .dout(tag_out)

@@ -33,20 +33,25 @@ module harris_serial (
         end else begin
             if (out_free) begin
                 if (hi_valid) begin
-                    out_data  <= hi_data;
-                    out_last  <= hi_last;
                     out_valid <= 1'b1;
                     hi_valid  <= 1'b0;
-                end else if (nonempty) begin
-                    out_data  <= head[63:0];
-                    out_last  <= 1'b0;
-                    out_valid <= 1'b1;
-                    hi_data   <= head[127:64];
-                    hi_last   <= head[128];
-                    hi_valid  <= 1'b1;
                 end else begin
-                    out_valid <= 1'b0;
+                    out_valid <= nonempty;
+                    hi_valid  <= nonempty;
                 end
+            end
+        end
+    end
+    // the data registers load whenever they may (out_free; the high half also !hi_valid),
+    // what they hold while not valid being free: their enables are not behind nonempty
+    // and pop (hw/synth/timing.sh)
+    always @(posedge clk) begin
+        if (out_free) begin
+            out_data <= hi_valid ? hi_data : head[63:0];
+            out_last <= hi_valid && hi_last;
+            if (!hi_valid) begin
+                hi_data <= head[127:64];
+                hi_last <= head[128];
             end
         end
     end

@@ -97,7 +97,7 @@ pub const LATENCY_PARTS: [LatencyPart; 11] = [
     },
     LatencyPart {
         name: "DERIV",
-        cycles: 6,
+        cycles: 7,
         doc: "harris_deriv: Sobel-7 Ix, Iy",
     },
     LatencyPart {
@@ -150,9 +150,9 @@ const fn latency_sum(parts: &[LatencyPart]) -> u32 {
 /// Cycles of the RTL (hw/rtl/harris_core.v) beyond one cycle per input slot and the
 /// row of flush, when nothing stalls (SPEC.md §6), as the co-simulation measures them:
 /// the sum of [`LATENCY_PARTS`]: 2 cycles from s_axis into the core (skid buffer, frame
-/// start), 1 flush slot (the one that carries `fin`), 61 pipeline stages (derivatives 6,
+/// start), 1 flush slot (the one that carries `fin`), 62 pipeline stages (derivatives 7,
 /// products 8, smoothing 3, score 11, NMS 10, sub-pixel fit 23), and 4 from the
-/// end-of-frame push to its last beat (FIFO 1, serializer 3); 68.
+/// end-of-frame push to its last beat (FIFO 1, serializer 3); 69.
 pub const PIPE_LATENCY: u32 = latency_sum(&LATENCY_PARTS);
 
 /// `hw/rtl/harris_latency.vh`: [`LATENCY_PARTS`] as Verilog constants, and their sum.
