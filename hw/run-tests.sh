@@ -65,11 +65,9 @@ echo "  Yosys 0.71: clean"
 step "yosys synth_xilinx -family xc7 -flatten -top harris_core, static timing at 166.67 MHz"
 SYNTH_JSON="$work/harris_core.json" "$here/synth/synth.sh" harris_core "$work/synth_harris_core.log"
 "$here/synth/timing.sh" --self-test
-# gated under the pessimistic model (hw/synth/xc7_sta.py): the goal is every path <= 5.4 ns
-# (timing.sh's default, 90% of 6.0); not met yet (hw/README.md lists the paths), so CI holds
-# 7.5 ns (today's worst path: 6.97 ns; the figure moves by ~0.4 ns with Yosys's cell
-# numbering alone, hw/README.md): a path over 7.5 ns fails
-MAX_PATH_NS=7.5 "$here/synth/timing.sh" "$work/harris_core.json"
+# gated under the pessimistic model (hw/synth/xc7_sta.py): every path <= 5.4 ns (timing.sh's
+# default, 90% of 6.0; today's worst path 5.37 ns, hw/README.md lists the paths)
+"$here/synth/timing.sh" "$work/harris_core.json"
 
 step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh" --soft-reset
 step "cocotb + cocotbext-axi on Icarus against harrier-sim (hw/cocotb)"; "$here/cocotb/run.sh"

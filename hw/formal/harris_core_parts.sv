@@ -57,6 +57,8 @@ module harris_core_parts #(
     wire        tap_bad_w, tap_bad_h, tap_bad_k;  // dut.regs.bad_*: the registered range checks
     wire [15:0] tap_cfg_width, tap_cfg_height, tap_cfg_k;
     wire [15:0] tap_x, tap_y, tap_w, tap_h, tap_k, tap_wm1, tap_hm1, tap_hp1;
+    wire [15:0] tap_wm2, tap_hm2;          // dut.frame.wm2, hm2: w - 2, h - 2
+    wire        tap_w_is1, tap_row_end, tap_last_row;  // dut.frame: the registered compares
     wire [33:0] tap_tag0;                  // dut.tag0: {live, fin, y, x} of the slot entering
     wire [33:0] tap_tag5;                  // dut.tag5: the NMS's output tag
     wire [1:0]  tap_pay;                   // dut.pack.pay[1:0]: {live, fin} leaving the fit's delay
@@ -98,6 +100,10 @@ module harris_core_parts #(
             geom: assert (tap_w >= MIN_SIZE && tap_w <= MAX_WIDTH && tap_h >= MIN_SIZE && tap_h <= MAX_HEIGHT
                           && tap_wm1 == tap_w - 16'd1 && tap_hm1 == tap_h - 16'd1
                           && tap_hp1 == tap_h + 16'd1);
+            // helpers: the frame's registered compares are the compares they stand for
+            geom2: assert (tap_wm2 == tap_w - 16'd2 && tap_hm2 == tap_h - 16'd2
+                           && tap_w_is1 == (tap_w == 16'd1));
+            row_end: assert (tap_row_end == (tap_x == tap_wm1) && tap_last_row == (tap_y == tap_hm1));
             col: assert (tap_x <= tap_wm1);
             if (tap_feeding) feed_rows: assert (tap_y < tap_h);  // helper: input only in rows < H
             if (!tap_fin_issued) begin

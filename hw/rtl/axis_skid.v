@@ -18,6 +18,8 @@ module axis_skid #(
     output wire [DATA_WIDTH-1:0] m_axis_tdata,
     output wire                  m_axis_tvalid,
     output wire                  m_axis_tvalid_next,  // m_axis_tvalid of the next cycle
+    output wire                  m_axis_tvalid_take,  // the same if m_axis_tready is high now
+    output wire                  m_axis_tvalid_hold,  // the same if m_axis_tready is low now
     input  wire                  m_axis_tready,
     output wire                  m_axis_tlast
 );
@@ -86,6 +88,10 @@ module axis_skid #(
     assign m_axis_tdata  = m_data_reg;
     assign m_axis_tvalid = m_valid_reg;
     assign m_axis_tvalid_next = !rst && m_valid_next;
+    // m_valid_next by m_axis_tready, both from registers and s_axis alone: a consumer that
+    // knows its tready's cases can use them without waiting for tready
+    assign m_axis_tvalid_take = !rst && (s_ready_reg ? s_axis_tvalid : temp_valid_reg);
+    assign m_axis_tvalid_hold = !rst && (m_valid_reg || (s_ready_reg && s_axis_tvalid));
     assign m_axis_tlast  = m_last_reg;
 endmodule
 

@@ -114,6 +114,10 @@ module harris_core #(
     // falls. Vivado replicates it to at most max_fanout loads a copy; set at configuration.
     (* max_fanout = 400 *) reg rst_l = 1'b1;
     always @(posedge clk) rst_l <= rst;
+    // the frame controller's copy (inverted, so that synthesis keeps it apart from rst_l):
+    // its predicted enable ce_nx is off rst_l's 400-load net
+    (* max_fanout = 50 *) reg rst_fn = 1'b0;
+    always @(posedge clk) rst_fn <= !rst;
 
     // ------------------------------------------------------------------ registers
     wire        reg_wr, reg_rd;
@@ -170,7 +174,7 @@ module harris_core #(
 
     // ------------------------------------------------------------------ input
     wire [7:0] in_data;
-    wire       in_valid, in_last, in_valid_nx;
+    wire       in_valid, in_last, in_valid_nx, in_valid_take, in_valid_hold;
     wire       in_ready;
     wire       skid_s_ready;
     // SOFT_RESET with ENABLE clear (the driver's quiesce, its DMA reset next) discards the
@@ -183,6 +187,7 @@ module harris_core #(
         .s_axis_tdata(s_axis_tdata), .s_axis_tvalid(s_axis_tvalid && ctrl_enable),
         .s_axis_tready(skid_s_ready), .s_axis_tlast(s_axis_tlast),
         .m_axis_tdata(in_data), .m_axis_tvalid(in_valid), .m_axis_tvalid_next(in_valid_nx),
+        .m_axis_tvalid_take(in_valid_take), .m_axis_tvalid_hold(in_valid_hold),
         .m_axis_tready(in_ready), .m_axis_tlast(in_last)
     );
     assign s_axis_tready = skid_s_ready && ctrl_enable;
@@ -194,7 +199,9 @@ module harris_core #(
         harris_core_PIPE_LATENCY_is_not_spec_rs_PIPE_LATENCY latency_drift ();
     end endgenerate
 
-    wire ce /*verilator public_flat_rd*/;
+    // ce: the control copy of the enable, now read only by the taps (co-simulation, mutation
+    // harness, formal): kept, as no logic of the core reads it (the datapath has ce_dp)
+    (* keep *) wire ce /*verilator public_flat_rd*/;
     wire ce_dp;  // harris_frame's register (max_fanout there: Vivado replicates it)
     wire [7:0] pix;
     wire [TAG_W-1:0] tag0;
@@ -206,11 +213,12 @@ module harris_core #(
     wire [15:0] eof_status;
     wire [31:0] eof_cycles, emitted, frame_no;
     harris_frame #(.TAG_W(TAG_W)) frame (
-        .clk(clk), .rst(rst_l),
+        .clk(clk), .rst(!rst_fn),
         .ctrl_enable(ctrl_enable), .ctrl_enable_nx(ctrl_enable_nx), .soft_reset(soft_reset), .clear_counters(clear_counters),
         .bad_cfg(bad_cfg), .cfg_width(cfg_width), .cfg_height(cfg_height), .cfg_k(cfg_k),
         .cfg_threshold(cfg_threshold), .cfg_max_corners(cfg_max_corners),
-        .in_data(in_data), .in_valid(in_valid), .in_valid_nx(in_valid_nx), .in_last(in_last),
+        .in_data(in_data), .in_valid(in_valid), .in_valid_nx(in_valid_nx),
+        .in_valid_take(in_valid_take), .in_valid_hold(in_valid_hold), .in_last(in_last),
         .in_ready(in_ready),
         .room(room), .room_nx(room_nx), .not_full(fifo_not_full),
         .ce(ce), .ce_dp(ce_dp), .pix(pix), .tag0(tag0),
@@ -258,15 +266,16 @@ module harris_core #(
     wire [15:0]        n_cx, n_cy;
     wire signed [31:0] n_score;
     wire [9*32-1:0]    n_win;
+    wire [9*33-1:0]    n_wsum;
     harris_nms #(.MAX_WIDTH(MAX_WIDTH), .AW(AW), .TAG_W(TAG_W), .NMS_LOG(NMS_LOG)) nms (
         .clk(clk), .rst(crst), .ce(ce_dp), .width(w), .height(h), .threshold(thr),
         .score(score), .tag_in(tag4),
         .corner(n_corner), .cx(n_cx), .cy(n_cy), .cscore(n_score),
-        .win3(n_win), .tag_out(tag5)
+        .win3(n_win), .win3s(n_wsum), .tag_out(tag5)
     );
     wire signed [15:0] off_x, off_y;
     harris_fit fit (
-        .clk(clk), .rst(crst), .ce(ce_dp), .win(n_win), .corner(n_corner && tag5[33]),
+        .clk(clk), .rst(crst), .ce(ce_dp), .win(n_win), .wsum(n_wsum), .corner(n_corner && tag5[33]),
         .off_x(off_x), .off_y(off_y)
     );
     wire unused_tag = &{1'b0, tag5[31:0]};

@@ -21,6 +21,7 @@ module harris_fit (
     input  wire                rst,   // clears the corner flags that time the divider's inputs
     input  wire                ce,
     input  wire [9*32-1:0]     win,   // f(u, v), index (v+1)*3 + (u+1), 32 bits each, signed
+    input  wire [9*33-1:0]     wsum,  // f(u, v) + f(0, 0), 33 bits each, signed (the NMS's)
     input  wire                corner,  // this slot's window is a corner's (>= 3 slots apart)
     output reg  signed [15:0]  off_x, // 1/256 px
     output wire signed [15:0]  off_y
@@ -44,7 +45,8 @@ module harris_fit (
     wire        [31:0] fpos = f0[31] ? 32'd0 : f0;
     reg  [31:0]        gr [0:8];   // [4] unused
     reg  [30:0]        f0r;
-    reg  [3:0]         blb [0:3];  // bitlen of byte j of f0 (0 ..= 8)
+    reg  [4:0]         sb0 [0:3];  // the shift s if byte j is f0's highest with a bit
+    reg  [3:1]         nzb;        // byte j of f0 has a bit
     function [3:0] bitlen8(input [7:0] v);
         integer b;
         begin
@@ -57,7 +59,7 @@ module harris_fit (
     genvar gi;
     generate
         for (gi = 0; gi < 9; gi = gi + 1) begin : g_s
-            assign fs[gi] = $signed({win[gi*32+31], win[gi*32 +: 32]}) + $signed({f0[31], f0});
+            assign fs[gi] = wsum[gi*33 +: 33];
         end
     endgenerate
     integer i;
@@ -67,14 +69,23 @@ module harris_fit (
                 // the clamp as a mask in the data path, not a reset: ce stays off R pins
                 gr[i] <= fs[i][31:0] & {32{!fs[i][32]}};
             f0r <= f0[30:0];
-            for (i = 0; i < 4; i = i + 1) blb[i] <= bitlen8(fpos[i*8 +: 8]);
+            for (i = 0; i < 4; i = i + 1) begin
+                sb0[i] <= shift_of(i, bitlen8(fpos[i*8 +: 8]));
+                if (i > 0) nzb[i] <= fpos[i*8 +: 8] != 8'd0;
+            end
         end
     end
-    // bitlen(f0): the highest byte that has a bit
-    wire [4:0] bl1 = (blb[3] != 4'd0) ? 5'd24 + {1'b0, blb[3]}
-                   : (blb[2] != 4'd0) ? 5'd16 + {1'b0, blb[2]}
-                   : (blb[1] != 4'd0) ? 5'd8 + {1'b0, blb[1]}
-                   : {1'b0, blb[0]};
+    // s = max(bitlen(f0) - FIT_BITS, 0), bitlen(f0) = 8j + bitlen(byte j) of the highest
+    // byte j that has a bit: each byte's candidate formed at stage 0, stage 1 selects
+    function [4:0] shift_of(input integer j, input [3:0] blen);
+        integer bl;
+        begin
+            bl = 8 * j + {28'd0, blen};   // <= 31: f0 < 2^31
+            shift_of = (bl > FIT_BITS) ? bl[4:0] - FB : 5'd0;
+        end
+    endfunction
+    wire unused_win = &{1'b0, win[9*32-1:5*32], win[4*32-1:0]};  // f0 alone: the sums are wsum
+    wire [4:0] s0sel = nzb[3] ? sb0[3] : nzb[2] ? sb0[2] : nzb[1] ? sb0[1] : sb0[0];
     // g, zero-extended to the 36 bits of the sums (|D| < 2^35)
     wire [35:0] g [0:8];
     generate
@@ -103,7 +114,7 @@ module harris_fit (
             rp1 <= g[6] + g[7] + g[8];
             qa  <= g[8] + g[0];
             qb  <= g[2] + g[6];
-            s1  <= (bl1 > FB) ? bl1 - FB : 5'd0;
+            s1  <= s0sel;
         end
     end
 
@@ -137,7 +148,8 @@ module harris_fit (
     // folds into the adder's LUTs), stage 5 shifts by s (19 bits kept: |d| < 2^18).
     reg signed [35:0] ma3, mb3, ta4, tb4;
     reg [16:0]        kp3, kn3;
-    reg [4:0]         s3, s4;
+    reg [4:0]         s3;
+    (* max_fanout = 24 *) reg [4:0] s4;   // the shift's select: replicated
     reg signed [18:0] ra5, rb5;
     /* verilator lint_off UNUSEDSIGNAL */  // (v + k) >> s is < 2^18 by the bounds of §5
     function signed [18:0] sra19(input signed [35:0] v, input [4:0] sh);

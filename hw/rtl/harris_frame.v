@@ -43,6 +43,8 @@ module harris_frame #(
     input  wire [7:0]          in_data,
     input  wire                in_valid,
     input  wire                in_valid_nx,    // its valid next cycle
+    input  wire                in_valid_take,  // the same if in_ready is high now
+    input  wire                in_valid_hold,  // the same if in_ready is low now
     input  wire                in_last,
     output wire                in_ready,
 
@@ -115,10 +117,12 @@ module harris_frame #(
     // load enable of its geometry and settings), `eof_pend` (S_RUN, eof_seen, the input
     // ended: the end-of-frame record waits for room), and ce_dp (== ce) for the frame's
     // own counters (hw/synth/timing.sh)
-    reg  start, eof_pend, dropping_nx;
+    (* max_fanout = 50 *) reg start;   // ~300 loads (the frame's settings): replicated
+    reg  eof_pend, dropping_nx;
+    reg  run_go, run_feed;   // S_RUN && !eof_seen (slots run), and feeding: predicted too
     wire src_ok     = !feeding || in_valid;
-    assign ce       = (state == S_RUN) && !eof_seen && src_ok && room;
-    wire take       = ce && feeding;
+    assign ce       = run_go && src_ok && room;   // (state == S_RUN) && !eof_seen && ...
+    wire take       = run_feed && in_valid && room;   // ce && feeding
     wire take_dp    = ce_dp && feeding;   // == take (ce_dp == ce)
     wire last_pix   = row_end && last_row;
     wire drop_take  = dropping && in_valid;
@@ -145,7 +149,13 @@ module harris_frame #(
     assign push_eof    = eof_pend && not_full;   // (state == S_RUN) && eof_seen && !dropping
     // the record word's select: a corner is pushed only before eof_seen (ce), the end of
     // the frame only after it, so eof_seen selects (a register, not push_eof's logic)
-    assign rec_eof     = eof_seen;
+    // (eof_seen's inverted twin, so that the 129 selects are off eof_seen's net)
+    reg rec_eof_n;
+    assign rec_eof     = !rec_eof_n;
+    // the counters' update, push_eof again from eof_pend's inverted twin: push_eof's own
+    // net drives the FIFO's push alone (hw/synth/timing.sh)
+    reg eof_pend_n;
+    wire cnt_upd       = !eof_pend_n && not_full;
     // SOFT_RESET: the frame's input is still open unless its TLAST is taken this cycle
     wire in_open     = (state == S_BAD) || (state == S_RUN && (feeding || dropping));
     wire abort       = soft_reset && (state != S_IDLE) && !push_eof;
@@ -197,10 +207,12 @@ module harris_frame #(
     // (hw/synth/timing.sh: 6.60 ns to ce_nx, 7.73 ns before; `slots` proves ce_dp == ce)
     // (hw/synth/timing.sh: 6.60 ns to ce_nx, 7.73 ns before; `slots` proves ce_dp == ce).
     // In S_RUN with !eof_seen, ce is src_ok && room: written so, not through ce's net.
+    // The input's next valid by the cases of in_ready (its take, hold forms), not behind it.
+    wire in_vnx = in_ready ? in_valid_take : in_valid_hold;   // == in_valid_nx
     wire ce_nx = !rst && room_nx && (
-        (state == S_IDLE && start && !bad_cfg && in_valid_nx)
+        (state == S_IDLE && start && !bad_cfg && in_vnx)
         || (state == S_RUN && !eof_seen && !soft_reset && !(src_ok && room && r_fin)
-            && (!feeding || (in_valid && room && (last_pix || in_last)) || in_valid_nx)));
+            && (!feeding || (in_valid && room && (last_pix || in_last)) || in_vnx)));
     always @(posedge clk) begin
         state    <= state_nx;
         eof_seen <= eof_seen_nx;
@@ -210,6 +222,10 @@ module harris_frame #(
         ce_rec_n <= !ce_nx;
         start    <= state_nx == S_IDLE && ctrl_enable_nx && in_valid_nx;
         eof_pend <= state_nx == S_RUN && eof_seen_nx && !dropping_nx;
+        run_go   <= state_nx == S_RUN && !eof_seen_nx;
+        run_feed <= state_nx == S_RUN && !eof_seen_nx && feeding_nx;
+        eof_pend_n <= !(state_nx == S_RUN && eof_seen_nx && !dropping_nx);
+        rec_eof_n <= !eof_seen_nx;
     end
 
     always @(posedge clk) begin
@@ -300,7 +316,7 @@ module harris_frame #(
             cnt_cycles      <= 32'd0;
             cnt_size_errors <= 32'd0;
         end else begin
-            if (push_eof) begin
+            if (cnt_upd) begin   // push_eof
                 st_flags     <= eof_status[4:0];
                 cnt_frames   <= cnt_frames + 32'd1;
                 cnt_corners  <= emitted;

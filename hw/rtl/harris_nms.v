@@ -39,6 +39,8 @@ module harris_nms #(
     output reg  [15:0]         cy,         // centre row
     output reg  signed [31:0]  cscore,
     output reg  [9*32-1:0]     win3,       // 3x3 scores f(u, v) at (v+1)*3 + (u+1)
+    output reg  [9*33-1:0]     win3s,      // f(u, v) + f(0, 0), 33 bits signed, same order:
+                                           // the fit's first add, a register before it
     output wire [TAG_W-1:0]    tag_out
 );
     localparam integer OFFSET  = 7;   // the centre lies 7 columns and 7 rows behind the tag
@@ -53,6 +55,9 @@ module harris_nms #(
 
     function signed [31:0] smax(input signed [31:0] a, input signed [31:0] b);
         smax = (a > b) ? a : b;
+    endfunction
+    function signed [32:0] add33(input signed [31:0] a, input signed [31:0] b);
+        add33 = $signed({a[31], a}) + $signed({b[31], b});
     endfunction
 
     // ---- stages 1, 2: the column of the newest score, rows yn-1 .. yn-4 (registered read,
@@ -230,6 +235,9 @@ module harris_nms #(
             cy     <= ccy9[15:0];
             cscore <= s9;
             win3   <= {dsh[4], dsh[5], dsh[6], csh[4], csh[5], csh[6], bsh[4], bsh[5], bsh[6]};
+            win3s  <= {add33(dsh[4], csh[5]), add33(dsh[5], csh[5]), add33(dsh[6], csh[5]),
+                       add33(csh[4], csh[5]), add33(csh[5], csh[5]), add33(csh[6], csh[5]),
+                       add33(bsh[4], csh[5]), add33(bsh[5], csh[5]), add33(bsh[6], csh[5])};
         end
     end
     wire unused_c = &{1'b0, ccx9[17:16], ccy9[17:16], ctl9[32], csh[0], csh[1], bsh[0], bsh[1],
