@@ -18,7 +18,15 @@ module tb_harris_fit;
     reg corner = 1'b0;
     reg rst = 1'b1;
     reg ce = 1'b1;
-    harris_fit dut (.clk(clk), .rst(rst), .ce(ce), .win(win), .corner(corner), .off_x(ox), .off_y(oy));
+    // f(u, v) + f(0, 0), 33 bits signed: what harris_nms registers beside the window (win3s)
+    wire [9*33-1:0] wsum;
+    genvar gw;
+    generate
+        for (gw = 0; gw < 9; gw = gw + 1) begin : g_wsum
+            assign wsum[gw*33 +: 33] = {win[gw*32+31], win[gw*32 +: 32]} + {win[4*32+31], win[4*32 +: 32]};
+        end
+    endgenerate
+    harris_fit dut (.clk(clk), .rst(rst), .ce(ce), .win(win), .wsum(wsum), .corner(corner), .off_x(ox), .off_y(oy));
 
     reg [287:0] cw [0:NMAX-1];
     integer     cx [0:NMAX-1];
