@@ -21,7 +21,8 @@ for m in "${core_srcs[@]}"; do srcs+=("$rtl/$m.v"); done
 for m in "${area_srcs[@]}"; do srcs+=("$study/$m.v"); done
 # every .v of hw/rtl and hw/study is in one of the lists (a new file must be added to one)
 for f in "$rtl"/*.v "$study"/*.v; do
-    printf '%s\n' "${srcs[@]}" | grep -qxF "$f" || { echo "$f is in neither core_srcs nor area_srcs"; exit 1; }
+    # (no pipe into grep -q: under pipefail, printf's SIGPIPE when grep exits early failed this)
+    [[ " ${srcs[*]} " == *" $f "* ]] || { echo "$f is in neither core_srcs nor area_srcs"; exit 1; }
 done
 
 step() { printf '\n== %s\n' "$*"; }

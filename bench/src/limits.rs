@@ -338,10 +338,10 @@ mod tests {
         );
         let b = ddr_bytes(466_616.0, 1119.0, 0.0);
         assert_eq!((b.host_copy, b.total), (17_920.0, 502_456.0));
-        // PL: 5 x 166,666,666 / 467,925 = 1,780.91 frames/s; DDR on a PYNQ-Z2, no host
+        // PL: 5 x 166,666,666 / 467,926 = 1,780.91 frames/s; DDR on a PYNQ-Z2, no host
         // counts (the copy path): 2,133,333,332 / 1,435,688 = 1,485.93 frames/s: the DDR binds.
-        let (l, fps, by) = project(5, 166_666_666.0, 467_925.0, 466_616.0, 1119.0, pynq(), None);
-        assert!((l.pl.fps.unwrap() - 1780.9122).abs() < 1e-3, "{:?}", l.pl);
+        let (l, fps, by) = project(5, 166_666_666.0, 467_926.0, 466_616.0, 1119.0, pynq(), None);
+        assert!((l.pl.fps.unwrap() - 1780.9084).abs() < 1e-3, "{:?}", l.pl);
         assert!((l.ddr.fps.unwrap() - 1485.9310).abs() < 1e-3, "{:?}", l.ddr);
         assert!(l.ddr.arithmetic.contains("copied in: no host counts"));
         assert_eq!(l.host.fps, None);
@@ -351,7 +351,7 @@ mod tests {
         let (l, fps, by) = project(
             5,
             166_666_666.0,
-            467_925.0,
+            467_926.0,
             466_616.0,
             1119.0,
             board("zedboard").unwrap(),
@@ -378,7 +378,7 @@ mod tests {
         let (l, fps, by) = project(
             5,
             166_666_666.0,
-            467_925.0,
+            467_926.0,
             466_616.0,
             1119.0,
             pynq(),
@@ -399,7 +399,7 @@ mod tests {
         let (l, _, _) = project(
             5,
             166_666_666.0,
-            467_925.0,
+            467_926.0,
             466_616.0,
             1119.0,
             pynq(),
@@ -417,7 +417,7 @@ mod tests {
         let (l, _, _) = project(
             5,
             166_666_666.0,
-            467_925.0,
+            467_926.0,
             466_616.0,
             1119.0,
             pynq(),
