@@ -205,29 +205,25 @@ fn raw_video_from_stdin_and_a_kitti_folder() {
     );
 
     // A times.txt that does not fit its images stops the run before any frame, saying where.
-    std::fs::write(kitti.join("times.txt"), "0.0\n0.1\n").unwrap();
-    let o = harrier()
-        .args(["run", "--input"])
-        .arg(&kitti)
-        .arg("--out")
-        .arg(dir.path().join("d.jsonl"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("times.txt has 2 times for 3 images"), "{err}");
-    std::fs::write(kitti.join("times.txt"), "0.0\n0.1\nsoon\n").unwrap();
-    let o = harrier()
-        .args(["run", "--input"])
-        .arg(&kitti)
-        .arg("--out")
-        .arg(dir.path().join("d.jsonl"))
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("times.txt:3: \"soon\" is not a time in seconds"),
-        "{err}"
+    let fails_with = |times: &str, want: &str| {
+        std::fs::write(kitti.join("times.txt"), times).unwrap();
+        let o = harrier()
+            .args(["run", "--input"])
+            .arg(&kitti)
+            .arg("--out")
+            .arg(dir.path().join("d.jsonl"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{err}");
+        assert!(
+            !dir.path().join("d.jsonl").exists() || lines(&dir.path().join("d.jsonl")).is_empty()
+        );
+    };
+    fails_with("0.0\n0.1\n", "times.txt has 2 times for 3 images");
+    fails_with(
+        "0.0\n0.1\nsoon\n",
+        "times.txt:3: \"soon\" is not a time in seconds",
     );
 }
 
