@@ -85,6 +85,15 @@ for src in ("harrier-overlay", "harrier-boot-overlay"):
         fe = get(dtb, "/axi/slcr@f8000000/clkc@100", "fclk-enable", "u")
         if not fe or not int(fe) & 1:
             err(f"{src}: clkc fclk-enable bit 0 not set: the kernel gates FCLK0 at boot (clk: Disabling unused clocks)")
+    # The camera's capture buffer (v4l2:DEV:GREY@harrier-capture): at least two slots of
+    # the largest frame a manifest's input buffer takes, in whole pages.
+    cap = "/harrier-capture"
+    if get(dtb, cap, "device-name") != "harrier-capture":
+        err(f"{src}: no u-dma-buf harrier-capture (a camera's frames are then copied)")
+    else:
+        cap_size = int(get(dtb, cap, "size", "u") or 0)
+        if cap_size < 2 * 1241 * 376 or cap_size % 4096:
+            err(f"{src}: harrier-capture is {cap_size} bytes: two 1241x376 frames in whole pages need {2 * 466944}")
     for mpath in manifests:
         with open(mpath, "rb") as f:
             m = tomllib.load(f)

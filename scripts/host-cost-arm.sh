@@ -4,8 +4,9 @@
 # out (scripts/qemu-plugin/insncount.c counts those between harrier_model_enter and
 # harrier_model_leave apart), and the driver's counters (cache lines cleaned and
 # invalidated, bytes copied) for a 1241x376 frame (data/images/wide_sail_1241x376.png),
-# one frame at a time (before issue 17) and two in flight (copied in; and in place, from
-# a DMA-capable source).
+# one frame at a time (before issue 17) and two in flight (copied in; in place, from a
+# DMA-capable source writing the core's input slot; and from a camera's capture buffer,
+# the path `harrier run`/`serve` take for `v4l2:DEV:GREY@harrier-capture`: the headline).
 #
 #   scripts/host-cost-arm.sh            # writes docs/bench/host-arm.json (minutes)
 #   scripts/host-cost-arm.sh --smoke    # a 64x48 frame, checks the counts (seconds; CI)
@@ -81,7 +82,7 @@ run() { # mode frames
         -plugin "$work/libinsncount.so,enter=$enter,leave=$leave,out=$work/count-$1-$2.txt" \
         "$bin" "$work/frame.raw" "$w" "$h" "$2" "$1" > "$work/drv-$1-$2.json"
 }
-for mode in serial pingpong inplace; do
+for mode in serial pingpong inplace capture; do
     run "$mode" 3
     run "$mode" "$n"
 done
@@ -94,7 +95,7 @@ def counts(mode, frames):
     c = dict(l.split() for l in open(f"{work}/count-{mode}-{frames}.txt"))
     return {k: int(v) for k, v in c.items()}
 res = {}
-for mode in ["serial", "pingpong", "inplace"]:
+for mode in ["serial", "pingpong", "inplace", "capture"]:
     a, b = counts(mode, 3), counts(mode, n)
     drv = json.loads(open(f"{work}/drv-{mode}-{n}.json").read())
     assert drv["violations"] == 0 and drv["frames_ok"] == n, drv
@@ -113,14 +114,18 @@ for mode in ["serial", "pingpong", "inplace"]:
 lines = -(-w * h // 32)
 for mode, r in res.items():
     print(f"host-cost-arm: {w}x{h} {mode}: {r}")
-pp, ip, se = res["pingpong"], res["inplace"], res["serial"]
+pp, ip, se, cp = res["pingpong"], res["inplace"], res["serial"], res["capture"]
 # What the driver must hold to (issue 17): the pixels copied once in a copying mode and
 # never in place, the records never (decoded where S2MM put them); lines maintained within
 # the frame's lines plus the bytes received.
 assert se["user_copy_bytes_per_frame"] == w * h, se
 assert pp["user_copy_bytes_per_frame"] == w * h, pp
 assert ip["user_copy_bytes_per_frame"] == 0, ip
+assert cp["user_copy_bytes_per_frame"] == 0, cp
 assert ip["lines_cleaned_per_frame"] == 0 and pp["lines_cleaned_per_frame"] == lines, (ip, pp)
+# A captured frame is cleaned whole once (DmaBuffer::lend_written: the camera may have
+# written it with the CPU), and nothing else of it is maintained.
+assert cp["lines_cleaned_per_frame"] == lines, cp
 for r in res.values():
     assert r["lines_cleaned_per_frame"] + r["lines_invalidated_per_frame"] <= lines + r["s2mm_bytes_per_frame"], r
 if smoke:
@@ -128,20 +133,23 @@ if smoke:
     sys.exit(0)
 doc = {
     "frame": f"{w}x{h}",
-    # The headline: two frames in flight from a DMA-capable source (no copy of the frame).
-    **{k: ip[k] for k in ["user_instructions_per_frame", "outside_model_instructions_per_frame",
+    # The headline: two frames in flight from a camera's capture buffer, the path
+    # `harrier run`/`serve` take for a V4L2 GREY camera captured into harrier-capture (no
+    # copy of the frame; its lines cleaned once).
+    **{k: cp[k] for k in ["user_instructions_per_frame", "outside_model_instructions_per_frame",
                           "lines_cleaned_per_frame", "lines_invalidated_per_frame",
                           "user_copy_bytes_per_frame"]},
     "command": command,
-    "mode": "inplace: Core::submit_in_place + Core::complete, two frames in flight",
+    "mode": "capture: DmaBuffer::lend_written + Core::submit_from + Core::complete, two frames in flight, the frame in harrier-capture",
+    "inplace": dict(ip, mode="inplace: Core::submit_in_place + Core::complete, two in flight, the frame written into the core's input slot by a device (no clean)"),
     "before": dict(se, mode="serial: Core::run_frame_report, the frame copied in, one frame in flight"),
     "pingpong_copy": dict(pp, mode="pingpong: Core::submit + Core::complete, the frame copied in, two in flight"),
-    "s2mm_bytes_per_frame": ip["s2mm_bytes_per_frame"],
-    "corners_per_frame": ip["corners_per_frame"],
+    "s2mm_bytes_per_frame": cp["s2mm_bytes_per_frame"],
+    "corners_per_frame": cp["corners_per_frame"],
     "counted": f"(run of {n} frames - run of 3) / {n - 3}, qemu-arm 7.2 with scripts/qemu-plugin/insncount.c; "
                "outside the model: without the instructions between harrier_model_enter and harrier_model_leave",
     "goal": {"outside_model_instructions_per_frame_max": 50000,
-             "lines_maintained_max": lines + ip["s2mm_bytes_per_frame"],
+             "lines_maintained_max": lines + cp["s2mm_bytes_per_frame"],
              "user_copy_bytes_of_the_frame": 0},
 }
 open(out, "w").write(json.dumps(doc, indent=2) + "\n")

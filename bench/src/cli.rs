@@ -13,7 +13,7 @@ use crate::harness::{self, Options};
 use crate::{measure, report};
 use harrier_runtime::backend::{self, BackendKind, OpenOptions};
 use harrier_runtime::frame::Frame;
-use harrier_runtime::scheduler::{FrameInput, Settings};
+use harrier_runtime::scheduler::Settings;
 use harrier_runtime::source::{self, parse_size, Pattern};
 use harrier_sim::{spec, Config};
 
@@ -216,10 +216,9 @@ fn load(a: &BenchArgs) -> Result<Vec<(String, Frame)>> {
         let limit = if a.quick { Some(2) } else { a.limit };
         for sf in src.frames.take(limit.map_or(usize::MAX, |l| l as usize)) {
             let sf = sf?;
-            let f = match sf.input {
-                FrameInput::Ready(f) => f,
-                FrameInput::File(p) => Frame::load(&p)?,
-                FrameInput::Failed(e) => bail!("{}: {e}", sf.source),
+            let f = match sf.input.into_frame() {
+                Ok(f) => f,
+                Err(e) => bail!("{}: {e}", sf.source),
             };
             frames.push((sf.source, f));
         }

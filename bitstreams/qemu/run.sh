@@ -199,7 +199,7 @@ expect_tests() { # MODE NAME...: each must PASS (or XFAIL) in MODE's log
     done
 }
 expect_tests boot boot-cma-pool boot-overlay-devices pl-programmed fclk0-enabled harrier-probe fclk-model user-grant user-probe user-core-open \
-    driver-os-layer v4l2-grey v4l2-yuyv board-selftest
+    driver-os-layer v4l2-grey v4l2-yuyv v4l2-dma board-selftest
 expect_tests runtime runtime-overlay-amba_pl runtime-gone-after-old runtime-unprogrammed-refused \
     runtime-bad-bitstream-refused pl-programmed runtime-overlay-apply runtime-overlay-devices runtime-fclk0 runtime-probe runtime-board-selftest \
     runtime-user-grant runtime-user-no-fclkcfg runtime-user-probe runtime-overlay-remove runtime-gone-after-remove runtime-overlay-reapply \

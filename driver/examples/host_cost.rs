@@ -4,20 +4,26 @@
 //! `harrier_model_leave`).
 //!
 //! ```text
-//! host_cost RAW WIDTH HEIGHT FRAMES MODE      MODE: serial | pingpong | inplace
+//! host_cost RAW WIDTH HEIGHT FRAMES MODE      MODE: serial | pingpong | inplace | capture
 //! ```
 //!
 //! `RAW` holds WIDTH x HEIGHT 8-bit pixels. `serial` is one frame at a time
 //! (`Core::run_frame_report`: the frame copied in), `pingpong` two in flight
 //! (`Core::submit` / `complete`: copied in), `inplace` two in flight from a DMA-capable
 //! source (the model's `device_write` stands for a camera's DMA into the input slot;
-//! `Core::submit_in_place`: no copy). Prints one JSON line: the driver's counters per
+//! `Core::submit_in_place`: no copy), `capture` two in flight from a camera's capture
+//! buffer (`harrier-capture`, the path of `harrier run --input v4l2:DEV:GREY@harrier-capture`:
+//! the frame lent with `DmaBuffer::lend_written`, which cleans it whole, and
+//! `Core::submit_from`; its lines are counted with the core's). Prints one JSON line: the
+//! driver's counters per
 //! frame over the frames after the first two (each buffer half's first use maintains
 //! what an earlier owner may have left).
 
 use std::time::Duration;
 
-use harrier_driver::{Board, CoreOptions, CoreStats};
+use std::collections::VecDeque;
+
+use harrier_driver::{Board, CacheLines, CoreOptions, CoreStats, DmaBuffer, Platform};
 use harrier_sim::Config;
 
 fn main() {
@@ -30,7 +36,9 @@ fn main() {
 fn run() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [raw, w, h, frames, mode] = &args[..] else {
-        return Err("usage: host_cost RAW WIDTH HEIGHT FRAMES serial|pingpong|inplace".into());
+        return Err(
+            "usage: host_cost RAW WIDTH HEIGHT FRAMES serial|pingpong|inplace|capture".into(),
+        );
     };
     let num = |s: &str, what: &str| -> Result<u32, String> {
         s.parse()
@@ -58,10 +66,15 @@ fn run() -> Result<(), String> {
     let mut corners = 0usize;
     let mut s2mm = 0usize;
     let mut base: Option<CoreStats> = None;
-    let mut note = |i: u32, rep: &harrier_driver::FrameReport, st: CoreStats| {
+    // The capture buffer's lines, counted by its own DmaBuffer (capture mode).
+    let mut capture_base = CacheLines::default();
+    let mut capture_lines = CacheLines::default();
+    let mut note = |i: u32, rep: &harrier_driver::FrameReport, st: CoreStats, cap: CacheLines| {
         if i == 1 {
             base = Some(st);
+            capture_base = cap;
         }
+        capture_lines = cap;
         if i >= 2 {
             corners += rep.records.corners.len();
             s2mm += rep.s2mm_bytes;
@@ -71,7 +84,7 @@ fn run() -> Result<(), String> {
         "serial" => {
             for i in 0..frames {
                 let rep = core.run_frame_report(&px).map_err(|e| e.to_string())?;
-                note(i, &rep, core.stats());
+                note(i, &rep, core.stats(), CacheLines::default());
             }
         }
         "pingpong" | "inplace" => {
@@ -92,13 +105,58 @@ fn run() -> Result<(), String> {
             submit(&mut core)?;
             for i in 0..frames {
                 let rep = core.complete().map_err(|e| e.to_string())?;
-                note(i, &rep, core.stats());
+                note(i, &rep, core.stats(), CacheLines::default());
                 if i + 2 < frames {
                     submit(&mut core)?;
                 }
             }
         }
-        m => return Err(format!("mode {m:?}: serial, pingpong or inplace")),
+        "capture" => {
+            const SLOTS: usize = 3;
+            let stride = px.len().div_ceil(4096) * 4096;
+            model
+                .add_buffer("harrier-capture", SLOTS * stride)
+                .map_err(|e| e.to_string())?;
+            let mem = model
+                .open_buffer("harrier-capture")
+                .map_err(|e| e.to_string())?;
+            let mut capture = DmaBuffer::new(mem);
+            let mut lent = VecDeque::new();
+            let mut next = 0usize;
+            let mut submit =
+                |core: &mut harrier_driver::Core,
+                 capture: &mut DmaBuffer|
+                 -> Result<(harrier_driver::LentRange, CacheLines), String> {
+                    // The camera's DMA writes the slot (no CPU cache line involved).
+                    let off = next % SLOTS * stride;
+                    next += 1;
+                    model
+                        .device_write("harrier-capture", off, &px)
+                        .map_err(|e| e.to_string())?;
+                    let l0 = capture.lines();
+                    let range = capture
+                        .lend_written(off, px.len())
+                        .map_err(|e| e.to_string())?;
+                    core.submit_from(&range).map_err(|e| e.to_string())?;
+                    // The lines this frame's lend maintained: counted when it completes, as
+                    // the core counts its own.
+                    Ok((range, capture.lines().since(l0)))
+                };
+            let mut done_lines = CacheLines::default();
+            lent.push_back(submit(&mut core, &mut capture)?);
+            lent.push_back(submit(&mut core, &mut capture)?);
+            for i in 0..frames {
+                let rep = core.complete().map_err(|e| e.to_string())?;
+                let (done, lines) = lent.pop_front().expect("a frame lent");
+                capture.reclaim_range(done, 0).map_err(|e| e.to_string())?;
+                done_lines += lines;
+                note(i, &rep, core.stats(), done_lines);
+                if i + 2 < frames {
+                    lent.push_back(submit(&mut core, &mut capture)?);
+                }
+            }
+        }
+        m => return Err(format!("mode {m:?}: serial, pingpong, inplace or capture")),
     }
     let (a, b) = (base.expect("frames >= 3"), core.stats());
     let n = (frames - 2) as u64;
@@ -108,8 +166,10 @@ fn run() -> Result<(), String> {
          \"lines_cleaned_per_frame\":{},\"lines_invalidated_per_frame\":{},\
          \"user_copy_bytes_per_frame\":{},\"s2mm_bytes_per_frame\":{},\"corners_per_frame\":{},\
          \"frames_ok\":{},\"pl_frames\":{},\"violations\":{}}}",
-        (b.lines.cleaned - a.lines.cleaned) / n,
-        (b.lines.invalidated - a.lines.invalidated) / n,
+        (b.lines.cleaned - a.lines.cleaned + capture_lines.cleaned - capture_base.cleaned) / n,
+        (b.lines.invalidated - a.lines.invalidated + capture_lines.invalidated
+            - capture_base.invalidated)
+            / n,
         (b.copied_bytes - a.copied_bytes) / n,
         s2mm as u64 / n,
         corners as u64 / n,

@@ -420,6 +420,20 @@ impl AxiDma {
         Ok(())
     }
 
+    /// [`AxiDma::start_mm2s`] at a bus address that another buffer lent for reading
+    /// ([`crate::Core::submit_from`]: the range itself stays with its owner).
+    pub(crate) fn start_mm2s_at(&mut self, addr: u64, len: usize) -> Result<()> {
+        let addr = self.check_range(
+            Channel::Mm2s,
+            addr,
+            len,
+            Direction::ToDevice,
+            Direction::ToDevice,
+        )?;
+        self.write_mm2s(addr, len);
+        Ok(())
+    }
+
     fn write_s2mm(&mut self, addr: u64, len: usize) {
         let r = self.regs();
         r.write(reg::S2MM_DMASR, bits::SR_IRQ_ALL);

@@ -152,6 +152,12 @@ impl DmaBuffer {
     /// Maintains the part of `offset..offset+len` the CPU wrote since it was last lent,
     /// and takes it off the dirty ranges.
     fn prepare(&mut self, offset: usize, len: usize, dir: Direction) -> Result<()> {
+        self.take_dirty(offset, len, Some(dir))
+    }
+
+    /// Takes `offset..offset+len` off the dirty ranges, maintaining each part for `dir`
+    /// first (`None`: the caller maintained the whole range already).
+    fn take_dirty(&mut self, offset: usize, len: usize, dir: Option<Direction>) -> Result<()> {
         let mut rest = Vec::with_capacity(self.dirty.len() + 1);
         for d in std::mem::take(&mut self.dirty) {
             let (start, end) = (d.start.max(offset), d.end.min(offset + len));
@@ -159,12 +165,14 @@ impl DmaBuffer {
                 rest.push(d);
                 continue;
             }
-            if let Err(e) = self.mem.sync_for_device(start, end - start, dir) {
-                rest.push(d);
-                self.dirty = rest;
-                return Err(e);
+            if let Some(dir) = dir {
+                if let Err(e) = self.mem.sync_for_device(start, end - start, dir) {
+                    rest.push(d);
+                    self.dirty = rest;
+                    return Err(e);
+                }
+                self.count(dir, start, end - start);
             }
-            self.count(dir, start, end - start);
             if d.start < start {
                 rest.push(d.start..start);
             }
@@ -230,6 +238,28 @@ impl DmaBuffer {
             offset,
             len,
             dir,
+        })
+    }
+
+    /// Lends a range that something other than this mapping wrote (a camera driver
+    /// capturing into the buffer) for the device to read: the whole range is cleaned,
+    /// since a producer that writes through the kernel's own mapping of these pages (a
+    /// CPU-side capture such as vivid, or a driver that copies) may hold it dirty in the
+    /// cache where this buffer's dirty ranges cannot see it. A camera's DMA leaves
+    /// nothing dirty, and the clean then writes nothing back; its lines are counted all
+    /// the same (the frame's lines, the host-path budget's share for the input).
+    pub fn lend_written(&mut self, offset: usize, len: usize) -> Result<LentRange> {
+        self.check(offset, len)?;
+        self.check_not_lent(offset, len)?;
+        self.mem.sync_for_device(offset, len, Direction::ToDevice)?;
+        self.count(Direction::ToDevice, offset, len);
+        self.take_dirty(offset, len, None)?;
+        self.lent.push(offset..offset + len);
+        Ok(LentRange {
+            phys: self.mem.phys_addr() + offset as u64,
+            offset,
+            len,
+            dir: Direction::ToDevice,
         })
     }
 
@@ -300,6 +330,11 @@ impl DmaBuffer {
         }
     }
 
+    /// Exports a page-aligned range as a dma-buf ([`DmaMemory::export_dmabuf`]).
+    pub fn export_dmabuf(&self, offset: usize, len: usize) -> Result<std::os::fd::OwnedFd> {
+        self.mem.export_dmabuf(offset, len)
+    }
+
     /// Copies bytes out of the buffer.
     pub fn read(&self, offset: usize, out: &mut [u8]) -> Result<()> {
         self.check(offset, out.len())?;
@@ -307,6 +342,17 @@ impl DmaBuffer {
         self.mem.read(offset, out)?;
         self.copied.set(self.copied.get() + out.len() as u64);
         Ok(())
+    }
+
+    /// Copies out bytes that another device wrote (a camera capturing into the buffer):
+    /// the range is invalidated first, so that no line the CPU cached from an earlier
+    /// frame in the same place is read instead. Counted as lines invalidated.
+    pub fn read_written(&mut self, offset: usize, out: &mut [u8]) -> Result<()> {
+        self.check(offset, out.len())?;
+        self.check_not_lent(offset, out.len())?;
+        self.mem.sync_for_cpu(offset, out.len())?;
+        self.count(Direction::FromDevice, offset, out.len());
+        self.read(offset, out)
     }
 
     /// Runs `f` on the bytes `offset..offset+len` where they are: a mapped buffer's own

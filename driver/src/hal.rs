@@ -81,6 +81,18 @@ pub trait DmaMemory: Send + fmt::Debug {
     fn needs_maintenance(&self) -> bool {
         true
     }
+    /// Exports `offset..offset+len` (page-aligned) as a dma-buf, for a device driver that
+    /// imports one (a V4L2 camera capturing straight into the buffer, `V4L2_MEMORY_DMABUF`).
+    fn export_dmabuf(&self, offset: usize, len: usize) -> Result<std::os::fd::OwnedFd> {
+        let _ = (offset, len);
+        Err(crate::DriverError::io(
+            self.name(),
+            std::io::Error::new(
+                std::io::ErrorKind::Unsupported,
+                "this buffer cannot be exported as a dma-buf",
+            ),
+        ))
+    }
 }
 
 /// A UIO device, opened: its first register map and its interrupt.

@@ -62,6 +62,7 @@ pub mod capture;
 pub mod client;
 pub mod config;
 pub mod detection;
+pub mod dma_frame;
 pub mod frame;
 pub mod output;
 pub mod overlay;

@@ -12,7 +12,8 @@
 //! | `video.raw` with `raw = WxH` | raw 8-bit frames of W·H bytes, back to back |
 //! | `-` with `raw = WxH` | the same from stdin |
 //! | `synthetic:squares:640x480:100` | a generated pattern (`squares`, `checker`, `noise`), 100 frames (0: endless) |
-//! | `v4l2:/dev/video0` | a camera (feature `v4l2`) |
+//! | `v4l2:/dev/video0` | a camera (feature `v4l2`): GREY, else YUYV (`:GREY`, `:YUYV` ask for one) |
+//! | `v4l2:/dev/video0:GREY@harrier-capture` | a camera capturing straight into that u-dma-buf (`v4l2::dmabuf`, DMABUF): frames in DMA memory ([`crate::dma_frame`]), no copy |
 //!
 //! Each frame carries a capture time on a named clock ([`crate::capture`]): a camera's
 //! buffer timestamp (`monotonic`); a folder's `times.txt`, in it or, for KITTI's

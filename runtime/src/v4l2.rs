@@ -16,9 +16,17 @@ use crate::frame::{Frame, FrameError};
 use crate::scheduler::FrameInput;
 use crate::source::{yuyv_to_luma, Source, SourceError, SourceFrame};
 
+pub mod dmabuf;
+
 /// Opens `/dev/videoN` (or `N`), in GREY if the camera offers it, else YUYV; a `:GREY`
-/// or `:YUYV` suffix (`/dev/video0:YUYV`) asks for that format only.
+/// or `:YUYV` suffix (`/dev/video0:YUYV`) asks for that format only. An `@BUFFER` suffix
+/// (`/dev/video0:GREY@harrier-capture`) captures straight into that u-dma-buf buffer
+/// ([`dmabuf`]): GREY only, and no copy of a frame on the host.
 pub fn open(dev: &str) -> Result<Source, SourceError> {
+    let (dev, buffer) = match dev.rsplit_once('@') {
+        Some((d, b)) => (d, Some(b)),
+        None => (dev, None),
+    };
     let (dev, only) = match dev.rsplit_once(':') {
         Some((d, "GREY")) => (d, Some(FourCC::new(b"GREY"))),
         Some((d, "YUYV")) => (d, Some(FourCC::new(b"YUYV"))),
@@ -38,9 +46,15 @@ pub fn open(dev: &str) -> Result<Source, SourceError> {
     let grey = FourCC::new(b"GREY");
     let yuyv = FourCC::new(b"YUYV");
     fmt.fourcc = only.unwrap_or(grey);
+    // Zero asks the driver for its own row length: the one G_FMT gave is the previous
+    // format's (YUYV's 2 bytes a pixel), which a driver may keep as padding.
+    fmt.stride = 0;
+    fmt.size = 0;
     let mut fmt = device.set_format(&fmt).map_err(io)?;
     if fmt.fourcc != grey && only.is_none() {
         fmt.fourcc = yuyv;
+        fmt.stride = 0;
+        fmt.size = 0;
         fmt = device.set_format(&fmt).map_err(io)?;
     }
     if fmt.fourcc != grey && fmt.fourcc != yuyv || only.is_some_and(|f| f != fmt.fourcc) {
@@ -52,6 +66,19 @@ pub fn open(dev: &str) -> Result<Source, SourceError> {
                 only.map_or("GREY or YUYV".into(), |f| f.to_string())
             ),
         });
+    }
+    if let Some(buffer) = buffer {
+        if fmt.fourcc != grey {
+            return Err(SourceError::Spec {
+                spec: format!("v4l2:{dev}@{buffer}"),
+                reason: format!(
+                    "a capture buffer takes GREY frames, and the camera gives {} (YUYV is \
+                     converted to luma on the host, so its frames are copied: drop @{buffer})",
+                    fmt.fourcc
+                ),
+            });
+        }
+        return dmabuf::open(device, &path, fmt, buffer);
     }
     let (w, h, stride, is_grey) = (
         fmt.width,

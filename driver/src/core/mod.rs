@@ -133,6 +133,8 @@ struct Flight {
     ticket: u64,
     slot: usize,
     input: Option<LentRange>,
+    /// The bus address and length of pixels in another buffer ([`Core::submit_from`]).
+    foreign: Option<(u64, usize)>,
     output: Option<LentRange>,
     mm2s: Stage,
     s2mm: Stage,

@@ -8,6 +8,17 @@ use super::*;
 /// MM2S starts the moment the current one's MM2S completes (PG021 simple mode: one
 /// transfer per channel at a time, LENGTH starts it), and its S2MM is armed the moment
 /// the current one's S2MM has taken the end-of-frame record.
+/// Where a submitted frame's pixels come from.
+#[derive(Clone, Copy)]
+pub(super) enum Pixels<'a> {
+    /// Copied into the free input half.
+    Copy(&'a [u8]),
+    /// Already in the free input half (a device wrote them), this many bytes.
+    InPlace(usize),
+    /// In another DMA buffer, at this bus address, this many bytes.
+    Foreign(u64, usize),
+}
+
 impl Core {
     /// Frames the queue holds at once for the configuration: 2 where a frame's pixels
     /// fit half the input buffer, else 1 (then [`Core::submit`] is
@@ -90,14 +101,36 @@ impl Core {
     /// overwritten before its report is made: its output half is armed again only for the
     /// frame after next.
     pub fn submit(&mut self, pixels: &[u8]) -> Result<Ticket> {
-        self.submit_with(Some(pixels), pixels.len())
+        self.submit_with(Pixels::Copy(pixels))
     }
 
     /// Submits a frame that already lives in the next input slot ([`Core::next_input`]),
     /// written there by a device (a camera's DMA), not by the CPU: no copy and no cache
     /// clean. The CPU must not have written those bytes through a cached mapping.
     pub fn submit_in_place(&mut self, len: usize) -> Result<Ticket> {
-        self.submit_with(None, len)
+        self.submit_with(Pixels::InPlace(len))
+    }
+
+    /// Submits a frame that lives in another DMA buffer: a camera's capture buffer, lent
+    /// for the device to read with [`crate::DmaBuffer::lend_written`]. MM2S reads it where
+    /// it is: no copy, and no cache maintenance by the core (the lend did it). It takes a
+    /// place in the queue as any frame, not an input half.
+    ///
+    /// The caller keeps `frame` lent, and its bytes unchanged, until this frame's
+    /// [`Core::complete`] has returned (a recovery runs the frame again from there), and
+    /// only then reclaims it. MM2S only reads: a range given back too early can give a
+    /// wrong frame, never a write to memory.
+    pub fn submit_from(&mut self, frame: &LentRange) -> Result<Ticket> {
+        if frame.direction() != Direction::ToDevice {
+            return Err(DriverError::Unaligned {
+                core: self.name.clone(),
+                channel: crate::axi_dma::Channel::Mm2s,
+                addr: frame.phys_addr(),
+                align: crate::axi_dma::ADDRESS_ALIGN,
+                reason: "the buffer was lent the other way",
+            });
+        }
+        self.submit_with(Pixels::Foreign(frame.phys_addr(), frame.len()))
     }
 
     /// Where the next submitted frame goes: the input buffer's name, the offset and bus
@@ -132,7 +165,11 @@ impl Core {
         })
     }
 
-    pub(super) fn submit_with(&mut self, pixels: Option<&[u8]>, n: usize) -> Result<Ticket> {
+    pub(super) fn submit_with(&mut self, pixels: Pixels) -> Result<Ticket> {
+        let n = match pixels {
+            Pixels::Copy(p) => p.len(),
+            Pixels::InPlace(n) | Pixels::Foreign(_, n) => n,
+        };
         self.check_poison()?;
         if self.flights.is_empty() && self.needs_recovery {
             self.recover()?;
@@ -146,24 +183,42 @@ impl Core {
                 bits: self.hw.dma.length_bits(),
             });
         }
-        if n > cap {
+        if n > cap && !matches!(pixels, Pixels::Foreign(..)) {
             return Err(DriverError::BufferTooSmall {
                 buffer: format!("{} (half {slot})", self.input.name()),
                 needed: n,
                 size: cap,
             });
         }
+        if let Pixels::Foreign(phys, _) = pixels {
+            if phys % crate::axi_dma::ADDRESS_ALIGN != 0 {
+                return Err(DriverError::Unaligned {
+                    core: self.name.clone(),
+                    channel: crate::axi_dma::Channel::Mm2s,
+                    addr: phys,
+                    align: crate::axi_dma::ADDRESS_ALIGN,
+                    reason: "not aligned to the 64-bit memory-map width (no DRE)",
+                });
+            }
+        }
         let (lines0, copied0) = (self.lines(), self.copied());
-        if let Some(p) = pixels {
+        if let Pixels::Copy(p) = pixels {
             self.input.write(off, p)?;
         }
-        let input = self.input.lend_range(off, n, Direction::ToDevice)?;
+        let (input, foreign) = match pixels {
+            Pixels::Foreign(phys, n) => (None, Some((phys, n))),
+            _ => (
+                Some(self.input.lend_range(off, n, Direction::ToDevice)?),
+                None,
+            ),
+        };
         let ticket = self.next_ticket;
         self.next_ticket += 1;
         self.flights.push_back(Flight {
             ticket,
             slot,
-            input: Some(input),
+            input,
+            foreign,
             output: None,
             mm2s: Stage::Pending,
             s2mm: Stage::Pending,
@@ -274,8 +329,11 @@ impl Core {
                         let f = &mut self.flights[i];
                         f.frame_no = Some(no);
                         f.started = Some(Instant::now());
-                        let lent = f.input.as_ref().expect("a queued frame's input is lent");
-                        self.hw.dma.start_mm2s_range(lent)?;
+                        match (&f.input, f.foreign) {
+                            (Some(lent), _) => self.hw.dma.start_mm2s_range(lent)?,
+                            (None, Some((phys, n))) => self.hw.dma.start_mm2s_at(phys, n)?,
+                            (None, None) => unreachable!("a queued frame has its pixels"),
+                        }
                         self.flights[i].mm2s = Stage::Running;
                         moved = true;
                     }

@@ -396,6 +396,37 @@ impl DeviceModel {
     /// cache line is involved, so nothing needs cleaning before the harrier DMA reads it
     /// (for [`crate::Core::submit_in_place`]).
     pub fn device_write(&self, buffer: &str, offset: usize, data: &[u8]) -> Result<()> {
+        self.write_as(buffer, offset, data, false)
+    }
+
+    /// Writes `data` into a buffer as a capture driver that fills frames with the CPU does
+    /// (vivid; a driver that copies): through the kernel's cached mapping of the pages, so
+    /// the lines are dirty in the CPU's cache until cleaned, and a DMA that reads them
+    /// first is a violation. What [`crate::DmaBuffer::lend_written`] is for.
+    pub fn kernel_write(&self, buffer: &str, offset: usize, data: &[u8]) -> Result<()> {
+        self.write_as(buffer, offset, data, true)
+    }
+
+    /// Adds a u-dma-buf buffer of `size` bytes beside the cores' (a camera's capture
+    /// buffer, as a board's boot overlay makes `harrier-capture`); returns its bus address.
+    pub fn add_buffer(&self, name: &str, size: usize) -> Result<u64> {
+        let mut d = lock(&self.shared.ddr);
+        if d.regions.iter().any(|r| r.name == name) {
+            return Err(DriverError::Busy {
+                name: format!("{name} (a buffer of that name exists)"),
+            });
+        }
+        let phys = d
+            .regions
+            .iter()
+            .map(|r| r.phys + (r.data.len() as u64).div_ceil(0x1000) * 0x1000)
+            .max()
+            .unwrap_or(DDR_BASE);
+        d.regions.push(Region::new(name.into(), phys, size));
+        Ok(phys)
+    }
+
+    fn write_as(&self, buffer: &str, offset: usize, data: &[u8], cached: bool) -> Result<()> {
         let _model = cost::guard();
         let mut d = lock(&self.shared.ddr);
         let r = d
@@ -412,6 +443,9 @@ impl DeviceModel {
                 size: r.data.len(),
             })?;
         r.data[offset..end].copy_from_slice(data);
+        if cached && end > offset {
+            Region::mark(&mut r.cpu_dirty, offset, end - offset, true);
+        }
         Ok(())
     }
 

@@ -136,6 +136,28 @@ pub fn sync_arg(offset: usize, len: usize, direction: u32) -> u64 {
     ((offset as u64 & 0xFFFF_FFFF) << 32) | (size & 0xFFFF_FFF0) | ((direction as u64 & 3) << 2) | 1
 }
 
+/// u-dma-buf-ioctl.h's `u_dma_buf_ioctl_export_args`: a range of the buffer as a dma-buf.
+#[repr(C)]
+#[derive(Debug, Default)]
+pub struct ExportArgs {
+    /// Bits 31:0: the new file's flags (`O_CLOEXEC`, `O_SYNC` for an uncached mmap of it).
+    pub flags: u64,
+    /// Bytes (a multiple of the page size).
+    pub size: u64,
+    /// Offset in the buffer (page-aligned).
+    pub offset: u64,
+    /// Out: the range's bus address.
+    pub addr: u64,
+    /// Out: the dma-buf's file descriptor.
+    pub fd: i32,
+}
+
+// U_DMA_BUF_IOCTL_EXPORT = _IOWR('U', 10, u_dma_buf_ioctl_export_args) (u-dma-buf 4.5+).
+nix::ioctl_readwrite!(ioctl_export, b'U', 10, ExportArgs);
+
+/// The page size the kernel exports dma-bufs in (u-dma-buf refuses another alignment).
+pub const PAGE: usize = 4096;
+
 /// How cache maintenance reaches the kernel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SyncPath {
@@ -357,5 +379,39 @@ impl DmaMemory for UdmaBuf {
 
     fn needs_maintenance(&self) -> bool {
         self.needs_sync()
+    }
+
+    fn export_dmabuf(&self, offset: usize, len: usize) -> Result<std::os::fd::OwnedFd> {
+        use std::os::fd::FromRawFd;
+        self.check(offset, len)?;
+        if offset % PAGE != 0 || len % PAGE != 0 || len == 0 {
+            return Err(DriverError::io(
+                &self.path,
+                std::io::Error::new(
+                    std::io::ErrorKind::InvalidInput,
+                    format!("a dma-buf of {len} bytes at {offset}: both must be whole pages"),
+                ),
+            ));
+        }
+        let mut args = ExportArgs {
+            flags: OFlag::O_CLOEXEC.bits() as u64,
+            size: len as u64,
+            offset: offset as u64,
+            ..ExportArgs::default()
+        };
+        // SAFETY: `fd` is this buffer's open u-dma-buf device file (owned by `self`), and
+        // `args` a live ExportArgs laid out as u-dma-buf's u_dma_buf_ioctl_export_args
+        // (repr(C)), which the kernel reads and writes and nothing beyond.
+        unsafe { ioctl_export(self.file.as_raw_fd(), &mut args) }
+            .map_err(|e| DriverError::io(&self.path, e.into()))?;
+        if args.fd < 0 {
+            return Err(DriverError::io(
+                &self.path,
+                std::io::Error::other("U_DMA_BUF_IOCTL_EXPORT gave no file"),
+            ));
+        }
+        // SAFETY: the kernel just made `args.fd` for this process (dma_buf_fd) and nothing
+        // else owns it: the OwnedFd is its one owner and closes it.
+        Ok(unsafe { std::os::fd::OwnedFd::from_raw_fd(args.fd) })
     }
 }

@@ -7,7 +7,8 @@ use std::time::{Duration, Instant};
 use harrier_driver::axi_dma::{Channel, DmaFault};
 use harrier_driver::dmabuf::lines_spanned;
 use harrier_driver::{
-    CacheLines, Core, CoreOptions, DeviceModel, DriverError, Fault, FrameReport, PlCounters,
+    CacheLines, Core, CoreOptions, DeviceModel, DmaBuffer, DriverError, Fault, FrameReport,
+    PlCounters, Platform,
 };
 use harrier_sim::{model, Config};
 
@@ -356,5 +357,130 @@ fn the_frame_behind_is_timed_from_its_predecessors_completion() {
     check(&core.complete().unwrap(), &px[1], 1);
     assert!(t0.elapsed() >= 2 * tail, "{:?}", t0.elapsed());
     assert_eq!(core.stats().frames_failed, 0);
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
+
+/// A camera ring in a capture buffer beside the core's (`harrier-capture`): `slots`
+/// frames of `len` bytes, each slot line-aligned.
+fn capture_ring(model: &DeviceModel, slots: usize, len: usize) -> (DmaBuffer, usize) {
+    let stride = len.div_ceil(4096) * 4096;
+    model.add_buffer("harrier-capture", slots * stride).unwrap();
+    let buf = DmaBuffer::new(model.open_buffer("harrier-capture").unwrap());
+    (buf, stride)
+}
+
+#[test]
+fn a_frame_in_a_capture_buffer_is_read_where_it_is_two_in_flight() {
+    let (mut core, model) = one_core(fast(), &cfg());
+    let px: Vec<Vec<u8>> = (0..6).map(|n| squares(W, H, n)).collect();
+    let len = px[0].len();
+    let (mut capture, stride) = capture_ring(&model, 3, len);
+    let mut lent = std::collections::VecDeque::new();
+    let mut done = 0;
+    for (n, p) in px.iter().enumerate() {
+        // vivid fills its frames with the CPU, through the kernel's mapping: dirty lines.
+        model
+            .kernel_write("harrier-capture", (n % 3) * stride, p)
+            .unwrap();
+        let range = capture.lend_written((n % 3) * stride, len).unwrap();
+        core.submit_from(&range).unwrap();
+        lent.push_back(range);
+        if core.in_flight() == 2 {
+            let rep = core.complete().unwrap();
+            check(&rep, &px[done], done as u32);
+            assert_eq!(rep.lines.cleaned, 0, "the core cleaned nothing of its own");
+            capture.reclaim_range(lent.pop_front().unwrap(), 0).unwrap();
+            done += 1;
+        }
+    }
+    while done < px.len() {
+        check(&core.complete().unwrap(), &px[done], done as u32);
+        capture.reclaim_range(lent.pop_front().unwrap(), 0).unwrap();
+        done += 1;
+    }
+    assert_eq!(core.stats().copied_bytes, 0, "no copy of any frame");
+    assert_eq!(
+        capture.lines(),
+        CacheLines {
+            cleaned: 6 * lines_spanned(0, len),
+            invalidated: 0
+        },
+        "each frame's lines cleaned once, by its lend"
+    );
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
+
+#[test]
+fn a_cpu_written_capture_lent_as_a_device_write_is_a_violation() {
+    // What lend_written's clean is for: lend_range cleans only what this mapping wrote,
+    // so a frame vivid wrote through the kernel's mapping reaches MM2S dirty.
+    let (mut core, model) = one_core(fast(), &cfg());
+    let p = squares(W, H, 1);
+    let (mut capture, _) = capture_ring(&model, 1, p.len());
+    // A first frame through lend_written: clean, and the fresh buffer's lines with it.
+    model.kernel_write("harrier-capture", 0, &p).unwrap();
+    let range = capture.lend_written(0, p.len()).unwrap();
+    core.submit_from(&range).unwrap();
+    core.complete().unwrap();
+    capture.reclaim_range(range, 0).unwrap();
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+    model.kernel_write("harrier-capture", 0, &p).unwrap();
+    let range = capture
+        .lend_range(0, p.len(), harrier_driver::hal::Direction::ToDevice)
+        .unwrap();
+    core.submit_from(&range).unwrap();
+    core.complete().unwrap();
+    capture.reclaim_range(range, 0).unwrap();
+    let v = model.violations();
+    assert!(
+        v.iter()
+            .any(|m| m.contains("MM2S read harrier-capture before sync_for_device")),
+        "{v:?}"
+    );
+}
+
+#[test]
+fn a_capture_range_lent_the_wrong_way_or_unaligned_is_refused() {
+    let (mut core, model) = one_core(fast(), &cfg());
+    let p = squares(W, H, 1);
+    let (mut capture, stride) = capture_ring(&model, 2, p.len());
+    let wrong = capture
+        .lend_range(0, p.len(), harrier_driver::hal::Direction::FromDevice)
+        .unwrap();
+    let e = core.submit_from(&wrong).unwrap_err();
+    assert!(e.to_string().contains("lent the other way"), "{e}");
+    let odd = capture.lend_written(stride + 4, p.len()).unwrap();
+    let e = core.submit_from(&odd).unwrap_err();
+    assert!(e.to_string().contains("64-bit"), "{e}");
+    assert_eq!(core.in_flight(), 0);
+    capture.reclaim_range(wrong, 0).unwrap();
+    capture.reclaim_range(odd, 0).unwrap();
+}
+
+#[test]
+fn a_dma_error_with_two_capture_frames_in_flight_reruns_the_second_from_the_capture() {
+    let (mut core, model) = one_core(fast(), &cfg());
+    model.set_latency(0, Duration::from_micros(200));
+    let (a, b) = (squares(W, H, 3), squares(W, H, 4));
+    let (mut capture, stride) = capture_ring(&model, 2, a.len());
+    model.device_write("harrier-capture", 0, &a).unwrap();
+    model.device_write("harrier-capture", stride, &b).unwrap();
+    let ra = capture.lend_written(0, a.len()).unwrap();
+    let rb = capture.lend_written(stride, b.len()).unwrap();
+    model.inject(
+        0,
+        Fault::DmaError {
+            channel: Channel::Mm2s,
+            fault: DmaFault::Decode,
+        },
+    );
+    core.submit_from(&ra).unwrap();
+    core.submit_from(&rb).unwrap();
+    assert!(matches!(core.complete(), Err(DriverError::Dma { .. })));
+    let rep = core.complete().unwrap();
+    assert_eq!(rep.records.corners, model::run_frame(&b, &cfg(), 0).corners);
+    capture.reclaim_range(ra, 0).unwrap();
+    capture.reclaim_range(rb, 0).unwrap();
+    assert_eq!(core.stats().copied_bytes, 0);
     assert!(model.violations().is_empty(), "{:?}", model.violations());
 }

@@ -3,14 +3,15 @@
 //! protocol, the pipeline computed by the bit-exact model, faults injectable).
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use harrier_driver::{Board, CoreOptions, DeviceModel, DriverError, Manifest};
+use harrier_driver::{Board, CoreOptions, DeviceModel, DriverError, LentRange, Manifest};
 use harrier_sim::Config;
 
 use super::{detection_from_records, Backend, BackendError, Core, CoreError, OpenOptions};
 use crate::detection::Detection;
+use crate::dma_frame::{CaptureBuffer, DmaFrame};
 use crate::frame::Frame;
 
 /// Where the manifest is looked for when none is given (or `$HARRIER_MANIFEST`).
@@ -113,7 +114,7 @@ impl Backend for FpgaBackend {
                 Box::new(FpgaCore {
                     id,
                     core,
-                    sizes: Default::default(),
+                    flights: Default::default(),
                 }) as Box<dyn Core>
             })
             .collect())
@@ -125,8 +126,27 @@ impl Backend for FpgaBackend {
 pub struct FpgaCore {
     id: usize,
     core: harrier_driver::Core,
-    /// The sizes of the submitted frames, oldest first (their detections' width and height).
-    sizes: std::collections::VecDeque<(u32, u32)>,
+    /// The submitted frames, oldest first.
+    flights: std::collections::VecDeque<InFlight>,
+}
+
+/// A submitted frame: its size (its detection's width and height) and, for a frame read
+/// where a camera captured it, the range lent to MM2S until its report.
+#[derive(Debug)]
+struct InFlight {
+    size: (u32, u32),
+    lent: Option<(Arc<CaptureBuffer>, LentRange)>,
+}
+
+impl InFlight {
+    /// Gives a captured frame's range back to its buffer (the transfer is over).
+    fn land(self) {
+        if let Some((buf, lent)) = self.lent {
+            if let Err(e) = buf.with(|b| b.reclaim_range(lent, 0)) {
+                log::warn!("{}: reclaim: {e}", buf.name());
+            }
+        }
+    }
 }
 
 impl FpgaCore {
@@ -170,6 +190,50 @@ impl FpgaCore {
             });
         }
         Ok(())
+    }
+
+    /// [`FpgaCore::admit`] for a frame in DMA memory, and the registers set.
+    fn admit_dma(&mut self, frame: &DmaFrame, cfg: &Config) -> Result<(), CoreError> {
+        if let Err(e) = cfg.validate_for_rtl() {
+            return Err(CoreError::BadFrame {
+                core: self.id,
+                message: e.to_string(),
+            });
+        }
+        if (frame.width(), frame.height()) != (cfg.width, cfg.height) {
+            return Err(CoreError::BadFrame {
+                core: self.id,
+                message: format!(
+                    "a {}x{} frame with registers for {}x{}",
+                    frame.width(),
+                    frame.height(),
+                    cfg.width,
+                    cfg.height
+                ),
+            });
+        }
+        if self.core.config() != Some(cfg) {
+            self.core.configure(cfg).map_err(|e| self.err(e))?;
+        }
+        Ok(())
+    }
+
+    /// Lends a captured frame and submits it from where it is.
+    fn submit_from(&mut self, frame: &DmaFrame) -> Result<(), CoreError> {
+        let lent = frame.lend().map_err(|e| self.err(e))?;
+        match self.core.submit_from(&lent) {
+            Ok(_) => {
+                self.flights.push_back(InFlight {
+                    size: (frame.width(), frame.height()),
+                    lent: Some((frame.buffer().clone(), lent)),
+                });
+                Ok(())
+            }
+            Err(e) => {
+                let _ = frame.reclaim(lent);
+                Err(self.err(e))
+            }
+        }
     }
 
     fn detection(&self, frame: &Frame, rep: &harrier_driver::FrameReport) -> Detection {
@@ -222,18 +286,56 @@ impl Core for FpgaCore {
             self.core.configure(cfg).map_err(|e| self.err(e))?;
         }
         self.core.submit(&frame.pixels).map_err(|e| self.err(e))?;
-        self.sizes.push_back((frame.width, frame.height));
+        self.flights.push_back(InFlight {
+            size: (frame.width, frame.height),
+            lent: None,
+        });
         Ok(())
     }
 
+    fn reads_dma_frames(&self) -> bool {
+        true
+    }
+
+    /// No copy: MM2S reads the frame where the camera put it.
+    fn detect_dma(
+        &mut self,
+        frame: &DmaFrame,
+        cfg: &Config,
+        _frame_number: u32,
+    ) -> Result<Detection, CoreError> {
+        self.admit_dma(frame, cfg)?;
+        if self.core.in_flight() > 0 {
+            return Err(CoreError::Device {
+                core: self.id,
+                message: "detect with frames in flight".into(),
+            });
+        }
+        self.submit_from(frame)?;
+        self.complete()
+    }
+
+    fn submit_dma(
+        &mut self,
+        frame: &DmaFrame,
+        cfg: &Config,
+        _frame_number: u32,
+    ) -> Result<(), CoreError> {
+        self.admit_dma(frame, cfg)?;
+        self.submit_from(frame)
+    }
+
     fn complete(&mut self) -> Result<Detection, CoreError> {
-        let Some((width, height)) = self.sizes.pop_front() else {
+        let Some(flight) = self.flights.pop_front() else {
             return Err(CoreError::Device {
                 core: self.id,
                 message: "complete with no frame submitted".into(),
             });
         };
-        let rep = self.core.complete().map_err(|e| self.err(e))?;
+        let (width, height) = flight.size;
+        let rep = self.core.complete();
+        flight.land();
+        let rep = rep.map_err(|e| self.err(e))?;
         Ok(detection_from_records(
             "fpga",
             width,
@@ -249,7 +351,9 @@ impl Core for FpgaCore {
         while self.core.in_flight() > 0 {
             let _ = self.core.complete();
         }
-        self.sizes.clear();
+        for f in self.flights.drain(..) {
+            f.land();
+        }
         r
     }
 

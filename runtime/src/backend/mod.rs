@@ -19,6 +19,7 @@ use std::fmt::Debug;
 use harrier_sim::{model, record::FrameRecords, reference, Config};
 
 use crate::detection::{Corner, Detection, FrameInfo};
+use crate::dma_frame::DmaFrame;
 use crate::frame::Frame;
 
 pub mod fpga;
@@ -235,6 +236,39 @@ pub trait Core: Send + Debug {
         out.into_iter()
             .map(|r| r.expect("every frame has a result"))
             .collect()
+    }
+    /// True if the core reads a frame a camera captured into DMA memory where it is
+    /// ([`Core::detect_dma`], [`Core::submit_dma`]: the fpga backend's MM2S); any other
+    /// core is given a copy of it in host memory.
+    fn reads_dma_frames(&self) -> bool {
+        false
+    }
+    /// [`Core::detect`] on a frame in DMA memory (asked only if
+    /// [`Core::reads_dma_frames`]).
+    fn detect_dma(
+        &mut self,
+        _frame: &DmaFrame,
+        _cfg: &Config,
+        _frame_number: u32,
+    ) -> Result<Detection, CoreError> {
+        Err(CoreError::Device {
+            core: self.id(),
+            message: "this core reads frames in host memory only".into(),
+        })
+    }
+    /// [`Core::submit`] of a frame in DMA memory (asked only if
+    /// [`Core::reads_dma_frames`]); the frame stays with the caller until its
+    /// [`Core::complete`].
+    fn submit_dma(
+        &mut self,
+        _frame: &DmaFrame,
+        _cfg: &Config,
+        _frame_number: u32,
+    ) -> Result<(), CoreError> {
+        Err(CoreError::Device {
+            core: self.id(),
+            message: "this core reads frames in host memory only".into(),
+        })
     }
     /// How many frames the core can hold at once: with more than one, the scheduler hands
     /// it frames with [`Core::submit`] and takes their results with [`Core::complete`].

@@ -52,6 +52,7 @@ use harrier_sim::{spec, Config};
 
 use crate::backend::{Backend, BackendError, Core, CoreError};
 use crate::capture::Capture;
+use crate::dma_frame::DmaFrame;
 use crate::frame::Frame;
 use crate::queue::{Policy, ResultQueue};
 use crate::result::{DropReason, FrameResult, Outcome, Timings};
@@ -73,14 +74,65 @@ pub enum FrameInput {
     File(PathBuf),
     /// The source could not give this frame (it comes out as an error record).
     Failed(String),
+    /// Pixels a camera captured into DMA memory: a core that reads them there (the fpga
+    /// backend) gets them as they are, any other a copy.
+    Captured(DmaFrame),
 }
 
 impl FrameInput {
-    fn load(self) -> Result<Frame, String> {
+    /// The pixels in host memory: a file decoded, a captured frame copied out of its
+    /// DMA buffer (its slot goes back to the camera).
+    pub fn into_frame(self) -> Result<Frame, String> {
+        match self.load(false)? {
+            CoreFrame::Host(f) => Ok(f),
+            CoreFrame::Dma(_) => unreachable!("load(false) copies a captured frame"),
+        }
+    }
+
+    /// The frame for a core: a captured one stays in DMA memory if `in_place`.
+    fn load(self, in_place: bool) -> Result<CoreFrame, String> {
         match self {
-            FrameInput::Ready(f) => Ok(f),
-            FrameInput::File(p) => Frame::load(&p).map_err(|e| format!("{e:#}")),
+            FrameInput::Ready(f) => Ok(CoreFrame::Host(f)),
+            FrameInput::File(p) => Frame::load(&p)
+                .map(CoreFrame::Host)
+                .map_err(|e| format!("{e:#}")),
             FrameInput::Failed(e) => Err(e),
+            FrameInput::Captured(d) if in_place => Ok(CoreFrame::Dma(d)),
+            FrameInput::Captured(d) => d
+                .to_frame()
+                .map(CoreFrame::Host)
+                .map_err(|e| format!("{e:#}")),
+        }
+    }
+}
+
+/// A frame as a core takes it: in host memory, or where a camera captured it.
+#[derive(Debug)]
+pub(crate) enum CoreFrame {
+    Host(Frame),
+    Dma(DmaFrame),
+}
+
+impl CoreFrame {
+    fn size(&self) -> (u32, u32) {
+        match self {
+            CoreFrame::Host(f) => (f.width, f.height),
+            CoreFrame::Dma(d) => (d.width(), d.height()),
+        }
+    }
+
+    /// A frame for the results (the service's pixel patches): a captured one is copied.
+    fn into_frame(self) -> Option<Frame> {
+        match self {
+            CoreFrame::Host(f) => Some(f),
+            CoreFrame::Dma(d) => d.to_frame().ok(),
+        }
+    }
+
+    fn into_input(self) -> FrameInput {
+        match self {
+            CoreFrame::Host(f) => FrameInput::Ready(f),
+            CoreFrame::Dma(d) => FrameInput::Captured(d),
         }
     }
 }

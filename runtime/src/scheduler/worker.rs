@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Receiver, Sender, TryRecvError};
 use harrier_sim::Config;
 
-use super::{Event, FrameInput, Meta, Settings, Ticketed};
+use super::{CoreFrame, Event, Meta, Settings, Ticketed};
 use crate::backend::{Core, CoreError};
 use crate::detection::Detection;
 use crate::frame::Frame;
@@ -38,7 +38,7 @@ pub(super) fn worker(
     if depth <= 1 {
         for t in rx {
             if let Some(job) = w.take(t) {
-                let res = w.guarded(|c| c.detect(&job.frame, &job.cfg, job.number));
+                let res = w.detect(&job);
                 let since = job.started;
                 w.finish(job, res, since);
             }
@@ -63,7 +63,7 @@ struct Worker {
 struct Taken {
     meta: Meta,
     failed_on: Vec<usize>,
-    frame: Frame,
+    frame: CoreFrame,
     cfg: Config,
     number: u32,
     started: Instant,
@@ -73,7 +73,8 @@ impl Worker {
     /// Decodes the frame (a file that does not decode is its error record).
     fn take(&self, t: Ticketed) -> Option<Taken> {
         let started = Instant::now();
-        let frame = match t.input.load() {
+        let in_place = self.core.reads_dma_frames();
+        let frame = match t.input.load(in_place) {
             Ok(f) => f,
             Err(e) => {
                 self.send_done(
@@ -87,7 +88,8 @@ impl Worker {
                 return None;
             }
         };
-        let cfg = Config::new(frame.width, frame.height)
+        let (width, height) = frame.size();
+        let cfg = Config::new(width, height)
             .with_threshold(t.meta.threshold)
             .with_k(self.settings.k)
             .with_max_corners(self.settings.max_corners);
@@ -98,6 +100,14 @@ impl Worker {
             frame,
             cfg,
             started,
+        })
+    }
+
+    /// Runs a frame alone on the core.
+    fn detect(&mut self, job: &Taken) -> Result<Detection, CoreError> {
+        self.guarded(|c| match &job.frame {
+            CoreFrame::Host(f) => c.detect(f, &job.cfg, job.number),
+            CoreFrame::Dma(d) => c.detect_dma(d, &job.cfg, job.number),
         })
     }
 
@@ -124,17 +134,21 @@ impl Worker {
                 log::warn!("core {}: {e}; resetting and retrying the frame", self.id);
                 self.resets += 1;
                 res = match self.guarded(|c| c.reset()) {
-                    Ok(()) => self.guarded(|c| c.detect(&job.frame, &job.cfg, job.number)),
+                    Ok(()) => self.detect(&job),
                     Err(e) => Err(e),
                 };
             }
         }
         let on_core = since.elapsed();
-        let size = (job.frame.width, job.frame.height);
+        let size = job.frame.size();
         let (outcome, frame) = match res {
             Ok(mut det) => {
                 self.selection.apply(&mut det);
-                (Outcome::Corners(det), self.keep_frames.then_some(job.frame))
+                let keep = self.keep_frames;
+                (
+                    Outcome::Corners(det),
+                    keep.then(|| job.frame.into_frame()).flatten(),
+                )
             }
             Err(CoreError::BadFrame { message, .. }) => (Outcome::Error(message), None),
             Err(error) => {
@@ -144,7 +158,7 @@ impl Worker {
                     core: self.id,
                     job: Ticketed {
                         meta: job.meta,
-                        input: FrameInput::Ready(job.frame),
+                        input: job.frame.into_input(),
                         failed_on: job.failed_on,
                     },
                     error,
@@ -214,7 +228,11 @@ impl Worker {
                     while flying.len() >= room {
                         self.complete_front(&mut flying, &mut last_done);
                     }
-                    match self.guarded(|c| c.submit(&job.frame, &job.cfg, job.number)) {
+                    let submitted = self.guarded(|c| match &job.frame {
+                        CoreFrame::Host(f) => c.submit(f, &job.cfg, job.number),
+                        CoreFrame::Dma(d) => c.submit_dma(d, &job.cfg, job.number),
+                    });
+                    match submitted {
                         Ok(()) => flying.push_back(job),
                         Err(e) => {
                             // Its retry resets the core: the frames ahead finish first.

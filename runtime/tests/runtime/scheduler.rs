@@ -680,3 +680,114 @@ fn dropped_frames_give_back_their_pixels() {
         .filter(|r| matches!(r.outcome, Outcome::Dropped(_)))
         .all(|r| r.frame.is_none()));
 }
+
+/// A camera ring in the device model's `harrier-capture`: frames written there as vivid
+/// writes them (the CPU, through the kernel's mapping), each slot handed back to the
+/// "camera" when the pipeline drops its frame. Runs `frames` of them through `backend`
+/// and returns the results, the bus address range of the ring, and the slots returned.
+fn run_captured(
+    backend: &dyn Backend,
+    model: &harrier_driver::DeviceModel,
+    frames: u64,
+) -> (Vec<FrameResult>, std::ops::Range<u64>, usize) {
+    use harrier_driver::{DmaBuffer, Platform};
+    use harrier_runtime::dma_frame::{CaptureBuffer, DmaFrame};
+    use harrier_runtime::scheduler::FrameInput;
+    const SLOTS: usize = 3;
+    const STRIDE: usize = 8192;
+    let phys = model.add_buffer("harrier-capture", SLOTS * STRIDE).unwrap();
+    let buf = DmaBuffer::new(model.open_buffer("harrier-capture").unwrap());
+    let capture = Arc::new(CaptureBuffer::new(buf));
+    let (free_tx, free_rx) = crossbeam_channel::unbounded::<usize>();
+    for s in 0..SLOTS {
+        free_tx.send(s).unwrap();
+    }
+    let (submit, results, handle) =
+        Scheduler::start(backend, SchedulerConfig::with_cores(1)).unwrap();
+    let camera = {
+        let model = model.clone();
+        let free_rx = free_rx.clone();
+        std::thread::spawn(move || {
+            for seq in 0..frames {
+                let slot = free_rx.recv().unwrap();
+                let px = square(96, 64, seq as u32 % 4).pixels;
+                model
+                    .kernel_write("harrier-capture", slot * STRIDE, &px)
+                    .unwrap();
+                let tx = free_tx.clone();
+                let release = Box::new(move || {
+                    let _ = tx.send(slot);
+                });
+                let frame =
+                    DmaFrame::new(capture.clone(), slot * STRIDE, 96, 64, Some(release)).unwrap();
+                let mut job = Job::new(0, seq, square(96, 64, 0));
+                job.input = FrameInput::Captured(frame);
+                submit.submit(job).unwrap();
+            }
+        })
+    };
+    let out: Vec<FrameResult> = results.collect();
+    camera.join().unwrap();
+    handle.join();
+    let returned = free_rx.try_iter().count();
+    (out, phys..phys + (SLOTS * STRIDE) as u64, returned)
+}
+
+fn check_against_sim(out: &[FrameResult]) {
+    let sw = SoftwareBackend::sim();
+    let mut sim = sw.open(1).unwrap().remove(0);
+    for r in out {
+        let frame = square(96, 64, r.seq as u32 % 4);
+        let cfg = Config::new(96, 64).with_threshold(r.threshold);
+        let want = sim.detect(&frame, &cfg, 0).unwrap();
+        assert!(!want.corners.is_empty());
+        assert_eq!(r.corners(), &want.corners[..], "frame {}", r.seq);
+    }
+}
+
+/// Frames a camera captured into DMA memory reach an fpga core where they are: its MM2S
+/// reads the capture buffer (no copy into the core's own input buffer), two in flight,
+/// and every slot goes back to the camera.
+#[test]
+fn captured_frames_are_read_by_the_fpga_core_where_the_camera_put_them() {
+    let (fpga, model) = one_fpga_core_with_tail(Duration::from_millis(20));
+    let (out, ring, returned) = run_captured(&fpga, &model, 10);
+    check_accounting(&out, 1, 10);
+    check_against_sim(&out);
+    // The copy path writes each frame into the core's input buffer: it stays all zero.
+    use harrier_driver::Platform;
+    let input = model.open_buffer("harrier-in0").unwrap();
+    let mut px = vec![0u8; input.size()];
+    input.read(0, &mut px).unwrap();
+    assert!(
+        px.iter().all(|&b| b == 0),
+        "a frame was copied into harrier-in0"
+    );
+    // The register log keeps the last 4096 accesses: the MM2S source addresses in it.
+    let sa: Vec<u32> = model
+        .take_log(0)
+        .iter()
+        .filter(|a| a.device == harrier_driver::model::Device::Dma && a.write)
+        .filter(|a| a.offset == harrier_driver::axi_dma::reg::MM2S_SA)
+        .map(|a| a.value)
+        .collect();
+    assert!(!sa.is_empty());
+    assert!(
+        sa.iter().all(|&a| ring.contains(&(a as u64))),
+        "MM2S read {sa:x?}, the ring is {ring:x?}"
+    );
+    assert_eq!(returned, 3, "every slot back with the camera");
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
+}
+
+/// A core that reads pixels on the CPU (sim) gets a copy of a captured frame: the same
+/// corners, and the slots go back all the same.
+#[test]
+fn captured_frames_are_copied_for_a_software_core() {
+    let model = harrier_driver::DeviceModel::new(&harrier_driver::Manifest::model(1));
+    let sim = SoftwareBackend::sim();
+    let (out, _, returned) = run_captured(&sim, &model, 6);
+    check_accounting(&out, 1, 6);
+    check_against_sim(&out);
+    assert_eq!(returned, 3);
+}
