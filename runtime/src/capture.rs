@@ -167,6 +167,22 @@ pub enum TimesError {
         /// Images beside it.
         frames: usize,
     },
+    /// Larger than a `times.txt` for that many images can be.
+    #[error("{path} is larger than {max} bytes, more than a times.txt for {frames} images")]
+    TooLarge {
+        /// The file.
+        path: String,
+        /// The bytes read at most.
+        max: u64,
+        /// Images beside it.
+        frames: usize,
+    },
+}
+
+/// The most bytes of `times.txt` read for `frames` images: 64 a line (KITTI's are 13) and
+/// 64 KiB of slack for blank lines and comments' worth of whitespace.
+pub fn max_times_bytes(frames: usize) -> u64 {
+    (frames as u64).saturating_mul(64).saturating_add(64 << 10)
 }
 
 /// Where a folder's sequence times are: `times.txt` in it, or (for KITTI's
@@ -186,11 +202,26 @@ pub fn times_file(dir: &Path) -> Option<PathBuf> {
 
 /// Reads a `times.txt` for `frames` images.
 pub fn read_times(path: &Path, frames: usize) -> Result<Vec<Capture>, TimesError> {
+    use std::io::Read;
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| TimesError::Io {
+    let io = |source| TimesError::Io {
         path: name.clone(),
         source,
-    })?;
+    };
+    let max = max_times_bytes(frames);
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .map_err(io)?
+        .take(max + 1)
+        .read_to_string(&mut text)
+        .map_err(io)?;
+    if text.len() as u64 > max {
+        return Err(TimesError::TooLarge {
+            path: name,
+            max,
+            frames,
+        });
+    }
     parse_times(&name, &text, frames)
 }
 
@@ -198,6 +229,8 @@ pub fn read_times(path: &Path, frames: usize) -> Result<Vec<Capture>, TimesError
 /// decreasing, one for each of `frames` images; blank lines are skipped.
 pub fn parse_times(name: &str, text: &str, frames: usize) -> Result<Vec<Capture>, TimesError> {
     let mut out = Vec::with_capacity(frames.min(1 << 20));
+    // Times past the images' count: counted (the error says how many there are), not kept.
+    let mut extra = 0usize;
     let mut last = 0u64;
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -222,8 +255,7 @@ pub fn parse_times(name: &str, text: &str, frames: usize) -> Result<Vec<Capture>
         }
         last = ns;
         if out.len() == frames {
-            // Counted on, so that the error says how many there are.
-            out.push(Capture::NONE);
+            extra += 1;
             continue;
         }
         out.push(Capture {
@@ -231,10 +263,10 @@ pub fn parse_times(name: &str, text: &str, frames: usize) -> Result<Vec<Capture>
             clock: Clock::Sequence,
         });
     }
-    if out.len() != frames {
+    if out.len() != frames || extra > 0 {
         return Err(TimesError::Count {
             path: name.into(),
-            times: out.len(),
+            times: out.len() + extra,
             frames,
         });
     }
@@ -244,6 +276,26 @@ pub fn parse_times(name: &str, text: &str, frames: usize) -> Result<Vec<Capture>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_times_file_larger_than_its_images_need_is_refused_unread() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("times.txt");
+        // 2 images: at most 64 KiB + 128 bytes read; 1 MiB of valid lines is refused.
+        let line = "1.000000e+00\n";
+        std::fs::write(&p, line.repeat((1 << 20) / line.len())).unwrap();
+        match read_times(&p, 2) {
+            Err(TimesError::TooLarge { max, frames: 2, .. }) => assert_eq!(max, 65_664),
+            other => panic!("{other:?}"),
+        }
+        // The same lines for exactly their count are read.
+        std::fs::write(&p, line.repeat(3)).unwrap();
+        assert_eq!(read_times(&p, 3).unwrap().len(), 3);
+        // One more time than images: the count says 4.
+        std::fs::write(&p, line.repeat(4)).unwrap();
+        let e = read_times(&p, 3).unwrap_err().to_string();
+        assert!(e.contains("has 4 times for 3 images"), "{e}");
+    }
 
     #[test]
     fn kitti_times_parse_to_nanoseconds() {
