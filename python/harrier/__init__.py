@@ -27,6 +27,7 @@ from ._harrier import (
     DEFAULT_THRESHOLD,
     Client,
     Model,
+    Ring,
     read_corners,
     read_image,
 )
@@ -37,6 +38,7 @@ __all__ = [
     "DEFAULT_THRESHOLD",
     "Client",
     "Model",
+    "Ring",
     "detect",
     "read_corners",
     "read_image",

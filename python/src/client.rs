@@ -205,6 +205,16 @@ impl Client {
         self.with_conn(py, |c| c.rt.block_on(c.client.request_patches(size)))
     }
 
+    /// The frame ring of `camera` (Unix socket only, protocol 3): a Ring whose
+    /// `read(seq)` gives that frame's pixels as an H x W uint8 array (None once the ring no
+    /// longer holds it), read from shared memory, not through the socket. Raises
+    /// ConnectionError when the server offers none (over TCP, `ring_slots = 0`, an unknown
+    /// camera). Messages that arrive meanwhile are kept for `next()`.
+    fn open_ring(&self, py: Python<'_>, camera: u32) -> PyResult<Ring> {
+        let ring = self.with_conn(py, |c| c.rt.block_on(c.client.open_ring(camera)))?;
+        Ok(Ring { ring })
+    }
+
     /// Ask for a Stats message (it comes among the frames).
     fn request_stats(&self, py: Python<'_>) -> PyResult<()> {
         self.with_conn(py, |c| c.rt.block_on(c.client.request_stats()))
@@ -325,4 +335,49 @@ pub(crate) fn positive_seconds(t: f64, name: &str) -> PyResult<Option<Duration>>
         )));
     }
     Ok(Duration::try_from_secs_f64(t).ok())
+}
+
+/// A camera's frame ring from `Client.open_ring`: its last frames' pixels by sequence
+/// number, in shared memory.
+#[pyclass(module = "harrier")]
+#[derive(Debug)]
+pub(crate) struct Ring {
+    ring: harrier_runtime::ring::FrameRing,
+}
+
+#[pymethods]
+impl Ring {
+    /// The camera whose frames it holds.
+    #[getter]
+    fn camera(&self) -> u32 {
+        self.ring.shape().camera
+    }
+
+    /// How many frames it holds: frame `seq` until frame `seq + slots` replaces it.
+    #[getter]
+    fn slots(&self) -> u16 {
+        self.ring.shape().slots
+    }
+
+    /// Frame `seq` as a dict: "seq", "capture_ns", "clock", "pixels" (an H x W uint8
+    /// array); None if the ring no longer holds it (read too late), or never did.
+    fn read<'py>(&self, py: Python<'py>, seq: u64) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let f = py
+            .detach(|| self.ring.read(seq))
+            .map_err(|e| PyConnectionError::new_err(format!("harrier service: {e}")))?;
+        let Some(f) = f else { return Ok(None) };
+        let d = PyDict::new(py);
+        d.set_item("seq", f.seq)?;
+        d.set_item("capture_ns", f.capture_ns)?;
+        d.set_item("clock", f.clock.name())?;
+        let arr = PyArray1::from_vec(py, f.pixels)
+            .call_method1("reshape", ((f.height as usize, f.width as usize),))?;
+        d.set_item("pixels", arr)?;
+        Ok(Some(d))
+    }
+
+    fn __repr__(&self) -> String {
+        let s = self.ring.shape();
+        format!("harrier.Ring(camera={}, slots={})", s.camera, s.slots)
+    }
 }

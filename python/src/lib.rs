@@ -28,7 +28,7 @@ mod client;
 mod detect;
 mod files;
 
-use client::Client;
+use client::{Client, Ring};
 use detect::Model;
 use files::{frame_dict, read_corners, read_image};
 
@@ -125,6 +125,7 @@ fn _harrier(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_MAX_CORNERS", spec::DEFAULT_MAX_CORNERS)?;
     m.add_class::<Model>()?;
     m.add_class::<Client>()?;
+    m.add_class::<Ring>()?;
     m.add_function(wrap_pyfunction!(read_image, m)?)?;
     m.add_function(wrap_pyfunction!(read_corners, m)?)?;
     Ok(())

@@ -108,6 +108,33 @@ def test_patches_over_tcp_are_the_pixels_around_each_corner(service):
                 checked += 1
 
 
+def test_the_frame_ring_gives_the_pixels_of_each_frame_and_not_over_tcp(service):
+    files = sorted(SEQ.glob("*.png"))
+    with harrier.Client(service.sock) as c:
+        ring = c.open_ring(0)
+        assert (ring.camera, ring.slots) == (0, 8)
+        c.subscribe()
+        read = 0
+        while read < 3:
+            m = c.next(timeout=30)
+            assert m is not None, "the service closed early"
+            if m["type"] != "frame":
+                continue
+            f = ring.read(m["seq"])
+            # 8 slots at 10 frames/s: read at once, the frame is there.
+            assert f is not None, m["seq"]
+            img = harrier.read_image(files[m["seq"]])
+            assert f["pixels"].dtype == np.uint8 and np.array_equal(f["pixels"], img)
+            assert (f["seq"], f["capture_ns"], f["clock"]) == (m["seq"], m["capture_ns"], m["clock"])
+            # The ring's pixels give the Frame's corners.
+            want = harrier.detect(f["pixels"])
+            assert np.array_equal(m["corners"]["x"], want["x"]) and np.array_equal(m["corners"]["y"], want["y"])
+            read += 1
+    with harrier.Client(tcp=service.tcp, token=TOKEN) as c:
+        with pytest.raises(ConnectionError, match="Unix socket"):
+            c.open_ring(0)
+
+
 def test_a_timeout_loses_nothing_and_close_is_final(service):
     c = harrier.Client(service.sock)
     with pytest.raises(TimeoutError):

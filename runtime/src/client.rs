@@ -17,11 +17,15 @@
 //! # Ok(()) }
 //! ```
 
+use std::collections::VecDeque;
+use std::os::fd::OwnedFd;
 use std::path::Path;
+use std::sync::{Arc, Mutex};
 
 use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
 
 use crate::protocol::{self, CameraInfo, Message, MessageReader, ReadError};
+use crate::ring::{FrameRing, RingError};
 
 type Rd = Box<dyn AsyncRead + Send + Unpin>;
 type Wr = Box<dyn AsyncWrite + Send + Unpin>;
@@ -46,6 +50,9 @@ pub enum ClientError {
     /// The server answered Hello with something other than Welcome.
     #[error("unexpected answer to hello: {0}")]
     Unexpected(String),
+    /// The frame ring's file is not a ring, or came without its file.
+    #[error(transparent)]
+    Ring(#[from] RingError),
 }
 
 /// A connection to `harrier serve`.
@@ -53,6 +60,11 @@ pub struct Client {
     rd: Rd,
     reader: MessageReader,
     wr: Wr,
+    /// Files the server passed (SCM_RIGHTS, the Unix socket), oldest first: one comes with
+    /// each Ring message.
+    fds: Arc<Mutex<VecDeque<OwnedFd>>>,
+    /// Messages read while waiting for another ([`Client::open_ring`]), given first.
+    pending: VecDeque<Message>,
     /// The server's name.
     pub server: String,
     /// The cameras it offers.
@@ -72,8 +84,12 @@ impl Client {
     /// Connects over a Unix socket and says hello.
     pub async fn connect_unix(path: impl AsRef<Path>, name: &str) -> Result<Client, ClientError> {
         let s = tokio::net::UnixStream::connect(path).await?;
-        let (r, w) = tokio::io::split(s);
-        Self::hello(Box::new(r), Box::new(w), name, None).await
+        let (r, w) = s.into_split();
+        let fds = Arc::new(Mutex::new(VecDeque::new()));
+        let r = crate::protocol::fdpass::FdReader::new(r, fds.clone());
+        let mut c = Self::hello(Box::new(r), Box::new(w), name, None).await?;
+        c.fds = fds;
+        Ok(c)
     }
 
     /// Connects over TCP and says hello without a token (a server that asks for one
@@ -127,6 +143,8 @@ impl Client {
                 rd,
                 reader,
                 wr,
+                fds: Default::default(),
+                pending: VecDeque::new(),
                 server,
                 cameras,
             }),
@@ -170,9 +188,71 @@ impl Client {
     }
 
     /// The next message; `None` when the server has closed the connection. Cancel-safe
-    /// (under a timeout, say): nothing read is lost.
+    /// (under a timeout, say): nothing read is lost. A Ring message that comes here (not
+    /// through [`Client::open_ring`]) has its file closed.
     pub async fn next(&mut self) -> Result<Option<Message>, ClientError> {
-        Ok(self.reader.next(&mut self.rd).await?)
+        if let Some(m) = self.pending.pop_front() {
+            return Ok(Some(m));
+        }
+        let m = self.reader.next(&mut self.rd).await?;
+        if let Some(Message::Ring(_)) = m {
+            self.take_fd();
+        }
+        Ok(m)
+    }
+
+    fn take_fd(&self) -> Option<OwnedFd> {
+        self.fds
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .pop_front()
+    }
+
+    /// Asks for `camera`'s frame ring (protocol 3, the Unix socket only) and waits for it:
+    /// the pixels of that camera's last frames, read by sequence number
+    /// ([`FrameRing::read`]) with no copy through the socket. Messages that come first are
+    /// kept for [`Client::next`]; an Error NO_RING (over TCP, no ring kept, an unknown
+    /// camera) is [`ClientError::Refused`].
+    pub async fn open_ring(&mut self, camera: u32) -> Result<FrameRing, ClientError> {
+        self.send(&Message::RingRequest { camera }).await?;
+        loop {
+            match self.reader.next(&mut self.rd).await? {
+                Some(Message::Ring(r)) if r.camera == camera => {
+                    let fd = self.take_fd().ok_or_else(|| {
+                        RingError::Format("the Ring message came without its file".into())
+                    })?;
+                    let ring = FrameRing::open(fd)?;
+                    let s = ring.shape();
+                    if (s.camera, s.slots, s.slot_bytes, s.frame_bytes)
+                        != (r.camera, r.slots, r.slot_bytes, r.frame_bytes)
+                    {
+                        return Err(RingError::Format(format!(
+                            "the file's header {s:?} is not the message's {r:?}"
+                        ))
+                        .into());
+                    }
+                    return Ok(ring);
+                }
+                Some(Message::Ring(_)) => {
+                    self.take_fd();
+                }
+                Some(Message::Error {
+                    code: protocol::code::NO_RING,
+                    message,
+                }) => {
+                    return Err(ClientError::Refused {
+                        code: protocol::code::NO_RING,
+                        message,
+                    })
+                }
+                Some(m) => self.pending.push_back(m),
+                None => {
+                    return Err(ClientError::Unexpected(
+                        "the server closed the connection".into(),
+                    ))
+                }
+            }
+        }
     }
 
     /// Says goodbye and closes.

@@ -91,6 +91,14 @@ pub struct Listen {
     /// odd side in pixels, at most 63); 0 offers none. The service keeps each frame's
     /// pixels until its result is sent when this is not 0.
     pub max_patch: u8,
+    /// Frames of each camera kept in its frame ring (a memfd local clients get with
+    /// RingRequest, protocol 3); 0 makes none. The service keeps each frame's pixels until
+    /// its result is sent when this is not 0.
+    pub ring_slots: u16,
+    /// The most pixel bytes a ring slot holds (a larger frame is left out of the ring):
+    /// the ring is `ring_slots` x this, in a memfd whose pages are taken as frames are
+    /// written.
+    pub ring_frame_bytes: u32,
 }
 
 impl Default for Listen {
@@ -115,6 +123,8 @@ impl Default for Listen {
             queue_bytes: 32 << 20,
             client_messages_per_s: 100.0,
             max_patch: 31,
+            ring_slots: 8,
+            ring_frame_bytes: 2048 * 2048,
         }
     }
 }
@@ -392,6 +402,24 @@ impl ServiceConfig {
                 "service.max_patch = {}: an odd side of 1..={} pixels, or 0 for no patches",
                 s.max_patch,
                 crate::protocol::MAX_PATCH
+            )));
+        }
+        if s.ring_slots > crate::ring::MAX_SLOTS {
+            return Err(ConfigError::Invalid(format!(
+                "service.ring_slots = {}: at most {}, or 0 for no frame ring",
+                s.ring_slots,
+                crate::ring::MAX_SLOTS
+            )));
+        }
+        let side = harrier_sim::spec::MAX_SIDE;
+        let min_side = harrier_sim::spec::MIN_SIDE;
+        if s.ring_slots > 0 && !(min_side * min_side..=side * side).contains(&s.ring_frame_bytes) {
+            return Err(ConfigError::Invalid(format!(
+                "service.ring_frame_bytes = {}: {}..={} (a {min_side}x{min_side} to a \
+                 {side}x{side} frame)",
+                s.ring_frame_bytes,
+                min_side * min_side,
+                side * side
             )));
         }
         in_range("service.shutdown_grace_s", s.shutdown_grace_s, 0.0, 60.0)?;

@@ -70,6 +70,7 @@ pub mod pipeline;
 pub mod protocol;
 pub mod queue;
 pub mod result;
+pub mod ring;
 pub mod scheduler;
 pub mod service;
 pub mod source;

@@ -196,6 +196,10 @@ async fn tcp_on_loopback() {
     for _ in 0..3 {
         assert!(!next_corners(&mut c).await.corners.is_empty());
     }
+    // The frame ring is for the Unix socket: a file descriptor does not cross TCP.
+    let m = no_ring(&mut c, 0).await;
+    assert!(m.contains("Unix socket"), "{m}");
+    assert!(!next_corners(&mut c).await.corners.is_empty(), "it goes on");
     stop.send(()).unwrap();
     server.await.unwrap();
     // A non-loopback address is refused.
@@ -470,12 +474,28 @@ async fn next_message(c: &mut Client) -> Message {
     }
 }
 
+/// One camera `id` of 96x64 squares at 100 frames/s under `block`: every frame runs, so
+/// frame `seq` is the pattern's frame `seq`.
+fn blocked_squares(id: u32) -> String {
+    format!("policy = \"block\"\n[[camera]]\nid = {id}\nsource = \"synthetic:squares:96x64:0\"\nfps = 100\n")
+}
+
+/// Asks for `camera`'s ring and expects Error NO_RING: its message.
+async fn no_ring(c: &mut Client, camera: u32) -> String {
+    match within(c.open_ring(camera)).await {
+        Err(harrier_runtime::client::ClientError::Refused { code: k, message }) => {
+            assert_eq!(k, code::NO_RING, "{message}");
+            message
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn patches_are_the_pixels_around_each_corner_of_the_frame_before() {
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("h.sock");
-    // `block`: every frame runs, so frame `seq` is the pattern's frame `seq`.
-    let cameras = "policy = \"block\"\n[[camera]]\nid = 0\nsource = \"synthetic:squares:96x64:0\"\nfps = 100\n";
+    let cameras = &blocked_squares(0);
     let (stop, server, _) = start(config(&sock, "max_patch = 9", cameras)).await;
     let mut c = Client::connect_unix(&sock, "patches").await.unwrap();
     c.subscribe(&[]).await.unwrap();
@@ -570,6 +590,64 @@ async fn patches_are_the_pixels_around_each_corner_of_the_frame_before() {
             other => panic!("unexpected {other:?}"),
         }
     }
+    drop(c);
+    let _ = stop.send(());
+    within(server).await.unwrap();
+}
+
+/// The frame ring: a local client gets each camera's memfd over the Unix socket and reads
+/// the pixels of the frames whose corners it receives, by sequence number; a frame the
+/// ring no longer holds reads as lost. A server without rings, and an unknown camera, say
+/// so (NO_RING), and the connection goes on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_frame_ring_gives_a_local_client_the_pixels_of_each_frame() {
+    use harrier_runtime::source::{pattern_frame, Pattern};
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("h.sock");
+    let cameras = &blocked_squares(3);
+    let (stop, server, _) = start(config(&sock, "ring_slots = 4", cameras)).await;
+    let mut c = Client::connect_unix(&sock, "ring").await.unwrap();
+    let m = no_ring(&mut c, 9).await;
+    assert!(m.contains("no such camera: 9"), "{m}");
+    let ring = within(c.open_ring(3)).await.unwrap();
+    let shape = ring.shape();
+    assert_eq!(
+        (shape.camera, shape.slots, shape.frame_bytes),
+        (3, 4, 2048 * 2048)
+    );
+    c.subscribe(&[]).await.unwrap();
+    let (mut read, mut lost, mut first) = (0, 0, None);
+    while read < 8 {
+        let f = next_corners(&mut c).await;
+        first.get_or_insert(f.seq);
+        match ring.read(f.seq).unwrap() {
+            Some(r) => {
+                assert_eq!((r.seq, r.width, r.height), (f.seq, 96, 64));
+                assert_eq!((r.capture_ns, r.clock), (f.capture_ns, f.clock));
+                assert_eq!(
+                    r.pixels,
+                    pattern_frame(Pattern::Squares, 96, 64, f.seq).pixels
+                );
+                read += 1;
+            }
+            // Four slots: a reader more than four frames behind the server loses frames.
+            None => lost += 1,
+        }
+        assert!(lost < 100, "{lost} frames lost, {read} read");
+    }
+    // The first frame read is long overwritten: lost, not another frame's pixels.
+    assert!(ring.read(first.unwrap()).unwrap().is_none());
+    drop(c);
+    let _ = stop.send(());
+    within(server).await.unwrap();
+
+    let sock = dir.path().join("h0.sock");
+    let (stop, server, _) = start(config(&sock, "ring_slots = 0", cameras)).await;
+    let mut c = Client::connect_unix(&sock, "ring").await.unwrap();
+    let m = no_ring(&mut c, 3).await;
+    assert!(m.contains("keeps no frame ring"), "{m}");
+    c.subscribe(&[]).await.unwrap();
+    assert!(!next_corners(&mut c).await.corners.is_empty(), "it goes on");
     drop(c);
     let _ = stop.send(());
     within(server).await.unwrap();

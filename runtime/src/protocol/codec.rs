@@ -56,6 +56,17 @@ pub fn encode_body(m: &Message) -> Vec<u8> {
             w.u8(kind::PATCH_REQUEST);
             w.u8(*size);
         }
+        Message::RingRequest { camera } => {
+            w.u8(kind::RING_REQUEST);
+            w.u32(*camera);
+        }
+        Message::Ring(r) => {
+            w.u8(kind::RING);
+            w.u32(r.camera);
+            w.u16(r.slots);
+            w.u32(r.slot_bytes);
+            w.u32(r.frame_bytes);
+        }
         Message::Patches(p) => {
             w.u8(kind::PATCHES);
             w.u32(p.camera);
@@ -229,6 +240,19 @@ pub fn decode_body(body: &[u8]) -> Result<Message, ProtocolError> {
         }
         kind::STATS_REQUEST => Message::StatsRequest,
         kind::PATCH_REQUEST => Message::PatchRequest { size: r.u8()? },
+        kind::RING_REQUEST => Message::RingRequest { camera: r.u32()? },
+        kind::RING => {
+            let (camera, slots, slot_bytes, frame_bytes) = (r.u32()?, r.u16()?, r.u32()?, r.u32()?);
+            if slots == 0 || slots > crate::ring::MAX_SLOTS {
+                return Err(ProtocolError::Range("ring slots"));
+            }
+            Message::Ring(RingMsg {
+                camera,
+                slots,
+                slot_bytes,
+                frame_bytes,
+            })
+        }
         kind::PATCHES => {
             let (camera, seq, size) = (r.u32()?, r.u64()?, r.u8()?);
             let n = r.u32()? as usize;

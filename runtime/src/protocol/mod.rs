@@ -1,4 +1,4 @@
-//! The feature service's wire protocol, version 1 (documented byte by byte in
+//! The feature service's wire protocol, version 2 (documented byte by byte in
 //! `docs/protocol.md`).
 //!
 //! Every message is a little-endian `u32` length `N` (`1 ..= MAX_MESSAGE`) followed by `N`
@@ -16,7 +16,8 @@ use crate::capture::Clock;
 use crate::result::{FrameResult, Outcome};
 use crate::scheduler::Stats;
 
-/// The protocol version this build speaks (2: Frame carries the capture time's clock).
+/// The protocol version this build speaks (2: Frame carries the capture time's clock; the
+/// frame ring's RingRequest and Ring were added within it: a client asks for them).
 pub const VERSION: u16 = 2;
 /// The four bytes that open a Hello.
 pub const MAGIC: [u8; 4] = *b"HRRR";
@@ -55,6 +56,8 @@ pub mod kind {
     pub const AUTH: u8 = 0x05;
     /// Client: send the pixels around each corner (a Patches after each Frame).
     pub const PATCH_REQUEST: u8 = 0x06;
+    /// Client (Unix socket): send a camera's frame ring.
+    pub const RING_REQUEST: u8 = 0x07;
     /// Server: accepted, and the cameras.
     pub const WELCOME: u8 = 0x81;
     /// Server: one frame's result.
@@ -69,6 +72,8 @@ pub mod kind {
     pub const SHUTDOWN: u8 = 0x86;
     /// Server: the pixels around each corner of the Frame before it.
     pub const PATCHES: u8 = 0x87;
+    /// Server: a camera's frame ring, its file passed with the message (SCM_RIGHTS).
+    pub const RING: u8 = 0x88;
 }
 
 /// Error codes in an Error message.
@@ -100,6 +105,9 @@ pub mod code {
     /// A PatchRequest the server does not offer: an even size, or above
     /// `service.max_patch` (it goes on, without patches).
     pub const BAD_PATCH: u16 = 12;
+    /// A RingRequest the server cannot answer: over TCP (a file descriptor does not cross
+    /// it), an unknown camera, or `service.ring_slots` = 0 (it goes on, without the ring).
+    pub const NO_RING: u16 = 13;
 }
 
 /// What became of a frame, on the wire.
@@ -350,6 +358,27 @@ pub enum Message {
     },
     /// Server → client: the pixels around the corners of the Frame just sent.
     Patches(PatchesMsg),
+    /// Client → server (Unix socket): send this camera's frame ring.
+    RingRequest {
+        /// Camera id.
+        camera: u32,
+    },
+    /// Server → client: a camera's frame ring; its read-only file comes with the message
+    /// as SCM_RIGHTS ancillary data ([`crate::ring`] reads it).
+    Ring(RingMsg),
+}
+
+/// The shape of a camera's frame ring, as the ring file's header repeats it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RingMsg {
+    /// Camera id.
+    pub camera: u32,
+    /// Slots: frame `seq` is in slot `seq % slots` until frame `seq + slots`.
+    pub slots: u16,
+    /// Bytes from one slot to the next.
+    pub slot_bytes: u32,
+    /// The most pixel bytes a slot holds.
+    pub frame_bytes: u32,
 }
 
 /// The pixels around a frame's corners: patch `i` is `size` x `size` bytes, row by row,
@@ -467,6 +496,7 @@ pub enum ProtocolError {
 }
 
 mod codec;
+pub mod fdpass;
 mod stream;
 #[cfg(test)]
 mod tests;

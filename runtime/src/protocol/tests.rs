@@ -76,7 +76,31 @@ fn samples() -> Vec<Message> {
             size: 3,
             pixels: (0..18).collect(),
         }),
+        Message::RingRequest { camera: 3 },
+        Message::Ring(RingMsg {
+            camera: 3,
+            slots: 8,
+            slot_bytes: 4096 + 64,
+            frame_bytes: 4096,
+        }),
     ]
+}
+
+#[test]
+fn a_ring_of_no_slots_or_too_many_is_refused() {
+    for slots in [0u16, crate::ring::MAX_SLOTS + 1] {
+        let b = encode(&Message::Ring(RingMsg {
+            camera: 0,
+            slots,
+            slot_bytes: 128,
+            frame_bytes: 64,
+        }));
+        assert_eq!(
+            decode_framed(&b).unwrap_err(),
+            ProtocolError::Range("ring slots"),
+            "{slots} slots"
+        );
+    }
 }
 
 #[test]
@@ -271,6 +295,21 @@ fn message() -> impl Strategy<Value = Message> {
         (any::<u16>(), text()).prop_map(|(code, message)| Message::Error { code, message }),
         text().prop_map(|reason| Message::Shutdown { reason }),
         any::<u8>().prop_map(|size| Message::PatchRequest { size }),
+        any::<u32>().prop_map(|camera| Message::RingRequest { camera }),
+        (
+            any::<u32>(),
+            1..=crate::ring::MAX_SLOTS,
+            any::<u32>(),
+            any::<u32>()
+        )
+            .prop_map(
+                |(camera, slots, slot_bytes, frame_bytes)| Message::Ring(RingMsg {
+                    camera,
+                    slots,
+                    slot_bytes,
+                    frame_bytes
+                })
+            ),
         (any::<u32>(), any::<u64>(), 1u8..8, 0usize..6).prop_flat_map(|(camera, seq, size, n)| {
             proptest::collection::vec(any::<u8>(), n * size as usize * size as usize).prop_map(
                 move |pixels| {

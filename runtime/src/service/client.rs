@@ -1,6 +1,10 @@
 //! One connection: the handshake, the subscription, its deadlines and message rate, and
 //! its writer with the frames queued for it under their byte budgets.
 
+use std::os::fd::{AsRawFd, RawFd};
+
+use crate::protocol::RingMsg;
+
 use super::*;
 
 pub(super) enum Outgoing {
@@ -133,9 +137,12 @@ impl Budget {
     }
 }
 
+/// Serves one connection. `sock`: the socket's descriptor where file descriptors can be
+/// passed on it (the Unix socket: the frame ring), valid while `stream` lives.
 pub(super) async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
     stream: S,
     peer: Peer,
+    sock: Option<RawFd>,
     sh: Arc<Shared>,
     mut stop: watch::Receiver<bool>,
 ) {
@@ -162,6 +169,7 @@ pub(super) async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
             stats_pending: slot.stats_pending.clone(),
             deadline: sh.deadlines.write,
             id,
+            sock,
         },
     ));
     let fatal = |code: u16, message: String| {
@@ -386,6 +394,40 @@ pub(super) async fn client<S: AsyncRead + AsyncWrite + Send + 'static>(
                 }
                 continue;
             }
+            Message::RingRequest { camera } => {
+                let refused = if sock.is_none() {
+                    Some("the frame ring is for clients on the Unix socket (a file descriptor does not cross TCP)".to_string())
+                } else {
+                    match sh.rings.get(&camera) {
+                        Some(Ok(_)) => None,
+                        Some(Err(e)) => Some(format!("camera {camera} has no frame ring: {e}")),
+                        None if sh.rings.is_empty() => {
+                            Some("this server keeps no frame ring (service.ring_slots = 0)".into())
+                        }
+                        None => Some(format!("no such camera: {camera}")),
+                    }
+                };
+                let reply = match (refused, sh.rings.get(&camera)) {
+                    (None, Some(Ok(r))) => {
+                        let shape = r.shape();
+                        Message::Ring(RingMsg {
+                            camera,
+                            slots: shape.slots,
+                            slot_bytes: shape.slot_bytes,
+                            frame_bytes: shape.frame_bytes,
+                        })
+                    }
+                    (refused, _) => Message::Error {
+                        code: code::NO_RING,
+                        message: refused.unwrap_or_default(),
+                    },
+                };
+                if !slot.tell(reply) {
+                    log::info!("client {id}: its control queue is full (it does not read); disconnecting it");
+                    break;
+                }
+                continue;
+            }
             Message::Bye => break,
             other => {
                 fatal(
@@ -445,6 +487,48 @@ pub(super) struct Writing {
     pub(super) stats_pending: Arc<AtomicBool>,
     pub(super) deadline: Duration,
     pub(super) id: u64,
+    /// The socket's descriptor, to pass a ring's file on (Unix only).
+    pub(super) sock: Option<RawFd>,
+}
+
+/// Writes a Ring message with the ring's read-only file as SCM_RIGHTS, within the write
+/// deadline; `false` if the client is gone or does not read.
+async fn put_ring<W: AsyncWrite + Unpin>(wr: &mut W, r: &RingMsg, w: &Writing) -> bool {
+    use nix::sys::socket::{sendmsg, ControlMessage, MsgFlags};
+    let bytes = protocol::encode(&Message::Ring(*r));
+    let (Some(sock), Some(Ok(ring))) = (w.sock, w.sh.rings.get(&r.camera)) else {
+        return false;
+    };
+    let file = match ring.reader() {
+        Ok(f) => f,
+        Err(e) => {
+            log::warn!("client {}: camera {}'s ring: {e}", w.id, r.camera);
+            return false;
+        }
+    };
+    let fds = [file.as_raw_fd()];
+    let end = Instant::now() + w.deadline;
+    loop {
+        let iov = [std::io::IoSlice::new(&bytes)];
+        match sendmsg::<()>(
+            sock,
+            &iov,
+            &[ControlMessage::ScmRights(&fds)],
+            MsgFlags::MSG_NOSIGNAL,
+            None,
+        ) {
+            // The file went with the first byte; what did not fit follows as plain bytes
+            // (this task is the socket's only writer, and it has written nothing else).
+            Ok(n) => return n == bytes.len() || put(wr, &bytes[n..], w).await,
+            Err(nix::errno::Errno::EAGAIN) if Instant::now() < end => {
+                tokio::time::sleep(Duration::from_millis(1)).await;
+            }
+            Err(e) => {
+                log::info!("client {}: the ring's file was not sent: {e}", w.id);
+                return false;
+            }
+        }
+    }
 }
 
 /// Writes within the deadline; `false` if the client is gone or does not read.
@@ -496,7 +580,10 @@ pub(super) async fn writer<W: AsyncWrite + Send + Unpin>(
                             w.counts.dropped.load(Ordering::Relaxed),
                         );
                     }
-                    ok = put(&mut wr, &protocol::encode(&m), &w).await;
+                    ok = match &m {
+                        Message::Ring(r) => put_ring(&mut wr, r, &w).await,
+                        m => put(&mut wr, &protocol::encode(m), &w).await,
+                    };
                 }
                 None => break,
             },

@@ -17,11 +17,38 @@ use super::Shared;
 pub(super) fn spawn(results: Results, sh: Arc<Shared>) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         let mut retired = 0usize;
+        let mut oversize = std::collections::HashSet::new();
         while let Some(r) = results.recv_async().await {
+            to_ring(&r, &sh, &mut oversize);
             to_subscribers(&r, &sh);
             retired = tell_retired(&sh, retired);
         }
     })
+}
+
+/// A frame's pixels into its camera's ring, before its Frame message goes out (so that a
+/// client that reads the message finds the frame). A frame larger than a slot is left
+/// out, logged once per camera.
+fn to_ring(r: &FrameResult, sh: &Shared, oversize: &mut std::collections::HashSet<u32>) {
+    let (Some(frame), Some(Ok(ring))) = (&r.frame, sh.rings.get(&r.camera)) else {
+        return;
+    };
+    match ring.write(r.seq, r.capture_ns(), r.clock(), frame) {
+        Ok(true) => {}
+        Ok(false) => {
+            if oversize.insert(r.camera) {
+                log::warn!(
+                    "camera {}: a {}x{} frame is larger than a ring slot \
+                     (service.ring_frame_bytes = {}): left out of the ring",
+                    r.camera,
+                    frame.width,
+                    frame.height,
+                    ring.shape().frame_bytes
+                );
+            }
+        }
+        Err(e) => log::warn!("camera {}: frame ring: {e}", r.camera),
+    }
 }
 
 /// One result, encoded once, to each client subscribed to its camera; a client that asked

@@ -173,6 +173,8 @@ pub(super) trait Listener: Send + 'static {
     fn accept_stream(&self) -> impl Future<Output = std::io::Result<(Self::Stream, Peer)>> + Send;
     /// Writes what fits without waiting (a refusal to a client over the limit).
     fn try_write(s: &Self::Stream, b: &[u8]);
+    /// The socket's descriptor where file descriptors can be passed on it (Unix).
+    fn fd_passing(s: &Self::Stream) -> Option<std::os::fd::RawFd>;
 }
 
 impl Listener for UnixListener {
@@ -192,6 +194,10 @@ impl Listener for UnixListener {
     fn try_write(s: &Self::Stream, b: &[u8]) {
         let _ = s.try_write(b);
     }
+    fn fd_passing(s: &Self::Stream) -> Option<std::os::fd::RawFd> {
+        use std::os::fd::AsRawFd;
+        Some(s.as_raw_fd())
+    }
 }
 
 impl Listener for TcpListener {
@@ -203,6 +209,9 @@ impl Listener for TcpListener {
     }
     fn try_write(s: &Self::Stream, b: &[u8]) {
         let _ = s.try_write(b);
+    }
+    fn fd_passing(_: &Self::Stream) -> Option<std::os::fd::RawFd> {
+        None
     }
 }
 
@@ -231,8 +240,9 @@ pub(super) async fn accept_clients<L: Listener>(
                     match admit(&sh, peer) {
                         Ok(slot) => {
                             let (sh, stop) = (sh.clone(), stop.clone());
+                            let sock = L::fd_passing(&s);
                             conns.spawn(async move {
-                                client(s, peer, sh, stop).await;
+                                client(s, peer, sock, sh, stop).await;
                                 drop(slot);
                             });
                         }

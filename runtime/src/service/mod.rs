@@ -32,6 +32,7 @@ use crate::backend::{self, OpenOptions};
 use crate::config::ServiceConfig;
 use crate::pipeline::{self, Feed, Plan};
 use crate::protocol::{self, code, CameraInfo, Message, MessageReader, ReadError, StatsMsg};
+use crate::ring::RingWriter;
 use crate::scheduler::{Handle, SchedulerConfig, Stats};
 use crate::source;
 
@@ -116,6 +117,9 @@ struct Shared {
     rate: f64,
     /// The largest patch a client may ask for (0: none).
     max_patch: u8,
+    /// Each camera's frame ring (none with `service.ring_slots` = 0, or if the memfd
+    /// could not be made: then why).
+    rings: HashMap<u32, Result<RingWriter, String>>,
 }
 
 impl Shared {
@@ -270,8 +274,9 @@ fn scheduler_config(
     sc.settings = derived.settings;
     sc.selection = derived.selection;
     sc.adaptive = derived.adaptive;
-    // The pixels stay with the result for the clients that ask for patches.
-    sc.keep_frames = cfg.service.max_patch > 0;
+    // The pixels stay with the result for the clients that ask for patches, and for the
+    // frame rings.
+    sc.keep_frames = cfg.service.max_patch > 0 || cfg.service.ring_slots > 0;
     sc
 }
 
@@ -282,7 +287,23 @@ impl Shared {
         handle: Handle,
         token: Option<String>,
     ) -> Self {
+        let rings = if svc.ring_slots == 0 {
+            HashMap::new()
+        } else {
+            cameras
+                .iter()
+                .map(|c| {
+                    let r = RingWriter::new(c.id, svc.ring_slots, svc.ring_frame_bytes)
+                        .map_err(|e| e.to_string());
+                    if let Err(e) = &r {
+                        log::warn!("camera {}: no frame ring: {e}", c.id);
+                    }
+                    (c.id, r)
+                })
+                .collect()
+        };
         Shared {
+            rings,
             clients: Mutex::new(HashMap::new()),
             cameras,
             handle,

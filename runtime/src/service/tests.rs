@@ -35,7 +35,7 @@ async fn connect(sh: &Arc<Shared>) -> (DuplexStream, watch::Sender<bool>) {
         gid: 1000,
         pid: None,
     };
-    tokio::spawn(client(theirs, peer, sh.clone(), stop_rx));
+    tokio::spawn(client(theirs, peer, None, sh.clone(), stop_rx));
     // The test's runtime has one thread: yielding lets the connection start now, not at
     // the test's next await (which may be a jump of the clock).
     tokio::task::yield_now().await;
