@@ -67,7 +67,7 @@ step "yosys synth_xilinx -family xc7 -flatten -top harris_core, static timing at
 SYNTH_JSON="$work/harris_core.json" "$here/synth/synth.sh" harris_core "$work/synth_harris_core.log"
 "$here/synth/timing.sh" --self-test
 # gated under the pessimistic model (hw/synth/xc7_sta.py): every path <= 5.4 ns (timing.sh's
-# default, 90% of 6.0; today's worst path 5.37 ns, hw/README.md lists the paths)
+# default, 90% of 6.0; today's worst path 5.39 ns, hw/README.md lists the paths)
 "$here/synth/timing.sh" "$work/harris_core.json"
 
 step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh" --soft-reset

@@ -66,8 +66,10 @@ module harris_fit (
     always @(posedge clk) begin
         if (ce) begin
             for (i = 0; i < 9; i = i + 1)
-                // the clamp as a mask in the data path, not a reset: ce stays off R pins
-                gr[i] <= fs[i][31:0] & {32{!fs[i][32]}};
+                // the clamp as the word's synchronous reset: one LUT (ce_dp & sign) on
+                // its 32 R pins, both inputs registers, instead of a mask LUT a bit
+                if (fs[i][32]) gr[i] <= 32'd0;
+                else gr[i] <= fs[i][31:0];
             f0r <= f0[30:0];
             for (i = 0; i < 4; i = i + 1) begin
                 sb0[i] <= shift_of(i, bitlen8(fpos[i*8 +: 8]));
@@ -150,7 +152,14 @@ module harris_fit (
     reg [16:0]        kp3, kn3;
     reg [4:0]         s3;
     (* max_fanout = 24 *) reg [4:0] s4;   // the shift's select: replicated
+    // ra5/rb5 are fabric registers, not folded into a DSP's B register (whose setup puts
+    // the shift over 5.4 ns, hw/README.md): `keep` for synthesis only, since in the formal
+    // jobs, which cut the fit's outputs, it would keep the whole datapath in the model
+`ifdef FORMAL
     reg signed [18:0] ra5, rb5;
+`else
+    (* keep *) reg signed [18:0] ra5, rb5;
+`endif
     /* verilator lint_off UNUSEDSIGNAL */  // (v + k) >> s is < 2^18 by the bounds of §5
     function signed [18:0] sra19(input signed [35:0] v, input [4:0] sh);
         reg signed [35:0] r;

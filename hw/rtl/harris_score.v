@@ -175,8 +175,12 @@ module harris_score #(
     wire signed [50:0] r = $signed({detq[49], detq}) - $signed({3'd0, ktt});
     wire signed [50:0] q = r >>> 17;
     always @(posedge clk) begin
-        // the mask in the data path, not a reset: ce stays off R pins
-        if (ce) score <= q[31:0] & {32{in_region}};
+        // the mask as the word's synchronous reset: one LUT (ce_dp & !in_region, both
+        // registers) on its 32 R pins instead of a mask LUT a bit
+        if (ce) begin
+            if (!in_region) score <= 32'd0;
+            else score <= q[31:0];
+        end
     end
     wire unused_ok = &{1'b0, q[50:32], tag1x[32], tag2[32]};
 
