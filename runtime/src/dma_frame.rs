@@ -78,7 +78,8 @@ pub struct DmaFrame {
 
 impl DmaFrame {
     /// The frame at `offset` of `buffer`, checked against the pipeline's size limits and
-    /// the buffer's size; `release` runs when it is dropped.
+    /// the buffer's size; `release` runs when it is dropped, or at once if the frame is
+    /// refused (so a refused frame's slot still goes back to the camera).
     pub fn new(
         buffer: Arc<CaptureBuffer>,
         offset: usize,
@@ -86,21 +87,28 @@ impl DmaFrame {
         height: u32,
         release: Option<Release>,
     ) -> Result<Self, FrameError> {
-        Frame {
+        let len = width as usize * height as usize;
+        let size = buffer.with(|b| b.size());
+        let checked = Frame {
             width,
             height,
             pixels: Vec::new(),
         }
-        .check_size()?;
-        let len = width as usize * height as usize;
-        let size = buffer.with(|b| b.size());
-        if offset.checked_add(len).is_none_or(|end| end > size) {
-            return Err(FrameError::Length {
+        .check_size()
+        .and_then(|()| match offset.checked_add(len) {
+            Some(end) if end <= size => Ok(()),
+            _ => Err(FrameError::Length {
                 width,
                 height,
                 expected: len,
                 got: size.saturating_sub(offset),
-            });
+            }),
+        });
+        if let Err(e) = checked {
+            if let Some(r) = release {
+                r();
+            }
+            return Err(e);
         }
         Ok(DmaFrame {
             width,
@@ -183,5 +191,39 @@ impl fmt::Debug for DmaFrame {
             .field("width", &self.width)
             .field("height", &self.height)
             .finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use harrier_driver::{DeviceModel, Manifest, Platform};
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    fn capture(size: usize) -> Arc<CaptureBuffer> {
+        let model = DeviceModel::new(&Manifest::model(1));
+        model.add_buffer("harrier-capture", size).unwrap();
+        let buf = DmaBuffer::new(model.open_buffer("harrier-capture").unwrap());
+        Arc::new(CaptureBuffer::new(buf))
+    }
+
+    #[test]
+    fn a_refused_frame_gives_its_slot_back_at_once_and_a_kept_one_when_dropped() {
+        let cap = capture(64 * 48);
+        let released = Arc::new(AtomicUsize::new(0));
+        let release = || {
+            let r = released.clone();
+            Some(Box::new(move || {
+                r.fetch_add(1, Ordering::SeqCst);
+            }) as Release)
+        };
+        // Too small a frame, and one past the buffer's end.
+        assert!(DmaFrame::new(cap.clone(), 0, 8, 8, release()).is_err());
+        assert!(DmaFrame::new(cap.clone(), 16, 64, 48, release()).is_err());
+        assert_eq!(released.load(Ordering::SeqCst), 2);
+        let f = DmaFrame::new(cap, 0, 64, 48, release()).unwrap();
+        assert_eq!(released.load(Ordering::SeqCst), 2);
+        drop(f);
+        assert_eq!(released.load(Ordering::SeqCst), 3);
     }
 }

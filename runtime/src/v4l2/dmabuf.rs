@@ -70,6 +70,14 @@ pub fn open(device: Device, path: &str, fmt: Format, buffer: &str) -> Result<Sou
     };
     let (w, h) = (fmt.width, fmt.height);
     let frame_bytes = w as usize * h as usize;
+    let legal = harrier_sim::spec::MIN_SIDE..=harrier_sim::spec::MAX_SIDE;
+    if !legal.contains(&w) || !legal.contains(&h) {
+        return Err(refuse(format!(
+            "the camera gives {w}x{h}; the pipeline takes {0}x{0} up to {1}x{1}",
+            legal.start(),
+            legal.end()
+        )));
+    }
     if fmt.stride as usize != w as usize {
         return Err(refuse(format!(
             "the camera pads each {w}-pixel row to {} bytes; the core reads rows back to back",
