@@ -280,7 +280,13 @@ fn a_recovery_with_frames_in_flight_reports_both_abandoned() {
 fn a_frame_too_big_for_half_the_input_runs_one_at_a_time() {
     // 2048x1100 pixels: more than half the 4 MiB input buffer.
     let big = Config::new(2048, 1100).with_threshold(1000);
-    let (mut core, model) = one_core(fast(), &big);
+    // Not a timeout test: a bound a loaded machine under qemu-arm meets (fast()'s 40 ms
+    // timed out there once, the model's 2048-wide rows being slow to emulate).
+    let opts = CoreOptions {
+        timeout: Duration::from_secs(10),
+        ..fast()
+    };
+    let (mut core, model) = one_core(opts, &big);
     assert_eq!(core.depth(), 1);
     let (_, off, _, cap) = core.next_input().unwrap();
     assert_eq!((off, cap), (0, core.max_frame_bytes()));
