@@ -9,9 +9,10 @@
 // Storing G (2 x 17 bits a row, 4 rows: one 136-bit word per column) instead of the three
 // products (94 bits a row) saves 232 bits a column, ~13 BRAM36 at 2048 columns, for 12
 // more multipliers: the products of all 5 rows are formed after the line buffer, every
-// cycle, as (w_i G_i) * G_i with the weight folded into the 25-bit A operand (|6G| < 2^18),
-// each in one DSP48E1 with its A/B, M and P registers; the 5 weighted products of each sum
-// meet in a registered adder tree (one adder a stage). Exact: |v| <= 16 * 40,800^2 < 2^35.
+// cycle, as (m_i G_i) * G_i << s_i with w_i = m_i 2^s_i (m 1 or 3 in the 18-bit A operand,
+// |3G| < 2^17), each in one DSP48E1 with its A/B, M and P registers (one MULT18X18D on an
+// ECP5: no carry chain before M); the 5 weighted products of each sum meet in a registered
+// adder tree (one adder a stage). Exact: |v| <= 16 * 40,800^2 < 2^35.
 module harris_products #(
     parameter integer MAX_WIDTH = 2048,  // line-buffer depth; >= 16
     parameter integer AW        = 11,    // $clog2(MAX_WIDTH)
@@ -77,22 +78,22 @@ module harris_products #(
         for (r = 0; r < 5; r = r + 1) begin : g_row
             wire signed [GW-1:0] rx = row[r][RW-1:GW];
             wire signed [GW-1:0] ry = row[r][GW-1:0];
-            // w_r G: 1, 4 and 6 as shifts and one adder
-            wire signed [GW+2:0] wx, wy;
-            if (r == 2) begin : g_w6
-                assign wx = ({{2{rx[GW-1]}}, rx, 1'b0} + {rx[GW-1], rx, 2'b0});
-                assign wy = ({{2{ry[GW-1]}}, ry, 1'b0} + {ry[GW-1], ry, 2'b0});
-            end else if (r == 1 || r == 3) begin : g_w4
-                assign wx = {rx[GW-1], rx, 2'b0};
-                assign wy = {ry[GW-1], ry, 2'b0};
+            // w_r = m_r 2^s_r: the odd part m_r (1 or 3) in the A operand, |3G| < 2^17 so A
+            // stays 18 bits (one 18x18 multiplier on an ECP5 as on the xc7's 25x18), and the
+            // power of two a shift of the product into the P register (wiring, no adder)
+            localparam integer SH = (r == 2) ? 1 : (r == 1 || r == 3) ? 2 : 0;
+            wire signed [GW:0] wx, wy;
+            if (r == 2) begin : g_w3
+                assign wx = {rx[GW-1], rx} + {rx, 1'b0};
+                assign wy = {ry[GW-1], ry} + {ry, 1'b0};
             end else begin : g_w1
-                assign wx = {{3{rx[GW-1]}}, rx};
-                assign wy = {{3{ry[GW-1]}}, ry};
+                assign wx = {rx[GW-1], rx};
+                assign wy = {ry[GW-1], ry};
             end
-            reg signed [GW+2:0]   awx, awy;        // A registers
+            reg signed [GW:0]     awx, awy;        // A registers
             reg signed [GW-1:0]   bgx, bgy;        // B registers
-            reg signed [2*GW+2:0] mxx, myy, mxy;   // M registers
-            reg signed [2*GW+2:0] pxx, pyy, pxy;   // P registers
+            reg signed [2*GW:0]   mxx, myy, mxy;   // M registers: m_r G G
+            reg signed [PW-1:0]   pxx, pyy, pxy;   // P registers: w_r G G
             always @(posedge clk) begin
                 if (ce) begin
                     awx <= wx;
@@ -102,9 +103,9 @@ module harris_products #(
                     mxx <= awx * bgx;
                     myy <= awy * bgy;
                     mxy <= awx * bgy;
-                    pxx <= mxx;
-                    pyy <= myy;
-                    pxy <= mxy;
+                    pxx <= {{(PW-2*GW-1){mxx[2*GW]}}, mxx} << SH;
+                    pyy <= {{(PW-2*GW-1){myy[2*GW]}}, myy} << SH;
+                    pxy <= {{(PW-2*GW-1){mxy[2*GW]}}, mxy} << SH;
                 end
             end
             assign qxx[r] = pxx;

@@ -23,7 +23,10 @@ fmax="$(grep "Max frequency for clock" "$work/nextpnr.log" | tail -1 | sed -E 's
 [[ -n "$fmax" ]] || { echo "pnr: no Fmax in $work/nextpnr.log"; exit 1; }
 echo "pnr: harris_core on LFE5UM-85F speed 8, out of context, seed $seed: Fmax $fmax MHz (bar $min MHz)"
 echo "pnr: critical path (from $work/nextpnr.log):"
-awk '/Critical path report for clock/{p=1} p&&/Info: [0-9.]+ +[0-9.]+ +Source/{print "   " $0} /Max frequency/{p=0}' \
-    "$work/nextpnr.log" | tail -n 25 || true
+# the path's steps (clk-to-q, routing, logic, setup): its first 6 and its last 3
+awk '/Critical path report for clock/{p=1; next} p && /^Info: *$/{p=0}
+     p && /Info: +(clk-to-q|routing|logic|setup) +[0-9.]+ +[0-9.]+/{sub(/^Info: +/, ""); s[++n] = $0}
+     END {for (i = 1; i <= n; i++) if (i <= 6 || i > n - 3) print "   " s[i]; else if (i == 7) print "   ..."}' \
+    "$work/nextpnr.log" || true
 awk -v f="$fmax" -v m="$min" 'BEGIN { exit !(f + 0 >= m + 0) }' || { echo "pnr: FAIL: $fmax MHz < $min MHz"; exit 1; }
 echo "pnr: PASS"
