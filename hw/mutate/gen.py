@@ -218,7 +218,8 @@ def script(a):
         rd("STATUS")
         L("irq")
 
-    def frame(pix, c, stall=(0, 0), at=None, check=True, name=None, seed=None, then=None):
+    def frame(pix, c, stall=(0, 0), at=None, check=True, name=None, seed=None, then=None, before=None, read=None,
+              write=None):
         nframe[0] += 1
         fname = f"f{nframe[0]:03d}.bin"
         open(os.path.join(a.out, "frames", fname), "wb").write(bytes(pix))
@@ -230,12 +231,16 @@ def script(a):
         rd("FRAMES")
         idx = len([x for x in lines if x.startswith("frame ")])
         L(f"frame frames/{fname}" + (f" at {at[0]} {reg['CONTROL']:x} {at[1]:x}" if at else "")
+          + (f" read {read[0]} {reg[read[1]]:x}" if read else "")
+          + (f" at {write[0]} {reg[write[1]]:x} {write[2]:x}" if write else "")
           + (f" then frames/{fname2}" if then is not None else ""))
-        ok = check and at is None and model_legal(c["w"], c["h"], c["k"]) and \
+        ok = check and at is None and write is None and model_legal(c["w"], c["h"], c["k"]) and \
             build_legal(c["w"], c["h"], c["k"]) == model_legal(c["w"], c["h"], c["k"])
         if ok:
             checks.append(dict(frame=idx, file=fname, stalls=list(stall), name=name,
                                then=fname2 if then is not None else None, **c))
+        if before is not None:  # register traffic while DONE is set, before after() clears it
+            before()
         after()
 
     def noise(w, h, seed):
@@ -473,6 +478,37 @@ def script(a):
     for j, (w, img) in enumerate(((32, None), (32, "skimage_camera.png"), (24, None))):
         first = noise(w, 16, 1700 + j) if img is None else gray(a.expect, a.images, a.out, img, 30, 40, w, 16)
         frame(first, cfg(w, 16, thr=0), then=noise(w, 16, 1750 + j), name=f"back to back {j}")
+    # the range checks bit by bit (the second sweep's survivors, issue 18): every power of two
+    # above MAX and one past it, HEIGHT 2^b (b 5..15) and WIDTH 2^b (b 6..15), each BAD, then a
+    # legal frame
+    for b in range(5, 16):
+        for w, h in [(32, 1 << b), (32, (1 << b) + 1)] + ([((1 << b), 16), ((1 << b) + 1, 16)] if b >= 6 else []):
+            frame(noise(40, 1, 1800 + b + w), cfg(w, h), name=f"bad {w}x{h}")
+    frame(noise(32, 16, 1900), cfg(32, 16, thr=0), name="after the range checks")
+    # STATUS writes that must leave DONE set: DONE 0 with its byte's strobe, DONE 1 without it,
+    # each read back (the W1C's conditions one by one)
+    def keep_done():
+        wr("STATUS", 0); rd("STATUS"); wr("STATUS", DONE, 0xE); rd("STATUS"); wr("STATUS", ~DONE); rd("STATUS")
+    frame(noise(32, 16, 1910), cfg(32, 16, thr=0), name="status writes that keep DONE", before=keep_done)
+    # registers read mid-frame (BUSY, the counters before the end-of-frame record), and frames
+    # 15 rows high (H - 7 even: the NMS's row limit's low bit), with corners on every row
+    for j, (beat, n) in enumerate(((0, "STATUS"), (100, "STATUS"), (511, "STATUS"), (300, "CYCLES"),
+                                   (400, "DETECTED"), (450, "FRAMES"))):
+        frame(noise(32, 16, 1920 + j), cfg(32, 16, thr=0), read=(beat, n), name=f"{n} read at beat {beat}")
+    for j in range(4):
+        frame(noise(32, 15, 1930 + j), cfg(32, 15, thr=0), name=f"noise 32x15 {j}")
+    # a register written mid-frame (K to 16384, BAD): the frame keeps the K and the BAD flag it
+    # latched at its start; the next frame, configured again, runs
+    frame(noise(32, 16, 1940), cfg(32, 16, thr=0), write=(200, "K", 16384), name="K written mid-frame")
+    frame(noise(32, 16, 1941), cfg(32, 16, thr=0), name="after K written mid-frame")
+    # SIZE_ERRORS past 16 (its bit 4) since the last CLEAR_COUNTERS, then every register read
+    for j in range(17):
+        frame(noise(32, 16, 1950 + j)[:100 + j], cfg(32, 16, thr=0), name=f"short frame {j}")
+    for n in sorted(reg, key=lambda n: reg[n]):
+        rd(n)
+    # the second sweep's search find (gen.py candidates --family hunt --first 5000 --count 1500)
+    name, w, h, pix, thr, k, mc, st = hunt(5034)
+    frame(pix, cfg(w, h, thr=thr, k=k, mc=mc), stall=st, seed=5034, name=f"hunt(5034): {name}")
     open(os.path.join(a.out, "script.txt"), "w").write("\n".join(lines) + "\n")
     json.dump(checks, open(os.path.join(a.out, "checks.json"), "w"), indent=1)
     print(f"gen.py: {nframe[0]} frames, {len(checks)} checked against harrier-sim, {len(lines)} commands")

@@ -183,10 +183,14 @@ int main(int argc, char** argv) {
             if (wait_axil()) out("rd %08x %x\n", r_data, r_resp);
         } else if (op == "frame") {
             std::string file, at; ss >> file;
+            // `at N ADDR DATA`: a write at beat N; `read N ADDR`: a read there (a register seen
+            // mid-frame: BUSY, the counters before the frame's end)
             long at_beats = -1; uint32_t at_addr = 0, at_data = 0;
+            bool at_read = false;
             std::string file2;
             if (ss >> at) {
                 if (at == "then") ss >> file2;
+                else if (at == "read") { at_read = true; ss >> std::dec >> at_beats >> std::hex >> at_addr; }
                 else ss >> std::dec >> at_beats >> std::hex >> at_addr >> at_data;
             }
             std::ifstream bf(dir + file, std::ios::binary);
@@ -205,14 +209,18 @@ int main(int argc, char** argv) {
             // done: a TLAST beat after the last byte is taken; with `at`, a TLAST beat after the
             // write, and (if the write keeps ENABLE, so the core drops to TLAST) every byte taken
             bool started = false, wrote = at_beats < 0, eof_after = false;
-            bool keep = at_beats >= 0 && (at_data & 1);
+            bool keep = at_beats >= 0 && !at_read && (at_data & 1);
             while (true) {
                 if (!started && at_beats >= 0 && (long)src_i >= at_beats && ax == A_IDLE) {
-                    start_w(at_addr, at_data, 0xf); started = true;
+                    if (at_read) { ax = A_AR; a_addr = at_addr; } else start_w(at_addr, at_data, 0xf);
+                    started = true;
                 }
                 eof_seen_beat = false;
                 tick();
-                if (started && !wrote && ax == A_IDLE) { wrote = true; out("wr %x\n", b_resp); }
+                if (started && !wrote && ax == A_IDLE) {
+                    wrote = true;
+                    if (at_read) out("rd %08x %x\n", r_data, r_resp); else out("wr %x\n", b_resp);
+                }
                 bool all = src_i >= src.size();
                 bool armed = at_beats < 0 ? all : started;
                 if (armed && eof_seen_beat) eof_after = true;
