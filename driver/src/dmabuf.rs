@@ -232,13 +232,18 @@ impl DmaBuffer {
         self.check(offset, len)?;
         self.check_not_lent(offset, len)?;
         self.prepare(offset, len, dir)?;
+        Ok(self.mark_lent(offset, len, dir))
+    }
+
+    /// Records `offset..offset+len` as lent to the device (checked and synced already).
+    fn mark_lent(&mut self, offset: usize, len: usize, dir: Direction) -> LentRange {
         self.lent.push(offset..offset + len);
-        Ok(LentRange {
+        LentRange {
             phys: self.mem.phys_addr() + offset as u64,
             offset,
             len,
             dir,
-        })
+        }
     }
 
     /// Lends a range that something other than this mapping wrote (a camera driver
@@ -254,13 +259,7 @@ impl DmaBuffer {
         self.mem.sync_for_device(offset, len, Direction::ToDevice)?;
         self.count(Direction::ToDevice, offset, len);
         self.take_dirty(offset, len, None)?;
-        self.lent.push(offset..offset + len);
-        Ok(LentRange {
-            phys: self.mem.phys_addr() + offset as u64,
-            offset,
-            len,
-            dir: Direction::ToDevice,
-        })
+        Ok(self.mark_lent(offset, len, Direction::ToDevice))
     }
 
     /// Takes a lent range back once the device is done with it: invalidates the `written`

@@ -173,12 +173,7 @@ impl FpgaCore {
 impl FpgaCore {
     /// The checks [`Core::detect`] makes before a frame reaches the driver.
     fn admit(&mut self, frame: &Frame, cfg: &Config) -> Result<(), CoreError> {
-        if let Err(e) = cfg.validate_for_rtl() {
-            return Err(CoreError::BadFrame {
-                core: self.id,
-                message: e.to_string(),
-            });
-        }
+        self.check_rtl(cfg)?;
         if frame.pixels.len() > self.core.max_frame_bytes() {
             return Err(CoreError::BadFrame {
                 core: self.id,
@@ -192,14 +187,17 @@ impl FpgaCore {
         Ok(())
     }
 
+    /// Registers the RTL cannot run are a bad frame, not a hardware fault.
+    fn check_rtl(&self, cfg: &Config) -> Result<(), CoreError> {
+        cfg.validate_for_rtl().map_err(|e| CoreError::BadFrame {
+            core: self.id,
+            message: e.to_string(),
+        })
+    }
+
     /// [`FpgaCore::admit`] for a frame in DMA memory, and the registers set.
     fn admit_dma(&mut self, frame: &DmaFrame, cfg: &Config) -> Result<(), CoreError> {
-        if let Err(e) = cfg.validate_for_rtl() {
-            return Err(CoreError::BadFrame {
-                core: self.id,
-                message: e.to_string(),
-            });
-        }
+        self.check_rtl(cfg)?;
         if (frame.width(), frame.height()) != (cfg.width, cfg.height) {
             return Err(CoreError::BadFrame {
                 core: self.id,
