@@ -5,13 +5,14 @@
 # N mutations evenly over the design's cells and src lines; all of them go into one netlist,
 # each enabled by `mutsel == i` (`mutate -ctrl`), Verilated once with hw/mutate/harness.cpp. Per
 # mutant, cheapest check first, stopping at the first kill:
-#   1. sim: the whole core on gen.py's script (661 frames: photo crops, adversarial patterns and
+#   1. sim: the whole core on gen.py's script (681 frames: photo crops, adversarial patterns and
 #      shapes, k/threshold/MAX_CORNERS, stalls and backpressure, short/long/BAD/small frames,
 #      SOFT_RESET, registers and their address aliases, irq; then issue 18's: strobe-kept bytes,
 #      2/3-byte transfers, THRESHOLD 2^b + 1000, tie images, low-contrast corners, SOFT_RESET on a
 #      full record FIFO, a reset after a size write, BREADY held high, a search's finds, two
 #      transfers back to back; then the second sweep's: BAD sizes bit by bit, STATUS writes that
-#      keep DONE, registers read mid-frame, 32x15 frames): every record beat, register read
+#      keep DONE, registers read mid-frame, 32x15 frames, K written mid-frame, SIZE_ERRORS past
+#      16, a search find): every record beat, register read
 #      and irq, and per frame a checksum of each stage output (Ix/Iy, S, score: the co-simulation's
 #      taps, in their regions) must equal the unmutated core's, whose records gen.py checks against
 #      harrier-sim (model::run_stream) first;
