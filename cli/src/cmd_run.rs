@@ -29,6 +29,13 @@ pub struct TuneArgs {
     /// The hardware cap on corners per frame (the rest set `overflow`).
     #[arg(long, default_value_t = spec::DEFAULT_MAX_CORNERS)]
     pub max_corners: u32,
+    /// The core's per-cell grid, `CxR` (up to 16x16): the strongest corners of each cell,
+    /// with a threshold per cell that adapts from frame to frame (the sim backend only so far).
+    #[arg(long, value_name = "CxR")]
+    pub cells: Option<String>,
+    /// Corners kept per cell with --cells, 1..=8 (default 4).
+    #[arg(long, value_name = "K")]
+    pub per_cell: Option<u32>,
     /// VO: keep at most this many corners per frame (the strongest).
     #[arg(long)]
     pub keep: Option<usize>,
@@ -47,10 +54,13 @@ impl TuneArgs {
         let Some(k) = Config::k_from_f64(self.k) else {
             bail!("invalid k {}: expected a real number in [0, 0.25)", self.k);
         };
+        let grid = harrier_runtime::config::parse_grid(self.cells.as_deref(), self.per_cell)
+            .map_err(|e| anyhow::anyhow!("invalid --cells/--per-cell: {e}"))?;
         Ok(Settings {
             threshold,
             k,
             max_corners: self.max_corners,
+            grid,
         })
     }
     /// The VO selection.

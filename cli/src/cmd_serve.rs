@@ -18,6 +18,12 @@ pub struct ServeArgs {
     /// Also listen on TCP at this loopback address (e.g. 127.0.0.1:7878).
     #[arg(long)]
     pub tcp: Option<std::net::SocketAddr>,
+    /// The core's per-cell grid, `CxR`, instead of the configured `pipeline.cells`.
+    #[arg(long, value_name = "CxR")]
+    pub cells: Option<String>,
+    /// Corners kept per cell, instead of the configured `pipeline.per_cell`.
+    #[arg(long, value_name = "K")]
+    pub per_cell: Option<u32>,
 }
 
 pub fn serve(args: &ServeArgs) -> Result<()> {
@@ -28,6 +34,12 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
     }
     if let Some(t) = args.tcp {
         cfg.service.tcp = Some(t);
+    }
+    if args.cells.is_some() {
+        cfg.pipeline.cells = args.cells.clone();
+    }
+    if args.per_cell.is_some() {
+        cfg.pipeline.per_cell = args.per_cell;
     }
     cfg.check()?;
     let rt = tokio::runtime::Builder::new_multi_thread()

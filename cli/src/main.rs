@@ -104,6 +104,13 @@ struct DetectArgs {
     /// of where the edges meet (the sim backend only so far; rtl, fpga and cpu refuse it).
     #[arg(long, value_enum, default_value = "fit")]
     locator: LocatorArg,
+    /// The core's per-cell grid, `CxR` (up to 16x16): the strongest corners of each cell
+    /// (the sim backend only so far; one image is a first frame: every cell at --threshold).
+    #[arg(long, value_name = "CxR")]
+    cells: Option<String>,
+    /// Corners kept per cell with --cells, 1..=8 (default 4).
+    #[arg(long, value_name = "K")]
+    per_cell: Option<u32>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -135,12 +142,20 @@ fn detect(args: &DetectArgs) -> Result<()> {
     let Some(k) = Config::k_from_f64(args.k) else {
         bail!("invalid k {}: expected a real number in [0, 0.25)", args.k);
     };
+    let grid = harrier_runtime::config::parse_grid(args.cells.as_deref(), args.per_cell)
+        .map_err(|e| anyhow::anyhow!("invalid --cells/--per-cell: {e}"))?;
     let frame = Frame::load(&args.image)?;
     let cfg = Config::new(frame.width, frame.height)
         .with_threshold(threshold)
         .with_k(k)
         .with_max_corners(args.max_corners)
-        .with_locator(args.locator.into());
+        .with_locator(args.locator.into())
+        .with_grid(grid);
+    if args.backend == BackendKind::Cpu && cfg.grid.is_some() {
+        bail!(
+            "--cells is in the bit-exact model only (--backend sim); the cpu backend has no grid"
+        );
+    }
     if args.backend == BackendKind::Cpu && cfg.locator != harrier_sim::Locator::Fit {
         bail!(
             "locator = {} is in the bit-exact model only (--backend sim); the cpu backend \

@@ -394,3 +394,64 @@ fn forstner_runs_on_sim_and_the_other_backends_refuse_it() {
     let out = harrier(&["detect", img, "--locator", "paraboloid"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn the_grid_spreads_the_corners_and_the_other_backends_refuse_it() {
+    let img = shared_image("wide_sail_1241x376.png");
+    let img = img.to_str().unwrap();
+    let cells = |v: &serde_json::Value| {
+        let mut n = std::collections::HashMap::new();
+        for c in v["corners"].as_array().unwrap() {
+            let (x, y) = (c["x"].as_f64().unwrap(), c["y"].as_f64().unwrap());
+            // 1241x376 in 8x6 cells of 156x63 px. The record's pixel is the one nearest the
+            // located point: a point half a pixel before a cell's edge may be either side.
+            let edge = |v: f64, size: f64| ((v + 0.5) / size).fract() * size < 1e-9;
+            if edge(x, 156.0) || edge(y, 63.0) {
+                continue;
+            }
+            *n.entry(((x.round() as u32) / 156, (y.round() as u32) / 63))
+                .or_insert(0) += 1;
+        }
+        n
+    };
+    let out = harrier(&["detect", img, "--cells", "8x6", "--per-cell", "4"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let per = cells(&v);
+    assert!(per.values().all(|&n| n <= 4), "{per:?}");
+    assert!(per.len() >= 40, "{} cells have corners", per.len());
+    assert_eq!(v["frame"]["overflow"], false);
+    // Without the grid the first 192 cover the top rows only.
+    let plain = harrier(&["detect", img, "--max-corners", "192"]);
+    let p: serde_json::Value = serde_json::from_slice(&plain.stdout).unwrap();
+    assert!(cells(&p).keys().all(|&(_, row)| row == 0));
+    // --cells alone keeps 4 a cell.
+    let four = harrier(&["detect", img, "--cells", "8x6"]);
+    assert_eq!(four.stdout, out.stdout);
+
+    for (args, want) in [
+        (
+            vec!["--backend", "cpu", "--cells", "8x6"],
+            "--cells is in the bit-exact model only",
+        ),
+        (
+            vec!["--backend", "fpga", "--device-model", "--cells", "8x6"],
+            "cells = 8x6/4 is in the software model only",
+        ),
+        (vec!["--per-cell", "3"], "needs cells"),
+        (vec!["--cells", "17x2"], "cells must be 1..=16"),
+        (vec!["--cells", "8x6", "--per-cell", "9"], "per_cell 1..=8"),
+        (vec!["--cells", "eight"], "expected CxR"),
+    ] {
+        let mut a = vec!["detect", img];
+        a.extend(&args);
+        let out = harrier(&a);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let line = one_error_line(&out);
+        assert!(line.contains(want), "{args:?}: {line}");
+    }
+}

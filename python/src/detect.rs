@@ -2,16 +2,17 @@
 
 use crate::*;
 
-/// The settings of `harrier detect`: threshold, k, max_corners, and the backend.
+/// The settings of `harrier detect`: threshold, k, max_corners, the grid, and the backend.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Settings {
     threshold: u32,
     k: u32,
     max_corners: u32,
+    grid: Option<harrier_sim::Grid>,
     backend: BackendKind,
 }
 
-pub(crate) const SETTING_NAMES: &str = "threshold, k, max_corners, backend";
+pub(crate) const SETTING_NAMES: &str = "threshold, k, max_corners, cells, per_cell, backend";
 
 impl Settings {
     /// From mappings of setting names to values (later ones win), checked as the command
@@ -21,8 +22,10 @@ impl Settings {
             threshold: spec::DEFAULT_THRESHOLD,
             k: spec::DEFAULT_K,
             max_corners: spec::DEFAULT_MAX_CORNERS,
+            grid: None,
             backend: BackendKind::Sim,
         };
+        let (mut cells, mut per_cell) = (None::<String>, None::<u32>);
         for (key, value) in dicts.iter().flatten().flat_map(|d| d.iter()) {
             let key: String = key.extract().map_err(|_| {
                 PyTypeError::new_err(format!("setting names are strings ({SETTING_NAMES})"))
@@ -55,6 +58,23 @@ impl Settings {
                         ))
                     })?
                 }
+                "cells" => {
+                    cells = Some(value.extract::<String>().map_err(|_| {
+                        PyValueError::new_err(format!(
+                            "invalid cells {}: expected a string 'CxR', e.g. '8x6'",
+                            repr(&value)
+                        ))
+                    })?)
+                }
+                "per_cell" => {
+                    per_cell = Some(int_setting(&value).ok_or_else(|| {
+                        PyValueError::new_err(format!(
+                            "invalid per_cell {}: expected an integer from 1 to {}",
+                            repr(&value),
+                            harrier_sim::grid::MAX_PER_CELL
+                        ))
+                    })?)
+                }
                 "backend" => {
                     s.backend = match value.extract::<String>().as_deref() {
                         Ok("sim") => BackendKind::Sim,
@@ -75,6 +95,13 @@ impl Settings {
                 }
             }
         }
+        s.grid = harrier_runtime::config::parse_grid(cells.as_deref(), per_cell)
+            .map_err(|e| PyValueError::new_err(format!("invalid cells/per_cell: {e}")))?;
+        if s.grid.is_some() && s.backend == BackendKind::Cpu {
+            return Err(PyValueError::new_err(
+                "cells is in the bit-exact model only (backend 'sim'); the cpu backend has no grid",
+            ));
+        }
         Ok(s)
     }
 
@@ -83,6 +110,7 @@ impl Settings {
             .with_threshold(self.threshold)
             .with_k(self.k)
             .with_max_corners(self.max_corners)
+            .with_grid(self.grid)
     }
 }
 
@@ -134,11 +162,12 @@ pub(crate) fn take_image(img: &Bound<'_, PyAny>, pixels: &mut Vec<u8>) -> PyResu
     Ok((w as u32, h as u32))
 }
 
-/// The model's state between frames.
+/// The model's state between frames: its buffers and the grid's per-cell thresholds.
 #[derive(Debug, Default)]
 pub(crate) struct Buffers {
     pixels: Vec<u8>,
     scratch: fast::Scratch,
+    grid: harrier_sim::GridState,
 }
 
 /// Runs one frame (no GIL needed).
@@ -146,7 +175,13 @@ pub(crate) fn run(settings: &Settings, buf: &mut Buffers, w: u32, h: u32, frame:
     let cfg = settings.config(w, h);
     match settings.backend {
         BackendKind::Sim => {
-            let out = model::run_stream_in(&mut buf.scratch, &buf.pixels, &cfg, frame);
+            let out = model::run_stream_in_adaptive(
+                &mut buf.scratch,
+                &mut buf.grid,
+                &buf.pixels,
+                &cfg,
+                frame,
+            );
             let records = FrameRecords {
                 corners: out.corners,
                 end: out.end,
@@ -172,8 +207,10 @@ pub(crate) fn run(settings: &Settings, buf: &mut Buffers, w: u32, h: u32, frame:
 ///
 /// Model(config=None, /, **settings): `config` a dict of settings, `settings` override it.
 /// The settings (as `harrier detect`'s flags): threshold (int, score units, default 5000),
-/// k (float in [0, 0.25), default 0.04), max_corners (int, default 8192), backend ('sim',
-/// the bit-exact model, default; or 'cpu', the float reference).
+/// k (float in [0, 0.25), default 0.04), max_corners (int, default 8192), cells ('CxR', the
+/// per-cell grid, its thresholds carried from frame to frame by the model; default none),
+/// per_cell (int 1..=8, default 4 with cells), backend ('sim', the bit-exact model, default;
+/// or 'cpu', the float reference).
 #[pyclass(module = "harrier")]
 #[derive(Debug)]
 pub(crate) struct Model {
@@ -242,13 +279,21 @@ impl Model {
         d.set_item("threshold", self.settings.threshold)?;
         d.set_item("k", self.settings.k as f64 / 65536.0)?;
         d.set_item("max_corners", self.settings.max_corners)?;
+        if let Some(g) = self.settings.grid {
+            d.set_item("cells", format!("{}x{}", g.cols, g.rows))?;
+            d.set_item("per_cell", g.per_cell)?;
+        }
         d.set_item("backend", self.settings.backend.name())?;
         Ok(d)
     }
 
     fn __repr__(&self) -> String {
+        let grid = match self.settings.grid {
+            Some(g) => format!(", cells='{}x{}', per_cell={}", g.cols, g.rows, g.per_cell),
+            None => String::new(),
+        };
         format!(
-            "harrier.Model(threshold={}, k={}, max_corners={}, backend='{}')",
+            "harrier.Model(threshold={}, k={}, max_corners={}{grid}, backend='{}')",
             self.settings.threshold,
             self.settings.k as f64 / 65536.0,
             self.settings.max_corners,

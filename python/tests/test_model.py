@@ -44,6 +44,25 @@ def test_the_end_of_frame_record_says_overflow():
     assert f["finished_ns"] >= f["started_ns"] > 0
 
 
+def test_the_grid_keeps_k_a_cell_and_adapts_from_frame_to_frame():
+    img = harrier.read_image(photos()[2])
+    h, w = img.shape
+    m = harrier.Model(cells="4x3", per_cell=2, threshold=0)
+    assert m.settings["cells"] == "4x3" and m.settings["per_cell"] == 2
+    assert "cells='4x3', per_cell=2" in repr(m)
+    cw, ch = -(-w // 4), -(-h // 3)
+    for _ in range(3):
+        c = m.detect(img)
+        assert 0 < len(c) <= 24
+        cell = (np.rint(c["x"]).astype(int) // cw) + 4 * (np.rint(c["y"]).astype(int) // ch)
+        # a point half a pixel before a cell's edge belongs to the pixel on either side
+        edge = (((c["x"] + 0.5) % cw) == 0) | (((c["y"] + 0.5) % ch) == 0)
+        assert np.bincount(cell[~edge], minlength=12).max() <= 2
+    # the one-shot function is a first frame: every cell at the threshold
+    first = harrier.Model(cells="4x3", per_cell=2, threshold=0).detect(img)
+    assert np.array_equal(harrier.detect(img, cells="4x3", per_cell=2, threshold=0), first)
+
+
 def test_settings_from_a_dict_and_keywords():
     m = harrier.Model({"threshold": 7, "k": 0.05}, threshold=9)
     assert m.settings["threshold"] == 9
@@ -63,6 +82,11 @@ def test_settings_from_a_dict_and_keywords():
         (dict(k="0.04"), ValueError, "invalid k"),
         (dict(max_corners=-3), ValueError, "invalid max_corners"),
         (dict(backend="gpu"), ValueError, "invalid backend 'gpu'"),
+        (dict(per_cell=4), ValueError, "needs cells"),
+        (dict(cells="8x6", per_cell=9), ValueError, "per_cell 1..=8"),
+        (dict(cells="8by6"), ValueError, "expected CxR"),
+        (dict(cells=86), ValueError, "invalid cells 86"),
+        (dict(cells="8x6", backend="cpu"), ValueError, "bit-exact model only"),
     ],
 )
 def test_bad_settings_are_refused_clearly(settings, error, words):

@@ -153,6 +153,10 @@ pub struct PipelineConfig {
     pub k: f64,
     /// Hardware corner cap.
     pub max_corners: u32,
+    /// The per-cell grid's cells, `CxR` (hw/SPEC.md §5b; the sim backend only so far).
+    pub cells: Option<String>,
+    /// Corners kept per cell (default 4; needs `cells`).
+    pub per_cell: Option<u32>,
 }
 
 impl Default for PipelineConfig {
@@ -168,6 +172,8 @@ impl Default for PipelineConfig {
             threshold: spec::DEFAULT_THRESHOLD,
             k: 0.04,
             max_corners: spec::DEFAULT_MAX_CORNERS,
+            cells: None,
+            per_cell: None,
         }
     }
 }
@@ -489,10 +495,13 @@ impl ServiceConfig {
                 self.pipeline.k
             ))
         })?;
+        let grid = parse_grid(self.pipeline.cells.as_deref(), self.pipeline.per_cell)
+            .map_err(|e| ConfigError::Invalid(format!("pipeline.cells/per_cell: {e}")))?;
         Ok(Settings {
             threshold: self.pipeline.threshold,
             k,
             max_corners: self.pipeline.max_corners,
+            grid,
         })
     }
 
@@ -534,6 +543,24 @@ pub struct Derived {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("invalid threshold '{0}': expected an integer from 0 to 4294967295")]
 pub struct InvalidThreshold(pub String);
+
+/// Corners per cell when the cells are given and the count is not.
+pub const DEFAULT_PER_CELL: u32 = 4;
+
+/// The grid of `cells` (`CxR`) and `per_cell` (default [`DEFAULT_PER_CELL`]), or none
+/// when neither is given; a count without cells is an error.
+pub fn parse_grid(
+    cells: Option<&str>,
+    per_cell: Option<u32>,
+) -> Result<Option<harrier_sim::Grid>, String> {
+    match (cells, per_cell) {
+        (None, None) => Ok(None),
+        (None, Some(k)) => Err(format!("per_cell = {k} needs cells (CxR, e.g. 8x6)")),
+        (Some(c), k) => harrier_sim::Grid::parse(c, k.unwrap_or(DEFAULT_PER_CELL))
+            .map(Some)
+            .map_err(|e| e.to_string()),
+    }
+}
 
 /// Parses a score threshold as the command line gives it (surrounding blanks allowed).
 pub fn parse_threshold(s: &str) -> Result<u32, InvalidThreshold> {

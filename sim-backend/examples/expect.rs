@@ -32,6 +32,7 @@ fn main() {
                 k: v[3],
                 max_corners: v[4],
                 locator: harrier_sim::Locator::Fit,
+                grid: None,
             };
             let mut stream = Vec::new();
             std::io::stdin()

@@ -1,6 +1,7 @@
 //! The per-frame settings: the values of the core's WIDTH, HEIGHT, THRESHOLD, K and
 //! MAX_CORNERS registers, latched at the start of a frame.
 
+use crate::grid::{Grid, GridError};
 use crate::locator::Locator;
 use crate::spec;
 
@@ -20,6 +21,9 @@ pub struct Config {
     /// Which estimator gives the sub-pixel position ([`Locator::Fit`], the RTL's, by
     /// default; [`Locator::Forstner`] is the software model's only so far).
     pub locator: Locator,
+    /// Per-cell selection (hw/SPEC.md §5b), or none: the first MAX_CORNERS in raster order.
+    /// The software model's only so far.
+    pub grid: Option<Grid>,
 }
 
 /// Why a [`Config`] cannot run.
@@ -51,6 +55,15 @@ pub enum ConfigError {
         /// The locator asked for.
         locator: Locator,
     },
+    /// The grid registers are out of range.
+    #[error(transparent)]
+    Grid(#[from] GridError),
+    /// The per-cell grid is the software model's only so far.
+    #[error("cells = {grid} is in the software model only so far (the sim backend); the RTL core keeps the first MAX_CORNERS")]
+    GridModelOnly {
+        /// The grid asked for.
+        grid: Grid,
+    },
 }
 
 impl Config {
@@ -63,6 +76,7 @@ impl Config {
             k: spec::DEFAULT_K,
             max_corners: spec::DEFAULT_MAX_CORNERS,
             locator: Locator::Fit,
+            grid: None,
         }
     }
 
@@ -90,6 +104,12 @@ impl Config {
         self
     }
 
+    /// Sets the per-cell grid (or none).
+    pub fn with_grid(mut self, grid: Option<Grid>) -> Self {
+        self.grid = grid;
+        self
+    }
+
     /// Converts a real k (e.g. 0.04) to the Q0.16 register value, rounding to nearest.
     pub fn k_from_f64(k: f64) -> Option<u32> {
         let q = (k * 65536.0).round();
@@ -110,6 +130,9 @@ impl Config {
                 locator: self.locator,
             });
         }
+        if let Some(grid) = self.grid {
+            return Err(ConfigError::GridModelOnly { grid });
+        }
         Ok(())
     }
 
@@ -129,6 +152,9 @@ impl Config {
                 k: self.k,
                 max: spec::K_MAX,
             });
+        }
+        if let Some(g) = self.grid {
+            g.validate()?;
         }
         Ok(())
     }
@@ -153,5 +179,15 @@ mod tests {
         let e = f.validate_for_rtl().unwrap_err().to_string();
         assert!(e.contains("software model only"), "{e}");
         assert!(Config::new(64, 64).validate_for_rtl().is_ok());
+        let g = crate::grid::Grid::parse("8x6", 4).unwrap();
+        let gc = Config::new(64, 64).with_grid(Some(g));
+        assert!(gc.validate().is_ok());
+        let e = gc.validate_for_rtl().unwrap_err().to_string();
+        assert!(
+            e.contains("cells = 8x6/4 is in the software model only"),
+            "{e}"
+        );
+        let bad = crate::grid::Grid { per_cell: 9, ..g };
+        assert!(Config::new(64, 64).with_grid(Some(bad)).validate().is_err());
     }
 }

@@ -15,6 +15,7 @@
 //! The clear implementation in [`crate::model`] stays the oracle: `tests/fast.rs` compares
 //! the two on the photos, random and adversarial frames, at every [`Level`].
 
+use crate::grid::Gate;
 use crate::locator::{self, Dedupe, Locator};
 use crate::model::{fit_terms, subpixel_offsets};
 use crate::record::CornerRecord;
@@ -198,6 +199,27 @@ pub fn corners_located_in(
     cap: usize,
     locator: Locator,
 ) -> (Vec<CornerRecord>, usize) {
+    let gate = Gate::global(threshold);
+    corners_gated_in(scratch, level, pixels, w, h, &gate, k, cap, locator)
+}
+
+/// [`corners_located_in`] with the threshold of every pixel from `gate` (a grid's cells,
+/// hw/SPEC.md §5b): the same as [`crate::model::stages_gated`]'s maxima, bit for bit.
+///
+/// # Panics
+/// As [`corners_at`].
+#[allow(clippy::too_many_arguments)]
+pub fn corners_gated_in(
+    scratch: &mut Scratch,
+    level: Level,
+    pixels: &[u8],
+    w: usize,
+    h: usize,
+    gate: &Gate,
+    k: u32,
+    cap: usize,
+    locator: Locator,
+) -> (Vec<CornerRecord>, usize) {
     assert!(
         level.is_available(),
         "{level:?} is not available on this CPU"
@@ -205,7 +227,7 @@ pub fn corners_located_in(
     assert!(w >= spec::MIN_SIDE as usize && h >= spec::MIN_SIDE as usize);
     assert_eq!(pixels.len(), w * h, "pixel count");
     let mut out = Out {
-        threshold: threshold as i64,
+        gate: gate.clone(),
         cap,
         corners: Vec::new(),
         detected: 0,
@@ -243,7 +265,8 @@ fn pipeline_avx512(p: &[u8], w: usize, h: usize, k: u32, out: &mut Out) {
 }
 
 struct Out {
-    threshold: i64,
+    /// The threshold of every pixel (one, or a grid's cells).
+    gate: Gate,
     cap: usize,
     corners: Vec<CornerRecord>,
     detected: usize,
@@ -428,7 +451,7 @@ fn nms_row(p: &[u8], ring: &[i32], w: usize, y: usize, win: &mut [u8], out: &mut
     // Row j of the window, from column m − 2: tap (j, i) of centre x is rows[j][x + i].
     let rows: [&[i32]; 5] = std::array::from_fn(|j| &ring[slot(y + j - 2) * w + m - 2..][..n + 4]);
     let [r0, r1, r2, r3, r4] = rows;
-    let t = out.threshold.min(i32::MAX as i64) as i32; // a score > i32::MAX cannot exist
+    let t = out.gate.min().min(i32::MAX as u32) as i32; // a score > i32::MAX cannot exist
     let win = &mut win[..n];
     let max5 = |r: &[i32], x: usize| r[x].max(r[x + 1]).max(r[x + 2]).max(r[x + 3]).max(r[x + 4]);
     for x in 0..n {
@@ -445,6 +468,9 @@ fn nms_row(p: &[u8], ring: &[i32], w: usize, y: usize, win: &mut [u8], out: &mut
         for (i, _) in chunk.iter().enumerate().filter(|(_, &f)| f != 0) {
             let x = ci * CHUNK + i;
             let s = r2[x + 2];
+            if s as i64 <= out.gate.at(x + m, y) as i64 {
+                continue; // above the lowest threshold, not its cell's
+            }
             if out.locator == Locator::Forstner {
                 let mut nb = [0i32; 9];
                 for j in 0..3 {

@@ -24,6 +24,7 @@
 pub mod agreement;
 pub mod config;
 pub mod fast;
+pub mod grid;
 pub mod kernel;
 pub mod locator;
 pub mod model;
@@ -35,5 +36,6 @@ pub mod regs;
 pub mod spec;
 
 pub use config::{Config, ConfigError};
+pub use grid::{Grid, GridState};
 pub use locator::Locator;
 pub use record::{decode_frame, CornerRecord, DecodeError, EndOfFrame, FrameRecords};

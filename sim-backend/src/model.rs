@@ -2,6 +2,7 @@
 //! the registers. Every stage is kept so that co-simulation compares stage by stage.
 
 use crate::config::Config;
+use crate::grid::{self, Gate, GridState};
 use crate::locator::{self, Locator, Sums};
 use crate::record::{encode_frame, flags, CornerRecord, EndOfFrame};
 use crate::spec::{self, rsym};
@@ -63,9 +64,27 @@ pub fn ideal_cycles(width: u32, height: u32, beats_in: usize) -> u32 {
 /// a long one truncated, and the end-of-frame record says so.
 ///
 /// Computed by the fast path ([`crate::fast`]); [`run_stream_oracle`] gives the same output
-/// from the clear stage-by-stage implementation.
+/// from the clear stage-by-stage implementation. With a grid, the cells' thresholds are
+/// THRESHOLD (a core's first frame); [`run_stream_adaptive`] carries them between frames.
 pub fn run_stream(stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
-    run_stream_at(crate::fast::Level::best(), stream, cfg, frame)
+    run_stream_adaptive(&mut GridState::default(), stream, cfg, frame)
+}
+
+/// [`run_stream`] with the grid's per-cell thresholds in `state`, adapted for the next
+/// frame (hw/SPEC.md §5b): what one core does over a sequence of frames.
+pub fn run_stream_adaptive(
+    state: &mut GridState,
+    stream: &[u8],
+    cfg: &Config,
+    frame: u32,
+) -> FrameOutput {
+    run_stream_in_adaptive(
+        &mut crate::fast::Scratch::default(),
+        state,
+        stream,
+        cfg,
+        frame,
+    )
 }
 
 /// [`run_stream`] on the fast path's build for `level` (the tests run every level).
@@ -78,20 +97,14 @@ pub fn run_stream_at(
     cfg: &Config,
     frame: u32,
 ) -> FrameOutput {
-    run_with(stream, cfg, frame, |p, cfg| {
-        let (w, h) = (cfg.width as usize, cfg.height as usize);
-        crate::fast::corners_located_in(
-            &mut crate::fast::Scratch::default(),
-            level,
-            p,
-            w,
-            h,
-            cfg.threshold,
-            cfg.k,
-            cfg.max_corners as usize,
-            cfg.locator,
-        )
-    })
+    let mut scratch = crate::fast::Scratch::default();
+    run_with(
+        stream,
+        cfg,
+        frame,
+        &mut GridState::default(),
+        |p, cfg, gate, cap| fast_path(&mut scratch, level, p, cfg, gate, cap),
+    )
 }
 
 /// [`run_stream`] with the fast path's row buffers kept in `scratch` between calls: for a
@@ -102,43 +115,68 @@ pub fn run_stream_in(
     cfg: &Config,
     frame: u32,
 ) -> FrameOutput {
-    run_with(stream, cfg, frame, |p, cfg| {
-        let (w, h) = (cfg.width as usize, cfg.height as usize);
-        crate::fast::corners_located_in(
-            scratch,
-            crate::fast::Level::best(),
-            p,
-            w,
-            h,
-            cfg.threshold,
-            cfg.k,
-            cfg.max_corners as usize,
-            cfg.locator,
-        )
+    run_stream_in_adaptive(scratch, &mut GridState::default(), stream, cfg, frame)
+}
+
+/// [`run_stream_in`] and [`run_stream_adaptive`] together.
+pub fn run_stream_in_adaptive(
+    scratch: &mut crate::fast::Scratch,
+    state: &mut GridState,
+    stream: &[u8],
+    cfg: &Config,
+    frame: u32,
+) -> FrameOutput {
+    run_with(stream, cfg, frame, state, |p, cfg, gate, cap| {
+        fast_path(scratch, crate::fast::Level::best(), p, cfg, gate, cap)
     })
+}
+
+fn fast_path(
+    scratch: &mut crate::fast::Scratch,
+    level: crate::fast::Level,
+    p: &[u8],
+    cfg: &Config,
+    gate: &Gate,
+    cap: usize,
+) -> (Vec<CornerRecord>, usize) {
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    crate::fast::corners_gated_in(scratch, level, p, w, h, gate, cfg.k, cap, cfg.locator)
 }
 
 /// [`run_stream`] computed from [`stages`] and [`corners_of`]: the oracle of the fast path.
 pub fn run_stream_oracle(stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
-    run_with(stream, cfg, frame, |p, cfg| {
-        let st = stages(p, cfg);
+    run_stream_oracle_adaptive(&mut GridState::default(), stream, cfg, frame)
+}
+
+/// [`run_stream_adaptive`] computed as [`run_stream_oracle`] is.
+pub fn run_stream_oracle_adaptive(
+    state: &mut GridState,
+    stream: &[u8],
+    cfg: &Config,
+    frame: u32,
+) -> FrameOutput {
+    run_with(stream, cfg, frame, state, |p, cfg, gate, cap| {
+        let st = stages_gated(p, cfg, gate);
         let mut all = match cfg.locator {
             Locator::Fit => corners_of(&st),
             Locator::Forstner => corners_located(&st, &locator_sums(p, st.width, st.height)),
         };
         let detected = all.len();
-        all.truncate(cfg.max_corners as usize);
+        all.truncate(cap);
         (all, detected)
     })
 }
 
-/// The stream semantics around a detector that returns (at most MAX_CORNERS records,
-/// corners found before the cap) for a frame of exactly W·H pixels and a legal config.
+/// The stream semantics around a detector that returns (at most `cap` records, corners
+/// found before the cap) for a frame of exactly W·H pixels, a legal config and the
+/// threshold of every pixel; with a grid, the cells' selection (hw/SPEC.md §5b) between
+/// the detector and the MAX_CORNERS cap.
 fn run_with(
     stream: &[u8],
     cfg: &Config,
     frame: u32,
-    detect: impl FnOnce(&[u8], &Config) -> (Vec<CornerRecord>, usize),
+    state: &mut GridState,
+    detect: impl FnOnce(&[u8], &Config, &Gate, usize) -> (Vec<CornerRecord>, usize),
 ) -> FrameOutput {
     let cycles = ideal_cycles(cfg.width, cfg.height, stream.len());
     if cfg.validate().is_err() {
@@ -170,9 +208,25 @@ fn run_with(
             &padded
         }
     };
-    let (corners, found) = detect(pixels, cfg);
+    let cap = cfg.max_corners as usize;
+    let (corners, found, capped) = match cfg.grid {
+        None => {
+            let (corners, found) = detect(pixels, cfg, &Gate::global(cfg.threshold), cap);
+            let capped = corners.len() < found;
+            (corners, found, capped)
+        }
+        Some(g) => {
+            let (w, h, t) = (cfg.width, cfg.height, cfg.threshold);
+            let gate = Gate::cells(g, w, h, state.thresholds(g, w, h, t));
+            let (candidates, found) = detect(pixels, cfg, &gate, usize::MAX);
+            let mut kept = grid::select(&candidates, g, w, h, t, state).corners;
+            let capped = kept.len() > cap;
+            kept.truncate(cap);
+            (kept, found, capped)
+        }
+    };
     let detected = found.min(u32::MAX as usize) as u32;
-    if corners.len() < found {
+    if capped {
         status |= flags::OVERFLOW;
     }
     FrameOutput {
@@ -199,12 +253,17 @@ pub fn run_frame(pixels: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
 
 /// Computes every stage of the pipeline for a frame of `cfg.width * cfg.height` pixels.
 pub fn stages(pixels: &[u8], cfg: &Config) -> Stages {
+    stages_gated(pixels, cfg, &Gate::global(cfg.threshold))
+}
+
+/// [`stages`] with the threshold of every pixel from `gate` (the grid's cells, §5b).
+pub fn stages_gated(pixels: &[u8], cfg: &Config, gate: &Gate) -> Stages {
     let (w, h) = (cfg.width as usize, cfg.height as usize);
     assert_eq!(pixels.len(), w * h, "pixel count");
     let (ix, iy) = moments(pixels, w, h);
     let (sxx, syy, sxy) = smoothed_products(&ix, &iy, w, h);
     let score = harris_score(&sxx, &syy, &sxy, w, h, cfg.k);
-    let maxima = non_max_suppression(&score, w, h, cfg.threshold);
+    let maxima = non_max_suppression(&score, w, h, gate);
     Stages {
         width: w,
         height: h,
@@ -335,14 +394,14 @@ fn harris_score(sxx: &[i32], syy: &[i32], sxy: &[i32], w: usize, h: usize, k: u3
 /// Stage 5: a pixel is a corner if its score is above the threshold, strictly greater
 /// than the 12 window neighbours that precede it in raster order and at least as great
 /// as the 12 that follow it (so of equal neighbours the first in raster order wins).
-fn non_max_suppression(score: &[i32], w: usize, h: usize, threshold: u32) -> Vec<bool> {
+fn non_max_suppression(score: &[i32], w: usize, h: usize, gate: &Gate) -> Vec<bool> {
     let m = spec::CORNER_MARGIN;
     let r = spec::NMS_RADIUS as isize;
     let mut maxima = vec![false; w * h];
     for y in m..h - m {
         for x in m..w - m {
             let s = score[y * w + x];
-            if s as i64 <= threshold as i64 {
+            if s as i64 <= gate.at(x, y) as i64 {
                 continue;
             }
             let mut is_max = true;

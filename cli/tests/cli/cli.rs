@@ -257,6 +257,57 @@ fn vo_selection_on_the_command_line() {
 }
 
 #[test]
+fn the_grid_on_the_command_line_adapts_per_core_and_is_reproducible_on_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str| {
+        let out = dir.path().join(name);
+        let st = harrier()
+            .args([
+                "run",
+                "--threads",
+                "1",
+                "--limit",
+                "5",
+                "--cells",
+                "4x3",
+                "--per-cell",
+                "2",
+                "--input",
+            ])
+            .arg(bikes())
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        std::fs::read(&out).unwrap()
+    };
+    let (a, b) = (run("a.jsonl"), run("b.jsonl"));
+    assert_eq!(a, b, "one core: the same thresholds, frame after frame");
+    let frames = lines(&dir.path().join("a.jsonl"));
+    assert_eq!(frames.len(), 5);
+    for l in &frames {
+        let (w, h) = (l["width"].as_u64().unwrap(), l["height"].as_u64().unwrap());
+        let (cw, ch) = (w.div_ceil(4), h.div_ceil(3));
+        let cs = l["corners"].as_array().unwrap();
+        assert!(!cs.is_empty() && cs.len() <= 24, "{}", cs.len());
+        let mut per = std::collections::HashMap::new();
+        for c in cs {
+            let key = (
+                c["x"].as_f64().unwrap().round() as u64 / cw,
+                c["y"].as_f64().unwrap().round() as u64 / ch,
+            );
+            *per.entry(key).or_insert(0) += 1;
+        }
+        assert!(per.values().all(|&n| n <= 2), "{per:?}");
+    }
+}
+
+#[test]
 fn errors_are_one_line_with_exit_codes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.jsonl");

@@ -175,6 +175,49 @@ async fn rust_and_python_clients_then_shutdown_mid_stream() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_configured_grid_reaches_the_clients() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("g.sock");
+    let cameras = "[[camera]]\nsource = \"synthetic:checker:96x64:0\"\nfps = 100\n";
+    let cfg = config(
+        &sock,
+        "",
+        &format!("cells = \"3x2\"\nper_cell = 2\n{cameras}"),
+    );
+    let grid = harrier_sim::Grid::parse("3x2", 2).unwrap();
+    let (stop, server, _) = start(cfg).await;
+    let mut c = Client::connect_unix(&sock, "grid").await.unwrap();
+    c.subscribe(&[]).await.unwrap();
+    for _ in 0..3 {
+        let f = next_corners(&mut c).await;
+        assert!(
+            !f.corners.is_empty() && f.corners.len() <= 12,
+            "{}",
+            f.corners.len()
+        );
+        let mut per = [0; 6];
+        for &(x, y, _) in &f.corners {
+            // a checkerboard's corners sit between pixels: the record's pixel is the one
+            // the cell counts; skip the points half a pixel from a cell edge (96x64: 32x32)
+            let edge = |v: f32| ((v + 0.5) / 32.0).fract() == 0.0;
+            if !(edge(x) || edge(y)) {
+                per[grid.cell_of(96, 64, x.round() as u32, y.round() as u32)] += 1;
+            }
+        }
+        assert!(per.iter().all(|&n| n <= 2), "{per:?}");
+    }
+    stop.send(()).unwrap();
+    server.await.unwrap();
+    // The grid's limits are a config error when read.
+    let bad = format!("[pipeline]\nper_cell = 2\n{cameras}");
+    let e = ServiceConfig::parse(&bad).unwrap_err().to_string();
+    assert!(e.contains("needs cells"), "{e}");
+    let bad = format!("[pipeline]\ncells = \"4x40\"\n{cameras}");
+    let e = ServiceConfig::parse(&bad).unwrap_err().to_string();
+    assert!(e.contains("pipeline.cells"), "{e}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tcp_on_loopback() {
     let dir = tempfile::tempdir().unwrap();
     let token = dir.path().join("token");

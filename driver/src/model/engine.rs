@@ -139,6 +139,8 @@ impl<E: FrameEngine> SimCore<E> {
             max_corners: self.get(hoff::MAX_CORNERS),
             // The core has no locator register: the RTL's fit.
             locator: harrier_sim::Locator::Fit,
+            // Nor grid registers yet.
+            grid: None,
         }
     }
 }

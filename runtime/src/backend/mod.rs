@@ -16,7 +16,7 @@
 
 use std::fmt::Debug;
 
-use harrier_sim::{model, record::FrameRecords, reference, Config};
+use harrier_sim::{model, record::FrameRecords, reference, Config, GridState};
 
 use crate::detection::{Corner, Detection, FrameInfo};
 use crate::dma_frame::DmaFrame;
@@ -352,9 +352,20 @@ pub fn detection_from_records(
     }
 }
 
-/// Runs one frame through the bit-exact model.
+/// Runs one frame through the bit-exact model (a grid's cells at THRESHOLD: a first frame).
 pub fn detect_sim(frame: &Frame, cfg: &Config, frame_number: u32) -> Detection {
-    let out = model::run_stream(&frame.pixels, cfg, frame_number);
+    detect_sim_adaptive(&mut GridState::default(), frame, cfg, frame_number)
+}
+
+/// [`detect_sim`] with a grid's per-cell thresholds carried in `state` from frame to frame,
+/// as one core of the PL carries them.
+pub fn detect_sim_adaptive(
+    state: &mut GridState,
+    frame: &Frame,
+    cfg: &Config,
+    frame_number: u32,
+) -> Detection {
+    let out = model::run_stream_adaptive(state, &frame.pixels, cfg, frame_number);
     let records = FrameRecords {
         corners: out.corners,
         end: out.end,
@@ -457,6 +468,8 @@ impl SoftwareBackend {
 pub struct SoftwareCore {
     kind: BackendKind,
     id: usize,
+    /// The grid's per-cell thresholds of this core (sim only).
+    grid: GridState,
 }
 
 impl Core for SoftwareCore {
@@ -476,6 +489,23 @@ impl Core for SoftwareCore {
                     "locator = {} is in the bit-exact model only (the sim backend); the cpu \
                      backend (the float reference) has the fit only",
                     cfg.locator
+                ),
+            });
+        }
+        if self.kind == BackendKind::Sim {
+            return Ok(detect_sim_adaptive(
+                &mut self.grid,
+                frame,
+                cfg,
+                frame_number,
+            ));
+        }
+        if let (BackendKind::Cpu, Some(grid)) = (self.kind, cfg.grid) {
+            return Err(CoreError::BadFrame {
+                core: self.id,
+                message: format!(
+                    "cells = {grid} is in the bit-exact model only (the sim backend); the cpu \
+                     backend (the float reference) has no grid"
                 ),
             });
         }
@@ -500,6 +530,7 @@ impl Backend for SoftwareBackend {
                 Box::new(SoftwareCore {
                     kind: self.kind,
                     id,
+                    grid: GridState::default(),
                 }) as Box<dyn Core>
             })
             .collect())

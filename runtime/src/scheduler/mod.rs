@@ -196,6 +196,9 @@ pub struct Settings {
     pub k: u32,
     /// Hardware corner cap (MAX_CORNERS).
     pub max_corners: u32,
+    /// The per-cell grid (hw/SPEC.md §5b), or none.
+    #[serde(skip)]
+    pub grid: Option<harrier_sim::Grid>,
 }
 
 impl Default for Settings {
@@ -204,6 +207,7 @@ impl Default for Settings {
             threshold: spec::DEFAULT_THRESHOLD,
             k: spec::DEFAULT_K,
             max_corners: spec::DEFAULT_MAX_CORNERS,
+            grid: None,
         }
     }
 }
@@ -523,7 +527,8 @@ impl Scheduler {
         let probe = Config::new(64, 64)
             .with_threshold(cfg.settings.threshold)
             .with_k(cfg.settings.k)
-            .with_max_corners(cfg.settings.max_corners);
+            .with_max_corners(cfg.settings.max_corners)
+            .with_grid(cfg.settings.grid);
         if let Some(c) = cores.first_mut() {
             c.check(&probe).map_err(|e| BackendError::Settings {
                 backend: backend.name(),

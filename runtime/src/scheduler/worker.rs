@@ -92,7 +92,8 @@ impl Worker {
         let cfg = Config::new(width, height)
             .with_threshold(t.meta.threshold)
             .with_k(self.settings.k)
-            .with_max_corners(self.settings.max_corners);
+            .with_max_corners(self.settings.max_corners)
+            .with_grid(self.settings.grid);
         Some(Taken {
             number: t.meta.seq as u32,
             meta: t.meta,
