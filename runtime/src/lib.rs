@@ -61,6 +61,7 @@ pub mod backend;
 pub mod capture;
 pub mod client;
 pub mod config;
+pub mod corridor;
 pub mod detection;
 pub mod dma_frame;
 pub mod frame;
