@@ -559,18 +559,27 @@ async fn patches_are_the_pixels_around_each_corner_of_the_frame_before() {
     }
     c.request_patches(7).await.unwrap();
     let mut checked = 0;
+    let mut next_frame = None;
     while checked < 4 {
-        let Message::Frame(f) = next_message(&mut c).await else {
-            panic!("a frame first");
+        let f = match next_frame.take() {
+            Some(f) => f,
+            None => match next_message(&mut c).await {
+                Message::Frame(f) => f,
+                other => panic!("a frame first: {other:?}"),
+            },
         };
         if f.corners.is_empty() {
             continue;
         }
         // Frames already queued before the request have no patches; after it, each frame
-        // with corners is followed by its patches.
+        // with corners is followed by its patches. A frame that comes instead of patches
+        // is the next one to check (it may have patches of its own).
         let p = match next_message(&mut c).await {
             Message::Patches(p) => p,
-            Message::Frame(_) if checked == 0 => continue,
+            Message::Frame(g) if checked == 0 => {
+                next_frame = Some(g);
+                continue;
+            }
             other => panic!("patches after frame {}: {other:?}", f.seq),
         };
         assert_eq!((p.camera, p.seq, p.size), (f.camera, f.seq, 7));
