@@ -15,6 +15,12 @@ u32, then the 8-bit pixels), per thread count (cv2.setNumThreads): WARMUP untime
 REPEATS timed ones; prints JSON: the OpenCV version, each pass's seconds and every frame's
 seconds per thread count, and each frame's corners [x, y, R]. Needs opencv-python-headless
 (scripts/setup.sh).
+
+    scripts/opencv-harris.py --gftt MAX QUALITY MIN_DISTANCE < FRAMES
+
+prints JSON: the OpenCV version and each frame's cv2.goodFeaturesToTrack(img, MAX, QUALITY,
+MIN_DISTANCE) corners [x, y] (its defaults otherwise: 3x3 blocks, the smaller eigenvalue),
+for `harrier bench`'s vo section.
 """
 
 import json
@@ -71,7 +77,18 @@ def bench(k, quality, threads, warmup, repeats):
     json.dump({"version": cv2.__version__, "timed": timed, "corners": corners}, sys.stdout)
 
 
+def gftt(max_corners, quality, min_distance):
+    corners = []
+    for img in read_frames(sys.stdin.buffer):
+        pts = cv2.goodFeaturesToTrack(img, max_corners, quality, min_distance)
+        corners.append([] if pts is None else pts.reshape(-1, 2).astype(float).tolist())
+    json.dump({"version": cv2.__version__, "corners": corners}, sys.stdout)
+
+
 def main():
+    if sys.argv[1] == "--gftt":
+        gftt(int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]))
+        return
     if sys.argv[1] == "--bench":
         k, quality = float(sys.argv[2]), float(sys.argv[3])
         threads = [int(t) for t in sys.argv[4].split(",")]

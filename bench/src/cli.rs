@@ -23,7 +23,7 @@ use harrier_sim::{spec, Config};
     group(ArgGroup::new("harness").multiple(true).conflicts_with("cost").args([
         "input", "raw", "limit", "backends", "threads", "json", "report", "quick",
         "threshold", "k", "opencv_quality", "no_progress", "repeats", "warmup", "no_opencv",
-        "projection_board", "host_counts",
+        "projection_board", "host_counts", "vo_frames", "vo_size",
     ])),
     group(ArgGroup::new("cost").multiple(true).args([
         "runtime_cost", "backend", "cores", "cameras", "frames", "size",
@@ -88,6 +88,13 @@ pub struct BenchArgs {
     /// No real-OpenCV row (by default it runs when python3 has opencv-python).
     #[arg(long)]
     pub no_opencv: bool,
+    /// Also run the VO front ends on a rendered corridor of this many frames, textured with
+    /// the first five inputs (the `vo` section; --quick: 6 frames of 256x144).
+    #[arg(long)]
+    pub vo_frames: Option<usize>,
+    /// The corridor's frame size, `WxH`.
+    #[arg(long, default_value = "640x360")]
+    pub vo_size: String,
     /// Never draw a progress bar.
     #[arg(long)]
     pub no_progress: bool,
@@ -172,7 +179,31 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
         );
         pb
     };
-    let r = harness::run(&frames, &names, &list, &opts, &pb)?;
+    let vo_size = match parse_size(&a.vo_size) {
+        Some(s) if s.0 >= 64 && s.1 >= 48 => s,
+        _ => bail!(
+            "invalid --vo-size '{}': expected WxH of at least 64x48",
+            a.vo_size
+        ),
+    };
+    let vo_frames = match (a.vo_frames, a.quick) {
+        (Some(n), _) if n < 2 => bail!("invalid --vo-frames {n}: at least 2 (one frame pair)"),
+        (Some(n), _) => Some((n, vo_size)),
+        (None, true) => Some((6, (256, 144))),
+        (None, false) => None,
+    };
+    let mut r = harness::run(&frames, &names, &list, &opts, &pb)?;
+    if let Some((n, size)) = vo_frames {
+        pb.set_message(format!("vo: {n} corridor frames"));
+        r.vo = Some(crate::vo::run(
+            &frames,
+            &names,
+            n,
+            size,
+            opts.opencv,
+            &mut r.notes,
+        )?);
+    }
     pb.finish_and_clear();
     // The table goes to stderr when the JSON takes stdout.
     let to_stdout = a.json.as_ref().is_none_or(|p| p.as_os_str() != "-");
@@ -320,6 +351,27 @@ fn print_table(r: &harness::Report, to_stdout: bool) {
     );
     for p in &r.projections {
         let _ = writeln!(out, "{} (not measured): {}", p.name, p.arithmetic);
+    }
+    if let Some(vo) = &r.vo {
+        let _ = writeln!(
+            out,
+            "vo: {} ({} frames of {}x{}): median rotation error deg/frame, translation-direction \
+             error deg (pairs solved)",
+            vo.sequence, vo.frames, vo.width, vo.height
+        );
+        for row in &vo.rows {
+            let _ = writeln!(
+                out,
+                "  {:<16} {:<52} {:<8} {:>8} {:>8} ({}/{})",
+                row.detector,
+                row.selection,
+                row.front_end,
+                f(row.rotation_deg_median, 4),
+                f(row.direction_deg_median, 3),
+                row.solved,
+                row.frame_pairs
+            );
+        }
     }
     for n in &r.notes {
         let _ = writeln!(out, "note: {n}");

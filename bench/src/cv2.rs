@@ -54,44 +54,16 @@ pub(super) fn run(
         .map(|t| t.to_string())
         .collect::<Vec<_>>()
         .join(",");
-    let mut child = Command::new("python3")
-        .args([
-            "-c",
-            SCRIPT,
-            "--bench",
-            &k.to_string(),
-            &quality.to_string(),
-            &list,
-        ])
-        .args([warmup.to_string(), repeats.max(1).to_string()])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .context("cannot run python3")?;
-    let mut stdin = child.stdin.take().expect("piped");
-    let owned = frames.to_vec();
-    // Written from a thread: python3 reads it all before it writes, but a failure must not
-    // leave this side blocked on a full pipe.
-    let writer = std::thread::spawn(move || -> std::io::Result<()> {
-        for f in &owned {
-            stdin.write_all(&f.width.to_le_bytes())?;
-            stdin.write_all(&f.height.to_le_bytes())?;
-            stdin.write_all(&f.pixels)?;
-        }
-        Ok(())
-    });
-    let out = child.wait_with_output().context("python3")?;
-    let _ = writer.join();
-    if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let last = err.lines().last().unwrap_or("").trim();
-        if last.contains("No module named 'cv2'") || last.contains("No module named 'numpy'") {
-            bail!("python3 has no OpenCV (pip install opencv-python-headless)");
-        }
-        bail!("OpenCV's run failed: {last}");
-    }
-    let o: Out = serde_json::from_slice(&out.stdout).context("OpenCV's output")?;
+    let args = [
+        "--bench".to_string(),
+        k.to_string(),
+        quality.to_string(),
+        list,
+        warmup.to_string(),
+        repeats.max(1).to_string(),
+    ];
+    let out = python(&args, frames)?;
+    let o: Out = serde_json::from_slice(&out).context("OpenCV's output")?;
     if o.corners.len() != frames.len() {
         bail!(
             "OpenCV answered {} frames of {}",
@@ -127,6 +99,74 @@ pub(super) fn run(
         timed,
         corners: o.corners,
     })
+}
+
+/// The script with `args`, `frames` on its stdin: its stdout, or why it failed.
+fn python(args: &[String], frames: &[Frame]) -> Result<Vec<u8>> {
+    let mut child = Command::new("python3")
+        .args(["-c", SCRIPT])
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .context("cannot run python3")?;
+    let mut stdin = child.stdin.take().expect("piped");
+    let owned = frames.to_vec();
+    // Written from a thread: python3 reads it all before it writes, but a failure must not
+    // leave this side blocked on a full pipe.
+    let writer = std::thread::spawn(move || -> std::io::Result<()> {
+        for f in &owned {
+            stdin.write_all(&f.width.to_le_bytes())?;
+            stdin.write_all(&f.height.to_le_bytes())?;
+            stdin.write_all(&f.pixels)?;
+        }
+        Ok(())
+    });
+    let out = child.wait_with_output().context("python3")?;
+    let _ = writer.join();
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err.lines().last().unwrap_or("").trim();
+        if last.contains("No module named 'cv2'") || last.contains("No module named 'numpy'") {
+            bail!("python3 has no OpenCV (pip install opencv-python-headless)");
+        }
+        bail!("OpenCV's run failed: {last}");
+    }
+    Ok(out.stdout)
+}
+
+/// Each frame's points.
+pub(super) type PerFrame = Vec<Vec<(f64, f64)>>;
+
+/// Real `cv2.goodFeaturesToTrack(img, max, quality, min_distance)` on each of `frames`:
+/// OpenCV's version and each frame's corners.
+pub(super) fn good_features(
+    frames: &[Frame],
+    max: usize,
+    quality: f64,
+    min_distance: f64,
+) -> Result<(String, PerFrame)> {
+    #[derive(Deserialize)]
+    struct Gftt {
+        version: String,
+        corners: PerFrame,
+    }
+    let args = [
+        "--gftt".to_string(),
+        max.to_string(),
+        quality.to_string(),
+        min_distance.to_string(),
+    ];
+    let o: Gftt = serde_json::from_slice(&python(&args, frames)?).context("OpenCV's output")?;
+    if o.corners.len() != frames.len() {
+        bail!(
+            "OpenCV answered {} frames of {}",
+            o.corners.len(),
+            frames.len()
+        );
+    }
+    Ok((o.version, o.corners))
 }
 
 /// OpenCV's corners on `f` as a detection (its score is OpenCV's response R).

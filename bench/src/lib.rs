@@ -18,6 +18,7 @@ pub mod harness;
 pub mod limits;
 pub mod opencv;
 pub mod report;
+pub mod vo;
 pub mod warp;
 
 use std::time::{Duration, Instant};

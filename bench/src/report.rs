@@ -498,6 +498,32 @@ pub fn write(r: &Report, first: &Frame, dir: &Path, command: &str) -> Result<()>
         fmt(a.forstner_shift_error_px, 3),
         a.forstner_shift_matches
     )?;
+    if let Some(vo) = &r.vo {
+        writeln!(md, "## A VO front end on it\n")?;
+        writeln!(
+            md,
+            "The {} of {} frames of {}x{} ({}° across), textured with {}, at a model threshold of {}. KLT: the first frame's corners tracked by pyramidal Lucas-Kanade (kept when tracking back lands near the start), the pose by RANSAC on the essential matrix; re-detection: the second frame's own corners associated through the KLT predictions, the pose solved on them. Medians over the frame pairs with a pose; errors against the rendered poses. The front end's settings: {}.\n",
+            vo.sequence, vo.frames, vo.width, vo.height, vo.fov_deg, vo.textures.join(", "), vo.threshold,
+            serde_json::to_string(&vo.front_end)?
+        )?;
+        writeln!(md, "| detector | selection | front end | rotation deg/frame | translation direction deg | pairs solved | corners a frame | point pairs a frame pair |\n|---|---|---|---|---|---|---|---|")?;
+        for row in &vo.rows {
+            writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} / {} | {:.0} | {:.0} |",
+                row.detector,
+                row.selection,
+                row.front_end,
+                fmt(row.rotation_deg_median, 4),
+                fmt(row.direction_deg_median, 3),
+                row.solved,
+                row.frame_pairs,
+                row.mean_corners,
+                row.mean_point_pairs
+            )?;
+        }
+        writeln!(md)?;
+    }
     if !r.projections.is_empty() {
         writeln!(md, "## PROJECTION (not measured)\n")?;
         writeln!(md, "Frames/s that {PL_CORES} cores at the PL clock would give: the least of three limits, PL (cores x f / cycles), DDR (the board's peak bandwidth, bus width x transfer rate, x efficiency {} / the bytes a frame moves: MM2S input, S2MM records, the host's share on the counted path: the pixels it copies in, read and written, and the records it reads) and host (the A9's counted work per frame from docs/bench/host-arm.json with named cycle costs; null, not counted, without it) (bench/src/limits.rs). No board ran these.\n", super::limits::DDR_EFFICIENCY)?;

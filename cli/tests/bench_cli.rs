@@ -231,6 +231,73 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
     assert!(report.join("images.csv").is_file());
     let md = std::fs::read_to_string(report.join("README.md")).unwrap();
     assert!(md.contains("PROJECTION (not measured)") && md.contains("harrier bench --quick"));
+
+    // The vo section (issue 20): --quick renders 6 frames of the held-out corridor, textured
+    // with the inputs; every detector through both front ends and every pair solved (how
+    // well: `the_vo_section_recovers_the_corridor_motion`; these crops are too smooth).
+    let vo = &v["vo"];
+    assert_eq!(
+        (vo["frames"].as_u64(), vo["width"].as_u64()),
+        (Some(6), Some(256))
+    );
+    assert_eq!(vo["textures"].as_array().unwrap().len(), 2);
+    assert_eq!(vo["front_end"]["backward_px"], 0.25);
+    let rows = vo["rows"].as_array().unwrap();
+    let with_opencv = !v["notes"].to_string().contains("no opencv rows");
+    assert_eq!(rows.len(), if with_opencv { 16 } else { 12 }, "{vo}");
+    for r in rows {
+        assert_eq!(
+            (r["frame_pairs"].as_u64(), r["solved"].as_u64()),
+            (Some(5), Some(5)),
+            "{r}"
+        );
+        assert!(
+            ["klt", "redetect"].contains(&r["front_end"].as_str().unwrap()),
+            "{r}"
+        );
+        assert!(r["mean_corners"].as_f64().unwrap() > 20.0, "{r}");
+    }
+    for d in ["sim", "sim cells 8x6/4", "sim cells 8x6/8", "opencv-style"] {
+        assert!(rows.iter().any(|r| r["detector"] == d), "{d}");
+    }
+    assert!(md.contains("## A VO front end on it"));
+}
+
+/// The vo section on a textured corridor (gravel and brick, 8 frames of 320x180): the
+/// model's corners give the motion through both front ends (sanity bounds, several times the
+/// measured medians; smooth textures give tens of degrees).
+#[test]
+fn the_vo_section_recovers_the_corridor_motion() {
+    let out = harrier(&[
+        "bench",
+        "--quick",
+        "--no-opencv",
+        "--backends",
+        "sim",
+        "--vo-frames",
+        "8",
+        "--vo-size",
+        "320x180",
+        "--json",
+        "-",
+        "--input",
+        &image("skimage_gravel.png"),
+        &image("skimage_brick.png"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = v["vo"]["rows"].as_array().unwrap();
+    for d in ["sim", "sim cells 8x6/4"] {
+        for r in rows.iter().filter(|r| r["detector"] == d) {
+            assert_eq!(r["solved"], 7, "{r}");
+            assert!(r["direction_deg_median"].as_f64().unwrap() < 15.0, "{r}");
+            assert!(r["rotation_deg_median"].as_f64().unwrap() < 0.3, "{r}");
+        }
+    }
 }
 
 #[test]
@@ -242,6 +309,8 @@ fn bad_input_is_one_line_and_exit_1() {
         &["bench", "--quick", "--threads", "0"],
         &["bench", "--quick", "--threads", "257"],
         &["bench", "--quick", "--opencv-quality", "2"],
+        &["bench", "--quick", "--vo-frames", "1"],
+        &["bench", "--quick", "--vo-size", "10x10"],
     ] {
         let out = harrier(args);
         assert_eq!(out.status.code(), Some(1), "{args:?}");
@@ -288,6 +357,18 @@ fn nothing_counted_is_null() {
         assert_eq!(r["corners"], 0);
         assert!(r["repeatability"]["mean"].is_null(), "{r}");
         assert!(r["repeatability"]["rotate_10"].is_null(), "{r}");
+    }
+    // A corridor papered with a flat frame: no corners, no pose, null medians.
+    for r in v["vo"]["rows"].as_array().unwrap() {
+        assert_eq!(
+            (r["solved"].as_u64(), r["mean_corners"].as_f64()),
+            (Some(0), Some(0.0)),
+            "{r}"
+        );
+        assert!(
+            r["rotation_deg_median"].is_null() && r["direction_deg_median"].is_null(),
+            "{r}"
+        );
     }
 }
 

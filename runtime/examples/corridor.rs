@@ -10,7 +10,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use harrier_runtime::corridor::{forward_path, Camera, Scene};
+use harrier_runtime::corridor::{self, forward_path, Camera, Scene};
 use harrier_runtime::frame::Frame;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -28,24 +28,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => (640, 360),
     };
     let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/images/");
-    let textures = [
-        "skimage_gravel.png",
-        "skimage_brick.png",
-        "sporco_barbara.png",
-        "sporco_monarch.png",
-        "skimage_rocket.png",
-    ]
-    .iter()
-    .map(|n| Frame::load(&PathBuf::from(data).join(n)))
-    .collect::<Result<Vec<_>, _>>()?;
-    let scene = Scene::corridor(
-        Camera::with_fov(w, h, 70.0),
-        2.0,
-        1.5,
-        60.0,
-        0.008,
-        &textures,
-    );
+    let textures = corridor::TEXTURES
+        .iter()
+        .map(|n| Frame::load(&PathBuf::from(data).join(n)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let scene = Scene::photo_corridor(Camera::with_fov(w, h, 70.0), &textures);
     std::fs::create_dir_all(&out)?;
     let mut times = std::fs::File::create(out.join("times.txt"))?;
     let mut poses = std::fs::File::create(out.join("poses.txt"))?;
@@ -55,23 +42,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .ok_or("frame size")?
             .save(out.join(format!("{i:06}.png")))?;
         writeln!(times, "{:.6e}", i as f64 / 10.0)?;
-        let (r, c) = (pose.r, pose.c);
-        writeln!(
-            poses,
-            "{:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e}",
-            r[0][0],
-            r[0][1],
-            r[0][2],
-            c[0],
-            r[1][0],
-            r[1][1],
-            r[1][2],
-            c[1],
-            r[2][0],
-            r[2][1],
-            r[2][2],
-            c[2]
-        )?;
+        writeln!(poses, "{}", pose.kitti_line())?;
     }
     eprintln!("corridor: {frames} frames of {w}x{h} in {}", out.display());
     Ok(())

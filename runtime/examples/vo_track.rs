@@ -1,71 +1,68 @@
-//! An example VO consumer: corners from the harrier runtime (the async consumer API, on
-//! the bit-exact sim backend), tracked from frame to frame (nearest neighbour with a patch
-//! check, then a KLT refinement on the pixels), and the image motion between frames.
+//! A small VO front end on the harrier runtime: corners from the bit-exact sim backend
+//! through the scheduler (the async consumer API, the frames handed back with their
+//! corners), the core's 8x6 cell grid spreading them, each frame's corners tracked into the
+//! next by pyramidal KLT, and the relative pose by RANSAC on the essential matrix; beside
+//! it, the re-detection front end (the next frame's own corners, associated through the KLT
+//! predictions). Each pose is checked against the known one.
 //!
-//! The sequence is a real photo shifted by known sub-pixel amounts, so the estimate is
-//! checked against the truth (the example fails if any frame is off by 0.05 px or more).
+//! The sequence is a folder as `examples/corridor.rs` writes it (`NNNNNN.png` and KITTI
+//! `poses.txt`; the camera is that example's: 70° across, centred), or, without one, 60
+//! frames of the rendered corridor; on that one it checks itself, failing when a pair has no
+//! pose or the KLT front end's median translation-direction error is 2° or more (it measures
+//! 0.49°).
 //!
 //! ```text
-//! cargo run -p harrier-runtime --release --example vo_track [PHOTO.png]
+//! cargo run -p harrier-runtime --release --example vo_track [DIR]
 //! ```
+
+use std::path::Path;
+use std::sync::Arc;
 
 use futures::StreamExt;
 
 use harrier_runtime::backend::SoftwareBackend;
+use harrier_runtime::corridor::{self, forward_path, Camera, Pose, Scene};
 use harrier_runtime::frame::Frame;
+use harrier_runtime::frontend::{self, median, Method, Params};
+use harrier_runtime::klt::Pyramid;
 use harrier_runtime::scheduler::{Job, Scheduler, SchedulerConfig};
-use harrier_runtime::track::{estimate_motion, gaussian_blur, shifted_window};
-use harrier_runtime::vo::{Bucket, Selection};
+use harrier_sim::Grid;
 
-const STEPS: [(f64, f64); 10] = [
-    (0.30, 0.10),
-    (0.75, -0.40),
-    (-0.55, 0.25),
-    (1.20, 0.60),
-    (0.05, -0.95),
-    (-1.35, -0.20),
-    (0.50, 0.50),
-    (-0.15, 1.05),
-    (0.875, 0.125),
-    (-0.62, -0.33),
-];
+type Error = Box<dyn std::error::Error>;
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let path = std::env::args().nth(1).unwrap_or_else(|| {
-        concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../data/images/scipy_ascent.png"
-        )
-        .into()
-    });
-    let photo = gaussian_blur(&Frame::load(std::path::Path::new(&path))?, 1.0);
-    let (w, h) = (320u32, 240u32);
-    let (x0, y0) = (
-        (photo.width as f64 - w as f64) / 2.0,
-        (photo.height as f64 - h as f64) / 2.0,
-    );
-    let mut truth = vec![(0.0, 0.0)];
-    for (sx, sy) in STEPS {
-        let (tx, ty) = *truth.last().unwrap();
-        truth.push((tx + sx, ty + sy));
+/// The frames and their poses: from `dir`, or rendered.
+fn sequence(dir: Option<String>) -> Result<(Vec<Frame>, Vec<Pose>), Error> {
+    if let Some(dir) = dir {
+        let dir = Path::new(&dir);
+        let poses = Pose::parse_kitti(&std::fs::read_to_string(dir.join("poses.txt"))?)
+            .map_err(|e| format!("{}/poses.txt: {e}", dir.display()))?;
+        let frames = (0..poses.len())
+            .map(|i| Frame::load(&dir.join(format!("{i:06}.png"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        return Ok((frames, poses));
     }
-    let frames: Vec<Frame> = truth
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/images");
+    let textures = corridor::TEXTURES
         .iter()
-        .map(|&(tx, ty)| shifted_window(&photo, x0, y0, w, h, tx, ty))
-        .collect();
+        .map(|n| Frame::load(&data.join(n)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let scene = Scene::photo_corridor(Camera::with_fov(640, 360, 70.0), &textures);
+    let poses = forward_path(60, 0.1, 6.0);
+    Ok((poses.iter().map(|p| scene.render(p)).collect(), poses))
+}
 
-    // The runtime: 2 sim cores; corners capped per 40x40 bucket, as a VO front end wants.
-    let mut cfg = SchedulerConfig::with_cores(2);
+fn main() -> Result<(), Error> {
+    let dir = std::env::args().nth(1);
+    let built_in = dir.is_none();
+    let (frames, poses) = sequence(dir)?;
+    let (w, h) = (frames[0].width, frames[0].height);
+    let camera = Camera::with_fov(w, h, 70.0);
+
+    // One sim core, so that the cell thresholds adapt from each frame to the next.
+    let mut cfg = SchedulerConfig::with_cores(1);
     cfg.settings.threshold = 2000;
+    cfg.settings.grid = Some(Grid::parse("8x6", 4)?);
     cfg.keep_frames = true; // the pixels come back with the corners (moved, not copied)
-    cfg.selection = Selection {
-        max_corners: Some(400),
-        bucket: Some(Bucket {
-            width: 40,
-            height: 40,
-            per_bucket: 4,
-        }),
-    };
     let (submit, results, handle) = Scheduler::start(&SoftwareBackend::sim(), cfg)?;
     let feeder = std::thread::spawn(move || {
         for (i, f) in frames.into_iter().enumerate() {
@@ -73,59 +70,63 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     });
 
+    let p = Params::default();
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let worst = rt.block_on(async {
+    let (klt, redetect) = rt.block_on(async {
         let mut stream = results.into_stream();
-        type Prev = (
-            usize,
-            Vec<harrier_runtime::detection::Corner>,
-            std::sync::Arc<Frame>,
-        );
+        // The previous frame: its number, corners and pyramid.
+        type Prev = (usize, Vec<(f64, f64)>, Pyramid);
         let mut prev: Option<Prev> = None;
-        let mut predict = (0.0, 0.0);
-        let mut worst = 0.0f64;
-        println!("frame  corners  matches   truth (dx, dy)      estimate (dx, dy)     error px");
+        let (mut klt, mut redetect) = (Vec::new(), Vec::new());
+        println!("frame  corners  KLT pairs inliers  rot err  dir err   re-detected inliers  rot err  dir err");
         while let Some(r) = stream.next().await {
             let k = r.seq as usize;
-            let corners = r.corners().to_vec();
-            let frame = r.frame.clone().expect("keep_frames");
-            if let Some((pk, pc, pf)) = &prev {
-                let t = (truth[k].0 - truth[*pk].0, truth[k].1 - truth[*pk].1);
-                match estimate_motion(pf, pc, &frame, &corners, predict) {
-                    Some(m) => {
-                        let err = ((m.dx - t.0).powi(2) + (m.dy - t.1).powi(2)).sqrt();
-                        worst = worst.max(err);
-                        println!(
-                            "{k:5}  {:7}  {:7}   ({:+.3}, {:+.3})    ({:+.4}, {:+.4})    {err:.4}",
-                            corners.len(),
-                            m.matches,
-                            t.0,
-                            t.1,
-                            m.dx,
-                            m.dy
-                        );
-                        predict = (m.dx, m.dy);
-                    }
-                    None => {
-                        println!("{k:5}  {:7}  lost track", corners.len());
-                        worst = f64::INFINITY;
+            let corners: Vec<(f64, f64)> = r.corners().iter().map(|c| (c.x, c.y)).collect();
+            let frame: Arc<Frame> = r.frame.clone().expect("keep_frames");
+            let pyramid = Pyramid::new(&frame, p.levels);
+            if let Some((pk, pc, pp)) = &prev {
+                let mut line = format!("{k:5}  {:7}", corners.len());
+                for (method, errs) in [(Method::Klt, &mut klt), (Method::Redetect, &mut redetect)] {
+                    let pairs = frontend::pairs(method, pp, &pyramid, pc, &corners, &p);
+                    match frontend::solve(&camera, &pairs, &poses[*pk], &poses[k], &p) {
+                        Some(s) => {
+                            line += &format!(
+                                "  {:9} {:7}  {:7.4}  {:7.3}",
+                                s.pairs, s.inliers, s.rotation_deg, s.direction_deg
+                            );
+                            errs.push((s.rotation_deg, s.direction_deg));
+                        }
+                        None => line += &format!("  {:9}  no pose", pairs.len()),
                     }
                 }
+                println!("{line}");
             }
-            prev = Some((k, corners, frame));
+            prev = Some((k, corners, pyramid));
         }
-        worst
+        (klt, redetect)
     });
     feeder.join().expect("feeder");
     let stats = handle.join();
-    println!(
-        "{} frames, {} corners; worst motion error {worst:.4} px (goal < 0.05)",
-        stats.completed, stats.corners
-    );
-    if worst >= 0.05 {
-        return Err(format!("motion error {worst:.4} px is not below 0.05 px").into());
+    let pairs = stats.completed.saturating_sub(1) as usize;
+    let med = |v: &[(f64, f64)], dir: bool| {
+        let x: Vec<f64> = v.iter().map(|e| if dir { e.1 } else { e.0 }).collect();
+        median(&x).map_or("null".to_string(), |m| format!("{m:.4}"))
+    };
+    for (name, v) in [("KLT", &klt), ("re-detection", &redetect)] {
+        println!(
+            "{name}: {} of {pairs} pairs with a pose; median rotation error {} deg/frame, \
+             translation direction {} deg",
+            v.len(),
+            med(v, false),
+            med(v, true)
+        );
     }
-    Ok(())
+    let dirs: Vec<f64> = klt.iter().map(|e| e.1).collect();
+    match median(&dirs) {
+        _ if !built_in => Ok(()), // a sequence of the user's: the figures are the answer
+        Some(m) if m < 2.0 && klt.len() == pairs => Ok(()),
+        _ => Err("the KLT front end lost the pose (a pair without one, or a median direction error of 2° or more)".into()),
+    }
 }

@@ -68,6 +68,16 @@ pub fn rotation_angle(r: &Mat3) -> f64 {
     ((tr - 1.0) / 2.0).clamp(-1.0, 1.0).acos()
 }
 
+/// The photos (in the repository's `data/images/`) on the floor, ceiling, left, right and
+/// end walls of the corridor the VO front end was tuned on (`examples/vo_corridor.rs`).
+pub const TEXTURES: [&str; 5] = [
+    "skimage_gravel.png",
+    "skimage_brick.png",
+    "sporco_barbara.png",
+    "sporco_monarch.png",
+    "skimage_rocket.png",
+];
+
 /// A pinhole camera: focal length and principal point in pixels, and the image size.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Camera {
@@ -115,6 +125,40 @@ impl Pose {
             std::array::from_fn(|j| (0..3).map(|k| next.r[k][i] * self.r[k][j]).sum())
         });
         (r2t_r1, mul_t(&next.r, sub(self.c, next.c)))
+    }
+}
+
+impl Pose {
+    /// The pose as a line of KITTI's `poses.txt`: the 3x4 `[R | c]`, row-major.
+    pub fn kitti_line(&self) -> String {
+        let (r, c) = (self.r, self.c);
+        (0..3)
+            .flat_map(|i| [r[i][0], r[i][1], r[i][2], c[i]])
+            .map(|v| format!("{v:e}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// The poses of a KITTI `poses.txt` (blank lines skipped); the error names the line.
+    pub fn parse_kitti(text: &str) -> Result<Vec<Pose>, String> {
+        text.lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+            .map(|(i, l)| {
+                let v = l
+                    .split_whitespace()
+                    .map(str::parse::<f64>)
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| format!("line {}: {e}", i + 1))?;
+                if v.len() != 12 || v.iter().any(|x| !x.is_finite()) {
+                    return Err(format!("line {}: expected 12 finite numbers", i + 1));
+                }
+                Ok(Pose {
+                    r: std::array::from_fn(|r| std::array::from_fn(|c| v[r * 4 + c])),
+                    c: [v[3], v[7], v[11]],
+                })
+            })
+            .collect()
     }
 }
 
@@ -223,6 +267,14 @@ impl Scene {
             samples: 3,
             sigma: 0.7,
         }
+    }
+
+    /// The corridor of the VO measurements (`examples/vo_corridor.rs`, `harrier bench`'s `vo`
+    /// section): 4 m wide, 3 m high, 60 m long, `textures[0..5]` on floor, ceiling, walls and
+    /// end wall, at a texel that keeps the texture's scale on the image the same at any frame
+    /// size (8 mm a texel at 640 px wide).
+    pub fn photo_corridor(camera: Camera, textures: &[Frame]) -> Scene {
+        Scene::corridor(camera, 2.0, 1.5, 60.0, 5.12 / camera.width as f64, textures)
     }
 
     /// The frame the camera sees from `pose`.
@@ -343,9 +395,49 @@ pub fn forward_path(frames: usize, step: f64, yaw_deg: f64) -> Vec<Pose> {
         .collect()
 }
 
+/// The held-out path: another walk down the corridor, for figures measured on a sequence the
+/// front end's settings were not tuned on (those used [`forward_path`]`(_, 0.1, 6.0)`): 8 cm
+/// a frame, yaw ±8°, pitch ±2°, roll ±2.5° and sway on other periods, starting 2 m in.
+pub fn held_out_path(frames: usize) -> Vec<Pose> {
+    (0..frames)
+        .map(|i| {
+            let t = i as f64;
+            let d = |deg: f64| deg.to_radians();
+            Pose {
+                r: rotation(
+                    d(8.0) * (t / 17.0 + 0.5).sin(),
+                    d(2.0) * (t / 43.0).sin(),
+                    d(2.5) * (t / 13.0).sin(),
+                ),
+                c: [
+                    0.3 * (t / 41.0).sin(),
+                    0.1 * (t / 27.0).sin(),
+                    2.0 + 0.08 * t,
+                ],
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A path written as KITTI's `poses.txt` reads back the same (to the last bit: `{:e}` is
+    /// the shortest exact form); a short or non-numeric line is refused, naming it.
+    #[test]
+    fn kitti_poses_round_trip() {
+        let path = held_out_path(30);
+        let text: String = path.iter().map(|p| p.kitti_line() + "\n").collect();
+        assert_eq!(Pose::parse_kitti(&text).unwrap(), path);
+        assert_eq!(
+            Pose::parse_kitti("1 2 3\n").unwrap_err(),
+            "line 1: expected 12 finite numbers"
+        );
+        assert!(Pose::parse_kitti("\n1 0 0 0 0 1 0 0 0 0 1 x\n")
+            .unwrap_err()
+            .starts_with("line 2:"));
+    }
 
     fn checker(n: u32, side: u32) -> Frame {
         let pixels = (0..n * n)

@@ -199,6 +199,7 @@ pub fn run(
         images: Vec::new(),
         notes: Vec::new(),
         corner_accuracy: CornerAccuracy::default(),
+        vo: None,
         extra: Extra {
             warps: warps.clone(),
             ..Default::default()

@@ -248,6 +248,8 @@ pub struct Report {
     pub notes: Vec<String>,
     /// Where the corners are against the true vertices of rendered polygon scenes.
     pub corner_accuracy: CornerAccuracy,
+    /// The VO front ends on a rendered corridor (`--vo-frames`; null when not run).
+    pub vo: Option<crate::vo::Vo>,
     /// For the report's plots.
     #[serde(skip)]
     pub extra: Extra,

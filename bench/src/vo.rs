@@ -1,0 +1,204 @@
+//! `harrier bench`'s `vo` section (issue 20, part 4): the two front ends of
+//! [`harrier_runtime::frontend`] (KLT + RANSAC, and re-detection associated through the KLT
+//! predictions) on a rendered corridor with known poses, fed by harrier's model and by
+//! OpenCV's detectors side by side: the medians over the frame pairs of the rotation error
+//! (degrees per frame) and of the translation-direction error (degrees).
+//!
+//! The sequence is the held-out one ([`corridor::held_out_path`], textured with the bench's
+//! first five inputs): the front end's settings were chosen on `examples/vo_corridor.rs`'s
+//! path and textures, not on this one.
+
+use std::collections::BTreeMap;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+
+use crate::cv2::{self, PerFrame};
+use harrier_runtime::corridor::{self, Camera, Scene};
+use harrier_runtime::frame::Frame;
+use harrier_runtime::frontend::{
+    self, min_distance, model_corners, opencv_style_corners, strongest, Params,
+};
+use harrier_sim::{Config, Grid};
+
+/// The score threshold the front ends run the model at (score units; the bench's own
+/// `--threshold` is for photos, and leaves the corridor's far walls nearly empty).
+pub const THRESHOLD: u32 = 2000;
+/// Corners a frame each detector hands the front end (the strongest, or spaced).
+pub const KEEP: usize = 300;
+/// goodFeaturesToTrack's minimum distance (px) for the spaced rows.
+pub const MIN_DISTANCE: f64 = 10.0;
+/// OpenCV's quality level (a share of the frame's largest response).
+pub const QUALITY: f64 = 0.01;
+/// The cell grids of the core's rows: `(cells, per cell)`.
+pub const GRIDS: [(&str, u32); 2] = [("8x6", 4), ("8x6", 8)];
+
+/// The section.
+#[derive(Debug, Clone, Serialize)]
+pub struct Vo {
+    /// Which sequence.
+    pub sequence: String,
+    /// Frames rendered (frame pairs: one fewer).
+    pub frames: usize,
+    /// Frame size.
+    pub width: u32,
+    /// Frame size.
+    pub height: u32,
+    /// The horizontal field of view, degrees.
+    pub fov_deg: f64,
+    /// The inputs on the floor, ceiling, left, right and end walls.
+    pub textures: Vec<String>,
+    /// The model's score threshold.
+    pub threshold: u32,
+    /// The front end's settings: `backward_px` (the forward-backward check, null: none),
+    /// `min_eigen` (the KLT's flat-window gate, grey levels² a pixel), `ransac_px` (the
+    /// inlier threshold), `gate_px` (re-detection's association gate), `levels`, `window`.
+    pub front_end: BTreeMap<String, Option<f64>>,
+    /// One detector with one front end a row.
+    pub rows: Vec<VoRow>,
+}
+
+/// One detector through one front end.
+#[derive(Debug, Clone, Serialize)]
+pub struct VoRow {
+    /// `sim` (the bit-exact model), `sim cells CxR/K`, `opencv-style`, `opencv` (real).
+    pub detector: String,
+    /// How the detector's corners were chosen.
+    pub selection: String,
+    /// `klt` or `redetect`.
+    pub front_end: String,
+    /// Frame pairs.
+    pub frame_pairs: usize,
+    /// Pairs with a pose: the medians are over these.
+    pub solved: usize,
+    /// Median rotation error, degrees per frame (null: none solved).
+    pub rotation_deg_median: Option<f64>,
+    /// Median translation-direction error, degrees (null: none solved).
+    pub direction_deg_median: Option<f64>,
+    /// Mean corners a frame handed to the front end.
+    pub mean_corners: f64,
+    /// Mean point pairs a frame pair handed to RANSAC.
+    pub mean_point_pairs: f64,
+}
+
+/// Renders `frames` frames of `width x height` of the held-out corridor textured with
+/// `textures` (named by `names`) and runs every detector through both front ends; real
+/// OpenCV's rows when `opencv` (a note in `notes` when python3 has none).
+pub fn run(
+    textures: &[Frame],
+    names: &[String],
+    frames: usize,
+    (width, height): (u32, u32),
+    opencv: bool,
+    notes: &mut Vec<String>,
+) -> Result<Vo> {
+    anyhow::ensure!(frames >= 2, "the vo section needs at least 2 frames");
+    let fov_deg = 70.0;
+    let camera = Camera::with_fov(width, height, fov_deg);
+    let textures: Vec<Frame> = textures.iter().take(5).cloned().collect();
+    let scene = Scene::photo_corridor(camera, &textures);
+    let poses = corridor::held_out_path(frames);
+    let images: Vec<Frame> = poses.iter().map(|p| scene.render(p)).collect();
+    let base = Config::new(width, height).with_threshold(THRESHOLD);
+    let top = format!("strongest {KEEP}");
+    let spaced = format!("strongest {KEEP}, {MIN_DISTANCE} px apart");
+    let mut detectors: Vec<(String, String, PerFrame)> = Vec::new();
+    let sim = model_corners(&images, &base);
+    detectors.push((
+        "sim".into(),
+        top.clone(),
+        sim.iter().map(|c| strongest(c.clone(), KEEP)).collect(),
+    ));
+    detectors.push((
+        "sim".into(),
+        spaced.clone(),
+        sim.into_iter()
+            .map(|c| min_distance(c, KEEP, MIN_DISTANCE))
+            .collect(),
+    ));
+    for (cells, k) in GRIDS {
+        let grid = Grid::parse(cells, k).context("the vo grid")?;
+        let got = model_corners(&images, &base.with_grid(Some(grid)));
+        detectors.push((
+            format!("sim cells {cells}/{k}"),
+            format!("the core's grid, strongest {KEEP}"),
+            got.into_iter().map(|c| strongest(c, KEEP)).collect(),
+        ));
+    }
+    let ocv = opencv_style_corners(&images, QUALITY);
+    detectors.push((
+        "opencv-style".into(),
+        top.clone(),
+        ocv.iter().map(|c| strongest(c.clone(), KEEP)).collect(),
+    ));
+    detectors.push((
+        "opencv-style".into(),
+        spaced.clone(),
+        ocv.into_iter()
+            .map(|c| min_distance(c, KEEP, MIN_DISTANCE))
+            .collect(),
+    ));
+    if opencv {
+        let real = cv2::run(&images, 0.04, QUALITY, &[1], 0, 1).and_then(|h| {
+            let g = cv2::good_features(&images, KEEP, QUALITY, MIN_DISTANCE)?;
+            Ok((h, g))
+        });
+        match real {
+            Ok((harris, (version, gftt))) => {
+                detectors.push((
+                    "opencv".into(),
+                    format!("cornerHarris + cornerSubPix {version}, {top}"),
+                    harris
+                        .corners
+                        .into_iter()
+                        .map(|c| strongest(c, KEEP))
+                        .collect(),
+                ));
+                detectors.push((
+                    "opencv".into(),
+                    format!("goodFeaturesToTrack {version} ({KEEP}, {QUALITY}, {MIN_DISTANCE})"),
+                    gftt,
+                ));
+            }
+            Err(e) => notes.push(format!("no opencv rows in the vo section: {e:#}")),
+        }
+    }
+    let p = Params::default();
+    let mut rows = Vec::new();
+    for (detector, selection, corners) in &detectors {
+        let mean_corners =
+            corners.iter().map(Vec::len).sum::<usize>() as f64 / corners.len().max(1) as f64;
+        let [klt, redetect] = frontend::evaluate(&camera, &images, &poses, corners, &p);
+        for (front_end, s) in [("klt", klt), ("redetect", redetect)] {
+            rows.push(VoRow {
+                detector: detector.clone(),
+                selection: selection.clone(),
+                front_end: front_end.into(),
+                frame_pairs: s.pairs,
+                solved: s.solved,
+                rotation_deg_median: s.rotation_deg,
+                direction_deg_median: s.direction_deg,
+                mean_corners,
+                mean_point_pairs: s.mean_pairs,
+            });
+        }
+    }
+    Ok(Vo {
+        sequence: "held-out corridor (harrier_runtime::corridor::held_out_path)".into(),
+        frames,
+        width,
+        height,
+        fov_deg,
+        textures: names.iter().take(5).cloned().collect(),
+        threshold: THRESHOLD,
+        front_end: BTreeMap::from([
+            ("backward_px".into(), p.backward_px),
+            ("min_eigen".into(), Some(p.klt.min_eigen)),
+            ("ransac_px".into(), Some(p.threshold_px)),
+            ("gate_px".into(), Some(p.gate_px)),
+            ("levels".into(), Some(p.levels as f64)),
+            ("window".into(), Some((2 * p.klt.radius + 1) as f64)),
+        ]),
+        rows,
+    })
+}
