@@ -118,6 +118,9 @@ pub struct BenchArgs {
     pub device_model: bool,
 }
 
+/// The most pixels the vo section renders (frames x width x height, one byte each).
+const VO_MAX_BYTES: u64 = 1 << 30;
+
 pub fn bench(a: &BenchArgs) -> Result<()> {
     if a.runtime_cost || (a.input.is_empty() && !a.quick) {
         return runtime_cost(a);
@@ -188,6 +191,13 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
     };
     let vo_frames = match (a.vo_frames, a.quick) {
         (Some(n), _) if n < 2 => bail!("invalid --vo-frames {n}: at least 2 (one frame pair)"),
+        // The corridor is rendered in memory before the front ends run.
+        (Some(n), _) if n as u64 * vo_size.0 as u64 * vo_size.1 as u64 > VO_MAX_BYTES => bail!(
+            "invalid --vo-frames {n}: {n} frames of {}x{} are more than {} MiB of pixels",
+            vo_size.0,
+            vo_size.1,
+            VO_MAX_BYTES >> 20
+        ),
         (Some(n), _) => Some((n, vo_size)),
         (None, true) => Some((6, (256, 144))),
         (None, false) => None,

@@ -311,6 +311,7 @@ fn bad_input_is_one_line_and_exit_1() {
         &["bench", "--quick", "--opencv-quality", "2"],
         &["bench", "--quick", "--vo-frames", "1"],
         &["bench", "--quick", "--vo-size", "10x10"],
+        &["bench", "--quick", "--vo-frames", "5000"],
     ] {
         let out = harrier(args);
         assert_eq!(out.status.code(), Some(1), "{args:?}");
