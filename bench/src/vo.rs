@@ -81,6 +81,27 @@ pub struct VoRow {
     pub mean_point_pairs: f64,
 }
 
+/// A detector's rows: its strongest [`KEEP`], and its strongest spaced [`MIN_DISTANCE`] apart
+/// (goodFeaturesToTrack's rule).
+fn top_and_spaced(
+    name: &str,
+    scored: Vec<Vec<(f64, f64, f64)>>,
+) -> [(String, String, PerFrame); 2] {
+    let strong = scored.iter().map(|c| strongest(c.clone(), KEEP)).collect();
+    let apart = scored
+        .into_iter()
+        .map(|c| min_distance(c, KEEP, MIN_DISTANCE))
+        .collect();
+    [
+        (name.into(), format!("strongest {KEEP}"), strong),
+        (
+            name.into(),
+            format!("strongest {KEEP}, {MIN_DISTANCE} px apart"),
+            apart,
+        ),
+    ]
+}
+
 /// Renders `frames` frames of `width x height` of the held-out corridor textured with
 /// `textures` (named by `names`) and runs every detector through both front ends; real
 /// OpenCV's rows when `opencv` (a note in `notes` when python3 has none).
@@ -101,21 +122,8 @@ pub fn run(
     let images: Vec<Frame> = poses.iter().map(|p| scene.render(p)).collect();
     let base = Config::new(width, height).with_threshold(THRESHOLD);
     let top = format!("strongest {KEEP}");
-    let spaced = format!("strongest {KEEP}, {MIN_DISTANCE} px apart");
     let mut detectors: Vec<(String, String, PerFrame)> = Vec::new();
-    let sim = model_corners(&images, &base);
-    detectors.push((
-        "sim".into(),
-        top.clone(),
-        sim.iter().map(|c| strongest(c.clone(), KEEP)).collect(),
-    ));
-    detectors.push((
-        "sim".into(),
-        spaced.clone(),
-        sim.into_iter()
-            .map(|c| min_distance(c, KEEP, MIN_DISTANCE))
-            .collect(),
-    ));
+    detectors.extend(top_and_spaced("sim", model_corners(&images, &base)));
     for (cells, k) in GRIDS {
         let grid = Grid::parse(cells, k).context("the vo grid")?;
         let got = model_corners(&images, &base.with_grid(Some(grid)));
@@ -125,18 +133,9 @@ pub fn run(
             got.into_iter().map(|c| strongest(c, KEEP)).collect(),
         ));
     }
-    let ocv = opencv_style_corners(&images, QUALITY);
-    detectors.push((
-        "opencv-style".into(),
-        top.clone(),
-        ocv.iter().map(|c| strongest(c.clone(), KEEP)).collect(),
-    ));
-    detectors.push((
-        "opencv-style".into(),
-        spaced.clone(),
-        ocv.into_iter()
-            .map(|c| min_distance(c, KEEP, MIN_DISTANCE))
-            .collect(),
+    detectors.extend(top_and_spaced(
+        "opencv-style",
+        opencv_style_corners(&images, QUALITY),
     ));
     if opencv {
         let real = cv2::run(&images, 0.04, QUALITY, &[1], 0, 1).and_then(|h| {

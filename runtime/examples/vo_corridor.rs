@@ -15,10 +15,11 @@ use harrier_runtime::frontend::{
 };
 use harrier_sim::{Config, Grid, Locator};
 
-type Detector = Box<dyn Fn(&[Frame]) -> Vec<Vec<(f64, f64)>>>;
+/// Each frame's points.
+type PerFrame = Vec<Vec<(f64, f64)>>;
 
 /// Each frame's strongest `n`.
-fn top(v: Vec<Vec<(f64, f64, f64)>>, n: usize) -> Vec<Vec<(f64, f64)>> {
+fn top(v: Vec<Vec<(f64, f64, f64)>>, n: usize) -> PerFrame {
     v.into_iter().map(|c| strongest(c, n)).collect()
 }
 
@@ -43,38 +44,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let images: Vec<Frame> = path.iter().map(|p| scene.render(p)).collect();
     let base = Config::new(w, h).with_threshold(2000);
     let (g4, g8) = (Some(Grid::parse("8x6", 4)?), Some(Grid::parse("8x6", 8)?));
-    let detectors: Vec<(&str, Detector)> = vec![
-        (
-            "harrier top-300",
-            Box::new(move |f| top(model_corners(f, &base), 300)),
-        ),
-        (
-            "harrier 8x6/4",
-            Box::new(move |f| top(model_corners(f, &base.with_grid(g4)), 300)),
-        ),
+    let cfg4 = base.with_grid(g4);
+    let ocv = opencv_style_corners(&images, 0.01);
+    let detectors: Vec<(&str, PerFrame)> = vec![
+        ("harrier top-300", top(model_corners(&images, &base), 300)),
+        ("harrier 8x6/4", top(model_corners(&images, &cfg4), 300)),
         (
             "harrier 8x6/8",
-            Box::new(move |f| top(model_corners(f, &base.with_grid(g8)), 300)),
+            top(model_corners(&images, &base.with_grid(g8)), 300),
         ),
         (
             "harrier 8x6/4 forstner",
-            Box::new(move |f| {
-                let cfg = base.with_grid(g4).with_locator(Locator::Forstner);
-                top(model_corners(f, &cfg), 300)
-            }),
+            top(
+                model_corners(&images, &cfg4.with_locator(Locator::Forstner)),
+                300,
+            ),
         ),
-        (
-            "opencv-style top-300",
-            Box::new(|f| top(opencv_style_corners(f, 0.01), 300)),
-        ),
+        ("opencv-style top-300", top(ocv.clone(), 300)),
         (
             "opencv-style min-distance 10",
-            Box::new(|f| {
-                opencv_style_corners(f, 0.01)
-                    .into_iter()
-                    .map(|c| min_distance(c, 300, 10.0))
-                    .collect()
-            }),
+            ocv.into_iter()
+                .map(|c| min_distance(c, 300, 10.0))
+                .collect(),
         ),
     ];
     let p = Params::default();
@@ -88,13 +79,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "| detector | KLT rotation | KLT direction | re-detection rotation | re-detection direction | corners |"
     );
     println!("|---|---|---|---|---|---|");
-    for (name, detect) in &detectors {
-        let corners = detect(&images);
+    for (name, corners) in &detectors {
         let fmt = |v: Option<f64>, n: usize| match v {
             Some(m) => format!("{m:.4} ({n})"),
             None => "null".into(),
         };
-        let row: Vec<String> = frontend::evaluate(&camera, &images, &path, &corners, &p)
+        let row: Vec<String> = frontend::evaluate(&camera, &images, &path, corners, &p)
             .iter()
             .flat_map(|s| {
                 [

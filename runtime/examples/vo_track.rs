@@ -23,7 +23,7 @@ use futures::StreamExt;
 use harrier_runtime::backend::SoftwareBackend;
 use harrier_runtime::corridor::{self, forward_path, Camera, Pose, Scene};
 use harrier_runtime::frame::Frame;
-use harrier_runtime::frontend::{self, median, Method, Params};
+use harrier_runtime::frontend::{self, median, Params};
 use harrier_runtime::klt::Pyramid;
 use harrier_runtime::scheduler::{Job, Scheduler, SchedulerConfig};
 use harrier_sim::Grid;
@@ -88,8 +88,10 @@ fn main() -> Result<(), Error> {
             let pyramid = Pyramid::new(&frame, p.levels);
             if let Some((pk, pc, pp)) = &prev {
                 let mut line = format!("{k:5}  {:7}", corners.len());
-                for (method, errs) in [(Method::Klt, &mut klt), (Method::Redetect, &mut redetect)] {
-                    let pairs = frontend::pairs(method, pp, &pyramid, pc, &corners, &p);
+                // The KLT runs once: re-detection associates its tracks.
+                let tracked = frontend::tracks(pp, &pyramid, pc, &p);
+                let detected = frontend::associate(&tracked, &corners, &p);
+                for (pairs, errs) in [(tracked, &mut klt), (detected, &mut redetect)] {
                     match frontend::solve(&camera, &pairs, &poses[*pk], &poses[k], &p) {
                         Some(s) => {
                             line += &format!(

@@ -23,15 +23,6 @@ use crate::epipolar::{self, Pair, RansacParams};
 use crate::frame::Frame;
 use crate::klt::{self, KltParams, Pyramid};
 
-/// How the second frame's points are found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Method {
-    /// Tracked by KLT.
-    Klt,
-    /// The second frame's corners, associated through the KLT predictions.
-    Redetect,
-}
-
 /// The front end's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Params {
@@ -81,16 +72,9 @@ pub struct Step {
     pub direction_deg: f64,
 }
 
-/// The point pairs (pixels) from frame `a` to frame `b` (their pyramids, of `p.levels`) by
-/// `method`.
-pub fn pairs(
-    method: Method,
-    pa: &Pyramid,
-    pb: &Pyramid,
-    corners_a: &[(f64, f64)],
-    corners_b: &[(f64, f64)],
-    p: &Params,
-) -> Vec<Pair> {
+/// The KLT front end's pairs: each of `corners_a` where KLT tracks it in frame `b`, those that
+/// do not come back (`p.backward_px`) dropped.
+pub fn tracks(pa: &Pyramid, pb: &Pyramid, corners_a: &[(f64, f64)], p: &Params) -> Vec<Pair> {
     let mut tracked = klt::track(pa, pb, corners_a, &p.klt);
     if let Some(limit) = p.backward_px {
         let ends: Vec<(f64, f64)> = tracked.iter().flatten().copied().collect();
@@ -107,32 +91,32 @@ pub fn pairs(
             }
         }
     }
-    let moved = corners_a
+    corners_a
         .iter()
         .zip(&tracked)
-        .filter_map(|(&x, t)| t.map(|y| (x, y)));
-    match method {
-        Method::Klt => moved.collect(),
-        Method::Redetect => {
-            // The nearest detection to each prediction, kept when both choose each other.
-            let near = |q: (f64, f64), set: &[(f64, f64)]| {
-                set.iter()
-                    .enumerate()
-                    .map(|(i, &c)| (i, (c.0 - q.0).hypot(c.1 - q.1)))
-                    .min_by(|x, y| x.1.total_cmp(&y.1))
-            };
-            let tracks: Vec<_> = moved.collect();
-            let preds: Vec<_> = tracks.iter().map(|t| t.1).collect();
-            tracks
-                .iter()
-                .filter_map(|&(x, pred)| {
-                    let (j, d) = near(pred, corners_b)?;
-                    let (back, _) = near(corners_b[j], &preds)?;
-                    (d <= p.gate_px && preds[back] == pred).then_some((x, corners_b[j]))
-                })
-                .collect()
-        }
-    }
+        .filter_map(|(&x, t)| t.map(|y| (x, y)))
+        .collect()
+}
+
+/// The re-detection front end's pairs from the KLT's `tracks`: each track's start with the
+/// detection in frame `b` (`corners_b`) nearest its prediction, within `p.gate_px`, kept when
+/// that detection's nearest prediction is this track's.
+pub fn associate(tracks: &[Pair], corners_b: &[(f64, f64)], p: &Params) -> Vec<Pair> {
+    let near = |q: (f64, f64), set: &[(f64, f64)]| {
+        set.iter()
+            .enumerate()
+            .map(|(i, &c)| (i, (c.0 - q.0).hypot(c.1 - q.1)))
+            .min_by(|x, y| x.1.total_cmp(&y.1))
+    };
+    let preds: Vec<_> = tracks.iter().map(|t| t.1).collect();
+    tracks
+        .iter()
+        .filter_map(|&(x, pred)| {
+            let (j, d) = near(pred, corners_b)?;
+            let (back, _) = near(corners_b[j], &preds)?;
+            (d <= p.gate_px && preds[back] == pred).then_some((x, corners_b[j]))
+        })
+        .collect()
 }
 
 /// The pose from `a` to `b` (taken from `truth_a` and `truth_b`) estimated from `pairs`,
@@ -193,10 +177,12 @@ pub fn evaluate(
     for i in 0..frames.len() {
         let next = Pyramid::new(&frames[i], p.levels);
         if let Some(pa) = &prev {
-            for (m, method) in [Method::Klt, Method::Redetect].into_iter().enumerate() {
-                let pp = pairs(method, pa, &next, &corners[i - 1], &corners[i], p);
+            // The KLT runs once a pair: re-detection associates its tracks.
+            let klt = tracks(pa, &next, &corners[i - 1], p);
+            let redetect = associate(&klt, &corners[i], p);
+            for (m, pp) in [klt, redetect].iter().enumerate() {
                 given[m] += pp.len();
-                steps[m].extend(solve(camera, &pp, &poses[i - 1], &poses[i], p));
+                steps[m].extend(solve(camera, pp, &poses[i - 1], &poses[i], p));
             }
         }
         prev = Some(next);
@@ -318,20 +304,15 @@ mod tests {
             .map(|c| c.into_iter().map(|(x, y, _)| (x, y)).collect())
             .collect();
         let p = Params::default();
-        let summaries = evaluate(&cam, &frames, &path, &corners, &p);
-        for (method, s) in [Method::Klt, Method::Redetect].iter().zip(summaries) {
-            eprintln!("{method:?}: {s:?}");
-            let (max_r, max_d) = match method {
-                Method::Klt => (0.06, 4.0),
-                Method::Redetect => (0.3, 12.0),
-            };
-            assert_eq!(
-                (s.pairs, s.solved),
-                (7, 7),
-                "{method:?}: a pose for every pair"
-            );
+        let [klt, redetect] = evaluate(&cam, &frames, &path, &corners, &p);
+        for (name, s, (max_r, max_d)) in [
+            ("KLT", klt, (0.06, 4.0)),
+            ("re-detection", redetect, (0.3, 12.0)),
+        ] {
+            eprintln!("{name}: {s:?}");
+            assert_eq!((s.pairs, s.solved), (7, 7), "{name}: a pose for every pair");
             let (mr, md) = (s.rotation_deg.unwrap(), s.direction_deg.unwrap());
-            assert!(mr < max_r && md < max_d, "{method:?}: {s:?}");
+            assert!(mr < max_r && md < max_d, "{name}: {s:?}");
         }
     }
 
