@@ -66,7 +66,8 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
             .clone()
     };
     let (fit, fo) = (row("sim", "fit"), row("sim", "forstner"));
-    assert!(fo["mean_abs_error_px"].as_f64().unwrap() < 0.25);
+    // The issue's goal; measured 0.089 px on these 2 scenes (the fit 1.76).
+    assert!(fo["mean_abs_error_px"].as_f64().unwrap() <= 0.15);
     assert!(fit["mean_abs_error_px"].as_f64().unwrap() > 1.0);
     for r in [
         &fit,

@@ -182,8 +182,8 @@ pub fn corners_in(
 }
 
 /// [`corners_in`] with the sub-pixel position from `locator`: with [`Locator::Forstner`]
-/// the same as [`crate::model::corners_located`], bit for bit (the seven sums taken at each
-/// corner straight from the pixels, [`locator::sums_at`]).
+/// the same as [`crate::model::corners_located`], bit for bit (the blended sums taken at each
+/// corner straight from the pixels, [`locator::sums_blended_at`]).
 ///
 /// # Panics
 /// As [`corners_at`].
@@ -478,7 +478,7 @@ fn nms_row(p: &[u8], ring: &[i32], w: usize, y: usize, win: &mut [u8], out: &mut
                 }
                 let fit = subpixel_offsets(s, &fit_terms(&nb, 3, 4));
                 let xc = x + m;
-                let sums = locator::sums_at(p, w, y * w + xc);
+                let sums = locator::sums_blended_at(p, w, y * w + xc, fit);
                 let ((rx, ry, dx, dy), off) = locator::locate(xc, y, &sums, fit);
                 if out.dedupe.keep(xc, y, off) {
                     out.detected += 1;

@@ -5,26 +5,42 @@
 //! the corner at the point `q` that is closest, in the least-squares sense, to the lines
 //! through every pixel `p` of a window orthogonal to the gradient `g` there:
 //! `q = (Σ w g gᵀ)⁻¹ Σ w g gᵀ p` (one step of what OpenCV's `cornerSubPix` iterates).
-//! It is evaluated at every corner the NMS emits, in a 9x9 window centred on the NMS pixel.
+//! It is evaluated at every corner the NMS emits, in a 9x9 window that follows the fit's
+//! sub-pixel peak (the blend below).
 //!
 //! Everything is integer, with the widths stated (hw/SPEC.md §5a), and made for the PL:
 //!
 //! - `g` is the 3x3 Sobel of the 8-bit pixels (exact, `|gx|, |gy| <= 4·255 = 1020`: s11);
 //!   a narrower derivative than the detector's Sobel-7 keeps the blurred tip of the corner
 //!   (which pulls the estimate inwards) small.
-//! - The weights are separable, `w(u)·w(v)` with `w(u) = 4 + |u|` on `u = −4..=4`
-//!   (`[8 7 6 5 4 5 6 7 8]`, sum 56): the rim of the window counts more than its centre,
-//!   where the tip is (measured: a box window is 0.05 px worse on the polygon scenes).
-//! - The seven sums are separable position-weighted convolutions of the three products
-//!   `Pxx = gx²`, `Pxy = gx·gy`, `Pyy = gy²` (u20, s21, u20): with `W = w ⊗ w`,
-//!   `Wu = (u·w) ⊗ w` (x-weighted), `Wv = w ⊗ (v·w)`:
-//!   `a = Σ W Pxx`, `b = Σ W Pxy`, `c = Σ W Pyy` (u32, s33, u32),
-//!   `r1 = Σ Wu Pxx + Σ Wv Pxy`, `r2 = Σ Wu Pxy + Σ Wv Pyy` (s35 each: `Σ|u·w(u)| = 140`).
-//!   Each is the paraboloid fit's kind of factored convolution (a column pass, a row pass)
-//!   at one pixel per clock.
-//! - The sums are rounded by `s = max(0, bitlen(a + c) − 17)` bits (`rsym`, as the fit's),
-//!   so `a', c' < 2^17`, `|b'| <= 2^16`, `|r'| < 6·2^17 < 2^20` (s21): the multiplies are
-//!   17x21, 18x21, 17x17 and 18x18 (one DSP48E1 each),
+//! - The weights are a ring, `W(u, v) = p(u)·p(v) − q(u)·q(v)` on `u, v = −4..=4` with
+//!   `p = [3 6 7 6 5 6 7 6 3]`, `q = [3 4 0 −3 −5 −3 0 4 3]` (the rank-2 integer approximation
+//!   of the distance from the centre, cut at 4.5 px): zero at the centre, where the tip is,
+//!   up to 50 at 3–4 px, 0 at the window's corners, `W >= 0`, `ΣW = 2392`. The mean vertex
+//!   error on the bench's polygon scenes: 0.171 px with the separable `(4 + |u|)(4 + |v|)`
+//!   of the first version, 0.094 with the ring (the float ring 0.093), 0.091 with the blend.
+//! - The sums are position-weighted convolutions of the three products `Pxx = gx²`,
+//!   `Pxy = gx·gy`, `Pyy = gy²` (u20, s21, u20): with `Wu = u·W`, `Wv = v·W`,
+//!   `a = Σ W Pxx`, `b = Σ W Pxy`, `c = Σ W Pyy` (u32, s33, u32: `2392 · 1020² < 2^32`),
+//!   `r1 = Σ Wu Pxx + Σ Wv Pxy`, `r2 = Σ Wu Pxy + Σ Wv Pyy` (s35: `2 · Σ|u|W · 1020² < 2^34`,
+//!   `Σ|u|W = 4774`). Each weight is two separable terms, so each sum is two of the
+//!   paraboloid fit's kind of factored convolution (ten column passes, fourteen row passes:
+//!   [`crate::model::locator_sums`]) at one pixel per clock.
+//! - The blend: a window fixed on the NMS pixel moves by a whole pixel when that pixel does,
+//!   and the estimate jumps with it (measured on the bench's shift scene: 0.107 px against
+//!   the fit's 0.060). So the sums of the 3x3 pixels around the NMS pixel are blended with
+//!   the quadratic B-spline taps of the fit's sub-pixel peak, a window that moves smoothly
+//!   with the corner (0.056 px): with the fit's offset `o` (1/256 px) rounded to 1/16 px,
+//!   `d = sign(o)·⌊(|o| + 8)/16⌋` (−8..=8; 1/256 measured the same), the taps of the pixels
+//!   at −1, 0, +1 are `(8 − d)², 384 − 2d², (8 + d)²` (sum 512, 9 bits), the blended sum is
+//!   `Σ_ij Bx(i)·By(j)·S(x + i, y + j)` with each anchor's `r` taken about the NMS pixel
+//!   (`r1 + i·a + j·b`, `r2 + i·b + j·c`), exact: a, c < 2^50, b s51, r s53 (`2^18` times
+//!   the sums' bounds, `|r| + |a| + |b| < 2^34`). It is Förstner with the 11x11 kernel
+//!   `W ⊛ (Bx ⊗ By)`, rank 2 again ([`sums_blended_at`] computes it so).
+//! - The blended sums are rounded by `s = max(0, bitlen(a + c) − 17)` bits (`rsym`, as the fit's),
+//!   so `a', c' < 2^17`, `|b'| <= 2^16`, `|r'| < 7.5·2^17 + 1 < 2^20` (s21: the blended
+//!   kernel is `>= 0` and reaches 5 px, so `|r1| <= 5a + 5|b| <= 7.5(a + c)`): the
+//!   multiplies are 17x21, 18x21, 17x17 and 18x18 (one DSP48E1 each),
 //!   `den = a'c' − b'²` (u34, > 0 for a corner), `num_x = c'·r1' − b'·r2'`,
 //!   `num_y = a'·r2' − b'·r1'` (s40).
 //! - The offset of the located point from the NMS pixel, in 1/256 px, is
@@ -85,10 +101,21 @@ impl std::fmt::Display for Locator {
 
 /// Radius of the locator's window (9x9).
 pub const RADIUS: usize = 4;
-/// The window's 1-D weights `w(u) = 4 + |u|`, `u = −4..=4`.
-pub const WEIGHT: [i64; 2 * RADIUS + 1] = [8, 7, 6, 5, 4, 5, 6, 7, 8];
-/// The x-weighted taps `u·w(u)`.
-pub const WEIGHT_U: [i64; 2 * RADIUS + 1] = [-32, -21, -12, -5, 0, 5, 12, 21, 32];
+/// The ring's first separable term, `p(u)`, `u = −4..=4`.
+pub const RING_P: [i64; 2 * RADIUS + 1] = [3, 6, 7, 6, 5, 6, 7, 6, 3];
+/// The ring's second separable term, `q(u)` (subtracted).
+pub const RING_Q: [i64; 2 * RADIUS + 1] = [3, 4, 0, -3, -5, -3, 0, 4, 3];
+
+/// The window's weight at offset `(u, v)` from its centre, `p(u)p(v) − q(u)q(v)`.
+#[inline]
+pub const fn weight(u: isize, v: isize) -> i64 {
+    let (i, j) = (
+        (u + RADIUS as isize) as usize,
+        (v + RADIUS as isize) as usize,
+    );
+    RING_P[i] * RING_P[j] - RING_Q[i] * RING_Q[j]
+}
+
 /// Bits the sums keep before the solve (`a' + c' < 2^17`).
 pub const SOLVE_BITS: u32 = 17;
 /// The located point may move at most this far from the NMS pixel, in 1/256 px (the window).
@@ -99,8 +126,12 @@ pub const DEDUPE_DIST: i32 = 256;
 pub const DEDUPE_WINDOW: i32 = RADIUS as i32;
 /// Border: the 3x3 Sobel is defined for `1 <= x < W−1`; the window reaches 4 more.
 pub const MARGIN: usize = RADIUS + 1;
-const _: () = assert!(MARGIN <= crate::spec::CORNER_MARGIN);
-// The widths of the sums (|g| <= 1020): 56² · 1020² < 2^32, 2 · 140 · 56 · 1020² < 2^34.
+// The blend reads the sums one pixel further out: MARGIN + 1 <= CORNER_MARGIN.
+const _: () = assert!(MARGIN < crate::spec::CORNER_MARGIN);
+/// The blend's step: the fit's offset is rounded to 1/16 px.
+pub const BLEND_STEP: i32 = 16;
+/// The blend's taps sum to this (`2·16²`).
+pub const BLEND_SUM: i64 = 512;
 
 /// The seven window sums at one corner (widths in the module's notes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -128,31 +159,105 @@ pub fn sobel3(p: &[u8], w: usize, i: usize) -> (i32, i32) {
     (gx, gy)
 }
 
-/// The sums at pixel `i` straight from the pixels (what the fast path does at each corner).
+/// The sums at pixel `i` straight from the pixels, tap by tap (what the fast path does at
+/// each corner; [`crate::model::locator_sums`] computes them factored).
 #[inline]
 pub fn sums_at(p: &[u8], w: usize, i: usize) -> Sums {
     let r = RADIUS as isize;
     let mut s = Sums::default();
-    for (jv, v) in (-r..=r).enumerate() {
-        let row = (i as isize + v * w as isize) as usize;
-        // Column sums of this row: Σ w(u) P and Σ u·w(u) P.
-        let (mut xx, mut xy, mut yy, mut uxx, mut uxy) = (0i64, 0i64, 0i64, 0i64, 0i64);
-        for (ju, u) in (-r..=r).enumerate() {
-            let (gx, gy) = sobel3(p, w, (row as isize + u) as usize);
+    for v in -r..=r {
+        let row = i as isize + v * w as isize;
+        for u in -r..=r {
+            let wt = weight(u, v);
+            if wt == 0 {
+                continue;
+            }
+            let (gx, gy) = sobel3(p, w, (row + u) as usize);
             let (pxx, pxy, pyy) = ((gx * gx) as i64, (gx * gy) as i64, (gy * gy) as i64);
-            let (wu, uu) = (WEIGHT[ju], WEIGHT_U[ju]);
-            xx += wu * pxx;
-            xy += wu * pxy;
-            yy += wu * pyy;
-            uxx += uu * pxx;
-            uxy += uu * pxy;
+            let (wu, wv) = (u as i64 * wt, v as i64 * wt);
+            s.a += wt * pxx;
+            s.b += wt * pxy;
+            s.c += wt * pyy;
+            s.r1 += wu * pxx + wv * pxy;
+            s.r2 += wu * pxy + wv * pyy;
         }
-        let (wv, vv) = (WEIGHT[jv], WEIGHT_U[jv]);
-        s.a += wv * xx;
-        s.b += wv * xy;
-        s.c += wv * yy;
-        s.r1 += wv * uxx + vv * xy;
-        s.r2 += wv * uxy + vv * yy;
+    }
+    s
+}
+
+/// The blend's taps for the pixels at −1, 0, +1 from the NMS pixel, for the fit's offset
+/// `o` (1/256 px, −128..=128): the quadratic B-spline at `d/16`, scaled by 512.
+#[inline]
+pub fn blend_taps(o: i16) -> [i64; 3] {
+    let step = BLEND_STEP as i64;
+    let o = o as i64;
+    let d = o.signum() * ((o.abs() + step / 2) / step);
+    let half = step / 2;
+    [
+        (half - d).pow(2),
+        3 * step * step / 2 - 2 * d * d,
+        (half + d).pow(2),
+    ]
+}
+
+/// The blended sums from the unblended ones of the 3x3 pixels around the NMS pixel
+/// (`nb[3·(j+1) + (i+1)]` at `(x + i, y + j)`), each anchor's `r` taken about the NMS pixel:
+/// what the PL does with the streamed sums ([`crate::model::locator_sums`]).
+pub fn blend(nb: &[Sums; 9], fit: (i16, i16)) -> Sums {
+    let (bx, by) = (blend_taps(fit.0), blend_taps(fit.1));
+    let mut out = Sums::default();
+    for (k, s) in nb.iter().enumerate() {
+        let (i, j) = ((k % 3) as i64 - 1, (k / 3) as i64 - 1);
+        let t = bx[k % 3] * by[k / 3];
+        out.a += t * s.a;
+        out.b += t * s.b;
+        out.c += t * s.c;
+        out.r1 += t * (s.r1 + i * s.a + j * s.b);
+        out.r2 += t * (s.r2 + i * s.b + j * s.c);
+    }
+    out
+}
+
+/// The blended sums at pixel `i` straight from the pixels: Förstner with the 11x11 kernel
+/// `W ⊛ (Bx ⊗ By)`, which is `(p ⊛ Bx)(p ⊛ By) − (q ⊛ Bx)(q ⊛ By)` (what the fast path does
+/// at each corner; equal to [`blend`] of the nine [`sums_at`], a test checks it).
+#[inline]
+pub fn sums_blended_at(p: &[u8], w: usize, i: usize, fit: (i16, i16)) -> Sums {
+    const N: usize = 2 * RADIUS + 3;
+    let conv = |t: &[i64; 2 * RADIUS + 1], b: [i64; 3]| -> [i64; N] {
+        let mut o = [0i64; N];
+        for (k, &tk) in t.iter().enumerate() {
+            for (m, &bm) in b.iter().enumerate() {
+                o[k + m] += tk * bm;
+            }
+        }
+        o
+    };
+    let (bx, by) = (blend_taps(fit.0), blend_taps(fit.1));
+    let (px, py, qx, qy) = (
+        conv(&RING_P, bx),
+        conv(&RING_P, by),
+        conv(&RING_Q, bx),
+        conv(&RING_Q, by),
+    );
+    let r = RADIUS as isize + 1;
+    let mut s = Sums::default();
+    for (jv, v) in (-r..=r).enumerate() {
+        let row = i as isize + v * w as isize;
+        for (ju, u) in (-r..=r).enumerate() {
+            let k = px[ju] * py[jv] - qx[ju] * qy[jv];
+            if k == 0 {
+                continue;
+            }
+            let (gx, gy) = sobel3(p, w, (row + u) as usize);
+            let (pxx, pxy, pyy) = ((gx * gx) as i64, (gx * gy) as i64, (gy * gy) as i64);
+            let (ku, kv) = (u as i64 * k, v as i64 * k);
+            s.a += k * pxx;
+            s.b += k * pxy;
+            s.c += k * pyy;
+            s.r1 += ku * pxx + kv * pxy;
+            s.r2 += ku * pxy + kv * pyy;
+        }
     }
     s
 }
@@ -195,8 +300,9 @@ pub fn split(x: usize, y: usize, (ox, oy): (i32, i32)) -> (u16, u16, i16, i16) {
     )
 }
 
-/// One corner through the locator: the fit's offsets `fit` when Förstner has nothing.
-/// Returns the record's (x, y, dx, dy) and the located offset from the NMS pixel.
+/// One corner through the locator, from its blended sums (`sums`, [`blend`]): the fit's
+/// offsets `fit` when Förstner has nothing. Returns the record's (x, y, dx, dy) and the
+/// located offset from the NMS pixel.
 #[inline]
 pub fn locate(
     x: usize,
@@ -243,14 +349,64 @@ mod tests {
     use super::*;
 
     #[test]
-    fn taps_are_u_times_w() {
-        for (i, (&w, &wu)) in WEIGHT.iter().zip(&WEIGHT_U).enumerate() {
-            let u = i as i64 - RADIUS as i64;
-            assert_eq!(w, 4 + u.abs());
-            assert_eq!(wu, u * w);
+    fn the_ring_is_symmetric_non_negative_and_zero_at_the_centre() {
+        let r = RADIUS as isize;
+        let (mut sum, mut abs_u) = (0, 0);
+        for v in -r..=r {
+            for u in -r..=r {
+                let w = weight(u, v);
+                assert!(w >= 0, "({u}, {v})");
+                assert_eq!(w, weight(v, u));
+                assert_eq!(w, weight(-u, v));
+                assert_eq!(w, weight(u, -v));
+                sum += w;
+                abs_u += u.abs() as i64 * w;
+            }
         }
-        assert_eq!(WEIGHT.iter().sum::<i64>(), 56);
-        assert_eq!(WEIGHT_U.iter().map(|t| t.abs()).sum::<i64>(), 140);
+        assert_eq!(weight(0, 0), 0);
+        assert_eq!(weight(4, 4), 0);
+        // The widths in the module's notes.
+        assert_eq!((sum, abs_u), (2392, 4774));
+        assert!(sum * 1020 * 1020 < 1 << 32);
+        assert!(2 * abs_u * 1020 * 1020 < 1 << 34);
+    }
+
+    #[test]
+    fn blend_taps_are_the_b_spline_and_the_kernel_is_the_blend() {
+        for o in -128..=128i16 {
+            let t = blend_taps(o);
+            assert_eq!(t.iter().sum::<i64>(), BLEND_SUM, "{o}");
+            assert!(t.iter().all(|&v| (0..=384).contains(&v)), "{o}");
+            let mut m = blend_taps(-o);
+            m.reverse();
+            assert_eq!(t, m, "odd in o");
+        }
+        assert_eq!(blend_taps(0), [64, 384, 64]);
+        assert_eq!(blend_taps(128), [0, 256, 256]);
+        // The 11x11 kernel equals the blend of the nine anchors' sums, on random pixels.
+        let (w, h) = (23usize, 21usize);
+        let mut x = 0x9e37_79b9u32;
+        let p: Vec<u8> = (0..w * h)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                (x >> 24) as u8
+            })
+            .collect();
+        let i = 10 * w + 11;
+        for fit in [
+            (0, 0),
+            (128, -128),
+            (7, 8),
+            (-9, 100),
+            (-128, 24),
+            (57, -73),
+        ] {
+            let nb: [Sums; 9] =
+                std::array::from_fn(|k| sums_at(&p, w, i + k % 3 + (k / 3) * w - w - 1));
+            assert_eq!(sums_blended_at(&p, w, i, fit), blend(&nb, fit), "{fit:?}");
+        }
     }
 
     #[test]
@@ -273,14 +429,15 @@ mod tests {
             .map(|i| if i % w >= 20 && i / w >= 14 { 200 } else { 20 })
             .collect();
         for (x, y) in [(21, 15), (20, 14), (22, 16), (22, 15)] {
-            let off = offset(&sums_at(&p, w, y * w + x)).expect("a corner");
+            let off = offset(&sums_blended_at(&p, w, y * w + x, (0, 0))).expect("a corner");
             let (lx, ly) = (
                 x as f64 + off.0 as f64 / 256.0,
                 y as f64 + off.1 as f64 / 256.0,
             );
-            // Measured 0.027 px: the unblurred tip's diagonal gradients pull it in a little.
+            // Measured at most 0.059 px an axis: the unblurred tip's diagonal gradients,
+            // which the ring weighs 20–49 from these centres, move it a little.
             assert!(
-                (lx - 19.5).abs() <= 0.04 && (ly - 13.5).abs() <= 0.04,
+                (lx - 19.5).abs() <= 0.07 && (ly - 13.5).abs() <= 0.07,
                 "from ({x}, {y}): ({lx}, {ly})"
             );
         }
@@ -288,7 +445,7 @@ mod tests {
         let e: Vec<u8> = (0..w * h)
             .map(|i| if i % w >= 20 { 200 } else { 20 })
             .collect();
-        assert_eq!(offset(&sums_at(&e, w, 15 * w + 21)), None);
+        assert_eq!(offset(&sums_blended_at(&e, w, 15 * w + 21, (0, 0))), None);
     }
 
     #[test]
@@ -301,6 +458,11 @@ mod tests {
         let s = sums_at(&p, w, 10 * w + 10);
         assert!(s.a < 1 << 32 && s.c < 1 << 32 && s.b.abs() < 1 << 32);
         assert!(s.r1.abs() < 1 << 34 && s.r2.abs() < 1 << 34);
+        for fit in [(0, 0), (128, 128), (-128, 64)] {
+            let s = sums_blended_at(&p, w, 10 * w + 10, fit);
+            assert!(s.a < 1 << 50 && s.c < 1 << 50 && s.b.abs() < 1 << 50);
+            assert!(s.r1.abs() < 1 << 52 && s.r2.abs() < 1 << 52);
+        }
     }
 
     #[test]

@@ -507,14 +507,16 @@ pub fn corners_of(st: &Stages) -> Vec<CornerRecord> {
         .collect()
 }
 
-/// The locator's seven window sums at every pixel (zero outside `5 <= x < W−5`,
-/// `5 <= y < H−5`), as the PL would stream them (crate::locator): the 3x3 Sobel, the three
-/// products, five column passes (`Σ_v w(v)·P` of the three products, `Σ_v v·w(v)·P` of
-/// `Pxy` and `Pyy`) and seven row passes over them, all exact.
+/// The locator's window sums at every pixel (zero outside `5 <= x < W−5`, `5 <= y < H−5`),
+/// as the PL would stream them (crate::locator): the 3x3 Sobel, the three products, then,
+/// for each of the ring's two separable terms `p`, `q`, column passes `Σ_v p(v)·P` of the
+/// three products and `Σ_v v·p(v)·P` of `Pxy` and `Pyy` (ten), and fourteen row passes over
+/// them (`Σ_u p(u)·C`, `Σ_u u·p(u)·C`, the `q` terms subtracted), all exact.
 pub fn locator_sums(p: &[u8], w: usize, h: usize) -> Vec<Sums> {
     assert_eq!(p.len(), w * h, "pixel count");
     let r = locator::RADIUS;
-    let (wt, wu) = (locator::WEIGHT, locator::WEIGHT_U);
+    let (tp, tq) = (locator::RING_P, locator::RING_Q);
+    let pos = |j: usize| j as i64 - r as i64;
     // Products where the Sobel is defined (1 <= x < W−1, 1 <= y < H−1).
     let mut prod = vec![(0i64, 0i64, 0i64); w * h];
     for y in 1..h - 1 {
@@ -524,35 +526,40 @@ pub fn locator_sums(p: &[u8], w: usize, h: usize) -> Vec<Sums> {
             prod[y * w + x] = (gx * gx, gx * gy, gy * gy);
         }
     }
-    // Column passes: (Σ w Pxx, Σ w Pxy, Σ w Pyy, Σ v·w Pxy, Σ v·w Pyy).
+    // Column passes, per term t in (p, q): Σ t Pxx, Σ t Pxy, Σ t Pyy, Σ v·t Pxy, Σ v·t Pyy.
     let m = locator::MARGIN;
-    let mut col = vec![[0i64; 5]; w * h];
+    let mut col = vec![[[0i64; 5]; 2]; w * h];
     for y in m..h - m {
         for x in 1..w - 1 {
-            let mut c = [0i64; 5];
+            let mut c = [[0i64; 5]; 2];
             for j in 0..2 * r + 1 {
                 let (pxx, pxy, pyy) = prod[(y + j - r) * w + x];
-                c[0] += wt[j] * pxx;
-                c[1] += wt[j] * pxy;
-                c[2] += wt[j] * pyy;
-                c[3] += wu[j] * pxy;
-                c[4] += wu[j] * pyy;
+                for (ct, t) in c.iter_mut().zip([tp[j], tq[j]]) {
+                    ct[0] += t * pxx;
+                    ct[1] += t * pxy;
+                    ct[2] += t * pyy;
+                    ct[3] += pos(j) * t * pxy;
+                    ct[4] += pos(j) * t * pyy;
+                }
             }
             col[y * w + x] = c;
         }
     }
-    // Row passes.
+    // Row passes: the p term's sums less the q term's.
     let mut out = vec![Sums::default(); w * h];
     for y in m..h - m {
         for x in m..w - m {
             let mut s = Sums::default();
             for i in 0..2 * r + 1 {
                 let c = col[y * w + x + i - r];
-                s.a += wt[i] * c[0];
-                s.b += wt[i] * c[1];
-                s.c += wt[i] * c[2];
-                s.r1 += wu[i] * c[0] + wt[i] * c[3];
-                s.r2 += wu[i] * c[1] + wt[i] * c[4];
+                for (ct, t, sign) in [(c[0], tp[i], 1), (c[1], tq[i], -1)] {
+                    let (t, tu) = (sign * t, sign * pos(i) * t);
+                    s.a += t * ct[0];
+                    s.b += t * ct[1];
+                    s.c += t * ct[2];
+                    s.r1 += tu * ct[0] + t * ct[3];
+                    s.r2 += tu * ct[1] + t * ct[4];
+                }
             }
             out[y * w + x] = s;
         }
@@ -561,7 +568,8 @@ pub fn locator_sums(p: &[u8], w: usize, h: usize) -> Vec<Sums> {
 }
 
 /// All corners of a frame in raster order (before the MAX_CORNERS cap) with the Förstner
-/// locator ([`crate::locator`]): each maximum's located point (the fit's where Förstner has
+/// locator ([`crate::locator`]): each maximum's located point from the planes' sums of the
+/// 3x3 pixels around it blended at the fit's peak (the fit's position where Förstner has
 /// none), the corners whose located points coincide with an earlier one's dropped.
 pub fn corners_located(st: &Stages, sums: &[Sums]) -> Vec<CornerRecord> {
     let w = st.width;
@@ -570,7 +578,8 @@ pub fn corners_located(st: &Stages, sums: &[Sums]) -> Vec<CornerRecord> {
     for (i, _) in st.maxima.iter().enumerate().filter(|(_, &m)| m) {
         let fit = subpixel_offsets(st.score[i], &fit_terms(&st.score, w, i));
         let (x, y) = (i % w, i / w);
-        let ((rx, ry, dx, dy), off) = locator::locate(x, y, &sums[i], fit);
+        let nb: [Sums; 9] = std::array::from_fn(|k| sums[i + k % 3 + (k / 3) * w - w - 1]);
+        let ((rx, ry, dx, dy), off) = locator::locate(x, y, &locator::blend(&nb, fit), fit);
         if dedupe.keep(x, y, off) {
             out.push(CornerRecord {
                 x: rx,

@@ -159,8 +159,9 @@ fn forstner_puts_corners_where_the_vertices_are() {
         fo.errors.len(),
         fo.misses
     );
-    // The bound: a broken locator (the fit's peak is 1.5-2.3 px inside) fails it.
-    const BOUND: f64 = 0.2;
+    // The bound is the goal (measured 0.103 px on these 205 vertices); a broken
+    // locator (the fit's peak is 1.5-2.3 px inside) fails it.
+    const BOUND: f64 = 0.15;
     assert!(mf > 2.0 * BOUND, "the fit must not pass the bound: {mf}");
     assert!(mo <= BOUND, "forstner mean error {mo:.3} px > {BOUND}");
     // Recall: most vertices have a detection within the gate.
@@ -238,7 +239,7 @@ fn a_checkerboard_crossing_is_one_corner() {
     assert_eq!(e.misses, 0);
     let m = e.mean().unwrap();
     eprintln!("crossing error: forstner {m:.3} px");
-    // Measured 0.138 px: the blurred saddle at the crossing bends the gradients there, and
-    // the window is centred on the first of the four maxima, a pixel off the crossing.
-    assert!(m <= 0.2, "{m}");
+    // Measured 0.039 px (0.138 with the separable weights of the first version): the
+    // blurred saddle at the crossing bends the gradients there, and the ring weighs it less.
+    assert!(m <= 0.1, "{m}");
 }
