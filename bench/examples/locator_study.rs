@@ -5,7 +5,10 @@
 //!
 //! `cargo run --release -p harrier-bench --example locator_study [SCENES] [SHIFT_WxH]`
 //! (12 scenes and 320x240 are the bench's; another size is another scene, for holding out).
-use harrier_bench::{harness::match_points, warp};
+use harrier_bench::{
+    harness::{self, match_points},
+    warp,
+};
 use harrier_sim::{locator, model, polygons, Config, Locator};
 
 /// A window weight, `(u, v)` from its centre, and its radius.
@@ -189,16 +192,7 @@ fn main() {
     let scenes: Vec<polygons::Scene> = (1..=n)
         .map(|seed| polygons::scene(1000 + seed, 4, 3))
         .collect();
-    let shifts = [
-        (0.1, 0.3),
-        (0.25, 0.5),
-        (0.5, 0.0),
-        (0.5, 0.5),
-        (0.75, 0.25),
-        (0.9, 0.6),
-        (0.33, 0.67),
-        (0.0, 0.8),
-    ];
+    let shifts = harness::shifts(false);
     let base = warp::scene(sw, sh, (0.0, 0.0));
     let moved: Vec<_> = shifts.iter().map(|&s| warp::scene(sw, sh, s)).collect();
     let nms = |iters| Anchor::Nms { iters };

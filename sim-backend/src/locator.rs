@@ -163,23 +163,34 @@ pub fn sobel3(p: &[u8], w: usize, i: usize) -> (i32, i32) {
 /// each corner; [`crate::model::locator_sums`] computes them factored).
 #[inline]
 pub fn sums_at(p: &[u8], w: usize, i: usize) -> Sums {
-    let r = RADIUS as isize;
+    window_sums(p, w, i, RADIUS as isize, weight)
+}
+
+/// The sums at pixel `i` over the `(2r + 1)²` window of `kernel(u, v)`, tap by tap.
+#[inline]
+fn window_sums(
+    p: &[u8],
+    w: usize,
+    i: usize,
+    r: isize,
+    kernel: impl Fn(isize, isize) -> i64,
+) -> Sums {
     let mut s = Sums::default();
     for v in -r..=r {
         let row = i as isize + v * w as isize;
         for u in -r..=r {
-            let wt = weight(u, v);
-            if wt == 0 {
+            let k = kernel(u, v);
+            if k == 0 {
                 continue;
             }
             let (gx, gy) = sobel3(p, w, (row + u) as usize);
             let (pxx, pxy, pyy) = ((gx * gx) as i64, (gx * gy) as i64, (gy * gy) as i64);
-            let (wu, wv) = (u as i64 * wt, v as i64 * wt);
-            s.a += wt * pxx;
-            s.b += wt * pxy;
-            s.c += wt * pyy;
-            s.r1 += wu * pxx + wv * pxy;
-            s.r2 += wu * pxy + wv * pyy;
+            let (ku, kv) = (u as i64 * k, v as i64 * k);
+            s.a += k * pxx;
+            s.b += k * pxy;
+            s.c += k * pyy;
+            s.r1 += ku * pxx + kv * pxy;
+            s.r2 += ku * pxy + kv * pyy;
         }
     }
     s
@@ -241,25 +252,10 @@ pub fn sums_blended_at(p: &[u8], w: usize, i: usize, fit: (i16, i16)) -> Sums {
         conv(&RING_Q, by),
     );
     let r = RADIUS as isize + 1;
-    let mut s = Sums::default();
-    for (jv, v) in (-r..=r).enumerate() {
-        let row = i as isize + v * w as isize;
-        for (ju, u) in (-r..=r).enumerate() {
-            let k = px[ju] * py[jv] - qx[ju] * qy[jv];
-            if k == 0 {
-                continue;
-            }
-            let (gx, gy) = sobel3(p, w, (row + u) as usize);
-            let (pxx, pxy, pyy) = ((gx * gx) as i64, (gx * gy) as i64, (gy * gy) as i64);
-            let (ku, kv) = (u as i64 * k, v as i64 * k);
-            s.a += k * pxx;
-            s.b += k * pxy;
-            s.c += k * pyy;
-            s.r1 += ku * pxx + kv * pxy;
-            s.r2 += ku * pxy + kv * pyy;
-        }
-    }
-    s
+    let at = |u: isize| (u + r) as usize;
+    window_sums(p, w, i, r, |u, v| {
+        px[at(u)] * py[at(v)] - qx[at(u)] * qy[at(v)]
+    })
 }
 
 /// The located point's offset from the NMS pixel in 1/256 px, or `None` where the window
@@ -385,14 +381,9 @@ mod tests {
         assert_eq!(blend_taps(128), [0, 256, 256]);
         // The 11x11 kernel equals the blend of the nine anchors' sums, on random pixels.
         let (w, h) = (23usize, 21usize);
-        let mut x = 0x9e37_79b9u32;
-        let p: Vec<u8> = (0..w * h)
-            .map(|_| {
-                x ^= x << 13;
-                x ^= x >> 17;
-                x ^= x << 5;
-                (x >> 24) as u8
-            })
+        // Knuth's multiplicative hash of the index: pixels with no structure.
+        let p: Vec<u8> = (0..(w * h) as u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8)
             .collect();
         let i = 10 * w + 11;
         for fit in [

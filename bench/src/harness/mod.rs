@@ -35,8 +35,8 @@ mod timing;
 
 use accuracy::*;
 pub use output::*;
-pub use quality::match_points;
 use quality::*;
+pub use quality::{match_points, shifts};
 pub(crate) use timing::Timed;
 use timing::*;
 

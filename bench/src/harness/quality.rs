@@ -192,7 +192,8 @@ pub(super) fn shift_scene(quick: bool) -> (u32, u32, usize) {
     (w, h, shifts(quick).len())
 }
 
-pub(super) fn shifts(quick: bool) -> &'static [(f64, f64)] {
+/// The known sub-pixel shifts of the shift measure (fewer with `quick`).
+pub fn shifts(quick: bool) -> &'static [(f64, f64)] {
     if quick {
         &[(0.25, 0.5), (0.5, 0.0), (0.75, 0.25)]
     } else {
