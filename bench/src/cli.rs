@@ -372,7 +372,7 @@ fn print_table(r: &harness::Report, to_stdout: bool) {
         for row in &vo.rows {
             let _ = writeln!(
                 out,
-                "  {:<16} {:<52} {:<8} {:>8} {:>8} ({}/{})",
+                "  {:<24} {:<52} {:<8} {:>8} {:>8} ({}/{})",
                 row.detector,
                 row.selection,
                 row.front_end,

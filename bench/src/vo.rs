@@ -19,7 +19,7 @@ use harrier_runtime::frame::Frame;
 use harrier_runtime::frontend::{
     self, min_distance, model_corners, opencv_style_corners, strongest, Params,
 };
-use harrier_sim::{Config, Grid};
+use harrier_sim::{Config, Grid, Locator};
 
 /// The score threshold the front ends run the model at (score units; the bench's own
 /// `--threshold` is for photos, and leaves the corridor's far walls nearly empty).
@@ -61,7 +61,9 @@ pub struct Vo {
 /// One detector through one front end.
 #[derive(Debug, Clone, Serialize)]
 pub struct VoRow {
-    /// `sim` (the bit-exact model), `sim cells CxR/K`, `opencv-style`, `opencv` (real).
+    /// `sim` (the bit-exact model), `sim cells CxR/K`, `sim forstner` and
+    /// `sim cells 8x6/4 forstner` (the model's Förstner locator), `opencv-style`, `opencv`
+    /// (real).
     pub detector: String,
     /// How the detector's corners were chosen.
     pub selection: String,
@@ -130,6 +132,28 @@ pub fn run(
         detectors.push((
             format!("sim cells {cells}/{k}"),
             format!("the core's grid, strongest {KEEP}"),
+            got.into_iter().map(|c| strongest(c, KEEP)).collect(),
+        ));
+    }
+    // The Förstner locator (software model only): with the strongest and with the grid.
+    let forstner = base.with_locator(Locator::Forstner);
+    let grid = Grid::parse(GRIDS[0].0, GRIDS[0].1).context("the vo grid")?;
+    for (name, cfg) in [
+        ("sim forstner".to_string(), forstner),
+        (
+            format!("sim cells {}/{} forstner", GRIDS[0].0, GRIDS[0].1),
+            forstner.with_grid(Some(grid)),
+        ),
+    ] {
+        let selection = if cfg.grid.is_some() {
+            format!("the core's grid, strongest {KEEP}")
+        } else {
+            top.clone()
+        };
+        let got = model_corners(&images, &cfg);
+        detectors.push((
+            name,
+            selection,
             got.into_iter().map(|c| strongest(c, KEEP)).collect(),
         ));
     }

@@ -245,7 +245,7 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
     assert_eq!(vo["front_end"]["backward_px"], 0.25);
     let rows = vo["rows"].as_array().unwrap();
     let with_opencv = !v["notes"].to_string().contains("no opencv rows");
-    assert_eq!(rows.len(), if with_opencv { 16 } else { 12 }, "{vo}");
+    assert_eq!(rows.len(), if with_opencv { 20 } else { 16 }, "{vo}");
     for r in rows {
         assert_eq!(
             (r["frame_pairs"].as_u64(), r["solved"].as_u64()),
@@ -258,7 +258,14 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
         );
         assert!(r["mean_corners"].as_f64().unwrap() > 20.0, "{r}");
     }
-    for d in ["sim", "sim cells 8x6/4", "sim cells 8x6/8", "opencv-style"] {
+    for d in [
+        "sim",
+        "sim cells 8x6/4",
+        "sim cells 8x6/8",
+        "sim forstner",
+        "sim cells 8x6/4 forstner",
+        "opencv-style",
+    ] {
         assert!(rows.iter().any(|r| r["detector"] == d), "{d}");
     }
     assert!(md.contains("## A VO front end on it"));

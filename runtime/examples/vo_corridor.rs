@@ -60,6 +60,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 300,
             ),
         ),
+        (
+            "harrier 8x6/8 forstner",
+            top(
+                model_corners(&images, &base.with_grid(g8).with_locator(Locator::Forstner)),
+                300,
+            ),
+        ),
+        (
+            "harrier top-300 forstner",
+            top(
+                model_corners(&images, &base.with_locator(Locator::Forstner)),
+                300,
+            ),
+        ),
         ("opencv-style top-300", top(ocv.clone(), 300)),
         (
             "opencv-style min-distance 10",
