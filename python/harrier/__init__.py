@@ -16,7 +16,8 @@
         for msg in c: ...
 
 The settings are `harrier detect`'s flags: threshold, k, max_corners, cells and per_cell (the
-per-cell grid), backend ('sim' the bit-exact model, or 'cpu' the float reference). Coordinates follow OpenCV: x to the right, y
+per-cell grid), locator ('fit', or 'forstner': where the edges meet), backend ('sim' the
+bit-exact model, or 'cpu' the float reference). Coordinates follow OpenCV: x to the right, y
 down, pixel (i, j)'s centre at (i, j). The GIL is released while the model runs, so a thread
 pool runs frames in parallel (one Model per thread). See python/README.md.
 """

@@ -2,17 +2,20 @@
 
 use crate::*;
 
-/// The settings of `harrier detect`: threshold, k, max_corners, the grid, and the backend.
+/// The settings of `harrier detect`: threshold, k, max_corners, the grid, the locator and the
+/// backend.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Settings {
     threshold: u32,
     k: u32,
     max_corners: u32,
     grid: Option<harrier_sim::Grid>,
+    locator: harrier_sim::Locator,
     backend: BackendKind,
 }
 
-pub(crate) const SETTING_NAMES: &str = "threshold, k, max_corners, cells, per_cell, backend";
+pub(crate) const SETTING_NAMES: &str =
+    "threshold, k, max_corners, cells, per_cell, locator, backend";
 
 impl Settings {
     /// From mappings of setting names to values (later ones win), checked as the command
@@ -23,6 +26,7 @@ impl Settings {
             k: spec::DEFAULT_K,
             max_corners: spec::DEFAULT_MAX_CORNERS,
             grid: None,
+            locator: harrier_sim::Locator::Fit,
             backend: BackendKind::Sim,
         };
         let (mut cells, mut per_cell) = (None::<String>, None::<u32>);
@@ -75,6 +79,19 @@ impl Settings {
                         ))
                     })?)
                 }
+                "locator" => {
+                    s.locator = value
+                        .extract::<String>()
+                        .ok()
+                        .and_then(|v| v.parse().ok())
+                        .ok_or_else(|| {
+                            PyValueError::new_err(format!(
+                                "invalid locator {}: expected 'fit' (the 3x3 fit of the score, \
+                                 the RTL's) or 'forstner' (where the edges meet)",
+                                repr(&value)
+                            ))
+                        })?
+                }
                 "backend" => {
                     s.backend = match value.extract::<String>().as_deref() {
                         Ok("sim") => BackendKind::Sim,
@@ -102,6 +119,12 @@ impl Settings {
                 "cells is in the bit-exact model only (backend 'sim'); the cpu backend has no grid",
             ));
         }
+        if s.locator != harrier_sim::Locator::Fit && s.backend == BackendKind::Cpu {
+            return Err(PyValueError::new_err(
+                "locator 'forstner' is in the bit-exact model only (backend 'sim'); the cpu \
+                 backend has the fit only",
+            ));
+        }
         Ok(s)
     }
 
@@ -111,6 +134,7 @@ impl Settings {
             .with_k(self.k)
             .with_max_corners(self.max_corners)
             .with_grid(self.grid)
+            .with_locator(self.locator)
     }
 }
 
@@ -209,8 +233,9 @@ pub(crate) fn run(settings: &Settings, buf: &mut Buffers, w: u32, h: u32, frame:
 /// The settings (as `harrier detect`'s flags): threshold (int, score units, default 5000),
 /// k (float in [0, 0.25), default 0.04), max_corners (int, default 8192), cells ('CxR', the
 /// per-cell grid, its thresholds carried from frame to frame by the model; default none),
-/// per_cell (int 1..=8, default 4 with cells), backend ('sim', the bit-exact model, default;
-/// or 'cpu', the float reference).
+/// per_cell (int 1..=8, default 4 with cells), locator ('fit', the 3x3 fit of the score,
+/// default; or 'forstner', where the edges meet, the model only), backend ('sim', the
+/// bit-exact model, default; or 'cpu', the float reference).
 #[pyclass(module = "harrier")]
 #[derive(Debug)]
 pub(crate) struct Model {
@@ -283,6 +308,7 @@ impl Model {
             d.set_item("cells", format!("{}x{}", g.cols, g.rows))?;
             d.set_item("per_cell", g.per_cell)?;
         }
+        d.set_item("locator", self.settings.locator.name())?;
         d.set_item("backend", self.settings.backend.name())?;
         Ok(d)
     }
@@ -293,10 +319,11 @@ impl Model {
             None => String::new(),
         };
         format!(
-            "harrier.Model(threshold={}, k={}, max_corners={}{grid}, backend='{}')",
+            "harrier.Model(threshold={}, k={}, max_corners={}{grid}, locator='{}', backend='{}')",
             self.settings.threshold,
             self.settings.k as f64 / 65536.0,
             self.settings.max_corners,
+            self.settings.locator.name(),
             self.settings.backend.name()
         )
     }

@@ -45,12 +45,14 @@ def test_detect_is_the_binary_bit_for_bit(run_harrier, path):
     assert len(corners) > 0
 
 
-# Other settings (a low threshold, k at both ends, a cap that overflows) on a fixed subset of
+# Other settings (a low threshold, k at both ends, a cap that overflows, the Förstner locator)
+# on a fixed subset of
 # 6 photos, and the float reference on 3.
 SETTINGS = [
     dict(threshold=1000, k=0.02),
     dict(threshold=20000, k=0.2),
     dict(threshold=0, max_corners=50),
+    dict(locator="forstner"),
 ]
 
 

@@ -63,11 +63,34 @@ def test_the_grid_keeps_k_a_cell_and_adapts_from_frame_to_frame():
     assert np.array_equal(harrier.detect(img, cells="4x3", per_cell=2, threshold=0), first)
 
 
+def test_the_forstner_locator_puts_the_corner_where_the_edges_meet():
+    # A bright square with its corners between pixels, at (39.5, 29.5) and (99.5, 79.5),
+    # blurred by a 3x3 binomial: the fit's peak sits about 2 px inside each corner.
+    img = np.full((110, 140), 40, np.uint8)
+    img[30:80, 40:100] = 200
+    b = img.astype(np.float64)
+    for axis in (0, 1):
+        b = (np.roll(b, 1, axis) + 2 * b + np.roll(b, -1, axis)) / 4
+    img = np.rint(b).astype(np.uint8)
+    truth = np.array([(39.5, 29.5), (99.5, 29.5), (39.5, 79.5), (99.5, 79.5)])
+
+    def error(corners):
+        pts = np.stack([corners["x"], corners["y"]], axis=1)
+        return np.array([np.min(np.hypot(*(pts - t).T)) for t in truth])
+
+    m = harrier.Model(locator="forstner")
+    assert m.settings["locator"] == "forstner" and "locator='forstner'" in repr(m)
+    fo, fit = error(m.detect(img)), error(harrier.detect(img))
+    # Measured 0.022 px at each corner, the fit 1.79.
+    assert fo.max() < 0.05, fo
+    assert fit.min() > 1.0, fit
+
+
 def test_settings_from_a_dict_and_keywords():
     m = harrier.Model({"threshold": 7, "k": 0.05}, threshold=9)
     assert m.settings["threshold"] == 9
     assert abs(m.settings["k"] - 0.05) < 1e-4
-    assert m.settings["backend"] == "sim"
+    assert m.settings["backend"] == "sim" and m.settings["locator"] == "fit"
 
 
 @pytest.mark.parametrize(
@@ -87,6 +110,9 @@ def test_settings_from_a_dict_and_keywords():
         (dict(cells="8by6"), ValueError, "expected CxR"),
         (dict(cells=86), ValueError, "invalid cells 86"),
         (dict(cells="8x6", backend="cpu"), ValueError, "bit-exact model only"),
+        (dict(locator="subpix"), ValueError, "invalid locator 'subpix'"),
+        (dict(locator=1), ValueError, "invalid locator 1"),
+        (dict(locator="forstner", backend="cpu"), ValueError, "bit-exact model only"),
     ],
 )
 def test_bad_settings_are_refused_clearly(settings, error, words):
