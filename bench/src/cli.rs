@@ -160,7 +160,7 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
             threshold,
             k,
             max_corners: spec::DEFAULT_MAX_CORNERS,
-            grid: None,
+            ..Settings::default()
         },
         quality: a.opencv_quality,
         device_model: a.device_model,

@@ -36,6 +36,10 @@ pub struct TuneArgs {
     /// Corners kept per cell with --cells, 1..=8 (default 4).
     #[arg(long, value_name = "K")]
     pub per_cell: Option<u32>,
+    /// The sub-pixel estimator: the RTL's 3x3 fit of the score peak, or Förstner's estimate
+    /// of where the edges meet (the sim backend only so far).
+    #[arg(long, value_enum, default_value = "fit")]
+    pub locator: crate::LocatorArg,
     /// VO: keep at most this many corners per frame (the strongest).
     #[arg(long)]
     pub keep: Option<usize>,
@@ -61,6 +65,7 @@ impl TuneArgs {
             k,
             max_corners: self.max_corners,
             grid,
+            locator: self.locator.into(),
         })
     }
     /// The VO selection.

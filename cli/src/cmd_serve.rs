@@ -24,6 +24,9 @@ pub struct ServeArgs {
     /// Corners kept per cell, instead of the configured `pipeline.per_cell`.
     #[arg(long, value_name = "K")]
     pub per_cell: Option<u32>,
+    /// The sub-pixel estimator, instead of the configured `pipeline.locator`.
+    #[arg(long, value_enum)]
+    pub locator: Option<crate::LocatorArg>,
 }
 
 pub fn serve(args: &ServeArgs) -> Result<()> {
@@ -40,6 +43,9 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
     }
     if args.per_cell.is_some() {
         cfg.pipeline.per_cell = args.per_cell;
+    }
+    if let Some(l) = args.locator {
+        cfg.pipeline.locator = Some(harrier_sim::Locator::from(l).name().into());
     }
     cfg.check()?;
     let rt = tokio::runtime::Builder::new_multi_thread()

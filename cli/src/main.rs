@@ -114,7 +114,7 @@ struct DetectArgs {
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum LocatorArg {
+pub(crate) enum LocatorArg {
     Fit,
     Forstner,
 }

@@ -157,6 +157,9 @@ pub struct PipelineConfig {
     pub cells: Option<String>,
     /// Corners kept per cell (default 4; needs `cells`).
     pub per_cell: Option<u32>,
+    /// The sub-pixel locator, `fit` (default) or `forstner` (hw/SPEC.md §5a; the sim backend
+    /// only so far).
+    pub locator: Option<String>,
 }
 
 impl Default for PipelineConfig {
@@ -174,6 +177,7 @@ impl Default for PipelineConfig {
             max_corners: spec::DEFAULT_MAX_CORNERS,
             cells: None,
             per_cell: None,
+            locator: None,
         }
     }
 }
@@ -497,11 +501,18 @@ impl ServiceConfig {
         })?;
         let grid = parse_grid(self.pipeline.cells.as_deref(), self.pipeline.per_cell)
             .map_err(|e| ConfigError::Invalid(format!("pipeline.cells/per_cell: {e}")))?;
+        let locator = match self.pipeline.locator.as_deref() {
+            None => harrier_sim::Locator::Fit,
+            Some(l) => l
+                .parse()
+                .map_err(|e| ConfigError::Invalid(format!("pipeline.locator: {e}")))?,
+        };
         Ok(Settings {
             threshold: self.pipeline.threshold,
             k,
             max_corners: self.pipeline.max_corners,
             grid,
+            locator,
         })
     }
 

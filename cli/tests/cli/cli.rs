@@ -308,6 +308,54 @@ fn the_grid_on_the_command_line_adapts_per_core_and_is_reproducible_on_one() {
 }
 
 #[test]
+fn run_takes_the_locator_as_detect_does_and_the_rtl_core_refuses_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let img = data().join("images/scipy_ascent.png");
+    let out = dir.path().join("f.jsonl");
+    let run = |backend: &[&str]| {
+        harrier()
+            .args(["run", "--locator", "forstner", "--input"])
+            .arg(&img)
+            .args(backend)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let st = run(&[]);
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let detect = harrier()
+        .args(["detect", "--locator", "forstner", "--format", "json"])
+        .arg(&img)
+        .output()
+        .unwrap();
+    assert!(detect.status.success());
+    let want: Value = serde_json::from_slice(&detect.stdout).unwrap();
+    let got = lines(&out);
+    assert_eq!(got[0]["corners"], want["corners"]);
+    // The fit's corners are elsewhere: the flag reached the core.
+    let fit: Value = serde_json::from_slice(
+        &harrier()
+            .args(["detect", "--format", "json"])
+            .arg(&img)
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .unwrap();
+    assert_ne!(got[0]["corners"], fit["corners"]);
+    // The fpga backend (the RTL core behind the driver) refuses it before the first frame.
+    let st = run(&["--backend", "fpga", "--device-model"]);
+    assert_eq!(st.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&st.stderr);
+    assert!(e.contains("locator = forstner"), "{e}");
+}
+
+#[test]
 fn errors_are_one_line_with_exit_codes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.jsonl");

@@ -215,6 +215,18 @@ async fn the_configured_grid_reaches_the_clients() {
     let bad = format!("[pipeline]\ncells = \"4x40\"\n{cameras}");
     let e = ServiceConfig::parse(&bad).unwrap_err().to_string();
     assert!(e.contains("pipeline.cells"), "{e}");
+    // So is the locator (the sim backend only so far).
+    let fo = ServiceConfig::parse(&format!("[pipeline]\nlocator = \"forstner\"\n{cameras}"));
+    assert_eq!(
+        fo.unwrap().check().unwrap().settings.locator,
+        harrier_sim::Locator::Forstner
+    );
+    let bad = format!("[pipeline]\nlocator = \"subpix\"\n{cameras}");
+    let e = ServiceConfig::parse(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("pipeline.locator") && e.contains("expected fit or forstner"),
+        "{e}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -199,6 +199,9 @@ pub struct Settings {
     /// The per-cell grid (hw/SPEC.md §5b), or none.
     #[serde(skip)]
     pub grid: Option<harrier_sim::Grid>,
+    /// The sub-pixel locator (hw/SPEC.md §5a; the sim backend only so far).
+    #[serde(skip)]
+    pub locator: harrier_sim::Locator,
 }
 
 impl Default for Settings {
@@ -208,6 +211,7 @@ impl Default for Settings {
             k: spec::DEFAULT_K,
             max_corners: spec::DEFAULT_MAX_CORNERS,
             grid: None,
+            locator: harrier_sim::Locator::Fit,
         }
     }
 }
@@ -528,7 +532,8 @@ impl Scheduler {
             .with_threshold(cfg.settings.threshold)
             .with_k(cfg.settings.k)
             .with_max_corners(cfg.settings.max_corners)
-            .with_grid(cfg.settings.grid);
+            .with_grid(cfg.settings.grid)
+            .with_locator(cfg.settings.locator);
         if let Some(c) = cores.first_mut() {
             c.check(&probe).map_err(|e| BackendError::Settings {
                 backend: backend.name(),

@@ -93,7 +93,8 @@ impl Worker {
             .with_threshold(t.meta.threshold)
             .with_k(self.settings.k)
             .with_max_corners(self.settings.max_corners)
-            .with_grid(self.settings.grid);
+            .with_grid(self.settings.grid)
+            .with_locator(self.settings.locator);
         Some(Taken {
             number: t.meta.seq as u32,
             meta: t.meta,
