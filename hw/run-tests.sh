@@ -14,7 +14,7 @@ mkdir -p "$work"
 # RTL sources in dependency order (the file list; harris_regs.vh, harris_latency.vh are included)
 core_srcs=(pipe_delay pipe_shift line_buffer axis_skid axil_slave harris_regs harris_deriv
            harris_products harris_smooth harris_score harris_nms harris_qdiv harris_fit
-           harris_frame harris_recpack harris_recfifo harris_serial harris_core)
+           harris_frame harris_recpack harris_recfifo harris_grid harris_serial harris_core)
 area_srcs=(add_tree max_tree and_tree conv_factored conv_naive nms_slide nms_factored nms_naive)
 srcs=()
 for m in "${core_srcs[@]}"; do srcs+=("$rtl/$m.v"); done
@@ -33,6 +33,9 @@ for f in "${srcs[@]}"; do
     verilator --lint-only -Wall -I"$rtl" -I"$study" --top-module "$m" "${srcs[@]}"
     echo "  $m: clean"
 done
+# the build with the per-cell grid (harris_grid)
+verilator --lint-only -Wall -I"$rtl" -I"$study" --top-module harris_core -GGRID=1 "${srcs[@]}"
+echo "  harris_core -GGRID=1: clean"
 # conv_naive's folded form (SYM=1, the area runs' build), constant and programmable taps
 for g in "-GSYM=1" "-GSYM=1 -GPROG=1"; do
     # shellcheck disable=SC2086
@@ -67,7 +70,7 @@ step "yosys synth_xilinx -family xc7 -flatten -top harris_core, static timing at
 SYNTH_JSON="$work/harris_core.json" "$here/synth/synth.sh" harris_core "$work/synth_harris_core.log"
 "$here/synth/timing.sh" --self-test
 # gated under the pessimistic model (hw/synth/xc7_sta.py): every path <= 5.4 ns (timing.sh's
-# default, 90% of 6.0; today's worst path 5.39 ns, hw/README.md lists the paths)
+# default, 90% of 6.0; today's worst path 5.38 ns, hw/README.md lists the paths)
 "$here/synth/timing.sh" "$work/harris_core.json"
 
 step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh" --soft-reset

@@ -360,6 +360,25 @@ fn rtl_backend_prints_the_same_json_as_sim() {
         s["backend"] = "rtl".into();
         assert_eq!(r, s, "{name}");
     }
+    // The core's per-cell grid (GRID = 1, hw/rtl/harris_grid.v): the same corners as the
+    // model's grid, through the binary (the cycles may differ: the grid's FIFO fills).
+    let img = shared_image("wide_sail_1241x376.png");
+    let path = img.to_str().unwrap();
+    let grid = ["--cells", "8x6", "--per-cell", "4"];
+    let sim = harrier(&[&["detect", path, "--backend", "sim"][..], &grid].concat());
+    let rtl = harrier(&[&["detect", path, "--backend", "rtl"][..], &grid].concat());
+    assert!(
+        rtl.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rtl.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    let r: serde_json::Value = serde_json::from_slice(&rtl.stdout).unwrap();
+    assert_eq!(r["corners"], s["corners"]);
+    assert!(r["corners"].as_array().unwrap().len() > 150);
+    for field in ["corners", "detected", "status"] {
+        assert_eq!(r["frame"][field], s["frame"][field], "{field}");
+    }
 }
 
 #[test]
@@ -396,7 +415,7 @@ fn forstner_runs_on_sim_and_the_other_backends_refuse_it() {
 }
 
 #[test]
-fn the_grid_spreads_the_corners_and_the_other_backends_refuse_it() {
+fn the_grid_spreads_the_corners_the_core_keeps_the_same_and_cpu_refuses_it() {
     let img = shared_image("wide_sail_1241x376.png");
     let img = img.to_str().unwrap();
     let cells = |v: &serde_json::Value| {
@@ -432,15 +451,29 @@ fn the_grid_spreads_the_corners_and_the_other_backends_refuse_it() {
     // --cells alone keeps 4 a cell.
     let four = harrier(&["detect", img, "--cells", "8x6"]);
     assert_eq!(four.stdout, out.stdout);
+    // The core's grid (the driver writes GRID; the device model runs the bit-exact model,
+    // which the RTL co-simulation holds to the Verilated core) keeps the same corners.
+    let core = harrier(&[
+        "detect",
+        img,
+        "--cells",
+        "8x6",
+        "--backend",
+        "fpga",
+        "--device-model",
+    ]);
+    assert!(
+        core.status.success(),
+        "{}",
+        String::from_utf8_lossy(&core.stderr)
+    );
+    let c: serde_json::Value = serde_json::from_slice(&core.stdout).unwrap();
+    assert_eq!(c["corners"], v["corners"]);
 
     for (args, want) in [
         (
             vec!["--backend", "cpu", "--cells", "8x6"],
             "--cells is in the bit-exact model only",
-        ),
-        (
-            vec!["--backend", "fpga", "--device-model", "--cells", "8x6"],
-            "cells = 8x6/4 is in the software model only",
         ),
         (vec!["--per-cell", "3"], "needs cells"),
         (vec!["--cells", "17x2"], "cells must be 1..=16"),

@@ -181,8 +181,9 @@ impl HarrisCore {
         Ok(())
     }
 
-    /// Writes WIDTH, HEIGHT, THRESHOLD, K and MAX_CORNERS (latched at the next frame's
-    /// first pixel). The kernels are synthesis parameters, checked through CAPS.
+    /// Writes WIDTH, HEIGHT, THRESHOLD, K, MAX_CORNERS and GRID (latched at the next
+    /// frame's first pixel). The kernels are synthesis parameters, checked through CAPS;
+    /// the grid by reading GRID back (a build without it reads 0).
     pub fn configure(&mut self, cfg: &Config) -> Result<()> {
         self.check_config(cfg)?;
         let r = self.regs();
@@ -191,6 +192,14 @@ impl HarrisCore {
         r.write(offset::THRESHOLD, cfg.threshold);
         r.write(offset::K, cfg.k);
         r.write(offset::MAX_CORNERS, cfg.max_corners);
+        let grid = harrier_sim::grid::register(cfg.grid);
+        r.write(offset::GRID, grid);
+        if r.read(offset::GRID) != grid {
+            return Err(DriverError::Config {
+                core: self.name.clone(),
+                source: harrier_sim::ConfigError::NoGrid { grid: cfg.grid },
+            });
+        }
         Ok(())
     }
 

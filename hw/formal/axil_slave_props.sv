@@ -67,7 +67,9 @@ module axil_slave_props (
         else begin
             if ($past(bvalid && !bready)) assert (bvalid && bresp == $past(bresp));
             if ($past(rvalid && !rready)) assert (rvalid && rdata == $past(rdata) && rresp == $past(rresp));
-            if ($past(reg_rd)) assert (rvalid && rdata == $past(reg_rdata));
+            // the register file registers its word twice: it is sampled two cycles after reg_rd
+            if ($past(reg_rd, 3) && !$past(rst) && !$past(rst, 2) && !$past(rst, 3))
+                assert (rvalid && rdata == $past(reg_rdata));
         end
     end
     always @(*) if (past_valid && !rst) begin

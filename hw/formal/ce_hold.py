@@ -34,7 +34,7 @@ FF_TYPES = {"$dff", "$dffe", "$sdff", "$sdffe", "$sdffce", "$adff", "$adffe", "$
 # design. Any other stateful module
 # without a ce input is an error (a datapath enable under another name would escape)
 CONTROL = {"axil_slave", "harris_regs", "axis_skid", "harris_frame", "harris_recfifo",
-           "harris_serial"}
+           "harris_serial", "harris_grid"}   # (the grid: after the FIFO, its own FSM)
 BAD_TYPES = {"$mem", "$mem_v2", "$memrd", "$memrd_v2", "$memwr", "$memwr_v2", "$meminit",
              "$meminit_v2", "$dlatch", "$adlatch", "$dlatchsr", "$sr"}
 

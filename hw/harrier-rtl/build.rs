@@ -1,5 +1,6 @@
 //! Verilates hw/rtl/harris_core into OUT_DIR and links it with the C shim, when the
-//! `rtl` feature is on: twice, once per NMS architecture (NMS_LOG = 1 and 0). Needs
+//! `rtl` feature is on: twice, once per NMS architecture (NMS_LOG = 1 and 0), both with
+//! the per-cell grid (GRID = 1). Needs
 //! `verilator` (5.x) and a C++ compiler on PATH.
 
 use std::env;
@@ -78,6 +79,9 @@ fn main() {
             .args(["--top-module", "harris_core", "-O3", "--x-assign", "fast"])
             .args(["--prefix", class])
             .arg(format!("-GNMS_LOG={nms_log}"))
+            // the per-cell grid built in: every test runs it (frames without a grid pass
+            // through it), the grid's co-simulation uses it
+            .arg("-GGRID=1")
             .arg(format!("-I{}", rtl.display()))
             .arg("--Mdir")
             .arg(&mdir)

@@ -4,11 +4,13 @@
 
 // axil_slave: the AXI4-Lite protocol, kept apart from the register file (STYLE.md). It
 // turns bus transactions into a strobe interface: reg_wr (one cycle, address, data,
-// byte strobes) and reg_rd (one cycle, address; reg_rdata is sampled the next cycle).
+// byte strobes) and reg_rd (one cycle, address); reg_rdata, registered twice by the
+// register file, is sampled two cycles after reg_rd.
 // One transaction of each kind in flight; every response is OKAY (SPEC.md §8: unmapped
 // offsets read 0 and ignore writes).
 module axil_slave #(
-    parameter integer ADDR_WIDTH = 12  // byte address bits of the window (4 KiB)
+    parameter integer ADDR_WIDTH = 12, // byte address bits of the window (4 KiB)
+    parameter integer LOW_WIDTH  = 7   // reg_*addr_low: the bits above these are all zero
 ) (
     input  wire                  clk,
     input  wire                  rst,
@@ -33,11 +35,15 @@ module axil_slave #(
     input  wire                  s_axil_rready,
     // strobe interface to the register file
     output reg                   reg_wr,
-    output reg  [ADDR_WIDTH-1:0] reg_waddr,
+    (* max_fanout = 16 *) output reg [ADDR_WIDTH-1:0] reg_waddr,
+    (* max_fanout = 16 *) output reg reg_waddr_low,  // reg_waddr < 2^LOW_WIDTH (decoded here, so
+                                                 // that the register file's decode is short)
     output reg  [31:0]           reg_wdata,
     output reg  [3:0]            reg_wstrb,
     output reg                   reg_rd,
-    output reg  [ADDR_WIDTH-1:0] reg_raddr,
+    // (replicated by Vivado: the register file's read select fans out to every bit)
+    (* max_fanout = 16 *) output reg [ADDR_WIDTH-1:0] reg_raddr,
+    output reg                   reg_raddr_low,  // reg_raddr < 2^LOW_WIDTH
     input  wire [31:0]           reg_rdata
 );
     assign s_axil_bresp = 2'b00;
@@ -45,6 +51,12 @@ module axil_slave #(
     wire unused_prot = &{1'b0, s_axil_awprot, s_axil_arprot};
 
     reg rd_pending;
+    reg rd_wait, rd_take;   // reg_rd one and two cycles on: the register file's word is
+                            // registered twice (its select, then the word)
+    always @(posedge clk) begin
+        rd_wait <= !rst && reg_rd;
+        rd_take <= !rst && rd_wait;
+    end
 
     always @(posedge clk) begin
         if (rst) begin
@@ -68,6 +80,7 @@ module axil_slave #(
                 s_axil_wready  <= 1'b1;
                 reg_wr         <= 1'b1;
                 reg_waddr      <= s_axil_awaddr;
+                reg_waddr_low  <= s_axil_awaddr[ADDR_WIDTH-1:LOW_WIDTH] == 0;
                 reg_wdata      <= s_axil_wdata;
                 reg_wstrb      <= s_axil_wstrb;
             end
@@ -79,17 +92,19 @@ module axil_slave #(
                 s_axil_arready <= 1'b1;
                 reg_rd         <= 1'b1;
                 reg_raddr      <= s_axil_araddr;
+                reg_raddr_low  <= s_axil_araddr[ADDR_WIDTH-1:LOW_WIDTH] == 0;
                 rd_pending     <= 1'b1;
             end
-            if (reg_rd) begin
+            // the register file's word is registered there: it is sampled two cycles on
+            if (rd_take) begin
                 s_axil_rvalid <= 1'b1;
                 rd_pending    <= 1'b0;
             end
         end
     end
-    // the read data, not reset (rvalid is): its enable is reg_rd alone
+    // the read data, not reset (rvalid is): its enable is rd_take alone
     always @(posedge clk) begin
-        if (reg_rd) s_axil_rdata <= reg_rdata;
+        if (rd_take) s_axil_rdata <= reg_rdata;
     end
 endmodule
 

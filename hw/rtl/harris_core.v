@@ -8,7 +8,8 @@
 //     (7x7, factored) -> harris_products (G, products) -> harris_smooth (5x5, factored)
 //     -> harris_score -> harris_nms (threshold + 5x5 NMS) -> harris_fit (sub-pixel fit,
 //     pipelined divider) -> harris_recpack (records) -> harris_recfifo (FIFO)
-//     -> harris_serial (2 beats/record) -> m_axis (64-bit records)
+//     -> harris_grid (per-cell selection, SPEC.md §5b) -> harris_serial (2 beats/record)
+//     -> m_axis (64-bit records)
 //   s_axil -> axil_slave -> harris_regs
 //
 // This module only composes them: the registered reset, the datapath reset (SOFT_RESET)
@@ -30,8 +31,10 @@ module harris_core #(
     parameter integer NMS_SIZE    = 5,     // NMS window side; this build: 5
     parameter integer NMS_LOG     = 1,     // 1: logarithmic NMS, 0: factored (linear)
     parameter integer FIFO_DEPTH  = 32,    // output records buffered; power of 2, >= 4
-    parameter integer MIN_SIZE    = 16     // smallest legal WIDTH, HEIGHT (SPEC: 16); formal
+    parameter integer MIN_SIZE    = 16,    // smallest legal WIDTH, HEIGHT (SPEC: 16); formal
                                            // builds only set it lower (short legal frames)
+    parameter integer GRID        = 0      // 1: the per-cell grid (SPEC.md §5b, harris_grid);
+                                           // 0: GRID reads 0 (timing closed without it only)
 ) (
     input  wire        clk,
     input  wire        rst,            // synchronous, active high
@@ -122,11 +125,14 @@ module harris_core #(
     // ------------------------------------------------------------------ registers
     wire        reg_wr, reg_rd;
     wire [11:0] reg_waddr, reg_raddr;
+    wire        reg_waddr_low, reg_raddr_low;
     wire [31:0] reg_wdata, reg_rdata;
     wire [3:0]  reg_wstrb;
     wire        ctrl_enable, ctrl_enable_nx, ctrl_irq_en, soft_reset, clear_counters;
     wire [15:0] cfg_width, cfg_height, cfg_k;
     wire [31:0] cfg_threshold, cfg_max_corners;
+    wire [4:0]  cfg_cols, cfg_rows;
+    wire [3:0]  cfg_per_cell;
     wire [4:0]  st_flags;
     wire [31:0] cnt_frames, cnt_corners, cnt_detected, cnt_cycles, cnt_size_errors;
     wire        st_busy;
@@ -145,18 +151,23 @@ module harris_core #(
         .s_axil_rdata(s_axil_rdata), .s_axil_rresp(s_axil_rresp),
         .s_axil_rvalid(s_axil_rvalid), .s_axil_rready(s_axil_rready),
         .reg_wr(reg_wr), .reg_waddr(reg_waddr), .reg_wdata(reg_wdata), .reg_wstrb(reg_wstrb),
-        .reg_rd(reg_rd), .reg_raddr(reg_raddr), .reg_rdata(reg_rdata)
+        .reg_rd(reg_rd), .reg_raddr(reg_raddr), .reg_rdata(reg_rdata),
+        .reg_waddr_low(reg_waddr_low), .reg_raddr_low(reg_raddr_low)
     );
     wire unused_rd = &{1'b0, reg_rd, ctrl_irq_en};  // irq is formed in harris_regs
 
-    harris_regs #(.CAPS_VALUE(CAPS_VALUE), .MAX_SIZE_VALUE(MAX_SIZE_VALUE), .MIN_SIZE(MIN_SIZE)) regs (
+    harris_regs #(.CAPS_VALUE(CAPS_VALUE), .MAX_SIZE_VALUE(MAX_SIZE_VALUE), .MIN_SIZE(MIN_SIZE),
+                  .GRID(GRID)) regs (
         .clk(clk), .rst(rst_l),
         .reg_wr(reg_wr), .reg_waddr(reg_waddr), .reg_wdata(reg_wdata), .reg_wstrb(reg_wstrb),
         .reg_raddr(reg_raddr), .reg_rdata(reg_rdata),
+        .reg_waddr_low(reg_waddr_low), .reg_raddr_low(reg_raddr_low),
         .ctrl_enable(ctrl_enable), .ctrl_enable_nx(ctrl_enable_nx), .ctrl_irq_en(ctrl_irq_en),
         .soft_reset(soft_reset), .soft_reset_nx(soft_reset_nx), .clear_counters(clear_counters),
         .cfg_width(cfg_width), .cfg_height(cfg_height), .cfg_threshold(cfg_threshold),
-        .cfg_k(cfg_k), .cfg_max_corners(cfg_max_corners), .cfg_bad(bad_cfg), .irq(irq),
+        .cfg_k(cfg_k), .cfg_max_corners(cfg_max_corners),
+        .cfg_cols(cfg_cols), .cfg_rows(cfg_rows), .cfg_per_cell(cfg_per_cell),
+        .cfg_bad(bad_cfg), .irq(irq),
         .st_busy(st_busy), .st_done_set(done_set), .st_flags(st_flags),
         .cnt_frames(cnt_frames), .cnt_corners(cnt_corners), .cnt_detected(cnt_detected),
         .cnt_cycles(cnt_cycles), .cnt_size_errors(cnt_size_errors)
@@ -206,25 +217,36 @@ module harris_core #(
     wire [7:0] pix;
     wire [TAG_W-1:0] tag0;
     wire [15:0] w, h, k;
-    wire [31:0] thr;
+    wire [31:0] thr, thr_nms, maxc;
+    wire [4:0]  g_cols, g_rows;
+    wire [3:0]  g_k;
+    wire        g_go;
     wire room, room_nx, fifo_not_full;
     wire r_corner, r_fin;
     wire push_corner, push_eof, rec_eof;
     wire [15:0] eof_status;
     wire [31:0] eof_cycles, emitted, frame_no;
-    harris_frame #(.TAG_W(TAG_W)) frame (
+    wire        frame_start, grid_busy, fix_set, fix_overflow;
+    wire [31:0] fix_corners, fix_detected;
+    harris_frame #(.TAG_W(TAG_W), .GRID(GRID)) frame (
         .clk(clk), .rst(!rst_fn),
         .ctrl_enable(ctrl_enable), .ctrl_enable_nx(ctrl_enable_nx), .soft_reset(soft_reset), .clear_counters(clear_counters),
         .bad_cfg(bad_cfg), .cfg_width(cfg_width), .cfg_height(cfg_height), .cfg_k(cfg_k),
         .cfg_threshold(cfg_threshold), .cfg_max_corners(cfg_max_corners),
+        .cfg_cols(cfg_cols), .cfg_rows(cfg_rows), .cfg_per_cell(cfg_per_cell),
+        .grid_busy(grid_busy),
         .in_data(in_data), .in_valid(in_valid), .in_valid_nx(in_valid_nx),
         .in_valid_take(in_valid_take), .in_valid_hold(in_valid_hold), .in_last(in_last),
         .in_ready(in_ready),
         .room(room), .room_nx(room_nx), .not_full(fifo_not_full),
         .ce(ce), .ce_dp(ce_dp), .pix(pix), .tag0(tag0),
-        .w(w), .h(h), .k(k), .thr(thr), .r_corner(r_corner), .r_fin(r_fin),
+        .w(w), .h(h), .k(k), .thr(thr), .thr_nms(thr_nms), .maxc(maxc),
+        .g_cols(g_cols), .g_rows(g_rows), .g_k(g_k), .g_go(g_go),
+        .r_corner(r_corner), .r_fin(r_fin),
         .push_corner(push_corner), .push_eof(push_eof), .rec_eof(rec_eof), .eof_status(eof_status),
         .eof_cycles(eof_cycles), .emitted(emitted), .frame_no(frame_no),
+        .frame_start(frame_start), .fix_set(fix_set), .fix_corners(fix_corners),
+        .fix_detected(fix_detected), .fix_overflow(fix_overflow),
         .st_busy(st_busy), .st_flags(st_flags), .cnt_frames(cnt_frames),
         .cnt_corners(cnt_corners), .cnt_detected(cnt_detected), .cnt_cycles(cnt_cycles),
         .cnt_size_errors(cnt_size_errors)
@@ -268,7 +290,7 @@ module harris_core #(
     wire [9*32-1:0]    n_win;
     wire [9*33-1:0]    n_wsum;
     harris_nms #(.MAX_WIDTH(MAX_WIDTH), .AW(AW), .TAG_W(TAG_W), .NMS_LOG(NMS_LOG)) nms (
-        .clk(clk), .rst(crst), .ce(ce_dp), .width(w), .height(h), .threshold(thr),
+        .clk(clk), .rst(crst), .ce(ce_dp), .width(w), .height(h), .threshold(thr_nms),
         .score(score), .tag_in(tag4),
         .corner(n_corner), .cx(n_cx), .cy(n_cy), .cscore(n_score),
         .win3(n_win), .win3s(n_wsum), .tag_out(tag5)
@@ -292,18 +314,45 @@ module harris_core #(
     );
 
     // ------------------------------------------------------------------ record FIFO, m_axis
-    wire [128:0] head;
-    wire         fifo_nonempty, pop;
+    wire [128:0] head, g_head;
+    wire         fifo_nonempty, pop, g_nonempty, g_pop, s_out_valid, s_hi_valid;
     harris_recfifo #(.WIDTH(129), .DEPTH(FIFO_DEPTH)) fifo (
         .clk(clk), .rst(rst_l), .push(push_corner || push_eof), .push_word(push_word),
         .pop(pop), .head(head), .nonempty(fifo_nonempty), .not_full(fifo_not_full),
         .room(room), .room_nx(room_nx)
     );
+    // The per-cell grid, a build option (GRID): without it the FIFO's head is the
+    // serializer's, and GRID reads 0 (the driver refuses a grid then)
+    generate if (GRID != 0) begin : g_grid
+        harris_grid #(.XW(AW), .YW($clog2(MAX_HEIGHT))) grid (
+            .clk(clk), .rst(rst_l),
+            .frame_start(frame_start), .g_w(w), .g_h(h), .g_thr(thr), .g_maxc(maxc),
+            .g_cols(g_cols), .g_rows(g_rows), .g_k(g_k), .g_go(g_go),
+            .push_eof(push_eof), .busy(grid_busy),
+            .head(head), .nonempty(fifo_nonempty), .pop(pop),
+            .out_head(g_head), .out_nonempty(g_nonempty), .out_pop(g_pop),
+            .out_valid(s_out_valid), .out_ready(m_axis_tready), .hi_valid(s_hi_valid),
+            .fix_set(fix_set), .fix_corners(fix_corners), .fix_detected(fix_detected),
+            .fix_overflow(fix_overflow)
+        );
+    end else begin : g_no_grid
+        assign g_head       = head;
+        assign g_nonempty   = fifo_nonempty;
+        assign pop          = g_pop;
+        assign grid_busy    = 1'b0;
+        assign fix_set      = 1'b0;
+        assign fix_corners  = 32'd0;
+        assign fix_detected = 32'd0;
+        assign fix_overflow = 1'b0;
+        wire unused_grid = &{1'b0, frame_start, thr, maxc, g_cols, g_rows, g_k, g_go, s_out_valid,
+                             s_hi_valid};
+    end endgenerate
     harris_serial serial (
-        .clk(clk), .rst(rst_l), .head(head), .nonempty(fifo_nonempty), .pop(pop),
+        .clk(clk), .rst(rst_l), .head(g_head), .nonempty(g_nonempty), .pop(g_pop),
         .m_axis_tdata(m_axis_tdata), .m_axis_tkeep(m_axis_tkeep),
         .m_axis_tvalid(m_axis_tvalid), .m_axis_tready(m_axis_tready),
-        .m_axis_tlast(m_axis_tlast), .done_set(done_set)
+        .m_axis_tlast(m_axis_tlast), .done_set(done_set),
+        .out_valid_q(s_out_valid), .hi_valid_q(s_hi_valid)
     );
 endmodule
 

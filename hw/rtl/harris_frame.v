@@ -22,7 +22,8 @@
 // Latency: a frame's first beat at the input waits one cycle for RUN (LATENCY_FRAME), and
 // the frame has one flush slot more than the NMS needs, the one carrying fin (LATENCY_FIN).
 module harris_frame #(
-    parameter integer TAG_W = 34     // slot tag bits: {live, fin, y[15:0], x[15:0]}
+    parameter integer TAG_W = 34,    // slot tag bits: {live, fin, y[15:0], x[15:0]}
+    parameter integer GRID  = 1      // 0: no grid unit (thr_nms, MAX_CORNERS as latched)
 ) (
     input  wire                clk,
     input  wire                rst,            // the core's registered reset
@@ -38,6 +39,7 @@ module harris_frame #(
     input  wire [15:0]         cfg_k,
     input  wire [31:0]         cfg_threshold,
     input  wire [31:0]         cfg_max_corners,
+    input  wire                grid_busy,      // the grid unit has a frame (a register)
 
     // the input skid buffer's output
     input  wire [7:0]          in_data,
@@ -61,7 +63,16 @@ module harris_frame #(
     output reg  [15:0]         w,              // the frame's latched WIDTH, HEIGHT, K, THRESHOLD
     output reg  [15:0]         h,
     output reg  [15:0]         k,
-    output reg  [31:0]         thr,
+    output reg  [31:0]         thr,            // THRESHOLD as latched
+    output wire [31:0]         thr_nms,        // the NMS's: THRESHOLD, or /64 with the grid
+    output reg  [31:0]         maxc,           // MAX_CORNERS as latched
+    input  wire [4:0]          cfg_cols,       // GRID
+    input  wire [4:0]          cfg_rows,
+    input  wire [3:0]          cfg_per_cell,
+    output reg  [4:0]          g_cols,         // GRID as latched
+    output reg  [4:0]          g_rows,
+    output reg  [3:0]          g_k,
+    (* max_fanout = 16 *) output reg g_go,     // the frame runs with the grid (legal, COLS != 0)
     input  wire                r_corner,       // a corner leaves the fit (beside its offsets)
     input  wire                r_fin,          // the fin slot leaves the fit
 
@@ -73,6 +84,11 @@ module harris_frame #(
     output wire [31:0]         eof_cycles,
     output reg  [31:0]         emitted,        // corner records pushed this frame
     output reg  [31:0]         frame_no,
+    output wire                frame_start,    // the settings are latched now (S_IDLE)
+    input  wire                fix_set,        // the grid unit sent a frame's end: its counts
+    input  wire [31:0]         fix_corners,
+    input  wire [31:0]         fix_detected,
+    input  wire                fix_overflow,
 
     // status and counters (harris_regs)
     output wire                st_busy,
@@ -104,7 +120,7 @@ module harris_frame #(
     reg         feeding_nx, eof_seen_nx;
     reg         feeding;          // y < h and the input has not ended early (the rest is
                                   // padding)
-    reg  [31:0] maxc;
+    wire [31:0] maxc_eff;         // MAX_CORNERS, or none with the grid (the grid unit caps)
     reg  [15:0] x, y;             // next slot
     reg         dropping, fin_issued, eof_seen;
     reg  [4:0]  fflags;           // this frame: {ABORTED, BAD, LONG, SHORT, OVERFLOW-unused}
@@ -141,7 +157,7 @@ module harris_frame #(
     // emitted < maxc, one cycle old: corner records are >= 3 slots apart and none comes
     // in a frame's first cycles, so the compare's carry chain is off the push path
     reg  below_max;
-    always @(posedge clk) below_max <= emitted < maxc;
+    always @(posedge clk) below_max <= emitted < maxc_eff;
     // ce_rec_n: !ce_dp (== !ce) for the push alone, off ce_dp's 400-load net (inverted, so
     // that synthesis does not merge it into ce_dp)
     reg ce_rec_n;
@@ -209,6 +225,13 @@ module harris_frame #(
     // In S_RUN with !eof_seen, ce is src_ok && room: written so, not through ce's net.
     // The input's next valid by the cases of in_ready (its take, hold forms), not behind it.
     wire in_vnx = in_ready ? in_valid_take : in_valid_hold;   // == in_valid_nx
+    // start's next value (state_nx == S_IDLE && ctrl_enable_nx && in_valid_nx), written
+    // out by the state it comes from as ce_nx is: S_IDLE stays without a start, S_RUN
+    // (and the unused encoding, as the case's default) leaves with push_eof (an abort
+    // needs !push_eof), S_BAD never goes to S_IDLE. No frame starts while the grid unit
+    // holds one (its settings are the latched ones).
+    wire start_nx = ctrl_enable_nx && in_vnx && !grid_busy
+        && (rst || (state == S_IDLE && !start) || (state != S_IDLE && state != S_BAD && push_eof));
     wire ce_nx = !rst && room_nx && (
         (state == S_IDLE && start && !bad_cfg && in_vnx)
         || (state == S_RUN && !eof_seen && !soft_reset && !(src_ok && room && r_fin)
@@ -220,7 +243,7 @@ module harris_frame #(
         dropping <= dropping_nx;
         ce_dp    <= ce_nx;
         ce_rec_n <= !ce_nx;
-        start    <= state_nx == S_IDLE && ctrl_enable_nx && in_valid_nx;
+        start    <= start_nx;
         eof_pend <= state_nx == S_RUN && eof_seen_nx && !dropping_nx;
         run_go   <= state_nx == S_RUN && !eof_seen_nx;
         run_feed <= state_nx == S_RUN && !eof_seen_nx && feeding_nx;
@@ -246,6 +269,7 @@ module harris_frame #(
             k          <= 16'd0;
             thr        <= 32'd0;
             maxc       <= 32'd0;
+            g_go       <= 1'b0;
             frame_no   <= 32'd0;
             fflags     <= 5'd0;
             emitted    <= 32'd0;
@@ -269,6 +293,10 @@ module harris_frame #(
                 k          <= cfg_k;
                 thr        <= cfg_threshold;
                 maxc       <= cfg_max_corners;
+                g_cols     <= cfg_cols;
+                g_rows     <= cfg_rows;
+                g_k        <= cfg_per_cell;
+                g_go       <= cfg_cols != 5'd0 && !bad_cfg;
                 frame_no   <= cnt_frames;
                 x          <= 16'd0;
                 y          <= 16'd0;
@@ -324,6 +352,11 @@ module harris_frame #(
                 cnt_cycles   <= eof_cycles;
                 if (fflags[1] || fflags[2]) cnt_size_errors <= cnt_size_errors + 32'd1;
             end
+            if (fix_set) begin   // a grid frame's end, after its records (never with cnt_upd)
+                st_flags[0]  <= fix_overflow;
+                cnt_corners  <= fix_corners;
+                cnt_detected <= fix_detected;
+            end
             if (clear_counters) begin
                 cnt_frames      <= 32'd0;
                 cnt_size_errors <= 32'd0;
@@ -331,8 +364,25 @@ module harris_frame #(
         end
     end
     assign st_busy = state != S_IDLE;
+    assign frame_start = start;
+    // with the grid, the NMS runs at THRESHOLD/64, below every cell's threshold, and the
+    // grid unit gates and caps (SPEC.md §5b): set a cycle after the latch (no score and no
+    // record comes so soon), so that start's loads stay the frame's
+    // (loaded every cycle: thr, maxc and g_go hold through the frame)
+    generate if (GRID != 0) begin : g_grid_settings
+        reg [31:0] thr_g, maxc_g;
+        always @(posedge clk) begin
+            thr_g  <= g_go ? {6'd0, thr[31:6]} : thr;
+            maxc_g <= g_go ? 32'hFFFF_FFFF : maxc;
+        end
+        assign thr_nms  = thr_g;
+        assign maxc_eff = maxc_g;
+    end else begin : g_no_grid
+        assign thr_nms  = thr;
+        assign maxc_eff = maxc;
+    end endgenerate
     // wm1, hm1 are what row_end, last_row stand for (the formal harness taps them)
-    wire unused_flag = &{1'b0, fflags[0], wm1, hm1};
+    wire unused_flag = &{1'b0, fflags[0], wm1, hm1, in_valid_nx};  // (in_vnx is it, formed flat)
 endmodule
 
 `resetall

@@ -58,11 +58,12 @@ pub enum ConfigError {
     /// The grid registers are out of range.
     #[error(transparent)]
     Grid(#[from] GridError),
-    /// The per-cell grid is the software model's only so far.
-    #[error("cells = {grid} is in the software model only so far (the sim backend); the RTL core keeps the first MAX_CORNERS")]
-    GridModelOnly {
+    /// The core's GRID register did not read back what was written: a build without the
+    /// per-cell grid (SPEC.md §5b).
+    #[error("this core's build has no per-cell grid (GRID reads 0): cells = {} needs a bitstream with it", grid.map_or("none".to_string(), |g| g.to_string()))]
+    NoGrid {
         /// The grid asked for.
-        grid: Grid,
+        grid: Option<Grid>,
     },
 }
 
@@ -130,9 +131,6 @@ impl Config {
                 locator: self.locator,
             });
         }
-        if let Some(grid) = self.grid {
-            return Err(ConfigError::GridModelOnly { grid });
-        }
         Ok(())
     }
 
@@ -182,11 +180,8 @@ mod tests {
         let g = crate::grid::Grid::parse("8x6", 4).unwrap();
         let gc = Config::new(64, 64).with_grid(Some(g));
         assert!(gc.validate().is_ok());
-        let e = gc.validate_for_rtl().unwrap_err().to_string();
-        assert!(
-            e.contains("cells = 8x6/4 is in the software model only"),
-            "{e}"
-        );
+        // the RTL core has the grid (hw/SPEC.md §5b)
+        assert!(gc.validate_for_rtl().is_ok());
         let bad = crate::grid::Grid { per_cell: 9, ..g };
         assert!(Config::new(64, 64).with_grid(Some(bad)).validate().is_err());
     }

@@ -116,6 +116,24 @@ impl Grid {
     }
 }
 
+/// The GRID register's value for `grid` (hw/SPEC.md §8): COLS in bits 4..0 (0: no grid),
+/// ROWS in 12..8, PER_CELL in 19..16.
+pub fn register(grid: Option<Grid>) -> u32 {
+    grid.map_or(0, |g| {
+        (g.cols & 0x1F) | ((g.rows & 0x1F) << 8) | ((g.per_cell & 0xF) << 16)
+    })
+}
+
+/// The grid a GRID register value asks for (none when COLS is 0), unchecked.
+pub fn from_register(value: u32) -> Option<Grid> {
+    let cols = value & 0x1F;
+    (cols != 0).then_some(Grid {
+        cols,
+        rows: (value >> 8) & 0x1F,
+        per_cell: (value >> 16) & 0xF,
+    })
+}
+
 impl std::fmt::Display for Grid {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{}x{}/{}", self.cols, self.rows, self.per_cell)

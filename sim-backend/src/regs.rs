@@ -352,6 +352,29 @@ pub const REGISTERS: &[Register] = &[
         )],
         doc: "size-error counter",
     },
+    Register {
+        name: "GRID",
+        offset: 0x40,
+        reset: 0,
+        fields: &[
+            f(
+                "COLS",
+                0,
+                5,
+                Rw,
+                "cell columns, 1..=16; 0: no grid (the first MAX_CORNERS in raster order)",
+            ),
+            f("ROWS", 8, 5, Rw, "cell rows, 1..=16 (with COLS != 0)"),
+            f(
+                "PER_CELL",
+                16,
+                4,
+                Rw,
+                "corners kept a cell, 1..=8; out of range with COLS != 0: BAD_CONFIG",
+            ),
+        ],
+        doc: "per-cell selection (SPEC.md §5b), latched at frame start; a build without it reads 0",
+    },
 ];
 
 /// The register with this name.
@@ -383,6 +406,7 @@ pub mod offset {
     pub const DETECTED: u32 = 0x34;
     pub const CYCLES: u32 = 0x38;
     pub const SIZE_ERRORS: u32 = 0x3C;
+    pub const GRID: u32 = 0x40;
 }
 
 /// Named bits of CONTROL and STATUS.
@@ -499,6 +523,7 @@ mod tests {
             ("DETECTED", offset::DETECTED),
             ("CYCLES", offset::CYCLES),
             ("SIZE_ERRORS", offset::SIZE_ERRORS),
+            ("GRID", offset::GRID),
         ];
         assert_eq!(named.len(), REGISTERS.len());
         for (name, off) in named {

@@ -8,6 +8,19 @@ use super::*;
 pub trait FrameEngine: Send {
     /// Runs one frame.
     fn run(&mut self, stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput;
+
+    /// Runs one frame with the core's per-cell thresholds in `grid`, adapted for the next
+    /// (hw/SPEC.md §5b). An engine without the grid's adaptation runs [`FrameEngine::run`].
+    fn run_adaptive(
+        &mut self,
+        grid: &mut harrier_sim::GridState,
+        stream: &[u8],
+        cfg: &Config,
+        frame: u32,
+    ) -> FrameOutput {
+        let _ = grid;
+        self.run(stream, cfg, frame)
+    }
 }
 
 /// The bit-exact software model, `harrier_sim::model::run_stream`.
@@ -17,6 +30,16 @@ pub struct SimEngine;
 impl FrameEngine for SimEngine {
     fn run(&mut self, stream: &[u8], cfg: &Config, frame: u32) -> FrameOutput {
         harrier_sim::model::run_stream(stream, cfg, frame)
+    }
+
+    fn run_adaptive(
+        &mut self,
+        grid: &mut harrier_sim::GridState,
+        stream: &[u8],
+        cfg: &Config,
+        frame: u32,
+    ) -> FrameOutput {
+        harrier_sim::model::run_stream_adaptive(grid, stream, cfg, frame)
     }
 }
 
@@ -61,11 +84,18 @@ pub trait CoreEmulator: Send {
     }
 }
 
+/// Words of the register file: every offset of `harrier_sim::regs` (0x00..=0x40).
+pub(super) const REGISTER_SLOTS: usize = 17;
+const _: () =
+    assert!(regs::REGISTERS[regs::REGISTERS.len() - 1].offset as usize / 4 < REGISTER_SLOTS);
+
 /// The Harris core's register file as `harrier_sim::regs` defines it, around an engine.
 #[derive(Debug, Clone)]
 pub struct SimCore<E = SimEngine> {
     pub(super) engine: E,
-    pub(super) regs: [u32; 16],
+    pub(super) regs: [u32; REGISTER_SLOTS],
+    /// The per-cell thresholds, carried from frame to frame as the core's are.
+    pub(super) grid: harrier_sim::GridState,
     pub(super) hang_next: bool,
     pub(super) overflow_next: bool,
     /// The frame in flight (BUSY): beats accepted, and whether its TLAST is still to come.
@@ -85,13 +115,14 @@ impl Default for SimCore<SimEngine> {
 impl<E: FrameEngine> SimCore<E> {
     /// A core in its reset state.
     pub fn new(engine: E) -> Self {
-        let mut regs = [0u32; 16];
+        let mut regs = [0u32; REGISTER_SLOTS];
         for r in regs::REGISTERS {
             regs[(r.offset / 4) as usize] = r.reset;
         }
         SimCore {
             engine,
             regs,
+            grid: harrier_sim::GridState::default(),
             hang_next: false,
             overflow_next: false,
             in_flight: None,
@@ -111,6 +142,8 @@ impl<E: FrameEngine> SimCore<E> {
     /// Closes the frame in flight with an ABORTED end-of-frame record (it made no corner
     /// records here) and returns its bytes.
     pub(super) fn close_aborted(&mut self, beats: usize) -> Vec<u8> {
+        // the RTL's grid unit starts its thresholds again after an aborted frame
+        self.grid = harrier_sim::GridState::default();
         let frame = self.get(hoff::FRAMES);
         let end = harrier_sim::record::EndOfFrame {
             frame,
@@ -139,8 +172,7 @@ impl<E: FrameEngine> SimCore<E> {
             max_corners: self.get(hoff::MAX_CORNERS),
             // The core has no locator register: the RTL's fit.
             locator: harrier_sim::Locator::Fit,
-            // Nor grid registers yet.
-            grid: None,
+            grid: harrier_sim::grid::from_register(self.get(hoff::GRID)),
         }
     }
 }
@@ -207,7 +239,7 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
         if std::mem::take(&mut self.overflow_next) {
             cfg.max_corners = u32::MAX;
         }
-        let out = self.engine.run(data, &cfg, frame);
+        let out = self.engine.run_adaptive(&mut self.grid, data, &cfg, frame);
         let status = out.end.status;
         self.set(hoff::FRAMES, frame.wrapping_add(1));
         self.set(hoff::CORNERS, out.end.corners);

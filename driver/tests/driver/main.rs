@@ -100,3 +100,64 @@ fn a_kitti_size_frame_needs_and_gets_a_wide_length_register() {
         other => panic!("{other:?}"),
     }
 }
+
+/// A core built without the per-cell grid (harris_core GRID = 0): GRID ignores writes.
+struct NoGridCore(harrier_driver::model::SimCore);
+
+impl harrier_driver::model::CoreEmulator for NoGridCore {
+    fn read32(&mut self, offset: u32) -> u32 {
+        self.0.read32(offset)
+    }
+    fn write32(&mut self, offset: u32, value: u32) {
+        if offset != harrier_sim::regs::offset::GRID {
+            self.0.write32(offset, value);
+        }
+    }
+    fn ready(&mut self) -> bool {
+        self.0.ready()
+    }
+    fn stream(&mut self, data: &[u8]) -> Option<Vec<u8>> {
+        self.0.stream(data)
+    }
+    fn irq(&mut self) -> bool {
+        self.0.irq()
+    }
+}
+
+#[test]
+fn the_grid_runs_on_the_core_and_a_build_without_it_is_refused() {
+    use harrier_driver::model::{DeviceModel, SimCore};
+    let (w, h) = (160u32, 96u32);
+    let grid = harrier_sim::Grid::parse("4x3", 2).unwrap();
+    let cfg = Config::new(w, h).with_threshold(800).with_grid(Some(grid));
+    // The model core keeps its thresholds from frame to frame, as the RTL does: the
+    // records equal the adaptive model's over a sequence.
+    let (mut board, _model) = Board::open_model(1).unwrap();
+    let core = board.core_mut(0).unwrap();
+    core.configure(&cfg).unwrap();
+    let mut state = harrier_sim::GridState::default();
+    for n in 0..4u32 {
+        let px = squares(w, h, n);
+        let want = model::run_stream_adaptive(&mut state, &px, &cfg, n);
+        let got = core.run_frame_report(&px).unwrap();
+        assert_eq!(got.records.corners, want.corners, "frame {n}");
+        assert_eq!(got.records.end, want.end);
+        assert!(got.records.corners.len() <= 4 * 3 * 2);
+        assert_eq!(got.counters.detected, want.detected);
+    }
+    // A bitstream without the grid: the driver says so, and the core still runs without it.
+    let manifest = harrier_driver::Manifest::model(1);
+    let dm = DeviceModel::with_cores(&manifest, |_| Box::new(NoGridCore(SimCore::default())));
+    let mut board = Board::open_with(&manifest, &dm, CoreOptions::default()).unwrap();
+    let core = board.core_mut(0).unwrap();
+    let err = core.configure(&cfg).unwrap_err().to_string();
+    assert!(err.contains("has no per-cell grid"), "{err}");
+    let plain = cfg.with_grid(None);
+    core.configure(&plain).unwrap();
+    let px = squares(w, h, 9);
+    let got = core.run_frame(&px).unwrap();
+    assert_eq!(
+        got,
+        harrier_sim::decode_frame(&model::run_frame(&px, &plain, 0).bytes()).unwrap()
+    );
+}

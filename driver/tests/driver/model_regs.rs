@@ -41,7 +41,7 @@ fn core_registers_follow_the_register_map() {
         }
     }
     // Unmapped offsets read 0 and ignore writes.
-    for off in [0x40usize, 0x100, 0xFFC] {
+    for off in [0x44usize, 0x100, 0xFFC] {
         r.write32(off, 0x1234_5678);
         assert_eq!(r.read32(off), 0);
     }

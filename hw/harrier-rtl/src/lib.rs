@@ -355,6 +355,7 @@ impl RtlCore {
         self.write_reg(offsets::THRESHOLD, cfg.threshold)?;
         self.write_reg(offsets::K, cfg.k)?;
         self.write_reg(offsets::MAX_CORNERS, cfg.max_corners)?;
+        self.write_reg(offsets::GRID, harrier_sim::grid::register(cfg.grid))?;
         let irq_en = self.read_reg(offsets::CONTROL)? & regs::bits::CONTROL_IRQ_EN;
         self.write_reg(offsets::CONTROL, regs::bits::CONTROL_ENABLE | irq_en)
     }

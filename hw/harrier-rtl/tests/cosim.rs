@@ -558,7 +558,7 @@ fn registers_read_back_and_read_only_ones_ignore_writes() {
         }
     }
     // unmapped offsets read 0 and ignore writes, OKAY response
-    for off in [0x40u32, 0x44, 0x100, 0x800, 0xFFC] {
+    for off in [0x44u32, 0x48, 0x100, 0x800, 0xFFC] {
         c.write_reg(off, 0xDEAD_BEEF).unwrap();
         assert_eq!(c.read_reg(off).unwrap(), 0, "unmapped {off:#x}");
     }
@@ -726,4 +726,173 @@ fn the_runtime_entry_point_numbers_frames() {
         ));
         assert_eq!(got.detected, model::run_stream(&px, &cfg, n).detected);
     }
+}
+
+// ---------------------------------------------------------------- the per-cell grid
+
+/// Runs `frames` on one core, registers rewritten before each, against the model with
+/// one [`GridState`](harrier_sim::GridState) carried through them all (the thresholds
+/// adapt from frame to frame); returns the corners kept over the sequence.
+fn run_grid_sequence(frames: &[(Vec<u8>, Config)], stall: &Stall) -> usize {
+    let mut core = RtlCore::new().unwrap();
+    let mut state = harrier_sim::GridState::default();
+    let mut kept = 0;
+    for (n, (stream, cfg)) in frames.iter().enumerate() {
+        core.configure(cfg).unwrap();
+        let run = core
+            .run_stream(
+                stream,
+                &Stall {
+                    seed: stall.seed + n as u64,
+                    ..*stall
+                },
+            )
+            .unwrap();
+        let want = model::run_stream_adaptive(&mut state, stream, cfg, n as u32);
+        let got = harrier_sim::decode_frame(&run.bytes).unwrap();
+        assert!(
+            same_except_cycles(&run.bytes, &want.bytes()),
+            "frame {n} ({}x{}, {:?}, {} beats): RTL {} corners {:?}\nmodel {} {:?}",
+            cfg.width,
+            cfg.height,
+            cfg.grid,
+            stream.len(),
+            got.corners.len(),
+            got.end,
+            want.corners.len(),
+            want.end
+        );
+        // the grid's selection can only add cycles to the ideal count (its FIFO fills);
+        // a long frame's flush runs while its extra beats are dropped (SPEC.md §6)
+        if cfg.validate().is_ok() && stream.len() <= cfg.pixels() {
+            assert!(got.end.cycles >= ideal_cycles(cfg.width, cfg.height, stream.len()));
+        }
+        assert_eq!(
+            core.read_reg(offsets::DETECTED).unwrap(),
+            want.detected,
+            "frame {n}"
+        );
+        assert_eq!(
+            core.read_reg(offsets::CORNERS).unwrap(),
+            want.end.corners,
+            "frame {n}"
+        );
+        let status = core.read_reg(offsets::STATUS).unwrap();
+        assert_eq!(
+            (status >> 2) & 0x1F,
+            want.end.status as u32,
+            "frame {n}: flags"
+        );
+        assert_eq!(core.read_reg(offsets::CYCLES).unwrap(), got.end.cycles);
+        assert_eq!(core.read_reg(offsets::FRAMES).unwrap(), n as u32 + 1);
+        core.write_reg(offsets::STATUS, 0b10).unwrap();
+        kept += want.corners.len();
+    }
+    kept
+}
+
+fn grid(cells: &str, k: u32) -> Option<harrier_sim::Grid> {
+    Some(harrier_sim::Grid::parse(cells, k).unwrap())
+}
+
+#[test]
+fn the_grid_is_bit_exact_over_sequences_as_its_thresholds_adapt() {
+    // A street-like photo cropped, noise and a checkerboard (every cell full, many
+    // replacements), with grids of every shape and K; each sequence repeats frames so
+    // that the cells' thresholds move (empty cells lower, crowded ones raise theirs).
+    let imgs = images();
+    let (_, iw, _, ip) = imgs.iter().find(|i| i.1 >= 200 && i.2 >= 120).unwrap();
+    let photo = crop(ip, *iw, 0, 0, 200, 120);
+    let (w, h) = (200u32, 120u32);
+    let checker: Vec<u8> = (0..w * h)
+        .map(|i| {
+            if ((i % w) / 5 + (i / w) / 5) % 2 == 0 {
+                30
+            } else {
+                220
+            }
+        })
+        .collect();
+    let mut frames = Vec::new();
+    for (i, (cells, k)) in [
+        ("8x6", 4),
+        ("1x1", 8),
+        ("16x16", 1),
+        ("3x5", 2),
+        ("16x1", 8),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let cfg = Config::new(w, h)
+            .with_threshold([500, 2000, 100, 5000, 800][i])
+            .with_grid(grid(cells, k));
+        for rep in 0..3 {
+            frames.push((photo.clone(), cfg));
+            frames.push((
+                if rep == 1 {
+                    checker.clone()
+                } else {
+                    noise(w, h, 90 + rep)
+                },
+                cfg,
+            ));
+        }
+    }
+    // MAX_CORNERS below the kept count (OVERFLOW from the cap), 0, and a frame with no grid
+    // between grid frames (the thresholds stay as they were adapted)
+    let capped = Config::new(w, h)
+        .with_threshold(500)
+        .with_grid(grid("8x6", 4));
+    frames.push((photo.clone(), capped.with_max_corners(7)));
+    frames.push((photo.clone(), capped.with_max_corners(0)));
+    frames.push((photo.clone(), Config::new(w, h).with_threshold(500)));
+    frames.push((photo.clone(), capped));
+    // short and long frames adapt too; a bad grid is BAD_CONFIG and changes nothing
+    frames.push((photo[..5000].to_vec(), capped));
+    let mut long = photo.clone();
+    long.extend_from_slice(&photo[..300]);
+    frames.push((long, capped));
+    for bad in [("8x0", 4), ("17x2", 4), ("8x6", 0), ("8x6", 9)] {
+        let (c, r) = bad.0.split_once('x').unwrap();
+        let g = harrier_sim::Grid {
+            cols: c.parse().unwrap(),
+            rows: r.parse().unwrap(),
+            per_cell: bad.1,
+        };
+        frames.push((photo.clone(), capped.with_grid(Some(g))));
+    }
+    frames.push((photo.clone(), capped));
+    let kept = run_grid_sequence(&frames, &Stall::NONE);
+    assert!(
+        kept > 1000,
+        "the sequences kept {kept} corners: too few to test the grid"
+    );
+    run_grid_sequence(&frames[..12], &Stall::random(30, 40, 300));
+}
+
+#[test]
+fn the_grid_on_a_full_street_frame_and_frames_of_other_sizes_between() {
+    // The case: 8x6 cells, 4 a cell, on a 1241x376 frame, then other sizes (each
+    // change of size starts the thresholds again at THRESHOLD).
+    let imgs = images();
+    let (_, w, h, street) = imgs.iter().find(|i| i.0 == "wide_sail_1241x376").unwrap();
+    let (w, h, street) = (*w, *h, street.clone());
+    let cfg = Config::new(w, h)
+        .with_threshold(2000)
+        .with_grid(grid("8x6", 4));
+    let small = Config::new(64, 48)
+        .with_threshold(300)
+        .with_grid(grid("4x4", 2));
+    let frames = vec![
+        (street.clone(), cfg),
+        (noise(64, 48, 7), small),
+        (street.clone(), cfg),
+        (street.clone(), cfg),
+        (
+            noise(16, 16, 8),
+            Config::new(16, 16).with_grid(grid("16x16", 8)),
+        ),
+    ];
+    run_grid_sequence(&frames, &Stall::NONE);
 }

@@ -40,11 +40,7 @@ impl Core for RtlCore {
         self.id
     }
     fn detect(&mut self, frame: &Frame, cfg: &Config, n: u32) -> Result<Detection, CoreError> {
-        if let Err(
-            e @ (harrier_sim::ConfigError::ModelOnly { .. }
-            | harrier_sim::ConfigError::GridModelOnly { .. }),
-        ) = cfg.validate_for_rtl()
-        {
+        if let Err(e @ harrier_sim::ConfigError::ModelOnly { .. }) = cfg.validate_for_rtl() {
             return Err(CoreError::BadFrame {
                 core: self.id,
                 message: e.to_string(),

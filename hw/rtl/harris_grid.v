@@ -1,0 +1,574 @@
+`resetall
+`timescale 1ns / 1ps
+`default_nettype none
+
+// harris_grid: the per-cell selection of harris_core (SPEC.md §5b), between the record
+// FIFO and the serializer (built with harris_core's GRID = 1). A frame with GRID.COLS = 0
+// passes through untouched (the word at the FIFO's head is the serializer's). With a grid,
+// the frame's corner records are taken off the FIFO one at a time and kept, K a cell, in a
+// slot memory; when its end-of-frame record is taken the kept records go out band by band,
+// cell by cell, slot by slot (MAX_CORNERS capping them), then the end-of-frame record with
+// the count of records sent and OVERFLOW; then each cell's threshold adapts for the next
+// frame (7 cycles a cell, all 256).
+//
+// The gate: the NMS runs at ⌊THRESHOLD/64⌋ (no cell's threshold is lower) and a candidate
+// counts for its cell when its score is above the cell's threshold. The test of a pixel's
+// own score against a threshold does not depend on its neighbours, so gating after the
+// fit is the model's gating in the NMS, and DETECTED is the candidates counted here.
+//
+// The unit is sequential (a candidate takes 10 cycles, 14 + K when it replaces a kept one
+// and the cell's lowest is sought again; a record out at least 4); the FIFO absorbs bursts
+// and fills only when candidates come faster for long, and then the core stalls as under
+// output backpressure. Every carry chain starts at a register (the memories' words, the
+// compares, the adaptation's steps are registered in turn).
+// The frame controller starts no frame while the unit is busy, so the latched settings
+// are the frame's whose records are at the head; records of earlier frames still in the
+// FIFO when a grid frame starts pass through first (`lead`).
+//
+// Cells are addressed {row, column} (16 x 16 at most), slots {cell, slot}: no multiply.
+module harris_grid #(
+    parameter integer XW = 11,      // bits of a column (MAX_WIDTH <= 2^XW)
+    parameter integer YW = 11       // bits of a row
+) (
+    input  wire         clk,
+    input  wire         rst,            // the core's registered reset
+
+    // the frame controller
+    // the frame's settings as the frame controller latched them (at frame_start; they
+    // hold until the next frame, which waits while the unit is busy)
+    input  wire         frame_start,    // a frame's settings are latched now
+    input  wire [15:0]  g_w,
+    input  wire [15:0]  g_h,
+    input  wire [31:0]  g_thr,          // THRESHOLD
+    input  wire [31:0]  g_maxc,         // MAX_CORNERS
+    input  wire [4:0]   g_cols,
+    input  wire [4:0]   g_rows,
+    input  wire [3:0]   g_k,            // corners a cell
+    input  wire         g_go,           // the frame runs with the grid
+    input  wire         push_eof,       // an end-of-frame record enters the FIFO
+    output reg          busy,           // a grid frame is not finished (no frame starts)
+
+    // the record FIFO
+    input  wire [128:0] head,
+    input  wire         nonempty,
+    output wire         pop,
+
+    // the serializer
+    output wire [128:0] out_head,
+    output wire         out_nonempty,
+    input  wire         out_pop,
+    input  wire         out_valid,      // the serializer's registers: it pops a word
+    input  wire         out_ready,      // offered when (!out_valid || out_ready) && !hi_valid
+    input  wire         hi_valid,       // (out_ready: m_axis_tready)
+
+    // the counters of the frame just sent (harris_frame's, corrected)
+    output reg          fix_set,
+    output reg  [31:0]  fix_corners,
+    output reg  [31:0]  fix_detected,
+    output reg          fix_overflow
+);
+    localparam integer RW = XW + YW + 9 + 9 + 31;   // a kept record: x, y, dx, dy, score
+
+    // ------------------------------------------------------------------ the frame's settings
+    reg         gmode;                // a grid frame is in the unit; its records are at the head
+    reg         reset_clear;          // the clear after reset is under way (S_CLEAR)
+    reg  [5:0]  lead;                 // end-of-frame records of earlier frames still ahead
+    reg  [5:0]  eofs;                 // end-of-frame records in the FIFO
+    reg  [3:0]  g_cols_m1, g_rows_m1; // the last cell column, row (mod 16)
+    reg         start_d;
+    // the thresholds' key (what they were adapted for) and whether they start at THRESHOLD
+    reg  [15:0] key_w, key_h;
+    reg  [31:0] key_thr;
+    reg  [4:0]  key_cols, key_rows;
+    reg  [3:0]  key_k;
+    reg         fresh;
+
+    // the word taken off the FIFO (a register: the decisions on it are off the FIFO's
+    // read path), and an end-of-frame record popped, one cycle on
+    reg  [128:0] w_r;
+    reg          eof_pop_r;
+
+    // ------------------------------------------------------------------ memories
+    reg  [RW-1:0] rec_mem [0:2047];   // {cell, slot}
+    reg  [43:0]   meta_mem [0:255];   // {count[5:0], fill[3:0], min slot[2:0], min score[30:0]}
+    reg  [31:0]   thr_mem [0:255];
+    reg           rec_we, meta_we, thr_we;
+    reg  [10:0]   rec_wa, rec_ra;
+    reg  [7:0]    meta_wa, meta_ra;
+    reg  [RW-1:0] rec_wd, rec_q;
+    reg  [43:0]   meta_wd, meta_q;
+    reg  [31:0]   thr_wd, thr_q;
+    always @(posedge clk) begin
+        if (rec_we) rec_mem[rec_wa] <= rec_wd;
+        rec_q <= rec_mem[rec_ra];
+    end
+    always @(posedge clk) begin
+        if (meta_we) meta_mem[meta_wa] <= meta_wd;
+        meta_q <= meta_mem[meta_ra];
+    end
+    always @(posedge clk) begin
+        if (thr_we) thr_mem[meta_wa] <= thr_wd;
+        thr_q <= thr_mem[meta_ra];
+    end
+
+    // ------------------------------------------------------------------ cell geometry
+    // cell width ⌈W/cols⌉ and height by restoring division at the frame's start, then the
+    // cells' left and top edges by accumulation: ready long before the first corner
+    reg  [16:0] cw, ch;               // quotients
+    reg  [16:0] rem_x, rem_y;
+    reg  [16:0] num_x, num_y;
+    reg  [4:0]  div_i;
+    reg  [17:0] bx [1:15];            // bx[i], by[i]: the left, top edge of cell i
+    reg  [17:0] by [1:15];
+    reg  [17:0] acc_x, acc_y;
+    reg  [3:0]  acc_i;
+    localparam [2:0] G_IDLE = 3'd0, G_DIV = 3'd1, G_EDGE = 3'd2, G_READY = 3'd3;
+    reg  [2:0]  geo;
+    // geo == G_EDGE, its own register: the edges shift in, bx[15] first, under it alone
+    (* max_fanout = 64 *) reg edge_en;
+    reg  [3:0]  g_k2;                 // K + 2: the scan's last cycle
+    integer e;
+    always @(posedge clk) begin
+        if (edge_en) begin
+            for (e = 1; e < 15; e = e + 1) begin
+                bx[e] <= bx[e + 1];
+                by[e] <= by[e + 1];
+            end
+            bx[15] <= acc_x + {1'b0, cw};
+            by[15] <= acc_y + {1'b0, ch};
+        end
+    end
+
+    // ------------------------------------------------------------------ the selection
+    localparam [4:0] S_WAIT = 5'd0, S_CELL1 = 5'd1, S_CELL2 = 5'd2, S_READ = 5'd3,
+                     S_DEC = 5'd4, S_SCAN = 5'd5, S_SCAN_END = 5'd6,
+                     S_E_META = 5'd7, S_E_FILL = 5'd8, S_E_REC = 5'd9, S_E_DATA = 5'd10,
+                     S_E_OUT = 5'd11, S_E_EOF = 5'd12, S_A_READ = 5'd13, S_A_WAIT = 5'd14,
+                     S_A_WRITE = 5'd15, S_CLEAR = 5'd16, S_RWAIT = 5'd17, S_A_CALC = 5'd18,
+                     S_LATCH = 5'd19, S_CMP = 5'd20, S_A_LATCH = 5'd21, S_A_PICK = 5'd22,
+                     S_A_STEP = 5'd23,
+                     S_TAKE = 5'd24,
+                     S_E_CHK = 5'd25;
+    reg  [4:0]  st;
+    wire [XW-1:0] c_x     = w_r[XW-1:0];     // the candidate: the word taken
+    wire [YW-1:0] c_y     = w_r[16 +: YW];
+    wire [8:0]    c_dx    = w_r[40:32];
+    wire [8:0]    c_dy    = w_r[56:48];
+    wire [30:0]   c_score = w_r[94:64];
+    reg  [15:0] hit_x, hit_y;         // edges at or left of / above the candidate (registered)
+    reg  [3:0]  cell_x, cell_y;
+    reg  [31:0] detected, emitted;
+    reg         overflow, aborted;
+    reg  [3:0]  scan_i;               // slot read next
+    reg  [2:0]  scan_n1, scan_n2, scan_n3;  // the slot read, 1, 2, 3 cycles on
+    reg         scan_v1, scan_v2, scan_v3;
+    reg  [30:0] scan_s3;              // rec_q's score, registered: the slot scan_n3's
+    reg  [30:0] scan_min;
+    reg  [2:0]  scan_slot;
+    reg  [3:0]  e_fill, e_s;
+    reg  [3:0]  cnt_x, cnt_y;         // the cell of the candidate (hit_x's, hit_y's count)
+    reg         e_done, cap_hit, last_x, last_y;
+    reg  [8:0]  a_cell;               // 256: done
+
+    // the memories' outputs are registered before any carry chain sees them (meta_r,
+    // t_r: S_LATCH, S_A_LATCH), and the compares registered before the decision (S_CMP)
+    reg  [43:0] meta_r;
+    reg  [31:0] t_r;
+    reg         pass, below_min, above_min, has_room;
+    wire [3:0]  m_fill  = meta_r[37:34];
+    wire [5:0]  m_count = meta_r[43:38];
+    wire [2:0]  m_slot  = meta_r[33:31];
+    wire [30:0] m_min   = meta_r[30:0];
+    wire [3:0]  q_fill  = meta_q[37:34];   // the emission's, straight from the memory
+    wire [31:0] t_eff   = fresh ? g_thr : thr_q;
+    wire [5:0]  count1  = (m_count == 6'd63) ? m_count : m_count + 6'd1;
+    wire [7:0]  cell_a    = {cell_y, cell_x};
+    wire [RW-1:0] c_rec = {c_x, c_y, c_dx, c_dy, c_score};
+
+    // adaptation (after the frame): t' from the cell's threshold and its candidates
+    wire [31:0] a_floor = {6'd0, g_thr[31:6]};
+    wire [33:0] a_ceil4 = {g_thr, 2'b00};
+    wire [31:0] a_ceil  = (a_ceil4[33:32] != 2'd0) ? 32'hFFFF_FFFF : a_ceil4[31:0];
+    // in two steps (S_A_CALC, S_A_WRITE): one carry chain each
+    wire [31:0] a_low   = t_r - {2'd0, t_r[31:2]};
+    reg  [31:0] a_step_r;
+    wire [32:0] a_sum   = {1'b0, t_r} + {1'b0, a_step_r};
+    wire [7:0]  k8      = {4'd0, g_k};
+    wire [7:0]  n8      = {2'd0, m_count};
+    reg  [31:0] a_low_r, a_up_r, a_keep_r, a_floor_r, a_ceil_r;
+    reg         a_lower, a_raise, a_low_ok, a_up_ok;
+    wire [31:0] a_new   = a_lower ? (a_low_ok ? a_low_r : a_floor_r)
+                        : a_raise ? (a_up_ok ? a_up_r : a_ceil_r)
+                        : a_keep_r;
+    wire        a_cell_in = (a_cell[3:0] < g_cols[3:0] || g_cols == 5'd16)
+                         && (a_cell[7:4] < g_rows[3:0] || g_rows == 5'd16);
+
+    // the words the serializer sees
+    wire [127:0] kept_rec = {8'hC1, 24'd0, 1'b0, rec_q[30:0],
+                             {7{rec_q[39]}}, rec_q[39:31], {7{rec_q[48]}}, rec_q[48:40],
+                             {(16-YW){1'b0}}, rec_q[RW-XW-1 -: YW], {(16-XW){1'b0}}, rec_q[RW-1 -: XW]};
+    wire [127:0] eof_rec  = {w_r[127:97], w_r[96] || overflow, w_r[95:64], emitted, w_r[31:0]};
+    reg  lead_zero;                   // lead == 0, a register beside it
+    // Who has the FIFO: the unit (act_r: a grid frame's records are at the head) or the
+    // serializer (byp_ok: passing through). A bypass pop waits two cycles after an
+    // end-of-frame record (hold), so that act_r, a cycle behind lead_zero and two behind
+    // the pop, is set before the serializer could take a grid frame's first word.
+    reg  act_r, byp_ok;
+    assign out_head     = !act_r ? head
+                        : (st == S_E_EOF) ? {1'b1, eof_rec} : {1'b0, kept_rec};
+    // a word the serializer took is seen a cycle on (popped_r, a register: the states are
+    // off m_axis_tready's path); it pops no word in the cycle after a pop anyway
+    reg    popped_r;
+    wire   grid_ne      = (st == S_E_OUT || st == S_E_EOF) && !popped_r;
+    assign out_nonempty = (byp_ok && nonempty) || (act_r && grid_ne);
+    // S_WAIT and ready for a word, a register (a cycle late, and cleared by the take)
+    reg    wait_ready;
+    wire   take         = wait_ready && nonempty;
+    // (the FIFO's pop flat, one LUT6 from m_axis_tready: the serializer's pop in bypass)
+    assign pop          = nonempty && (wait_ready
+                                       || (byp_ok && (!out_valid || out_ready) && !hi_valid));
+
+    // (a grid frame's start sets busy two cycles after frame_start, and a frame may start
+    // a cycle after it falls: neither loses a frame, the frame controller is running then)
+
+    // Registers loaded every cycle from values that hold while the states that read them
+    // run (no enable, so no state decode on their pins): the memories' words (meta_r, t_r:
+    // S_LATCH's, S_A_LATCH's), the compares, the adaptation's steps, a slot's write.
+    always @(posedge clk) begin
+        meta_r    <= meta_q;
+        t_r       <= t_eff;
+        pass      <= {1'b0, c_score} > t_r;
+        below_min <= c_score < m_min;
+        above_min <= c_score > m_min;
+        has_room  <= m_fill < g_k;
+        a_step_r  <= {3'd0, t_r[31:3]} | {31'd0, t_r[31:3] == 29'd0};   // max(t/8, 1)
+        a_low_r   <= a_low;
+        a_up_r    <= a_sum[32] ? 32'hFFFF_FFFF : a_sum[31:0];
+        a_keep_r  <= t_r;
+        a_lower   <= n8 < k8;
+        a_raise   <= n8 > {k8[5:0], 2'b00};
+        a_floor_r <= a_floor;
+        a_ceil_r  <= a_ceil;
+        a_low_ok  <= a_low_r > a_floor_r;
+        a_up_ok   <= a_up_r < a_ceil_r;
+        rec_wd    <= c_rec;
+        rec_wa    <= {cell_a, has_room ? m_fill[2:0] : m_slot};
+        cnt_x     <= ones(hit_x);
+        cnt_y     <= ones(hit_y);
+        e_done    <= e_s >= e_fill;
+        cap_hit   <= emitted == g_maxc;
+        last_x    <= cell_x == g_cols_m1;
+        last_y    <= cell_y == g_rows_m1;
+        thr_wd    <= a_new;
+        // the adaptation and the clear write a_cell's, the rest the candidate's cell
+        meta_wa   <= (st == S_A_WRITE || st == S_CLEAR) ? a_cell[7:0] : cell_a;
+        // the memory's word: S_DEC's (a slot filled, or only the count), S_SCAN_END's
+        // (the lowest sought again), zero for the adaptation and the clear
+        meta_wd   <= (st == S_DEC && has_room)
+                     ? ((m_fill == 4'd0 || below_min) ? {count1, m_fill + 4'd1, m_fill[2:0], c_score}
+                                                       : {count1, m_fill + 4'd1, m_slot, m_min})
+                   : (st == S_DEC) ? {count1, meta_r[37:0]}
+                   : (st == S_SCAN_END) ? {count1, m_fill, scan_slot, scan_min}
+                   : 44'd0;
+    end
+
+    integer i;
+    always @(posedge clk) begin
+        hit_x[0] <= 1'b0;
+        hit_y[0] <= 1'b0;
+        for (i = 1; i < 16; i = i + 1) begin
+            hit_x[i] <= i < g_cols && {{(18-XW){1'b0}}, c_x} >= bx[i];
+            hit_y[i] <= i < g_rows && {{(18-YW){1'b0}}, c_y} >= by[i];
+        end
+    end
+    // edges are increasing: the cell is the number of them at or before the candidate
+    function [3:0] ones(input [15:0] v);
+        integer b;
+        begin
+            ones = 4'd0;
+            for (b = 1; b < 16; b = b + 1) ones = ones + {3'd0, v[b]};
+        end
+    endfunction
+
+    always @(posedge clk) begin
+        rec_we  <= 1'b0;
+        meta_we <= 1'b0;
+        thr_we  <= 1'b0;
+        fix_set <= 1'b0;
+        // (end-of-frame records popped are counted a cycle late: a bypass pop waits for it)
+        eof_pop_r  <= pop && head[128];
+        popped_r   <= out_pop && act_r && (st == S_E_OUT || st == S_E_EOF);
+        wait_ready <= st == S_WAIT && busy && act_r && geo == G_READY && !take && !rst;
+        act_r      <= gmode && lead_zero && !rst;
+        byp_ok     <= !(gmode && lead_zero) && !(pop && head[128]) && !eof_pop_r || rst;
+        eofs <= eofs + {5'd0, push_eof} - {5'd0, eof_pop_r};
+        if (gmode && !lead_zero && eof_pop_r) begin
+            lead      <= lead - 6'd1;
+            lead_zero <= lead == 6'd1;
+        end
+        // the frame's settings, then (start_d, the next cycle) the grid frame's start
+        start_d <= frame_start;
+        if (start_d) begin
+            if (g_go) begin
+                busy      <= 1'b1;
+                gmode     <= 1'b1;
+                lead      <= eofs - {5'd0, eof_pop_r};
+                lead_zero <= eofs == {5'd0, eof_pop_r};
+                geo       <= G_DIV;
+                if (st != S_CLEAR) st <= S_WAIT;   // (the clear after reset goes on)
+                detected  <= 32'd0;
+                emitted   <= 32'd0;
+                overflow  <= 1'b0;
+                num_x     <= {1'b0, g_w} + {12'd0, g_cols} - 17'd1;
+                num_y     <= {1'b0, g_h} + {12'd0, g_rows} - 17'd1;
+                g_cols_m1 <= g_cols[3:0] - 4'd1;
+                g_rows_m1 <= g_rows[3:0] - 4'd1;
+                rem_x     <= 17'd0;
+                rem_y     <= 17'd0;
+                cw        <= 17'd0;
+                ch        <= 17'd0;
+                div_i     <= 5'd0;
+                acc_i     <= 4'd1;
+                acc_x     <= 18'd0;
+                acc_y     <= 18'd0;
+                g_k2      <= g_k + 4'd2;
+                if (g_w != key_w || g_h != key_h || g_thr != key_thr
+                    || g_cols != key_cols || g_rows != key_rows || g_k != key_k)
+                    fresh <= 1'b1;
+            end else begin
+                gmode <= 1'b0;
+            end
+        end
+
+        // geometry: 17 division steps, then 15 edges
+        case (geo)
+            G_DIV: begin
+                rem_x <= ({rem_x[15:0], num_x[16]} >= {12'd0, g_cols})
+                       ? {rem_x[15:0], num_x[16]} - {12'd0, g_cols} : {rem_x[15:0], num_x[16]};
+                cw    <= {cw[15:0], {rem_x[15:0], num_x[16]} >= {12'd0, g_cols}};
+                num_x <= {num_x[15:0], 1'b0};
+                rem_y <= ({rem_y[15:0], num_y[16]} >= {12'd0, g_rows})
+                       ? {rem_y[15:0], num_y[16]} - {12'd0, g_rows} : {rem_y[15:0], num_y[16]};
+                ch    <= {ch[15:0], {rem_y[15:0], num_y[16]} >= {12'd0, g_rows}};
+                num_y <= {num_y[15:0], 1'b0};
+                div_i <= div_i + 5'd1;
+                if (div_i == 5'd16) begin
+                    geo     <= G_EDGE;
+                    edge_en <= 1'b1;
+                end
+            end
+            G_EDGE: begin
+                acc_x     <= acc_x + {1'b0, cw};
+                acc_y     <= acc_y + {1'b0, ch};
+                acc_i     <= acc_i + 4'd1;
+                if (acc_i == 4'd15) begin
+                    geo     <= G_READY;
+                    edge_en <= 1'b0;
+                end
+            end
+            default: ;
+        endcase
+
+        case (st)
+            S_WAIT: begin
+                w_r <= head;
+                if (take) st <= S_TAKE;
+            end
+            S_TAKE: begin
+                if (w_r[128]) begin
+                    aborted <= w_r[100];   // status bit 4: ABORTED
+                    cell_x  <= 4'd0;
+                    cell_y  <= 4'd0;
+                    st      <= w_r[100] ? S_E_EOF : S_E_META;
+                end else begin
+                    st      <= S_CELL1;
+                end
+            end
+            S_CELL1: st <= S_CELL2;   // hit_x, hit_y are c_x's, c_y's next cycle
+            S_CELL2: begin
+                cell_x  <= cnt_x;
+                cell_y  <= cnt_y;
+                st      <= S_READ;
+            end
+            S_READ: begin
+                meta_ra <= cell_a;
+                st      <= S_RWAIT;
+            end
+            S_RWAIT: st <= S_LATCH;   // the memories read meta_ra
+            S_LATCH: begin            // meta_q, thr_q hold the cell's
+                st     <= S_CMP;
+            end
+            S_CMP: begin
+                st        <= S_DEC;
+            end
+            S_DEC: begin
+                st <= S_WAIT;
+                if (pass) begin
+                    detected <= detected + 32'd1;
+                    if (has_room) begin
+                        rec_we  <= 1'b1;
+                        meta_we <= 1'b1;
+                    end else if (above_min) begin
+                        rec_we    <= 1'b1;
+                        scan_i    <= 4'd0;
+                        scan_v1   <= 1'b0;
+                        scan_v2   <= 1'b0;
+                        scan_v3   <= 1'b0;
+                        st        <= S_SCAN;
+                    end else begin
+                        meta_we <= 1'b1;
+                    end
+                end
+            end
+            S_SCAN: begin
+                // slot scan_i is read (the replaced one was written in the first
+                // cycle, before any read); rec_q holds slot scan_n2 when scan_v2,
+                // scan_s3 slot scan_n3. The lowest score, the first slot among equals.
+                rec_ra  <= {cell_a, scan_i[2:0]};
+                scan_v1 <= scan_i < g_k;
+                scan_n1 <= scan_i[2:0];
+                scan_v2 <= scan_v1;
+                scan_n2 <= scan_n1;
+                scan_v3 <= scan_v2;
+                scan_n3 <= scan_n2;
+                scan_s3 <= rec_q[30:0];
+                if (scan_v3 && (scan_n3 == 3'd0 || scan_s3 < scan_min)) begin
+                    scan_min  <= scan_s3;
+                    scan_slot <= scan_n3;
+                end
+                scan_i <= scan_i + 4'd1;
+                if (scan_i == g_k2) st <= S_SCAN_END;
+            end
+            S_SCAN_END: begin
+                meta_we <= 1'b1;
+                st      <= S_WAIT;
+            end
+
+            // ---------------------------------------------------------- out
+            S_E_META: begin
+                meta_ra <= cell_a;
+                st      <= S_E_FILL;
+            end
+            S_E_FILL: st <= S_E_REC;   // meta_q is the cell's next cycle
+            S_E_REC: begin
+                e_fill <= q_fill;
+                e_s    <= 4'd0;
+                rec_ra <= {cell_a, 3'd0};
+                st     <= S_E_CHK;
+            end
+            S_E_CHK: st <= S_E_DATA;   // e_done, cap_hit are e_s's, emitted's next cycle
+            S_E_DATA: begin
+                if (e_done) begin
+                    // the cell is done: the next one, band by band
+                    if (!last_x) begin
+                        cell_x <= cell_x + 4'd1;
+                        st     <= S_E_META;
+                    end else if (!last_y) begin
+                        cell_x <= 4'd0;
+                        cell_y <= cell_y + 4'd1;
+                        st     <= S_E_META;
+                    end else begin
+                        st <= S_E_EOF;
+                    end
+                end else if (cap_hit) begin
+                    overflow <= 1'b1;
+                    st       <= S_E_EOF;
+                end else begin
+                    st <= S_E_OUT;
+                end
+            end
+            S_E_OUT: if (popped_r) begin
+                emitted <= emitted + 32'd1;
+                e_s     <= e_s + 4'd1;
+                rec_ra  <= {cell_a, e_s[2:0] + 3'd1};
+                st      <= S_E_CHK;
+            end
+            S_E_EOF: if (popped_r) begin
+                fix_set      <= 1'b1;
+                fix_corners  <= emitted;
+                fix_detected <= detected;
+                fix_overflow <= overflow || w_r[96];
+                a_cell       <= 9'd0;
+                st           <= aborted ? S_CLEAR : S_A_READ;
+                if (aborted) fresh <= 1'b1;
+            end
+
+            // ---------------------------------------------------------- adapt
+            S_A_READ: begin
+                meta_ra <= a_cell[7:0];
+                st      <= S_A_WAIT;
+            end
+            S_A_WAIT: st <= S_A_LATCH;
+            S_A_LATCH: begin
+                st     <= S_A_STEP;
+            end
+            S_A_STEP: begin
+                st       <= S_A_CALC;
+            end
+            S_A_CALC: begin
+                st       <= S_A_PICK;
+            end
+            S_A_PICK: begin
+                st       <= S_A_WRITE;
+            end
+            S_A_WRITE: begin
+                thr_we  <= a_cell_in;
+                meta_we <= 1'b1;
+                a_cell  <= a_cell + 9'd1;   // 256 after the last: S_CLEAR is done
+                st      <= (a_cell == 9'd255) ? S_CLEAR : S_A_READ;
+                if (a_cell == 9'd255) begin
+                    fresh    <= 1'b0;
+                    key_w    <= g_w;
+                    key_h    <= g_h;
+                    key_thr  <= g_thr;
+                    key_cols <= g_cols;
+                    key_rows <= g_rows;
+                    key_k    <= g_k;
+                end
+            end
+            S_CLEAR: begin
+                // every cell's meta to zero (after reset, an aborted frame); done at 256
+                if (!a_cell[8]) begin
+                    meta_we <= 1'b1;
+                    a_cell  <= a_cell + 9'd1;
+                end else if (reset_clear) begin
+                    // frames pass meanwhile; a grid frame that started waits for it
+                    reset_clear <= 1'b0;
+                    st          <= S_WAIT;
+                end else begin
+                    busy  <= 1'b0;
+                    gmode <= 1'b0;
+                    st    <= S_WAIT;
+                end
+            end
+            default: st <= S_WAIT;
+        endcase
+        // the reset last: it wins over the body, and the data registers are off its net
+        if (rst) begin
+            busy  <= 1'b0;
+            gmode <= 1'b0;
+            reset_clear <= 1'b1;  // the slots' state is cleared after reset
+            lead  <= 6'd0;
+            lead_zero <= 1'b1;
+            eofs  <= 6'd0;
+            eof_pop_r <= 1'b0;
+            popped_r  <= 1'b0;
+            geo   <= G_IDLE;
+            edge_en <= 1'b0;
+            st    <= S_CLEAR;
+            a_cell <= 9'd0;
+            fresh <= 1'b1;
+            aborted <= 1'b0;
+            key_w  <= 16'd0;
+            key_h  <= 16'd0;
+            key_thr  <= 32'd0;
+            key_cols <= 5'd0;
+            key_rows <= 5'd0;
+            key_k    <= 4'd0;
+        end
+    end
+    wire unused = &{1'b0, cw[16], ch[16], rem_x[16], rem_y[16], w_r[127:101], w_r[99:97],
+                    w_r[63:57], w_r[47:41], w_r[31:16+YW], w_r[15:XW], w_r[95]};
+endmodule
+
+`resetall
