@@ -192,15 +192,15 @@ impl HarrisCore {
         r.write(offset::THRESHOLD, cfg.threshold);
         r.write(offset::K, cfg.k);
         r.write(offset::MAX_CORNERS, cfg.max_corners);
-        let grid = harrier_sim::grid::register(cfg.grid);
-        r.write(offset::GRID, grid);
-        if r.read(offset::GRID) != grid {
-            return Err(DriverError::Config {
+        let word = harrier_sim::grid::register(cfg.grid);
+        r.write(offset::GRID, word);
+        match cfg.grid {
+            Some(grid) if r.read(offset::GRID) != word => Err(DriverError::Config {
                 core: self.name.clone(),
-                source: harrier_sim::ConfigError::NoGrid { grid: cfg.grid },
-            });
+                source: harrier_sim::ConfigError::NoGrid { grid },
+            }),
+            _ => Ok(()),
         }
-        Ok(())
     }
 
     /// Sets CONTROL: ENABLE, and IRQ_EN if `irq`.

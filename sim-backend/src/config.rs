@@ -60,10 +60,10 @@ pub enum ConfigError {
     Grid(#[from] GridError),
     /// The core's GRID register did not read back what was written: a build without the
     /// per-cell grid (SPEC.md §5b).
-    #[error("this core's build has no per-cell grid (GRID reads 0): cells = {} needs a bitstream with it", grid.map_or("none".to_string(), |g| g.to_string()))]
+    #[error("this core's build has no per-cell grid (GRID reads 0): cells = {grid} needs a bitstream with it")]
     NoGrid {
         /// The grid asked for.
-        grid: Option<Grid>,
+        grid: Grid,
     },
 }
 

@@ -389,10 +389,14 @@ fn noise(w: u32, h: u32, seed: u64) -> Vec<u8> {
 }
 
 /// Runs frames one after another on one core, with registers rewritten between them,
-/// each against the model with the FRAMES counter it must carry.
-fn run_sequence(frames: &[(Vec<u8>, Config)], stall: &Stall) -> RtlCore {
+/// each against the model with the FRAMES counter it must carry and one
+/// [`GridState`](harrier_sim::GridState) carried through them all (with a grid, the cells'
+/// thresholds adapt from frame to frame; without, the model is `run_stream`'s). Checks the
+/// bytes (but cycles), the counters and STATUS; returns the corner records sent.
+fn run_sequence(frames: &[(Vec<u8>, Config)], stall: &Stall) -> usize {
     let mut core = RtlCore::new().unwrap();
-    let mut size_errors = 0;
+    let mut state = harrier_sim::GridState::default();
+    let (mut size_errors, mut sent) = (0, 0);
     for (n, (stream, cfg)) in frames.iter().enumerate() {
         core.configure(cfg).unwrap();
         let run = core
@@ -404,30 +408,49 @@ fn run_sequence(frames: &[(Vec<u8>, Config)], stall: &Stall) -> RtlCore {
                 },
             )
             .unwrap();
-        let want = model::run_stream(stream, cfg, n as u32);
+        let want = model::run_stream_adaptive(&mut state, stream, cfg, n as u32);
+        let got = harrier_sim::decode_frame(&run.bytes).unwrap();
         assert!(
             same_except_cycles(&run.bytes, &want.bytes()),
-            "frame {n} ({}x{}, {} beats): RTL {:?}\nmodel {:?}",
+            "frame {n} ({}x{}, {:?}, {} beats): RTL {} corners {:?}\nmodel {} {:?}",
             cfg.width,
             cfg.height,
+            cfg.grid,
             stream.len(),
-            harrier_sim::decode_frame(&run.bytes).map(|f| f.end),
+            got.corners.len(),
+            got.end,
+            want.corners.len(),
             want.end
+        );
+        // stalls and the grid's selection can only add cycles to the ideal count; a long
+        // frame's flush runs while its extra beats are dropped (SPEC.md §6)
+        if cfg.validate().is_ok() && stream.len() <= cfg.pixels() {
+            assert!(got.end.cycles >= ideal_cycles(cfg.width, cfg.height, stream.len()));
+        }
+        assert_eq!(
+            core.read_reg(offsets::DETECTED).unwrap(),
+            want.detected,
+            "frame {n}"
+        );
+        assert_eq!(
+            core.read_reg(offsets::CORNERS).unwrap(),
+            want.end.corners,
+            "frame {n}"
         );
         let status = core.read_reg(offsets::STATUS).unwrap();
         let s = want.end.status as u32;
-        assert_eq!((status >> 2) & 0xF, s, "frame {n}: STATUS flags");
+        assert_eq!((status >> 2) & 0x1F, s, "frame {n}: STATUS flags");
         assert_eq!(status & 0b11, 0b10, "frame {n}: DONE set, not BUSY");
         if s & (flags::SHORT_FRAME | flags::LONG_FRAME) as u32 != 0 {
             size_errors += 1;
         }
         assert_eq!(core.read_reg(offsets::SIZE_ERRORS).unwrap(), size_errors);
         assert_eq!(core.read_reg(offsets::FRAMES).unwrap(), n as u32 + 1);
-        let end = harrier_sim::decode_frame(&run.bytes).unwrap().end;
-        assert_eq!(core.read_reg(offsets::CYCLES).unwrap(), end.cycles);
+        assert_eq!(core.read_reg(offsets::CYCLES).unwrap(), got.end.cycles);
         core.write_reg(offsets::STATUS, 0b10).unwrap(); // clear DONE
+        sent += want.corners.len();
     }
-    core
+    sent
 }
 
 #[test]
@@ -730,67 +753,6 @@ fn the_runtime_entry_point_numbers_frames() {
 
 // ---------------------------------------------------------------- the per-cell grid
 
-/// Runs `frames` on one core, registers rewritten before each, against the model with
-/// one [`GridState`](harrier_sim::GridState) carried through them all (the thresholds
-/// adapt from frame to frame); returns the corners kept over the sequence.
-fn run_grid_sequence(frames: &[(Vec<u8>, Config)], stall: &Stall) -> usize {
-    let mut core = RtlCore::new().unwrap();
-    let mut state = harrier_sim::GridState::default();
-    let mut kept = 0;
-    for (n, (stream, cfg)) in frames.iter().enumerate() {
-        core.configure(cfg).unwrap();
-        let run = core
-            .run_stream(
-                stream,
-                &Stall {
-                    seed: stall.seed + n as u64,
-                    ..*stall
-                },
-            )
-            .unwrap();
-        let want = model::run_stream_adaptive(&mut state, stream, cfg, n as u32);
-        let got = harrier_sim::decode_frame(&run.bytes).unwrap();
-        assert!(
-            same_except_cycles(&run.bytes, &want.bytes()),
-            "frame {n} ({}x{}, {:?}, {} beats): RTL {} corners {:?}\nmodel {} {:?}",
-            cfg.width,
-            cfg.height,
-            cfg.grid,
-            stream.len(),
-            got.corners.len(),
-            got.end,
-            want.corners.len(),
-            want.end
-        );
-        // the grid's selection can only add cycles to the ideal count (its FIFO fills);
-        // a long frame's flush runs while its extra beats are dropped (SPEC.md §6)
-        if cfg.validate().is_ok() && stream.len() <= cfg.pixels() {
-            assert!(got.end.cycles >= ideal_cycles(cfg.width, cfg.height, stream.len()));
-        }
-        assert_eq!(
-            core.read_reg(offsets::DETECTED).unwrap(),
-            want.detected,
-            "frame {n}"
-        );
-        assert_eq!(
-            core.read_reg(offsets::CORNERS).unwrap(),
-            want.end.corners,
-            "frame {n}"
-        );
-        let status = core.read_reg(offsets::STATUS).unwrap();
-        assert_eq!(
-            (status >> 2) & 0x1F,
-            want.end.status as u32,
-            "frame {n}: flags"
-        );
-        assert_eq!(core.read_reg(offsets::CYCLES).unwrap(), got.end.cycles);
-        assert_eq!(core.read_reg(offsets::FRAMES).unwrap(), n as u32 + 1);
-        core.write_reg(offsets::STATUS, 0b10).unwrap();
-        kept += want.corners.len();
-    }
-    kept
-}
-
 fn grid(cells: &str, k: u32) -> Option<harrier_sim::Grid> {
     Some(harrier_sim::Grid::parse(cells, k).unwrap())
 }
@@ -863,12 +825,12 @@ fn the_grid_is_bit_exact_over_sequences_as_its_thresholds_adapt() {
         frames.push((photo.clone(), capped.with_grid(Some(g))));
     }
     frames.push((photo.clone(), capped));
-    let kept = run_grid_sequence(&frames, &Stall::NONE);
+    let kept = run_sequence(&frames, &Stall::NONE);
     assert!(
         kept > 1000,
         "the sequences kept {kept} corners: too few to test the grid"
     );
-    run_grid_sequence(&frames[..12], &Stall::random(30, 40, 300));
+    run_sequence(&frames[..12], &Stall::random(30, 40, 300));
 }
 
 #[test]
@@ -894,5 +856,5 @@ fn the_grid_on_a_full_street_frame_and_frames_of_other_sizes_between() {
             Config::new(16, 16).with_grid(grid("16x16", 8)),
         ),
     ];
-    run_grid_sequence(&frames, &Stall::NONE);
+    run_sequence(&frames, &Stall::NONE);
 }
