@@ -25,6 +25,7 @@ module axil_slave_props (
     wire [11:0] reg_waddr, reg_raddr;
     wire [31:0] reg_wdata;
     wire [3:0]  reg_wstrb;
+    wire [31:0] reg_wword;
     axil_slave #(.ADDR_WIDTH(12)) dut (
         .clk(clk), .rst(rst),
         .s_axil_awaddr(awaddr), .s_axil_awprot(3'd0), .s_axil_awvalid(awvalid),
@@ -35,6 +36,7 @@ module axil_slave_props (
         .s_axil_rdata(rdata), .s_axil_rresp(rresp), .s_axil_rvalid(rvalid),
         .s_axil_rready(rready),
         .reg_wr(reg_wr), .reg_waddr(reg_waddr), .reg_wdata(reg_wdata), .reg_wstrb(reg_wstrb),
+        .reg_wword(reg_wword),
         .reg_rd(reg_rd), .reg_raddr(reg_raddr), .reg_rdata(reg_rdata)
     );
 
@@ -84,6 +86,8 @@ module axil_slave_props (
         // the strobes come with the handshake and carry its address and data
         assert (reg_wr == (awvalid && awready));
         if (reg_wr) assert (reg_waddr == awaddr && reg_wdata == wdata && reg_wstrb == wstrb);
+        // and the word's one-hot select: bit awaddr[6:2] below 0x80, none above
+        if (reg_wr) assert (reg_wword == (awaddr < 12'h080 ? 32'd1 << awaddr[6:2] : 32'd0));
         assert (reg_rd == (arvalid && arready));
         if (reg_rd) assert (reg_raddr == araddr);
     end

@@ -3,14 +3,14 @@
 `default_nettype none
 
 // axil_slave: the AXI4-Lite protocol, kept apart from the register file (STYLE.md). It
-// turns bus transactions into a strobe interface: reg_wr (one cycle, address, data,
-// byte strobes) and reg_rd (one cycle, address); reg_rdata, registered twice by the
-// register file, is sampled two cycles after reg_rd.
+// turns bus transactions into a strobe interface: reg_wr (one cycle, address, its word
+// one-hot, data, byte strobes) and reg_rd (one cycle, address); reg_rdata, registered
+// twice by the register file, is sampled two cycles after reg_rd.
 // One transaction of each kind in flight; every response is OKAY (SPEC.md §8: unmapped
 // offsets read 0 and ignore writes).
 module axil_slave #(
     parameter integer ADDR_WIDTH = 12, // byte address bits of the window (4 KiB)
-    parameter integer LOW_WIDTH  = 7   // reg_*addr_low: the bits above these are all zero
+    parameter integer LOW_WIDTH  = 7   // reg_raddr_low, reg_wword: the words below 2^LOW_WIDTH
 ) (
     input  wire                  clk,
     input  wire                  rst,
@@ -36,8 +36,9 @@ module axil_slave #(
     // strobe interface to the register file
     output reg                   reg_wr,
     (* max_fanout = 16 *) output reg [ADDR_WIDTH-1:0] reg_waddr,
-    (* max_fanout = 16 *) output reg reg_waddr_low,  // reg_waddr < 2^LOW_WIDTH (decoded here, so
-                                                 // that the register file's decode is short)
+    // the word written, one-hot, when reg_waddr < 2^LOW_WIDTH (all zero above): decoded
+    // here from the bus, so that each of the register file's write enables is one LUT
+    output reg  [(1 << (LOW_WIDTH - 2)) - 1:0] reg_wword,
     output reg  [31:0]           reg_wdata,
     output reg  [3:0]            reg_wstrb,
     output reg                   reg_rd,
@@ -46,6 +47,12 @@ module axil_slave #(
     output reg                   reg_raddr_low,  // reg_raddr < 2^LOW_WIDTH
     input  wire [31:0]           reg_rdata
 );
+    localparam integer WORDS = 1 << (LOW_WIDTH - 2);
+    function [WORDS-1:0] word_hot(input [ADDR_WIDTH-3:0] w);   // the address's word
+        integer i;
+        for (i = 0; i < WORDS; i = i + 1)
+            word_hot[i] = w[ADDR_WIDTH-3:LOW_WIDTH-2] == 0 && w[LOW_WIDTH-3:0] == i[LOW_WIDTH-3:0];
+    endfunction
     assign s_axil_bresp = 2'b00;
     assign s_axil_rresp = 2'b00;
     wire unused_prot = &{1'b0, s_axil_awprot, s_axil_arprot};
@@ -80,7 +87,7 @@ module axil_slave #(
                 s_axil_wready  <= 1'b1;
                 reg_wr         <= 1'b1;
                 reg_waddr      <= s_axil_awaddr;
-                reg_waddr_low  <= s_axil_awaddr[ADDR_WIDTH-1:LOW_WIDTH] == 0;
+                reg_wword      <= word_hot(s_axil_awaddr[ADDR_WIDTH-1:2]);
                 reg_wdata      <= s_axil_wdata;
                 reg_wstrb      <= s_axil_wstrb;
             end

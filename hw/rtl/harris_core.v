@@ -8,7 +8,8 @@
 //     (7x7, factored) -> harris_products (G, products) -> harris_smooth (5x5, factored)
 //     -> harris_score -> harris_nms (threshold + 5x5 NMS) -> harris_fit (sub-pixel fit,
 //     pipelined divider) -> harris_recpack (records) -> harris_recfifo (FIFO)
-//     -> harris_grid (per-cell selection, SPEC.md §5b) -> harris_serial (2 beats/record)
+//     -> harris_grid (per-cell selection, SPEC.md §5b; GRID = 1, with a skid word)
+//     -> harris_serial (2 beats/record)
 //     -> m_axis (64-bit records)
 //   s_axil -> axil_slave -> harris_regs
 //
@@ -125,7 +126,8 @@ module harris_core #(
     // ------------------------------------------------------------------ registers
     wire        reg_wr, reg_rd;
     wire [11:0] reg_waddr, reg_raddr;
-    wire        reg_waddr_low, reg_raddr_low;
+    wire [31:0] reg_wword;
+    wire        reg_raddr_low;
     wire [31:0] reg_wdata, reg_rdata;
     wire [3:0]  reg_wstrb;
     wire        ctrl_enable, ctrl_enable_nx, ctrl_irq_en, soft_reset, clear_counters;
@@ -152,7 +154,7 @@ module harris_core #(
         .s_axil_rvalid(s_axil_rvalid), .s_axil_rready(s_axil_rready),
         .reg_wr(reg_wr), .reg_waddr(reg_waddr), .reg_wdata(reg_wdata), .reg_wstrb(reg_wstrb),
         .reg_rd(reg_rd), .reg_raddr(reg_raddr), .reg_rdata(reg_rdata),
-        .reg_waddr_low(reg_waddr_low), .reg_raddr_low(reg_raddr_low)
+        .reg_wword(reg_wword), .reg_raddr_low(reg_raddr_low)
     );
     wire unused_rd = &{1'b0, reg_rd, ctrl_irq_en};  // irq is formed in harris_regs
 
@@ -161,7 +163,7 @@ module harris_core #(
         .clk(clk), .rst(rst_l),
         .reg_wr(reg_wr), .reg_waddr(reg_waddr), .reg_wdata(reg_wdata), .reg_wstrb(reg_wstrb),
         .reg_raddr(reg_raddr), .reg_rdata(reg_rdata),
-        .reg_waddr_low(reg_waddr_low), .reg_raddr_low(reg_raddr_low),
+        .reg_wword(reg_wword), .reg_raddr_low(reg_raddr_low),
         .ctrl_enable(ctrl_enable), .ctrl_enable_nx(ctrl_enable_nx), .ctrl_irq_en(ctrl_irq_en),
         .soft_reset(soft_reset), .soft_reset_nx(soft_reset_nx), .clear_counters(clear_counters),
         .cfg_width(cfg_width), .cfg_height(cfg_height), .cfg_threshold(cfg_threshold),
@@ -314,8 +316,8 @@ module harris_core #(
     );
 
     // ------------------------------------------------------------------ record FIFO, m_axis
-    wire [128:0] head, g_head;
-    wire         fifo_nonempty, pop, g_nonempty, g_pop, s_out_valid, s_hi_valid;
+    wire [128:0] head, s_head;
+    wire         fifo_nonempty, pop, s_nonempty, s_pop;
     harris_recfifo #(.WIDTH(129), .DEPTH(FIFO_DEPTH)) fifo (
         .clk(clk), .rst(rst_l), .push(push_corner || push_eof), .push_word(push_word),
         .pop(pop), .head(head), .nonempty(fifo_nonempty), .not_full(fifo_not_full),
@@ -324,35 +326,48 @@ module harris_core #(
     // The per-cell grid, a build option (GRID): without it the FIFO's head is the
     // serializer's, and GRID reads 0 (the driver refuses a grid then)
     generate if (GRID != 0) begin : g_grid
+        // a skid word between the unit and the serializer: the unit's word is taken when
+        // the skid is empty (a register), by the serializer straight or else into the
+        // skid, so m_axis_tready reaches no further than the skid's valid and the FIFO's
+        // pop is decided from registers; no cycle of latency is added
+        wire [128:0] g_head;
+        wire         g_nonempty;
+        reg  [128:0] skid_word;
+        reg          skid_full;
+        wire         b_pop = g_nonempty && !skid_full;
+        always @(posedge clk) begin
+            if (!skid_full) skid_word <= g_head;
+            if (rst_l) skid_full <= 1'b0;
+            else       skid_full <= skid_full ? !s_pop : g_nonempty && !s_pop;
+        end
+        assign s_head     = skid_full ? skid_word : g_head;
+        assign s_nonempty = skid_full || g_nonempty;
         harris_grid #(.XW(AW), .YW($clog2(MAX_HEIGHT))) grid (
             .clk(clk), .rst(rst_l),
             .frame_start(frame_start), .g_w(w), .g_h(h), .g_thr(thr), .g_maxc(maxc),
             .g_cols(g_cols), .g_rows(g_rows), .g_k(g_k), .g_go(g_go),
             .push_eof(push_eof), .busy(grid_busy),
             .head(head), .nonempty(fifo_nonempty), .pop(pop),
-            .out_head(g_head), .out_nonempty(g_nonempty), .out_pop(g_pop),
-            .out_valid(s_out_valid), .out_ready(m_axis_tready), .hi_valid(s_hi_valid),
+            .out_head(g_head), .out_nonempty(g_nonempty), .out_pop(b_pop), .out_take(!skid_full),
             .fix_set(fix_set), .fix_corners(fix_corners), .fix_detected(fix_detected),
             .fix_overflow(fix_overflow)
         );
     end else begin : g_no_grid
-        assign g_head       = head;
-        assign g_nonempty   = fifo_nonempty;
-        assign pop          = g_pop;
+        assign s_head       = head;
+        assign s_nonempty   = fifo_nonempty;
+        assign pop          = s_pop;
         assign grid_busy    = 1'b0;
         assign fix_set      = 1'b0;
         assign fix_corners  = 32'd0;
         assign fix_detected = 32'd0;
         assign fix_overflow = 1'b0;
-        wire unused_grid = &{1'b0, frame_start, thr, maxc, g_cols, g_rows, g_k, g_go, s_out_valid,
-                             s_hi_valid};
+        wire unused_grid = &{1'b0, frame_start, thr, maxc, g_cols, g_rows, g_k, g_go};
     end endgenerate
     harris_serial serial (
-        .clk(clk), .rst(rst_l), .head(g_head), .nonempty(g_nonempty), .pop(g_pop),
+        .clk(clk), .rst(rst_l), .head(s_head), .nonempty(s_nonempty), .pop(s_pop),
         .m_axis_tdata(m_axis_tdata), .m_axis_tkeep(m_axis_tkeep),
         .m_axis_tvalid(m_axis_tvalid), .m_axis_tready(m_axis_tready),
-        .m_axis_tlast(m_axis_tlast), .done_set(done_set),
-        .out_valid_q(s_out_valid), .hi_valid_q(s_hi_valid)
+        .m_axis_tlast(m_axis_tlast), .done_set(done_set)
     );
 endmodule
 

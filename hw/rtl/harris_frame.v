@@ -220,7 +220,6 @@ module harris_frame #(
     // ce_nx = (state_nx == S_RUN) && !eof_seen_nx && (!feeding_nx || in_valid_nx) && room_nx
     // written out by the state it comes from (equal in every state, Yosys equiv_simple: a BAD
     // frame, an abort, the cycle setting eof_seen give no slot next), not waiting for state_nx
-    // (hw/synth/timing.sh: 6.60 ns to ce_nx, 7.73 ns before; `slots` proves ce_dp == ce)
     // (hw/synth/timing.sh: 6.60 ns to ce_nx, 7.73 ns before; `slots` proves ce_dp == ce).
     // In S_RUN with !eof_seen, ce is src_ok && room: written so, not through ce's net.
     // The input's next valid by the cases of in_ready (its take, hold forms), not behind it.

@@ -3,8 +3,9 @@
 `default_nettype none
 
 // harris_grid: the per-cell selection of harris_core (SPEC.md §5b), between the record
-// FIFO and the serializer (built with harris_core's GRID = 1). A frame with GRID.COLS = 0
-// passes through untouched (the word at the FIFO's head is the serializer's). With a grid,
+// FIFO and the serializer (through a skid word; built with harris_core's GRID = 1). A
+// frame with GRID.COLS = 0 passes through untouched (the word at the FIFO's head is the
+// serializer's). With a grid,
 // the frame's corner records are taken off the FIFO one at a time and kept, K a cell, in a
 // slot memory; when its end-of-frame record is taken the kept records go out band by band,
 // cell by cell, slot by slot (MAX_CORNERS capping them), then the end-of-frame record with
@@ -53,13 +54,12 @@ module harris_grid #(
     input  wire         nonempty,
     output wire         pop,
 
-    // the serializer
+    // the serializer, behind harris_core's skid word: a word offered is taken (out_pop)
+    // when out_take, a register (the skid is empty), on consecutive cycles too
     output wire [128:0] out_head,
     output wire         out_nonempty,
     input  wire         out_pop,
-    input  wire         out_valid,      // the serializer's registers: it pops a word
-    input  wire         out_ready,      // offered when (!out_valid || out_ready) && !hi_valid
-    input  wire         hi_valid,       // (out_ready: m_axis_tready)
+    input  wire         out_take,
 
     // the counters of the frame just sent (harris_frame's, corrected)
     output reg          fix_set,
@@ -216,17 +216,16 @@ module harris_grid #(
     reg  act_r, byp_ok;
     assign out_head     = !act_r ? head
                         : (st == S_E_EOF) ? {1'b1, eof_rec} : {1'b0, kept_rec};
-    // a word the serializer took is seen a cycle on (popped_r, a register: the states are
-    // off m_axis_tready's path); it pops no word in the cycle after a pop anyway
+    // a word taken is seen a cycle on (popped_r, a register: the states are off the
+    // serializer's path), so no word is offered in the cycle after a take
     reg    popped_r;
     wire   grid_ne      = (st == S_E_OUT || st == S_E_EOF) && !popped_r;
     assign out_nonempty = (byp_ok && nonempty) || (act_r && grid_ne);
     // S_WAIT and ready for a word, a register (a cycle late, and cleared by the take)
     reg    wait_ready;
     wire   take         = wait_ready && nonempty;
-    // (the FIFO's pop flat, one LUT6 from m_axis_tready: the serializer's pop in bypass)
-    assign pop          = nonempty && (wait_ready
-                                       || (byp_ok && (!out_valid || out_ready) && !hi_valid));
+    // (the FIFO's pop from registers only: the skid's room in bypass)
+    assign pop          = nonempty && (wait_ready || (byp_ok && out_take));
 
     // (a grid frame's start sets busy two cycles after frame_start, and a frame may start
     // a cycle after it falls: neither loses a frame, the frame controller is running then)
@@ -270,6 +269,20 @@ module harris_grid #(
                    : (st == S_DEC) ? {count1, meta_r[37:0]}
                    : (st == S_SCAN_END) ? {count1, m_fill, scan_slot, scan_min}
                    : 44'd0;
+    end
+
+    // The scan's pipeline, loaded every cycle (no state decode on enables): outside S_SCAN
+    // it empties, so S_SCAN starts with slot 0 and nothing in flight
+    wire in_scan = st == S_SCAN;
+    always @(posedge clk) begin
+        scan_i  <= in_scan ? scan_i + 4'd1 : 4'd0;
+        scan_v1 <= in_scan && scan_i < g_k;
+        scan_n1 <= scan_i[2:0];
+        scan_v2 <= in_scan && scan_v1;
+        scan_n2 <= scan_n1;
+        scan_v3 <= in_scan && scan_v2;
+        scan_n3 <= scan_n2;
+        scan_s3 <= rec_q[30:0];
     end
 
     integer i;
@@ -323,14 +336,6 @@ module harris_grid #(
                 num_y     <= {1'b0, g_h} + {12'd0, g_rows} - 17'd1;
                 g_cols_m1 <= g_cols[3:0] - 4'd1;
                 g_rows_m1 <= g_rows[3:0] - 4'd1;
-                rem_x     <= 17'd0;
-                rem_y     <= 17'd0;
-                cw        <= 17'd0;
-                ch        <= 17'd0;
-                div_i     <= 5'd0;
-                acc_i     <= 4'd1;
-                acc_x     <= 18'd0;
-                acc_y     <= 18'd0;
                 g_k2      <= g_k + 4'd2;
                 if (g_w != key_w || g_h != key_h || g_thr != key_thr
                     || g_cols != key_cols || g_rows != key_rows || g_k != key_k)
@@ -366,7 +371,17 @@ module harris_grid #(
                     edge_en <= 1'b0;
                 end
             end
-            default: ;
+            default: begin
+                // idle or ready: the division and the edges start from zero (no frame
+                // starts while they run, so these hold from the last frame's end on;
+                // cw and ch need none: the division shifts all 17 bits in)
+                rem_x <= 17'd0;
+                rem_y <= 17'd0;
+                div_i <= 5'd0;
+                acc_i <= 4'd1;
+                acc_x <= 18'd0;
+                acc_y <= 18'd0;
+            end
         endcase
 
         case (st)
@@ -410,11 +425,7 @@ module harris_grid #(
                         meta_we <= 1'b1;
                     end else if (above_min) begin
                         rec_we    <= 1'b1;
-                        scan_i    <= 4'd0;
-                        scan_v1   <= 1'b0;
-                        scan_v2   <= 1'b0;
-                        scan_v3   <= 1'b0;
-                        st        <= S_SCAN;
+                        st        <= S_SCAN;   // (the scan's pipeline is empty now)
                     end else begin
                         meta_we <= 1'b1;
                     end
@@ -425,18 +436,10 @@ module harris_grid #(
                 // cycle, before any read); rec_q holds slot scan_n2 when scan_v2,
                 // scan_s3 slot scan_n3. The lowest score, the first slot among equals.
                 rec_ra  <= {cell_a, scan_i[2:0]};
-                scan_v1 <= scan_i < g_k;
-                scan_n1 <= scan_i[2:0];
-                scan_v2 <= scan_v1;
-                scan_n2 <= scan_n1;
-                scan_v3 <= scan_v2;
-                scan_n3 <= scan_n2;
-                scan_s3 <= rec_q[30:0];
                 if (scan_v3 && (scan_n3 == 3'd0 || scan_s3 < scan_min)) begin
                     scan_min  <= scan_s3;
                     scan_slot <= scan_n3;
                 end
-                scan_i <= scan_i + 4'd1;
                 if (scan_i == g_k2) st <= S_SCAN_END;
             end
             S_SCAN_END: begin

@@ -27,7 +27,7 @@ module harris_regs #(
     input  wire [31:0] reg_wdata,
     input  wire [3:0]  reg_wstrb,
     input  wire [11:0] reg_raddr,
-    input  wire        reg_waddr_low,   // the address is below 0x80 (axil_slave decodes it)
+    input  wire [31:0] reg_wword,       // the word written, one-hot below 0x80 (axil_slave's)
     input  wire        reg_raddr_low,
     output reg  [31:0] reg_rdata,       // the word at reg_raddr, registered (two cycles on)
     // to the core
@@ -108,19 +108,23 @@ module harris_regs #(
         bad_grid = cols != 5'd0
             && (cols > 5'd16 || rows == 5'd0 || rows > 5'd16 || per_cell == 4'd0 || per_cell > 4'd8);
     endfunction
-    // a register's select: bits 6..2 of its offset, below 0x80 (every offset is: the
-    // initial block checks the last), so that the decode is one LUT level
+    // a register's read select: bits 6..2 of its offset, below 0x80 (every offset is: the
+    // initial block checks the last, and the write's one-hot covers these), so that the
+    // decode is one LUT level
     function [5:0] at(input [4:0] word);   // bits 6..2 of the offset
         at = {1'b1, word};
     endfunction
-    wire [5:0] wsel = {reg_waddr_low, reg_waddr[6:2]};
     wire [5:0] rsel = {reg_raddr_low, reg_raddr[6:2]};
     initial if (REG_GRID >= 12'h080) begin
         $error("harris_regs: an offset at or above 0x80 needs a wider select (instance %m)");
         $finish;
     end
-    wire unused_addr = &{1'b0, reg_waddr[11:7], reg_waddr[1:0], reg_raddr[11:7], reg_raddr[1:0]};
-    wire wr_control = reg_wr && wsel == at(REG_CONTROL[6:2]) && reg_wstrb[0];
+    wire unused_addr = &{1'b0, reg_waddr, reg_raddr[11:7], reg_raddr[1:0]};
+    // the write to each word (bits 6..2 of its offset): the one-hot select and reg_wr, one
+    // LUT (a wire, not a function of module signals: a simulator re-evaluates a function in
+    // a continuous assignment only when its arguments change)
+    wire [31:0] wr_at = reg_wword & {32{reg_wr}};
+    wire wr_control = wr_at[REG_CONTROL[6:2]] && reg_wstrb[0];
     assign ctrl_enable_nx = rst ? REG_CONTROL_RESET[CONTROL_ENABLE_LSB]
                           : wr_control ? reg_wdata[CONTROL_ENABLE_LSB] : ctrl_enable;
     assign soft_reset_nx = !rst && wr_control && reg_wdata[CONTROL_SOFT_RESET_LSB];
@@ -146,38 +150,34 @@ module harris_regs #(
             bad_g           <= bad_grid(REG_GRID_RESET[4:0], REG_GRID_RESET[12:8], REG_GRID_RESET[19:16]);
         end else begin
             if (st_done_set) st_done <= 1'b1;
-            if (reg_wr) begin
-                case (wsel)
-                    at(REG_CONTROL[6:2]): if (reg_wstrb[0]) begin
-                        ctrl_enable    <= reg_wdata[CONTROL_ENABLE_LSB];
-                        ctrl_irq_en    <= reg_wdata[CONTROL_IRQ_EN_LSB];
-                        soft_reset     <= reg_wdata[CONTROL_SOFT_RESET_LSB];
-                        clear_counters <= reg_wdata[CONTROL_CLEAR_COUNTERS_LSB];
-                    end
-                    at(REG_STATUS[6:2]): if (reg_wstrb[0] && reg_wdata[STATUS_DONE_LSB] && !st_done_set)
-                        st_done <= 1'b0;
-                    at(REG_WIDTH[6:2]): begin
-                        cfg_width <= m_width[15:0];
-                        bad_w     <= bad_size(m_width[15:0], MAX_W);
-                    end
-                    at(REG_HEIGHT[6:2]): begin
-                        cfg_height <= m_height[15:0];
-                        bad_h      <= bad_size(m_height[15:0], MAX_H);
-                    end
-                    at(REG_THRESHOLD[6:2]):   cfg_threshold <= merge(cfg_threshold, reg_wdata, reg_wstrb);
-                    at(REG_K[6:2]): begin
-                        cfg_k <= m_k[15:0];
-                        bad_k <= gt_c(m_k[15:0], 16'd16383);
-                    end
-                    at(REG_MAX_CORNERS[6:2]): cfg_max_corners <= merge(cfg_max_corners, reg_wdata, reg_wstrb);
-                    at(REG_GRID[6:2]): if (GRID != 0) begin
-                        cfg_cols     <= m_grid[4:0];
-                        cfg_rows     <= m_grid[12:8];
-                        cfg_per_cell <= m_grid[19:16];
-                        bad_g        <= bad_grid(m_grid[4:0], m_grid[12:8], m_grid[19:16]);
-                    end
-                    default: ;  // read-only or unmapped: ignored
-                endcase
+            // (read-only and unmapped words: ignored)
+            if (wr_control) begin
+                ctrl_enable    <= reg_wdata[CONTROL_ENABLE_LSB];
+                ctrl_irq_en    <= reg_wdata[CONTROL_IRQ_EN_LSB];
+                soft_reset     <= reg_wdata[CONTROL_SOFT_RESET_LSB];
+                clear_counters <= reg_wdata[CONTROL_CLEAR_COUNTERS_LSB];
+            end
+            if (wr_at[REG_STATUS[6:2]] && reg_wstrb[0] && reg_wdata[STATUS_DONE_LSB] && !st_done_set)
+                st_done <= 1'b0;
+            if (wr_at[REG_WIDTH[6:2]]) begin
+                cfg_width <= m_width[15:0];
+                bad_w     <= bad_size(m_width[15:0], MAX_W);
+            end
+            if (wr_at[REG_HEIGHT[6:2]]) begin
+                cfg_height <= m_height[15:0];
+                bad_h      <= bad_size(m_height[15:0], MAX_H);
+            end
+            if (wr_at[REG_THRESHOLD[6:2]]) cfg_threshold <= merge(cfg_threshold, reg_wdata, reg_wstrb);
+            if (wr_at[REG_K[6:2]]) begin
+                cfg_k <= m_k[15:0];
+                bad_k <= gt_c(m_k[15:0], 16'd16383);
+            end
+            if (wr_at[REG_MAX_CORNERS[6:2]]) cfg_max_corners <= merge(cfg_max_corners, reg_wdata, reg_wstrb);
+            if (GRID != 0 && wr_at[REG_GRID[6:2]]) begin
+                cfg_cols     <= m_grid[4:0];
+                cfg_rows     <= m_grid[12:8];
+                cfg_per_cell <= m_grid[19:16];
+                bad_g        <= bad_grid(m_grid[4:0], m_grid[12:8], m_grid[19:16]);
             end
         end
     end

@@ -19,18 +19,12 @@ module harris_serial (
     output wire         m_axis_tvalid,
     input  wire         m_axis_tready,
     output wire         m_axis_tlast,
-    output wire         done_set,      // an end-of-frame record's last beat is taken
-    // its registers, for a caller that forms the pop itself, flat: pop = nonempty &&
-    // (!out_valid_q || m_axis_tready) && !hi_valid_q
-    output wire         out_valid_q,
-    output wire         hi_valid_q
+    output wire         done_set       // an end-of-frame record's last beat is taken
 );
     reg         out_valid, out_last, hi_valid, hi_last;
     reg  [63:0] out_data, hi_data;
     wire out_free = !out_valid || m_axis_tready;
     assign pop = out_free && !hi_valid && nonempty;
-    assign out_valid_q = out_valid;
-    assign hi_valid_q  = hi_valid;
 
     always @(posedge clk) begin
         if (rst) begin
