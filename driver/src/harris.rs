@@ -26,6 +26,13 @@ pub struct Identity {
     pub max_size: (u32, u32),
 }
 
+impl Identity {
+    /// CAPS.GRID: the build has the per-cell grid (`harris_core #(.GRID(1))`).
+    pub fn has_grid(&self) -> bool {
+        self.caps & harrier_sim::regs::CAPS_GRID != 0
+    }
+}
+
 /// The core's counters after a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Counters {
@@ -169,6 +176,11 @@ impl HarrisCore {
             source,
         };
         cfg.validate_for_rtl().map_err(bad)?;
+        if let Some(grid) = cfg.grid {
+            if !self.identity.has_grid() {
+                return Err(bad(harrier_sim::ConfigError::NoGrid { grid }));
+            }
+        }
         let (mw, mh) = self.identity.max_size;
         if cfg.width > mw || cfg.height > mh {
             return Err(bad(harrier_sim::ConfigError::Size {
@@ -183,7 +195,7 @@ impl HarrisCore {
 
     /// Writes WIDTH, HEIGHT, THRESHOLD, K, MAX_CORNERS and GRID (latched at the next
     /// frame's first pixel). The kernels are synthesis parameters, checked through CAPS;
-    /// the grid by reading GRID back (a build without it reads 0).
+    /// the grid through CAPS.GRID, then by reading GRID back (a build without it reads 0).
     pub fn configure(&mut self, cfg: &Config) -> Result<()> {
         self.check_config(cfg)?;
         let r = self.regs();

@@ -155,7 +155,8 @@ impl Manifest {
                     output_bytes: 1 << 18,
                     id: harrier_sim::regs::ID_VALUE,
                     version: harrier_sim::regs::VERSION_VALUE,
-                    caps: Some(harrier_sim::regs::CAPS_VALUE),
+                    // the model is a grid build (SimCore adapts per core)
+                    caps: Some(harrier_sim::regs::CAPS_VALUE | harrier_sim::regs::CAPS_GRID),
                     dma_length_bits: 23,
                     core_base: 0x43C0_0000 + 0x1_0000 * i as u64,
                     dma_base: 0x4040_0000 + 0x1_0000 * i as u64,

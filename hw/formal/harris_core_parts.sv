@@ -54,6 +54,7 @@ module harris_core_parts #(
     wire [1:0]  tap_state;                 // dut.frame.state: S_IDLE 0, S_RUN 1, S_BAD 2
     wire        tap_ce, tap_eof_seen, tap_fin_issued, tap_fin_slot, tap_dropping;
     wire        tap_ce_dp, tap_feeding;
+    wire        tap_in_ready, tap_in_ready_c;   // dut.in_ready (a register), its definition
     wire        tap_bad_w, tap_bad_h, tap_bad_k;  // dut.regs.bad_*: the registered range checks
     wire [15:0] tap_cfg_width, tap_cfg_height, tap_cfg_k;
     wire [15:0] tap_x, tap_y, tap_w, tap_h, tap_k, tap_wm1, tap_hm1, tap_hp1;
@@ -85,6 +86,7 @@ module harris_core_parts #(
         wire frame = !rst && tap_state == S_RUN && !tap_eof_seen;  // a frame's slots run
         always @(*) if (!rst) begin
             ce_copy: assert (tap_ce_dp == tap_ce);   // the datapath's enable is the control's
+            in_ready_copy: assert (tap_in_ready == tap_in_ready_c);   // predicted in_ready
             // the registered range check agrees with the registers it checks (what geom needs)
             cfg_w: assert (tap_bad_w == (tap_cfg_width < MIN_SIZE || tap_cfg_width > MAX_WIDTH));
             cfg_h: assert (tap_bad_h == (tap_cfg_height < MIN_SIZE || tap_cfg_height > MAX_HEIGHT));

@@ -78,7 +78,7 @@ module harris_core #(
     localparam integer TAG_W = 34;
 `include "harris_latency.vh"  // the parts' latencies (generated from spec.rs)
     localparam [31:0] CAPS_VALUE = DERIV_SIZE | (SMOOTH_SIZE << 8) | (NMS_SIZE << 16)
-                                 | (8 << 24) | (NMS_LOG << 28);
+                                 | (8 << 24) | (NMS_LOG << 28) | ((GRID != 0 ? 1 : 0) << 29);
     localparam [31:0] MAX_SIZE_VALUE = MAX_WIDTH | (MAX_HEIGHT << 16);
     // The core's latency (SPEC.md §6, spec::tail_cycles): the cycles a frame of W x H
     // pixels takes beyond W·H + W when nothing stalls, composed of its parts' latencies

@@ -135,14 +135,24 @@ module harris_frame #(
     // own counters (hw/synth/timing.sh)
     (* max_fanout = 50 *) reg start;   // ~300 loads (the frame's settings): replicated
     reg  eof_pend, dropping_nx;
-    reg  run_go, run_feed;   // S_RUN && !eof_seen (slots run), and feeding: predicted too
+    reg  run_go;   // S_RUN && !eof_seen (slots run): predicted too
     wire src_ok     = !feeding || in_valid;
     assign ce       = run_go && src_ok && room;   // (state == S_RUN) && !eof_seen && ...
-    wire take       = run_feed && in_valid && room;   // ce && feeding
     wire take_dp    = ce_dp && feeding;   // == take (ce_dp == ce)
     wire last_pix   = row_end && last_row;
     wire drop_take  = dropping && in_valid;
-    assign in_ready = take || drop_take || (state == S_BAD);
+    // in_ready: a register loaded with its next value (predicted, as ce_dp is), so that
+    // ce_nx's state -> in_ready -> the input's next valid chain starts a LUT later
+    // (hw/README.md, the grid build's timing); the formal job `slots` proves it equal to
+    // its definition, in_ready_c
+    reg  in_ready_r;
+    assign in_ready = in_ready_r;
+`ifdef FORMAL
+    reg  run_feed;   // run_go && feeding
+    always @(posedge clk) run_feed <= state_nx == S_RUN && !eof_seen_nx && feeding_nx;
+    wire take = run_feed && in_valid && room;   // ce && feeding
+    (* keep *) wire in_ready_c = take || drop_take || (state == S_BAD);
+`endif
 
     wire fin_slot = (x == 16'd0) && (y == hp1) && !fin_issued;
     assign pix  = feeding ? in_data : 8'd0;
@@ -243,9 +253,12 @@ module harris_frame #(
         ce_dp    <= ce_nx;
         ce_rec_n <= !ce_nx;
         start    <= start_nx;
+        // (take, drop_take and S_BAD as they will be: S_RUN && feeding, room, in_valid, dropping
+        // and the state at their next values)
+        in_ready_r <= !rst && ((state_nx == S_RUN && !eof_seen_nx && feeding_nx && room_nx
+                                || dropping_nx) && in_vnx || state_nx == S_BAD);
         eof_pend <= state_nx == S_RUN && eof_seen_nx && !dropping_nx;
         run_go   <= state_nx == S_RUN && !eof_seen_nx;
-        run_feed <= state_nx == S_RUN && !eof_seen_nx && feeding_nx;
         eof_pend_n <= !(state_nx == S_RUN && eof_seen_nx && !dropping_nx);
         rec_eof_n <= !eof_seen_nx;
     end

@@ -60,7 +60,7 @@ pub enum ConfigError {
     Grid(#[from] GridError),
     /// The core's GRID register did not read back what was written: a build without the
     /// per-cell grid (SPEC.md §5b).
-    #[error("this core's build has no per-cell grid (GRID reads 0): cells = {grid} needs a bitstream with it")]
+    #[error("this core's build has no per-cell grid (CAPS.GRID is 0, or GRID reads 0): cells = {grid} needs a bitstream with it")]
     NoGrid {
         /// The grid asked for.
         grid: Grid,

@@ -111,8 +111,11 @@ pub const VERSION_VALUE: u32 = 0x0001_0000;
 pub const WINDOW_BYTES: u32 = 0x1000;
 
 /// CAPS as the default build reports it: Sobel-7, binomial-5, 5x5 NMS, 8 sub-pixel bits,
-/// logarithmic NMS.
+/// logarithmic NMS, no per-cell grid.
 pub const CAPS_VALUE: u32 = 7 | (5 << 8) | (5 << 16) | (8 << 24) | (1 << 28);
+/// CAPS.GRID: the build has the per-cell grid (`harris_core #(.GRID(1))`, and the device
+/// model); a manifest for such a build lists `CAPS_VALUE | CAPS_GRID`.
+pub const CAPS_GRID: u32 = 1 << 29;
 /// MAX_SIZE of the default build.
 pub const MAX_SIZE_VALUE: u32 = spec::MAX_SIDE | (spec::MAX_SIDE << 16);
 
@@ -157,6 +160,13 @@ pub const REGISTERS: &[Register] = &[
                 1,
                 Ro,
                 "1: logarithmic NMS built, 0: factored",
+            ),
+            f(
+                "GRID",
+                29,
+                1,
+                Ro,
+                "1: the per-cell grid built (GRID register, §5b), 0: GRID reads 0",
             ),
         ],
         doc: "what this build computes",

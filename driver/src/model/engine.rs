@@ -96,6 +96,9 @@ pub struct SimCore<E = SimEngine> {
     pub(super) regs: [u32; REGISTER_SLOTS],
     /// The per-cell thresholds, carried from frame to frame as the core's are.
     pub(super) grid: harrier_sim::GridState,
+    /// CAPS.GRID: the build has the GRID register (without it, GRID ignores writes and
+    /// reads 0, as `harris_core #(.GRID(0))`'s does).
+    pub(super) grid_built: bool,
     pub(super) hang_next: bool,
     pub(super) overflow_next: bool,
     /// The frame in flight (BUSY): beats accepted, and whether its TLAST is still to come.
@@ -113,16 +116,24 @@ impl Default for SimCore<SimEngine> {
 }
 
 impl<E: FrameEngine> SimCore<E> {
-    /// A core in its reset state.
+    /// A core in its reset state, built with the per-cell grid (CAPS.GRID set).
     pub fn new(engine: E) -> Self {
+        Self::with_caps(engine, regs::CAPS_VALUE | regs::CAPS_GRID)
+    }
+
+    /// A core in its reset state whose CAPS reads `caps`, the build a manifest lists:
+    /// CAPS.GRID says whether it has the GRID register.
+    pub fn with_caps(engine: E, caps: u32) -> Self {
         let mut regs = [0u32; REGISTER_SLOTS];
         for r in regs::REGISTERS {
             regs[(r.offset / 4) as usize] = r.reset;
         }
+        regs[(hoff::CAPS / 4) as usize] = caps;
         SimCore {
             engine,
             regs,
             grid: harrier_sim::GridState::default(),
+            grid_built: caps & regs::CAPS_GRID != 0,
             hang_next: false,
             overflow_next: false,
             in_flight: None,
@@ -189,6 +200,9 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
         let Some(r) = regs::by_offset(offset) else {
             return;
         };
+        if r.offset == hoff::GRID && !self.grid_built {
+            return;
+        }
         if r.offset == hoff::CONTROL {
             if value & hbits::CONTROL_SOFT_RESET != 0 {
                 self.hang_next = false;

@@ -252,7 +252,15 @@ pub const DDR_BASE: u64 = 0x1000_0000;
 impl DeviceModel {
     /// A model of the manifest's cores, each a [`SimCore`] (harrier-sim's bit-exact model).
     pub fn new(manifest: &Manifest) -> DeviceModel {
-        Self::with_cores(manifest, |_| Box::new(SimCore::default()))
+        // each core the build its manifest lists: CAPS as listed (CAPS.GRID says whether
+        // the GRID register is there)
+        let caps: Vec<Option<u32>> = manifest.cores.iter().map(|e| e.caps).collect();
+        Self::with_cores(manifest, |i| {
+            Box::new(match caps[i] {
+                Some(c) => SimCore::with_caps(SimEngine, c),
+                None => SimCore::default(),
+            })
+        })
     }
 
     /// A model whose cores come from `make` (called with the core index), e.g. a

@@ -160,4 +160,40 @@ fn the_grid_runs_on_the_core_and_a_build_without_it_is_refused() {
         got,
         harrier_sim::decode_frame(&model::run_frame(&px, &plain, 0).bytes()).unwrap()
     );
+    // A build whose CAPS says so (CAPS.GRID = 0, as the board manifests list the default
+    // build): refused by the check before any register is written, and the model of that
+    // build ignores GRID as its RTL does. The device model's own manifest is a grid build.
+    use harrier_sim::regs::{offset, CAPS_GRID, CAPS_VALUE};
+    let (mut grid_board, _m) = Board::open_model(1).unwrap();
+    assert!(grid_board
+        .core_mut(0)
+        .unwrap()
+        .harris()
+        .identity()
+        .has_grid());
+    let mut manifest = harrier_driver::Manifest::model(1);
+    manifest.cores[0].caps = Some(CAPS_VALUE);
+    let dm = DeviceModel::new(&manifest);
+    let mut board = Board::open_with(&manifest, &dm, CoreOptions::default()).unwrap();
+    let core = board.core_mut(0).unwrap();
+    assert!(!core.harris().identity().has_grid());
+    let err = core.harris().check_config(&cfg).unwrap_err().to_string();
+    assert!(err.contains("CAPS.GRID is 0"), "{err}");
+    assert!(core.configure(&cfg).is_err());
+    core.configure(&plain).unwrap();
+    assert_eq!(core.run_frame(&px).unwrap(), got);
+    use harrier_driver::model::CoreEmulator;
+    let word = harrier_sim::grid::register(Some(grid));
+    for (caps, reads) in [(CAPS_VALUE, 0), (CAPS_VALUE | CAPS_GRID, word)] {
+        let mut c = SimCore::with_caps(harrier_driver::model::SimEngine, caps);
+        c.write32(offset::GRID, word);
+        assert_eq!(
+            (c.read32(offset::CAPS), c.read32(offset::GRID)),
+            (caps, reads)
+        );
+    }
+    assert_eq!(
+        SimCore::default().read32(offset::CAPS),
+        CAPS_VALUE | CAPS_GRID
+    );
 }

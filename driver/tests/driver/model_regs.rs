@@ -17,7 +17,13 @@ fn core_registers_follow_the_register_map() {
     let r = &dev.regs;
     for reg in regs::REGISTERS {
         let off = reg.offset as usize;
-        assert_eq!(r.read32(off), reg.reset, "{} reset", reg.name);
+        // (the model's manifest is a grid build: CAPS.GRID set, the rest as the map says)
+        let reset = if reg.offset == offset::CAPS {
+            reg.reset | regs::CAPS_GRID
+        } else {
+            reg.reset
+        };
+        assert_eq!(r.read32(off), reset, "{} reset", reg.name);
     }
     for reg in regs::REGISTERS {
         let off = reg.offset as usize;

@@ -187,7 +187,7 @@ fn the_board_opens_through_the_os_layer_and_checks_identity() {
     for (off, v) in [
         (0x00, harrier_sim::regs::ID_VALUE),
         (0x04, harrier_sim::regs::VERSION_VALUE),
-        (0x08, harrier_sim::regs::CAPS_VALUE),
+        (0x08, m.cores[0].caps.unwrap()),
         (0x0C, harrier_sim::regs::MAX_SIZE_VALUE),
     ] {
         regs[off..off + 4].copy_from_slice(&v.to_ne_bytes());

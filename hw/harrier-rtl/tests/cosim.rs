@@ -542,11 +542,16 @@ fn continuous_stream_of_frames_without_gaps_between_them() {
 #[test]
 fn registers_read_back_and_read_only_ones_ignore_writes() {
     let mut c = RtlCore::new().unwrap();
-    // reset values, from the one register map
+    // reset values, from the one register map (this build has the grid: CAPS.GRID set)
     for r in harrier_sim::regs::REGISTERS {
+        let reset = if r.offset == offsets::CAPS {
+            r.reset | regs::CAPS_GRID
+        } else {
+            r.reset
+        };
         assert_eq!(
             c.read_reg(r.offset).unwrap(),
-            r.reset,
+            reset,
             "{} after reset",
             r.name
         );
@@ -759,6 +764,11 @@ fn grid(cells: &str, k: u32) -> Option<harrier_sim::Grid> {
 
 #[test]
 fn the_grid_is_bit_exact_over_sequences_as_its_thresholds_adapt() {
+    // The build says it has the grid: CAPS.GRID (the default build's CAPS without it)
+    assert_eq!(
+        RtlCore::new().unwrap().read_reg(offsets::CAPS).unwrap(),
+        regs::CAPS_VALUE | regs::CAPS_GRID
+    );
     // A street-like photo cropped, noise and a checkerboard (every cell full, many
     // replacements), with grids of every shape and K; each sequence repeats frames so
     // that the cells' thresholds move (empty cells lower, crowded ones raise theirs).
