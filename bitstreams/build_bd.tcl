@@ -3,7 +3,8 @@
 #   vivado -mode batch -source bitstreams/build_bd.tcl -tclargs <board | part> [board_part] [out_dir] [jobs]
 #
 #   board       one of the boards in BOARDS below (zedboard, zybo-z7-20, pynq-z2, zc706,
-#               mini-itx); its part and Vivado board part are taken from the table.
+#               mini-itx), or its build with the per-cell grid (zedboard-grid, ...); its part
+#               and Vivado board part are taken from the table.
 #   part        or the FPGA part of one of those boards; with two boards on one part
 #               (xc7z020clg400-1: Zybo Z7-20 and PYNQ-Z2) the board part decides. Any other
 #               part is refused.
@@ -35,43 +36,53 @@ set script_dir [file dirname [file normalize [info script]]]
 set rtl_dir    [file normalize [file join $script_dir .. hw rtl]]
 
 # The boards this design is built for: name, part, Vivado board part ("-": none known;
-# give it on the command line), cores, manifest, the PS_CLK crystal in Hz and the IO PLL's
-# multiplier (IO PLL = PS_CLK x FBDIV, 1000 MHz on each; FCLK0 = IO PLL / 6). The kernel
+# give it on the command line), cores, manifest, the PS_CLK crystal in Hz, the IO PLL's
+# multiplier (IO PLL = PS_CLK x FBDIV, 1000 MHz on each; FCLK0 = IO PLL / 6) and GRID (1:
+# harris_core's per-cell grid, CAPS.GRID; hw/README.md). A "-grid" row is a board's grid
+# build, chosen by its name only (a part selects the board's plain build): four cores on a
+# Z-7020 (five with the grid take 88% of its LUTs, four 72%; the bar is 75%), five on the
+# larger parts. The four-core builds use the same overlays: core4's nodes are made and
+# nothing opens them (harrier opens the manifest's cores). The kernel
 # re-divides FCLK0 from that PLL when a tree asks a rate: driver/src/fclk.rs models its
 # rounding, and driver/tests/driver/bitstreams.rs checks the overlays' request on every
 # row's PLL. bitstreams/README.md cites each.
 set BOARDS {
-    zedboard    xc7z020clg484-1  avnet.com:zedboard:part0:1.4          5  manifest-zedboard.toml   33333333 30
-    zybo-z7-20  xc7z020clg400-1  digilentinc.com:zybo-z7-20:part0:1.1  5  manifest-zybo-z7-20.toml 33333333 30
-    pynq-z2     xc7z020clg400-1  tul.com.tw:pynq-z2:part0:1.0          5  manifest-z7020.toml      50000000 20
-    zc706       xc7z045ffg900-2  xilinx.com:zc706:part0:1.4            5  manifest-zc706.toml      33333333 30
-    mini-itx    xc7z100ffg900-2  em.avnet.com:mini_itx_7z100:part0:1.0 5  manifest.toml            33333333 30
+    zedboard        xc7z020clg484-1  avnet.com:zedboard:part0:1.4          5  manifest-zedboard.toml        33333333 30 0
+    zybo-z7-20      xc7z020clg400-1  digilentinc.com:zybo-z7-20:part0:1.1  5  manifest-zybo-z7-20.toml      33333333 30 0
+    pynq-z2         xc7z020clg400-1  tul.com.tw:pynq-z2:part0:1.0          5  manifest-z7020.toml           50000000 20 0
+    zc706           xc7z045ffg900-2  xilinx.com:zc706:part0:1.4            5  manifest-zc706.toml           33333333 30 0
+    mini-itx        xc7z100ffg900-2  em.avnet.com:mini_itx_7z100:part0:1.0 5  manifest.toml                 33333333 30 0
+    zedboard-grid   xc7z020clg484-1  avnet.com:zedboard:part0:1.4          4  manifest-zedboard-grid.toml   33333333 30 1
+    zybo-z7-20-grid xc7z020clg400-1  digilentinc.com:zybo-z7-20:part0:1.1  4  manifest-zybo-z7-20-grid.toml 33333333 30 1
+    pynq-z2-grid    xc7z020clg400-1  tul.com.tw:pynq-z2:part0:1.0          4  manifest-z7020-grid.toml      50000000 20 1
+    zc706-grid      xc7z045ffg900-2  xilinx.com:zc706:part0:1.4            5  manifest-zc706-grid.toml      33333333 30 1
+    mini-itx-grid   xc7z100ffg900-2  em.avnet.com:mini_itx_7z100:part0:1.0 5  manifest-grid.toml            33333333 30 1
 }
 
 set what       [expr {[llength $argv] > 0 ? [lindex $argv 0] : "mini-itx"}]
 set board_arg  [expr {[llength $argv] > 1 ? [lindex $argv 1] : ""}]
 set matches {}
-foreach {name bpart bboard ncores bmanifest bps_clk bfbdiv} $BOARDS {
+foreach {name bpart bboard ncores bmanifest bps_clk bfbdiv bgrid} $BOARDS {
     if {$what eq $name} {
-        set matches [list [list $name $bpart $bboard $ncores $bmanifest $bps_clk $bfbdiv]]
+        set matches [list [list $name $bpart $bboard $ncores $bmanifest $bps_clk $bfbdiv $bgrid]]
         break
     }
-    if {$what eq $bpart && ($board_arg eq "" || $board_arg eq $bboard || $bboard eq "-")} {
-        lappend matches [list $name $bpart $bboard $ncores $bmanifest $bps_clk $bfbdiv]
+    if {$what eq $bpart && !$bgrid && ($board_arg eq "" || $board_arg eq $bboard || $bboard eq "-")} {
+        lappend matches [list $name $bpart $bboard $ncores $bmanifest $bps_clk $bfbdiv $bgrid]
     }
 }
 if {[llength $matches] == 0} {
-    error "build_bd.tcl: $what is neither a board nor the part of one (boards: [lmap {n p b c m x f} $BOARDS {set n}]; parts: [lsort -unique [lmap {n p b c m x f} $BOARDS {set p}]])"
+    error "build_bd.tcl: $what is neither a board nor the part of one (boards: [lmap {n p b c m x f g} $BOARDS {set n}]; parts: [lsort -unique [lmap {n p b c m x f g} $BOARDS {set p}]])"
 }
 if {[llength $matches] > 1} {
     error "build_bd.tcl: part $what is on several boards ([lmap m $matches {lindex $m 0}]): give the board name or its board part"
 }
-lassign [lindex $matches 0] tag part board_part NUM_CORES manifest PS_CLK_HZ IO_PLL_FBDIV
+lassign [lindex $matches 0] tag part board_part NUM_CORES manifest PS_CLK_HZ IO_PLL_FBDIV GRID
 if {$board_arg ne ""} { set board_part $board_arg }
 if {$board_part eq "-"} { set board_part "" }
 set out_dir    [expr {[llength $argv] > 2 ? [lindex $argv 2] : [file join $script_dir build $tag]}]
 set jobs       [expr {[llength $argv] > 3 ? [lindex $argv 3] : 4}]
-puts "build_bd.tcl: board $tag, part $part, board part [expr {$board_part eq "" ? "none" : $board_part}], $NUM_CORES cores, manifest $manifest"
+puts "build_bd.tcl: board $tag, part $part, board part [expr {$board_part eq "" ? "none" : $board_part}], $NUM_CORES cores[expr {$GRID ? " with the grid" : ""}], manifest $manifest"
 
 set LENGTH_BITS    23     ;# >= 19: a 1241x376 frame (466,616 bytes) in one transfer; 2048x2048 needs 23
 set FCLK_MHZ       166.666666
@@ -204,7 +215,7 @@ for {set i 0} {$i < $NUM_CORES} {incr i} {
     # The Harris core from hw/rtl (s_axis_*, m_axis_*, s_axil_* are inferred as AXI
     # interfaces from their prefixes; rst is synchronous, active high).
     set core [create_bd_cell -type module -reference harris_core core$i]
-    set_property -dict [list CONFIG.MAX_WIDTH 2048 CONFIG.MAX_HEIGHT 2048 CONFIG.NMS_LOG 1] $core
+    set_property -dict [list CONFIG.MAX_WIDTH 2048 CONFIG.MAX_HEIGHT 2048 CONFIG.NMS_LOG 1 CONFIG.GRID $GRID] $core
     set_property CONFIG.POLARITY ACTIVE_HIGH [get_bd_pins core$i/rst]
     set_property CONFIG.ASSOCIATED_BUSIF {s_axis:m_axis:s_axil} [get_bd_pins core$i/clk]
     set_property CONFIG.ASSOCIATED_RESET {rst} [get_bd_pins core$i/clk]

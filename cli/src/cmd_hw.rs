@@ -205,13 +205,22 @@ pub fn selftest(args: &SelftestArgs) -> Result<()> {
     if args.board {
         return board_check(args);
     }
+    let named = args
+        .manifest
+        .clone()
+        .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from));
     let mut board = if args.device_model {
-        Board::open_model(5)?.0
+        // the build a named manifest lists (its cores and CAPS), else five cores
+        match named {
+            Some(path) => {
+                let manifest = Manifest::load(&path)
+                    .map_err(|e| anyhow!("cannot use manifest {}: {e}", path.display()))?;
+                Board::open_model_of(&manifest, Default::default())?.0
+            }
+            None => Board::open_model(5)?.0,
+        }
     } else {
-        let path = args
-            .manifest
-            .clone()
-            .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from))
+        let path = named
             .unwrap_or_else(|| PathBuf::from(harrier_runtime::backend::fpga::DEFAULT_MANIFEST));
         // The driver's message names its cause: said once, with the way to run without a board.
         let hint =

@@ -469,6 +469,33 @@ fn the_grid_spreads_the_corners_the_core_keeps_the_same_and_cpu_refuses_it() {
     );
     let c: serde_json::Value = serde_json::from_slice(&core.stdout).unwrap();
     assert_eq!(c["corners"], v["corners"]);
+    // The device model of a named manifest is that build: the grid build's four Z-7020
+    // cores keep the same corners; the plain build (no CAPS.GRID) refuses the grid.
+    let on_build = |manifest: &str| {
+        Command::new(env!("CARGO_BIN_EXE_harrier"))
+            .args(["detect", img, "--cells", "8x6", "--backend", "fpga"])
+            .arg("--device-model")
+            .env(
+                "HARRIER_MANIFEST",
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("../bitstreams")
+                    .join(manifest),
+            )
+            .output()
+            .unwrap()
+    };
+    let grid = on_build("manifest-z7020-grid.toml");
+    assert!(
+        grid.status.success(),
+        "{}",
+        String::from_utf8_lossy(&grid.stderr)
+    );
+    let g: serde_json::Value = serde_json::from_slice(&grid.stdout).unwrap();
+    assert_eq!(g["corners"], v["corners"]);
+    let plain = on_build("manifest-z7020.toml");
+    assert!(!plain.status.success());
+    let err = String::from_utf8_lossy(&plain.stderr);
+    assert!(err.contains("CAPS.GRID is 0"), "{err}");
 
     for (args, want) in [
         (

@@ -24,6 +24,22 @@ fn selftest_on_the_device_model_prints_one_line_per_core_and_exits_0() {
         );
     }
     assert_eq!(lines[5], "5/5 cores bit-exact with harrier-sim");
+    // With a manifest named, the model is that build: the Z-7020 grid build's four cores.
+    let manifest = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../bitstreams/manifest-z7020-grid.toml"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_harrier"))
+        .args(["selftest", "--device-model", "--manifest", manifest])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert_eq!(
+        text.lines().last(),
+        Some("4/4 cores bit-exact with harrier-sim"),
+        "{text}"
+    );
 }
 
 #[test]

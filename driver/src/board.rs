@@ -53,9 +53,17 @@ impl Board {
 
     /// [`Board::open_model`] with options.
     pub fn open_model_with(n: usize, options: CoreOptions) -> Result<(Board, DeviceModel)> {
-        let manifest = Manifest::model(n);
-        let model = DeviceModel::new(&manifest);
-        let board = Self::open_with(&manifest, &model, options)?;
+        Self::open_model_of(&Manifest::model(n), options)
+    }
+
+    /// A device model of the build `manifest` describes (its cores, each with the CAPS
+    /// listed, so a build without CAPS.GRID refuses a grid) and the board opened on it.
+    pub fn open_model_of(
+        manifest: &Manifest,
+        options: CoreOptions,
+    ) -> Result<(Board, DeviceModel)> {
+        let model = DeviceModel::new(manifest);
+        let board = Self::open_with(manifest, &model, options)?;
         Ok((board, model))
     }
 

@@ -35,7 +35,7 @@ module harris_core #(
     parameter integer MIN_SIZE    = 16,    // smallest legal WIDTH, HEIGHT (SPEC: 16); formal
                                            // builds only set it lower (short legal frames)
     parameter integer GRID        = 0      // 1: the per-cell grid (SPEC.md §5b, harris_grid);
-                                           // 0: GRID reads 0 (timing closed without it only)
+                                           // 0: GRID reads 0, CAPS.GRID is 0 (the default)
 ) (
     input  wire        clk,
     input  wire        rst,            // synchronous, active high
@@ -324,7 +324,7 @@ module harris_core #(
         .room(room), .room_nx(room_nx)
     );
     // The per-cell grid, a build option (GRID): without it the FIFO's head is the
-    // serializer's, and GRID reads 0 (the driver refuses a grid then)
+    // serializer's, GRID reads 0, CAPS.GRID is 0 (the driver refuses a grid)
     generate if (GRID != 0) begin : g_grid
         // a skid word between the unit and the serializer: the unit's word is taken when
         // the skid is empty (a register), by the serializer straight or else into the

@@ -96,9 +96,6 @@ pub struct SimCore<E = SimEngine> {
     pub(super) regs: [u32; REGISTER_SLOTS],
     /// The per-cell thresholds, carried from frame to frame as the core's are.
     pub(super) grid: harrier_sim::GridState,
-    /// CAPS.GRID: the build has the GRID register (without it, GRID ignores writes and
-    /// reads 0, as `harris_core #(.GRID(0))`'s does).
-    pub(super) grid_built: bool,
     pub(super) hang_next: bool,
     pub(super) overflow_next: bool,
     /// The frame in flight (BUSY): beats accepted, and whether its TLAST is still to come.
@@ -133,13 +130,18 @@ impl<E: FrameEngine> SimCore<E> {
             engine,
             regs,
             grid: harrier_sim::GridState::default(),
-            grid_built: caps & regs::CAPS_GRID != 0,
             hang_next: false,
             overflow_next: false,
             in_flight: None,
             drop_next: None,
             out: None,
         }
+    }
+
+    /// CAPS.GRID (CAPS is read-only): the build has the GRID register. Without it GRID
+    /// ignores writes and reads 0, as `harris_core #(.GRID(0))`'s does.
+    fn grid_built(&self) -> bool {
+        self.get(hoff::CAPS) & regs::CAPS_GRID != 0
     }
 
     pub(super) fn get(&self, off: u32) -> u32 {
@@ -200,7 +202,7 @@ impl<E: FrameEngine> CoreEmulator for SimCore<E> {
         let Some(r) = regs::by_offset(offset) else {
             return;
         };
-        if r.offset == hoff::GRID && !self.grid_built {
+        if r.offset == hoff::GRID && !self.grid_built() {
             return;
         }
         if r.offset == hoff::CONTROL {

@@ -42,9 +42,12 @@ struct BoardRow {
     manifest: String,
     /// PS_CLK x the IO PLL's FBDIV, as the kernel computes it.
     io_pll_hz: u64,
+    /// The cores are built with the per-cell grid (harris_core's GRID).
+    grid: bool,
 }
 
-/// The Tcl's BOARDS table: board, part, board part, cores, manifest, PS_CLK, IO PLL FBDIV.
+/// The Tcl's BOARDS table: board, part, board part, cores, manifest, PS_CLK, IO PLL FBDIV,
+/// GRID.
 fn boards(tcl: &str) -> Vec<BoardRow> {
     let start = tcl
         .find("set BOARDS {")
@@ -54,7 +57,7 @@ fn boards(tcl: &str) -> Vec<BoardRow> {
         .filter(|l| !l.trim().is_empty())
         .map(|l| {
             let f: Vec<&str> = l.split_whitespace().collect();
-            assert_eq!(f.len(), 7, "BOARDS row {l:?}");
+            assert_eq!(f.len(), 8, "BOARDS row {l:?}");
             let ps_clk: u64 = f[5].parse().unwrap();
             let fbdiv: u64 = f[6].parse().unwrap();
             BoardRow {
@@ -63,6 +66,11 @@ fn boards(tcl: &str) -> Vec<BoardRow> {
                 cores: f[3].parse().unwrap(),
                 manifest: f[4].into(),
                 io_pll_hz: ps_clk * fbdiv,
+                grid: match f[7] {
+                    "0" => false,
+                    "1" => true,
+                    g => panic!("BOARDS row {l:?}: GRID {g}"),
+                },
             }
         })
         .collect()
@@ -75,8 +83,30 @@ fn the_tcl_and_every_boards_manifest_agree() {
     let names: Vec<&str> = rows.iter().map(|r| r.board.as_str()).collect();
     assert_eq!(
         names,
-        ["zedboard", "zybo-z7-20", "pynq-z2", "zc706", "mini-itx"]
+        [
+            "zedboard",
+            "zybo-z7-20",
+            "pynq-z2",
+            "zc706",
+            "mini-itx",
+            "zedboard-grid",
+            "zybo-z7-20-grid",
+            "pynq-z2-grid",
+            "zc706-grid",
+            "mini-itx-grid"
+        ]
     );
+    // Each grid build is a plain one's board with the grid: four cores on a Z-7020 (five
+    // take 88% of its LUTs, over the 75% bar: hw/README.md), five on the larger parts.
+    for r in rows.iter().filter(|r| r.grid) {
+        let plain = rows
+            .iter()
+            .find(|p| !p.grid && format!("{}-grid", p.board) == r.board)
+            .unwrap_or_else(|| panic!("{}: no plain build of its board", r.board));
+        assert_eq!((&r.part, r.io_pll_hz), (&plain.part, plain.io_pll_hz));
+        let want = if r.part.starts_with("xc7z020") { 4 } else { 5 };
+        assert_eq!(r.cores, want, "{}", r.board);
+    }
     let (core_base, dma_base) = (tcl_int(&tcl, "CORE_BASE"), tcl_int(&tcl, "DMA_BASE"));
     let stride = tcl_int(&tcl, "STRIDE");
     let length_bits = tcl_int(&tcl, "LENGTH_BITS");
@@ -99,6 +129,7 @@ fn the_tcl_and_every_boards_manifest_agree() {
         "[get_bd_intf_pins core$i/m_axis] [get_bd_intf_pins core${i}_out_rs/S_AXIS]",
         "[get_bd_intf_pins core${i}_axil_rs/M_AXI] [get_bd_intf_pins core$i/s_axil]",
         "CONFIG.PCW_CRYSTAL_PERIPHERAL_FREQMHZ [expr {$PS_CLK_HZ / 1e6}]",
+        "CONFIG.NMS_LOG 1 CONFIG.GRID $GRID] $core",
         "if {$fbdiv != $IO_PLL_FBDIV}",
     ] {
         assert!(tcl.contains(needle), "build_bd.tcl lacks {needle:?}");
@@ -113,11 +144,22 @@ fn the_tcl_and_every_boards_manifest_agree() {
         part,
         cores,
         manifest: file,
+        grid,
         ..
     } in &rows
     {
         let m = Manifest::load(dir().join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert_eq!(&m.part, part, "{file}");
+        // The identity the core reports: CAPS.GRID exactly where the Tcl builds the grid.
+        let caps = harrier_sim::regs::CAPS_VALUE
+            | if *grid {
+                harrier_sim::regs::CAPS_GRID
+            } else {
+                0
+            };
+        for c in &m.cores {
+            assert_eq!(c.caps, Some(caps), "{file} {}", c.name);
+        }
         assert_eq!(m.bitstream, format!("harrier_{board}.bin"), "{file}");
         assert_eq!(m.cores.len(), *cores, "{file}");
         assert!(
@@ -218,7 +260,20 @@ fn the_tcl_accepts_every_listed_board_and_part_and_refuses_others() {
             &["xc7z020clg400-1", "tul.com.tw:pynq-z2:part0:1.0"][..],
             "board pynq-z2",
         ),
-        (&["xc7z020clg484-1"][..], "board zedboard"),
+        (&["xc7z020clg484-1"][..], "board zedboard,"),
+        (
+            &["pynq-z2-grid"][..],
+            "board pynq-z2-grid, part xc7z020clg400-1, board part tul.com.tw:pynq-z2:part0:1.0, 4 cores with the grid, manifest manifest-z7020-grid.toml",
+        ),
+        (
+            &["zc706-grid"][..],
+            "board zc706-grid, part xc7z045ffg900-2, board part xilinx.com:zc706:part0:1.4, 5 cores with the grid",
+        ),
+        // A part selects its board's plain build.
+        (
+            &["xc7z045ffg900-2"][..],
+            "5 cores, manifest manifest-zc706.toml",
+        ),
     ] {
         let out = select(args).unwrap_or_else(|e| panic!("{args:?}: {e}"));
         assert!(out.contains(want), "{args:?}: {out}");

@@ -39,7 +39,15 @@ impl FpgaBackend {
 
     /// `n` cores on the device model; the model is returned too, to inject faults.
     pub fn model(n: usize, options: CoreOptions) -> Result<(Self, DeviceModel), BackendError> {
-        let (board, model) = Board::open_model_with(n, options).map_err(open_err)?;
+        Self::model_of(&Manifest::model(n), options)
+    }
+
+    /// The device model of the build a manifest describes: its cores and their CAPS.
+    pub fn model_of(
+        manifest: &Manifest,
+        options: CoreOptions,
+    ) -> Result<(Self, DeviceModel), BackendError> {
+        let (board, model) = Board::open_model_of(manifest, options).map_err(open_err)?;
         Ok((Self::from_board(board, Some(model.clone())), model))
     }
 
@@ -75,19 +83,29 @@ fn open_err(e: DriverError) -> BackendError {
 
 /// Opens the fpga backend as the options say.
 pub fn open(opts: &OpenOptions) -> Result<Box<dyn Backend>, BackendError> {
+    let named = opts
+        .manifest
+        .clone()
+        .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from));
     if opts.device_model {
         let options = CoreOptions {
             timeout: Duration::from_millis(250),
             ..CoreOptions::default()
         };
-        let (b, _model) = FpgaBackend::model(5, options)?;
+        // A manifest named (pipeline.manifest, HARRIER_MANIFEST) is the build modelled:
+        // its cores and CAPS (a grid on a build without CAPS.GRID is refused as on the
+        // board). Without one, five cores of the grid build.
+        let manifest = match named {
+            Some(path) => Manifest::load(&path).map_err(|e| BackendError::Open {
+                backend: "fpga",
+                message: format!("manifest {}: {e}", path.display()),
+            })?,
+            None => Manifest::model(5),
+        };
+        let (b, _model) = FpgaBackend::model_of(&manifest, options)?;
         return Ok(Box::new(b));
     }
-    let path = opts
-        .manifest
-        .clone()
-        .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from))
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_MANIFEST));
+    let path = named.unwrap_or_else(|| PathBuf::from(DEFAULT_MANIFEST));
     Ok(Box::new(FpgaBackend::linux(&path)?))
 }
 
