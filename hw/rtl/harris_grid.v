@@ -7,10 +7,12 @@
 // frame with GRID.COLS = 0 passes through untouched (the word at the FIFO's head is the
 // serializer's). With a grid,
 // the frame's corner records are taken off the FIFO one at a time and kept, K a cell, in a
-// slot memory; when its end-of-frame record is taken the kept records go out band by band,
-// cell by cell, slot by slot (MAX_CORNERS capping them), then the end-of-frame record with
-// the count of records sent and OVERFLOW; then each cell's threshold adapts for the next
-// frame (7 cycles a cell, all 256).
+// slot memory that holds one band (a row of cells). Records come in raster order, so when a
+// candidate of a later band is taken, or the end-of-frame record, the band held is final:
+// its kept records go out cell by cell, slot by slot (MAX_CORNERS capping them), and each of
+// its cells' threshold adapts for the next frame (7 cycles a cell) and its slots empty; then
+// the next band, up to the candidate's (or the last band, then the end-of-frame record with
+// the count of records sent and OVERFLOW).
 //
 // The gate: the NMS runs at ⌊THRESHOLD/64⌋ (no cell's threshold is lower) and a candidate
 // counts for its cell when its score is above the cell's threshold. The test of a pixel's
@@ -18,7 +20,8 @@
 // fit is the model's gating in the NMS, and DETECTED is the candidates counted here.
 //
 // The unit is sequential (a candidate takes 10 cycles, 14 + K when it replaces a kept one
-// and the cell's lowest is sought again; a record out at least 4); the FIFO absorbs bursts
+// and the cell's lowest is sought again; a band out 12 cycles a cell and at least 4 a
+// record; the candidate that ended the band waits in w_r meanwhile); the FIFO absorbs bursts
 // and fills only when candidates come faster for long, and then the core stalls as under
 // output backpressure. Every carry chain starts at a register (the memories' words, the
 // compares, the adaptation's steps are registered in turn).
@@ -26,7 +29,8 @@
 // are the frame's whose records are at the head; records of earlier frames still in the
 // FIFO when a grid frame starts pass through first (`lead`).
 //
-// Cells are addressed {row, column} (16 x 16 at most), slots {cell, slot}: no multiply.
+// Cells are addressed {row, column} (16 x 16 at most) in the thresholds, {column} in the
+// band's state, slots {column, slot}: no multiply.
 module harris_grid #(
     parameter integer XW = 11,      // bits of a column (MAX_WIDTH <= 2^XW)
     parameter integer YW = 11       // bits of a row
@@ -89,12 +93,13 @@ module harris_grid #(
     reg          eof_pop_r;
 
     // ------------------------------------------------------------------ memories
-    reg  [RW-1:0] rec_mem [0:2047];   // {cell, slot}
-    reg  [43:0]   meta_mem [0:255];   // {count[5:0], fill[3:0], min slot[2:0], min score[30:0]}
-    reg  [31:0]   thr_mem [0:255];
+    reg  [RW-1:0] rec_mem [0:127];    // the band's: {column, slot}
+    reg  [43:0]   meta_mem [0:15];    // {count[5:0], fill[3:0], min slot[2:0], min score[30:0]}
+    reg  [31:0]   thr_mem [0:255];    // {row, column}
     reg           rec_we, meta_we, thr_we;
-    reg  [10:0]   rec_wa, rec_ra;
-    reg  [7:0]    meta_wa, meta_ra;
+    reg  [6:0]    rec_wa, rec_ra;
+    reg  [3:0]    meta_wa, meta_ra;
+    reg  [7:0]    thr_wa, thr_ra;
     reg  [RW-1:0] rec_wd, rec_q;
     reg  [43:0]   meta_wd, meta_q;
     reg  [31:0]   thr_wd, thr_q;
@@ -107,8 +112,8 @@ module harris_grid #(
         meta_q <= meta_mem[meta_ra];
     end
     always @(posedge clk) begin
-        if (thr_we) thr_mem[meta_wa] <= thr_wd;
-        thr_q <= thr_mem[meta_ra];
+        if (thr_we) thr_mem[thr_wa] <= thr_wd;
+        thr_q <= thr_mem[thr_ra];
     end
 
     // ------------------------------------------------------------------ cell geometry
@@ -168,7 +173,12 @@ module harris_grid #(
     reg  [3:0]  e_fill, e_s;
     reg  [3:0]  cnt_x, cnt_y;         // the cell of the candidate (hit_x's, hit_y's count)
     reg         e_done, cap_hit, last_x, last_y;
-    reg  [8:0]  a_cell;               // 256: done
+    reg  [4:0]  a_cell;               // the clear's cell; 16: done
+    reg  [3:0]  band;                 // the band the slots hold (none before it is left)
+    reg  [3:0]  cand_x, cand_y;       // the candidate's cell while the bands before go out
+    reg         e_eof;                // the bands go out for the end-of-frame record
+    reg         next_cand;            // the band after the one going out is the candidate's
+    reg         keys_now;             // the frame is done: its settings are the thresholds' key
 
     // the memories' outputs are registered before any carry chain sees them (meta_r,
     // t_r: S_LATCH, S_A_LATCH), and the compares registered before the decision (S_CMP)
@@ -200,8 +210,6 @@ module harris_grid #(
     wire [31:0] a_new   = a_lower ? (a_low_ok ? a_low_r : a_floor_r)
                         : a_raise ? (a_up_ok ? a_up_r : a_ceil_r)
                         : a_keep_r;
-    wire        a_cell_in = (a_cell[3:0] < g_cols[3:0] || g_cols == 5'd16)
-                         && (a_cell[7:4] < g_rows[3:0] || g_rows == 5'd16);
 
     // the words the serializer sees
     wire [127:0] kept_rec = {8'hC1, 24'd0, 1'b0, rec_q[30:0],
@@ -251,16 +259,18 @@ module harris_grid #(
         a_low_ok  <= a_low_r > a_floor_r;
         a_up_ok   <= a_up_r < a_ceil_r;
         rec_wd    <= c_rec;
-        rec_wa    <= {cell_a, has_room ? m_fill[2:0] : m_slot};
+        rec_wa    <= {cell_x, has_room ? m_fill[2:0] : m_slot};
         cnt_x     <= ones(hit_x);
         cnt_y     <= ones(hit_y);
         e_done    <= e_s >= e_fill;
         cap_hit   <= emitted == g_maxc;
         last_x    <= cell_x == g_cols_m1;
         last_y    <= cell_y == g_rows_m1;
+        next_cand <= cell_y + 4'd1 == cand_y;
         thr_wd    <= a_new;
-        // the adaptation and the clear write a_cell's, the rest the candidate's cell
-        meta_wa   <= (st == S_A_WRITE || st == S_CLEAR) ? a_cell[7:0] : cell_a;
+        // the clear writes a_cell's, the rest the cell's (the candidate's, the adapted one)
+        meta_wa   <= (st == S_CLEAR) ? a_cell[3:0] : cell_x;
+        thr_wa    <= cell_a;
         // the memory's word: S_DEC's (a slot filled, or only the count), S_SCAN_END's
         // (the lowest sought again), zero for the adaptation and the clear
         meta_wd   <= (st == S_DEC && has_room)
@@ -308,6 +318,18 @@ module harris_grid #(
         meta_we <= 1'b0;
         thr_we  <= 1'b0;
         fix_set <= 1'b0;
+        keys_now <= 1'b0;
+        // (a register's pulse: the key's 78 enables are off the state decode; the unit is
+        // busy until the cycle it lands, so no frame starts before)
+        if (keys_now) begin
+            fresh    <= 1'b0;
+            key_w    <= g_w;
+            key_h    <= g_h;
+            key_thr  <= g_thr;
+            key_cols <= g_cols;
+            key_rows <= g_rows;
+            key_k    <= g_k;
+        end
         // (end-of-frame records popped are counted a cycle late: a bypass pop waits for it)
         eof_pop_r  <= pop && head[128];
         popped_r   <= out_pop && act_r && (st == S_E_OUT || st == S_E_EOF);
@@ -332,6 +354,7 @@ module harris_grid #(
                 detected  <= 32'd0;
                 emitted   <= 32'd0;
                 overflow  <= 1'b0;
+                band      <= 4'd0;
                 num_x     <= {1'b0, g_w} + {12'd0, g_cols} - 17'd1;
                 num_y     <= {1'b0, g_h} + {12'd0, g_rows} - 17'd1;
                 g_cols_m1 <= g_cols[3:0] - 4'd1;
@@ -391,9 +414,12 @@ module harris_grid #(
             end
             S_TAKE: begin
                 if (w_r[128]) begin
+                    // the bands from the one held to the last go out (an aborted
+                    // frame's: none more), then the end-of-frame record
                     aborted <= w_r[100];   // status bit 4: ABORTED
                     cell_x  <= 4'd0;
-                    cell_y  <= 4'd0;
+                    cell_y  <= band;
+                    e_eof   <= 1'b1;
                     st      <= w_r[100] ? S_E_EOF : S_E_META;
                 end else begin
                     st      <= S_CELL1;
@@ -401,12 +427,24 @@ module harris_grid #(
             end
             S_CELL1: st <= S_CELL2;   // hit_x, hit_y are c_x's, c_y's next cycle
             S_CELL2: begin
-                cell_x  <= cnt_x;
-                cell_y  <= cnt_y;
-                st      <= S_READ;
+                // a candidate of a later band: the bands before it go out first (the
+                // records come in raster order, so none of theirs is to come)
+                cand_x  <= cnt_x;
+                cand_y  <= cnt_y;
+                e_eof   <= 1'b0;
+                if (cnt_y > band) begin
+                    cell_x <= 4'd0;
+                    cell_y <= band;
+                    st     <= S_E_META;
+                end else begin
+                    cell_x <= cnt_x;
+                    cell_y <= cnt_y;
+                    st     <= S_READ;
+                end
             end
             S_READ: begin
-                meta_ra <= cell_a;
+                meta_ra <= cell_x;
+                thr_ra  <= cell_a;
                 st      <= S_RWAIT;
             end
             S_RWAIT: st <= S_LATCH;   // the memories read meta_ra
@@ -435,7 +473,7 @@ module harris_grid #(
                 // slot scan_i is read (the replaced one was written in the first
                 // cycle, before any read); rec_q holds slot scan_n2 when scan_v2,
                 // scan_s3 slot scan_n3. The lowest score, the first slot among equals.
-                rec_ra  <= {cell_a, scan_i[2:0]};
+                rec_ra  <= {cell_x, scan_i[2:0]};
                 if (scan_v3 && (scan_n3 == 3'd0 || scan_s3 < scan_min)) begin
                     scan_min  <= scan_s3;
                     scan_slot <= scan_n3;
@@ -449,33 +487,24 @@ module harris_grid #(
 
             // ---------------------------------------------------------- out
             S_E_META: begin
-                meta_ra <= cell_a;
+                meta_ra <= cell_x;
                 st      <= S_E_FILL;
             end
             S_E_FILL: st <= S_E_REC;   // meta_q is the cell's next cycle
             S_E_REC: begin
                 e_fill <= q_fill;
                 e_s    <= 4'd0;
-                rec_ra <= {cell_a, 3'd0};
+                rec_ra <= {cell_x, 3'd0};
                 st     <= S_E_CHK;
             end
             S_E_CHK: st <= S_E_DATA;   // e_done, cap_hit are e_s's, emitted's next cycle
             S_E_DATA: begin
+                // the cell's records are out, or the cap drops the rest: it adapts
                 if (e_done) begin
-                    // the cell is done: the next one, band by band
-                    if (!last_x) begin
-                        cell_x <= cell_x + 4'd1;
-                        st     <= S_E_META;
-                    end else if (!last_y) begin
-                        cell_x <= 4'd0;
-                        cell_y <= cell_y + 4'd1;
-                        st     <= S_E_META;
-                    end else begin
-                        st <= S_E_EOF;
-                    end
+                    st <= S_A_READ;
                 end else if (cap_hit) begin
                     overflow <= 1'b1;
-                    st       <= S_E_EOF;
+                    st       <= S_A_READ;
                 end else begin
                     st <= S_E_OUT;
                 end
@@ -483,7 +512,7 @@ module harris_grid #(
             S_E_OUT: if (popped_r) begin
                 emitted <= emitted + 32'd1;
                 e_s     <= e_s + 4'd1;
-                rec_ra  <= {cell_a, e_s[2:0] + 3'd1};
+                rec_ra  <= {cell_x, e_s[2:0] + 3'd1};
                 st      <= S_E_CHK;
             end
             S_E_EOF: if (popped_r) begin
@@ -491,14 +520,18 @@ module harris_grid #(
                 fix_corners  <= emitted;
                 fix_detected <= detected;
                 fix_overflow <= overflow || w_r[96];
-                a_cell       <= 9'd0;
-                st           <= aborted ? S_CLEAR : S_A_READ;
+                // every cell adapted and its slots emptied (an aborted frame's are
+                // cleared, and the thresholds start again)
+                a_cell       <= aborted ? 5'd0 : 5'd16;
+                keys_now     <= !aborted;
+                st           <= S_CLEAR;
                 if (aborted) fresh <= 1'b1;
             end
 
             // ---------------------------------------------------------- adapt
             S_A_READ: begin
-                meta_ra <= a_cell[7:0];
+                meta_ra <= cell_x;
+                thr_ra  <= cell_a;
                 st      <= S_A_WAIT;
             end
             S_A_WAIT: st <= S_A_LATCH;
@@ -515,25 +548,34 @@ module harris_grid #(
                 st       <= S_A_WRITE;
             end
             S_A_WRITE: begin
-                thr_we  <= a_cell_in;
+                // the threshold for the next frame, the cell's slots emptied; then the
+                // band's next cell, or the next band, or the candidate that was waiting
+                thr_we  <= 1'b1;
                 meta_we <= 1'b1;
-                a_cell  <= a_cell + 9'd1;   // 256 after the last: S_CLEAR is done
-                st      <= (a_cell == 9'd255) ? S_CLEAR : S_A_READ;
-                if (a_cell == 9'd255) begin
-                    fresh    <= 1'b0;
-                    key_w    <= g_w;
-                    key_h    <= g_h;
-                    key_thr  <= g_thr;
-                    key_cols <= g_cols;
-                    key_rows <= g_rows;
-                    key_k    <= g_k;
+                if (!last_x) begin
+                    cell_x <= cell_x + 4'd1;
+                    st     <= S_E_META;
+                end else begin
+                    band   <= cell_y + 4'd1;
+                    cell_x <= 4'd0;
+                    if (e_eof) begin
+                        cell_y <= cell_y + 4'd1;
+                        st     <= last_y ? S_E_EOF : S_E_META;
+                    end else if (next_cand) begin
+                        cell_x <= cand_x;
+                        cell_y <= cand_y;
+                        st     <= S_READ;
+                    end else begin
+                        cell_y <= cell_y + 4'd1;
+                        st     <= S_E_META;
+                    end
                 end
             end
             S_CLEAR: begin
-                // every cell's meta to zero (after reset, an aborted frame); done at 256
-                if (!a_cell[8]) begin
+                // every column's state to zero (after reset, an aborted frame); done at 16
+                if (!a_cell[4]) begin
                     meta_we <= 1'b1;
-                    a_cell  <= a_cell + 9'd1;
+                    a_cell  <= a_cell + 5'd1;
                 end else if (reset_clear) begin
                     // frames pass meanwhile; a grid frame that started waits for it
                     reset_clear <= 1'b0;
@@ -559,7 +601,7 @@ module harris_grid #(
             geo   <= G_IDLE;
             edge_en <= 1'b0;
             st    <= S_CLEAR;
-            a_cell <= 9'd0;
+            a_cell <= 5'd0;
             fresh <= 1'b1;
             aborted <= 1'b0;
             key_w  <= 16'd0;

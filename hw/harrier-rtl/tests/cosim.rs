@@ -843,6 +843,76 @@ fn the_grid_is_bit_exact_over_sequences_as_its_thresholds_adapt() {
     run_sequence(&frames[..12], &Stall::random(30, 40, 300));
 }
 
+/// SOFT_RESET in grid frames: the bands go out as the frame streams, so an aborted frame
+/// has sent the bands that were final, a prefix of the model's records, and its
+/// end-of-frame record counts them; the next frame starts the thresholds again at
+/// THRESHOLD (after a whole frame they adapt); every transfer is a whole frame.
+#[test]
+fn soft_reset_in_a_grid_frame_sends_the_bands_out_so_far() {
+    // a photo whose sparse cells lower their thresholds after a frame: the second frame
+    // differs with the first frame's thresholds and without them
+    let imgs = images();
+    let (_, iw, _, ip) = imgs.iter().find(|i| i.1 >= 200 && i.2 >= 120).unwrap();
+    let (w, h) = (200u32, 120u32);
+    let photo = crop(ip, *iw, 0, 0, w, h);
+    let cfg = Config::new(w, h)
+        .with_threshold(1000)
+        .with_grid(grid("8x6", 4));
+    let streams = [photo.clone(), photo];
+    let mut state = harrier_sim::GridState::default();
+    let first = model::run_stream_adaptive(&mut state, &streams[0], &cfg, 0);
+    let adapted = model::run_stream_adaptive(&mut state, &streams[1], &cfg, 1);
+    let fresh =
+        model::run_stream_adaptive(&mut harrier_sim::GridState::default(), &streams[1], &cfg, 1);
+    assert!(first.corners.len() >= 24, "{} records", first.corners.len());
+    assert_ne!(adapted.corners, fresh.corners, "the thresholds must matter");
+    let soft = regs::bits::CONTROL_ENABLE | regs::bits::CONTROL_SOFT_RESET;
+    let frame = ideal_cycles(w, h, streams[0].len()) as u64;
+    let (mut cut, mut whole) = (0, 0);
+    for stall in [Stall::NONE, Stall::random(20, 50, 9)] {
+        for k in 0..30u64 {
+            let at = frame * k / 25 + k;
+            let mut core = RtlCore::new().unwrap();
+            core.configure(&cfg).unwrap();
+            let refs: Vec<&[u8]> = streams.iter().map(|s| s.as_slice()).collect();
+            let runs = core
+                .run_streams_with_write(&refs, &stall, Some((at, offsets::CONTROL, soft)))
+                .unwrap_or_else(|e| panic!("SOFT_RESET at {at} {stall:?}: {e:?}"));
+            let mut first_aborted = false;
+            for (n, run) in runs.iter().enumerate() {
+                let got = harrier_sim::decode_frame(&run.bytes).unwrap_or_else(|e| {
+                    panic!("SOFT_RESET at {at} {stall:?}: transfer {n} is not a frame: {e:?}")
+                });
+                let want = match n {
+                    0 => &first,
+                    _ if first_aborted => &fresh,
+                    _ => &adapted,
+                };
+                if got.end.status & flags::ABORTED != 0 {
+                    first_aborted |= n == 0;
+                    assert_eq!(got.end.corners as usize, got.corners.len());
+                    assert_eq!(
+                        got.corners[..],
+                        want.corners[..got.corners.len()],
+                        "SOFT_RESET at {at} {stall:?}: transfer {n}: a prefix of the frame"
+                    );
+                    if !got.corners.is_empty() {
+                        cut += 1;
+                    }
+                } else {
+                    whole += 1;
+                    assert!(
+                        same_except_cycles(&run.bytes, &want.bytes()),
+                        "SOFT_RESET at {at} {stall:?}: transfer {n}"
+                    );
+                }
+            }
+        }
+    }
+    // some aborted frames had sent bands (records out before the frame's end)
+    assert!(cut >= 5 && whole >= 30, "cut {cut}, whole {whole}");
+}
+
 #[test]
 fn the_grid_on_a_full_street_frame_and_frames_of_other_sizes_between() {
     // The case: 8x6 cells, 4 a cell, on a 1241x376 frame, then other sizes (each
