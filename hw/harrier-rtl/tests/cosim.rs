@@ -673,6 +673,43 @@ fn done_irq_clear_counters_and_soft_reset() {
     ));
 }
 
+/// `streams` through a fresh core configured with `cfg`, under each stall, with SOFT_RESET
+/// (ENABLE kept) written at 30 points from before the first frame to past its end; `check`
+/// gets each run's transfers, decoded, and a label saying where the write landed.
+fn with_soft_resets(
+    cfg: &Config,
+    streams: &[Vec<u8>],
+    stalls: &[Stall],
+    mut check: impl FnMut(&str, &[(&[u8], harrier_sim::record::FrameRecords)]),
+) {
+    let soft = regs::bits::CONTROL_ENABLE | regs::bits::CONTROL_SOFT_RESET;
+    let frame = ideal_cycles(cfg.width, cfg.height, streams[0].len()) as u64;
+    for stall in stalls {
+        for k in 0..30u64 {
+            let at = frame * k / 25 + k;
+            let label = format!("SOFT_RESET at {at} {stall:?}");
+            let mut core = RtlCore::new().unwrap();
+            core.configure(cfg).unwrap();
+            let refs: Vec<&[u8]> = streams.iter().map(|s| s.as_slice()).collect();
+            let runs = core
+                .run_streams_with_write(&refs, stall, Some((at, offsets::CONTROL, soft)))
+                .unwrap_or_else(|e| panic!("{label}: {e:?}"));
+            let frames: Vec<_> = runs
+                .iter()
+                .enumerate()
+                .map(|(n, run)| {
+                    let got = harrier_sim::decode_frame(&run.bytes)
+                        .unwrap_or_else(|e| panic!("{label}: transfer {n} is not a frame: {e:?}"));
+                    (run.bytes.as_slice(), got)
+                })
+                .collect();
+            check(&label, &frames);
+            let status = core.read_reg(offsets::STATUS).unwrap();
+            assert_eq!(status & 1, 0, "{label}: not BUSY after the transfers");
+        }
+    }
+}
+
 /// SOFT_RESET at many points of a frame (before it, mid-record on m_axis under
 /// backpressure, during the flush, after it), the input transfers sent on up to their
 /// TLAST as a DMA would: every output transfer ends with a TLAST on a whole end-of-frame
@@ -693,47 +730,32 @@ fn soft_reset_keeps_the_stream_protocol() {
         "enough records to cut: {}",
         want[0].corners.len()
     );
-    let soft = regs::bits::CONTROL_ENABLE | regs::bits::CONTROL_SOFT_RESET;
-    let frame = ideal_cycles(w, h, streams[0].len()) as u64;
     let (mut aborted, mut whole) = (0, 0);
-    for stall in [
+    let stalls = [
         Stall::NONE,
         Stall::random(20, 50, 9),
         Stall::random(0, 90, 10),
-    ] {
-        for k in 0..30u64 {
-            let at = frame * k / 25 + k;
-            let mut core = RtlCore::new().unwrap();
-            core.configure(&cfg).unwrap();
-            let refs: Vec<&[u8]> = streams.iter().map(|s| s.as_slice()).collect();
-            let runs = core
-                .run_streams_with_write(&refs, &stall, Some((at, offsets::CONTROL, soft)))
-                .unwrap_or_else(|e| panic!("SOFT_RESET at {at} {stall:?}: {e:?}"));
-            for (n, run) in runs.iter().enumerate() {
-                let got = harrier_sim::decode_frame(&run.bytes).unwrap_or_else(|e| {
-                    panic!("SOFT_RESET at {at} {stall:?}: transfer {n} is not a frame: {e:?}")
-                });
-                if got.end.status & flags::ABORTED != 0 {
-                    aborted += 1;
-                    assert_eq!(got.end.frame, n as u32);
-                    assert_eq!(got.end.status & !flags::ABORTED, 0);
-                    assert_eq!(
-                        got.corners[..],
-                        want[n].corners[..got.corners.len()],
-                        "SOFT_RESET at {at} {stall:?}: transfer {n}: a prefix of the frame"
-                    );
-                } else {
-                    whole += 1;
-                    assert!(
-                        same_except_cycles(&run.bytes, &want[n].bytes()),
-                        "SOFT_RESET at {at} {stall:?}: transfer {n}"
-                    );
-                }
+    ];
+    with_soft_resets(&cfg, &streams, &stalls, |label, frames| {
+        for (n, (bytes, got)) in frames.iter().enumerate() {
+            if got.end.status & flags::ABORTED != 0 {
+                aborted += 1;
+                assert_eq!(got.end.frame, n as u32);
+                assert_eq!(got.end.status & !flags::ABORTED, 0);
+                assert_eq!(
+                    got.corners[..],
+                    want[n].corners[..got.corners.len()],
+                    "{label}: transfer {n}: a prefix of the frame"
+                );
+            } else {
+                whole += 1;
+                assert!(
+                    same_except_cycles(bytes, &want[n].bytes()),
+                    "{label}: transfer {n}"
+                );
             }
-            let status = core.read_reg(offsets::STATUS).unwrap();
-            assert_eq!(status & 1, 0, "not BUSY after both transfers");
         }
-    }
+    });
     assert!(
         aborted >= 40 && whole >= 60,
         "aborted {aborted}, whole {whole}"
@@ -866,49 +888,36 @@ fn soft_reset_in_a_grid_frame_sends_the_bands_out_so_far() {
         model::run_stream_adaptive(&mut harrier_sim::GridState::default(), &streams[1], &cfg, 1);
     assert!(first.corners.len() >= 24, "{} records", first.corners.len());
     assert_ne!(adapted.corners, fresh.corners, "the thresholds must matter");
-    let soft = regs::bits::CONTROL_ENABLE | regs::bits::CONTROL_SOFT_RESET;
-    let frame = ideal_cycles(w, h, streams[0].len()) as u64;
     let (mut cut, mut whole) = (0, 0);
-    for stall in [Stall::NONE, Stall::random(20, 50, 9)] {
-        for k in 0..30u64 {
-            let at = frame * k / 25 + k;
-            let mut core = RtlCore::new().unwrap();
-            core.configure(&cfg).unwrap();
-            let refs: Vec<&[u8]> = streams.iter().map(|s| s.as_slice()).collect();
-            let runs = core
-                .run_streams_with_write(&refs, &stall, Some((at, offsets::CONTROL, soft)))
-                .unwrap_or_else(|e| panic!("SOFT_RESET at {at} {stall:?}: {e:?}"));
-            let mut first_aborted = false;
-            for (n, run) in runs.iter().enumerate() {
-                let got = harrier_sim::decode_frame(&run.bytes).unwrap_or_else(|e| {
-                    panic!("SOFT_RESET at {at} {stall:?}: transfer {n} is not a frame: {e:?}")
-                });
-                let want = match n {
-                    0 => &first,
-                    _ if first_aborted => &fresh,
-                    _ => &adapted,
-                };
-                if got.end.status & flags::ABORTED != 0 {
-                    first_aborted |= n == 0;
-                    assert_eq!(got.end.corners as usize, got.corners.len());
-                    assert_eq!(
-                        got.corners[..],
-                        want.corners[..got.corners.len()],
-                        "SOFT_RESET at {at} {stall:?}: transfer {n}: a prefix of the frame"
-                    );
-                    if !got.corners.is_empty() {
-                        cut += 1;
-                    }
-                } else {
-                    whole += 1;
-                    assert!(
-                        same_except_cycles(&run.bytes, &want.bytes()),
-                        "SOFT_RESET at {at} {stall:?}: transfer {n}"
-                    );
+    let stalls = [Stall::NONE, Stall::random(20, 50, 9)];
+    with_soft_resets(&cfg, &streams, &stalls, |label, frames| {
+        let mut first_aborted = false;
+        for (n, (bytes, got)) in frames.iter().enumerate() {
+            let want = match n {
+                0 => &first,
+                _ if first_aborted => &fresh,
+                _ => &adapted,
+            };
+            if got.end.status & flags::ABORTED != 0 {
+                first_aborted |= n == 0;
+                assert_eq!(got.end.corners as usize, got.corners.len());
+                assert_eq!(
+                    got.corners[..],
+                    want.corners[..got.corners.len()],
+                    "{label}: transfer {n}: a prefix of the frame"
+                );
+                if !got.corners.is_empty() {
+                    cut += 1;
                 }
+            } else {
+                whole += 1;
+                assert!(
+                    same_except_cycles(bytes, &want.bytes()),
+                    "{label}: transfer {n}"
+                );
             }
         }
-    }
+    });
     // some aborted frames had sent bands (records out before the frame's end)
     assert!(cut >= 5 && whole >= 30, "cut {cut}, whole {whole}");
 }
