@@ -40,7 +40,7 @@ set rtl_dir    [file normalize [file join $script_dir .. hw rtl]]
 # multiplier (IO PLL = PS_CLK x FBDIV, 1000 MHz on each; FCLK0 = IO PLL / 6) and GRID (1:
 # harris_core's per-cell grid, CAPS.GRID; hw/README.md). A "-grid" row is a board's grid
 # build, chosen by its name only (a part selects the board's plain build): four cores on a
-# Z-7020 (five with the grid take 88% of its LUTs, four 72%; the bar is 75%), five on the
+# Z-7020 (five with the grid take 86% of its LUTs, four 70%; the bar is 75%), five on the
 # larger parts. The four-core builds use the same overlays: core4's nodes are made and
 # nothing opens them (harrier opens the manifest's cores). The kernel
 # re-divides FCLK0 from that PLL when a tree asks a rate: driver/src/fclk.rs models its

@@ -19,7 +19,7 @@
 // own score against a threshold does not depend on its neighbours, so gating after the
 // fit is the model's gating in the NMS, and DETECTED is the candidates counted here.
 //
-// The unit is sequential (a candidate takes 10 cycles, 14 + K when it replaces a kept one
+// The unit is sequential (a candidate takes 13 cycles, 17 + K when it replaces a kept one
 // and the cell's lowest is sought again; a band out 12 cycles a cell and at least 4 a
 // record; the candidate that ended the band waits in w_r meanwhile); the FIFO absorbs bursts
 // and fills only when candidates come faster for long, and then the core stalls as under
@@ -117,32 +117,15 @@ module harris_grid #(
     end
 
     // ------------------------------------------------------------------ cell geometry
-    // cell width ⌈W/cols⌉ and height by restoring division at the frame's start, then the
-    // cells' left and top edges by accumulation: ready long before the first corner
+    // cell width ⌈W/cols⌉ and height by restoring division at the frame's start: ready
+    // long before the first corner
     reg  [16:0] cw, ch;               // quotients
     reg  [16:0] rem_x, rem_y;
     reg  [16:0] num_x, num_y;
     reg  [4:0]  div_i;
-    reg  [17:0] bx [1:15];            // bx[i], by[i]: the left, top edge of cell i
-    reg  [17:0] by [1:15];
-    reg  [17:0] acc_x, acc_y;
-    reg  [3:0]  acc_i;
-    localparam [2:0] G_IDLE = 3'd0, G_DIV = 3'd1, G_EDGE = 3'd2, G_READY = 3'd3;
+    localparam [2:0] G_IDLE = 3'd0, G_DIV = 3'd1, G_READY = 3'd2;
     reg  [2:0]  geo;
-    // geo == G_EDGE, its own register: the edges shift in, bx[15] first, under it alone
-    (* max_fanout = 64 *) reg edge_en;
     reg  [3:0]  g_k2;                 // K + 2: the scan's last cycle
-    integer e;
-    always @(posedge clk) begin
-        if (edge_en) begin
-            for (e = 1; e < 15; e = e + 1) begin
-                bx[e] <= bx[e + 1];
-                by[e] <= by[e + 1];
-            end
-            bx[15] <= acc_x + {1'b0, cw};
-            by[15] <= acc_y + {1'b0, ch};
-        end
-    end
 
     // ------------------------------------------------------------------ the selection
     localparam [4:0] S_WAIT = 5'd0, S_CELL1 = 5'd1, S_CELL2 = 5'd2, S_READ = 5'd3,
@@ -160,7 +143,14 @@ module harris_grid #(
     wire [8:0]    c_dx    = w_r[40:32];
     wire [8:0]    c_dy    = w_r[56:48];
     wire [30:0]   c_score = w_r[94:64];
-    reg  [15:0] hit_x, hit_y;         // edges at or left of / above the candidate (registered)
+    // A candidate's cell, (x / cw, y / ch) as the model's (x < cols·cw <= 16·cw, so four
+    // quotient bits): restoring division, a bit a cycle, the divisor shifted right a step
+    reg  [20:0] dv_rx, dv_ry;         // the remainders
+    reg  [20:0] dv_dx, dv_dy;         // cw << (3 - step), ch << (3 - step)
+    reg  [3:0]  dv_qx, dv_qy;         // the quotients, most significant bit first
+    reg  [1:0]  dv_n;                 // the step
+    wire        dv_gex = dv_rx >= dv_dx;
+    wire        dv_gey = dv_ry >= dv_dy;
     reg  [3:0]  cell_x, cell_y;
     reg  [31:0] detected, emitted;
     reg         overflow, aborted;
@@ -171,7 +161,6 @@ module harris_grid #(
     reg  [30:0] scan_min;
     reg  [2:0]  scan_slot;
     reg  [3:0]  e_fill, e_s;
-    reg  [3:0]  cnt_x, cnt_y;         // the cell of the candidate (hit_x's, hit_y's count)
     reg         e_done, cap_hit, last_x, last_y;
     reg  [4:0]  a_cell;               // the clear's cell; 16: done
     reg  [3:0]  band;                 // the band the slots hold (none before it is left)
@@ -260,8 +249,6 @@ module harris_grid #(
         a_up_ok   <= a_up_r < a_ceil_r;
         rec_wd    <= c_rec;
         rec_wa    <= {cell_x, has_room ? m_fill[2:0] : m_slot};
-        cnt_x     <= ones(hit_x);
-        cnt_y     <= ones(hit_y);
         e_done    <= e_s >= e_fill;
         cap_hit   <= emitted == g_maxc;
         last_x    <= cell_x == g_cols_m1;
@@ -295,23 +282,25 @@ module harris_grid #(
         scan_s3 <= rec_q[30:0];
     end
 
-    integer i;
+    // The division: loaded from the word taken in S_TAKE, a step every cycle after (no
+    // enable: only S_CELL1's four steps are read, in S_CELL2)
     always @(posedge clk) begin
-        hit_x[0] <= 1'b0;
-        hit_y[0] <= 1'b0;
-        for (i = 1; i < 16; i = i + 1) begin
-            hit_x[i] <= i < g_cols && {{(18-XW){1'b0}}, c_x} >= bx[i];
-            hit_y[i] <= i < g_rows && {{(18-YW){1'b0}}, c_y} >= by[i];
+        if (st == S_TAKE) begin
+            dv_rx <= {{(21-XW){1'b0}}, c_x};
+            dv_ry <= {{(21-YW){1'b0}}, c_y};
+            dv_dx <= {1'b0, cw, 3'd0};
+            dv_dy <= {1'b0, ch, 3'd0};
+            dv_n  <= 2'd0;
+        end else begin
+            dv_rx <= dv_gex ? dv_rx - dv_dx : dv_rx;
+            dv_ry <= dv_gey ? dv_ry - dv_dy : dv_ry;
+            dv_dx <= {1'b0, dv_dx[20:1]};
+            dv_dy <= {1'b0, dv_dy[20:1]};
+            dv_n  <= dv_n + 2'd1;
         end
+        dv_qx <= {dv_qx[2:0], dv_gex};
+        dv_qy <= {dv_qy[2:0], dv_gey};
     end
-    // edges are increasing: the cell is the number of them at or before the candidate
-    function [3:0] ones(input [15:0] v);
-        integer b;
-        begin
-            ones = 4'd0;
-            for (b = 1; b < 16; b = b + 1) ones = ones + {3'd0, v[b]};
-        end
-    endfunction
 
     always @(posedge clk) begin
         rec_we  <= 1'b0;
@@ -380,30 +369,15 @@ module harris_grid #(
                 ch    <= {ch[15:0], {rem_y[15:0], num_y[16]} >= {12'd0, g_rows}};
                 num_y <= {num_y[15:0], 1'b0};
                 div_i <= div_i + 5'd1;
-                if (div_i == 5'd16) begin
-                    geo     <= G_EDGE;
-                    edge_en <= 1'b1;
-                end
-            end
-            G_EDGE: begin
-                acc_x     <= acc_x + {1'b0, cw};
-                acc_y     <= acc_y + {1'b0, ch};
-                acc_i     <= acc_i + 4'd1;
-                if (acc_i == 4'd15) begin
-                    geo     <= G_READY;
-                    edge_en <= 1'b0;
-                end
+                if (div_i == 5'd16) geo <= G_READY;
             end
             default: begin
-                // idle or ready: the division and the edges start from zero (no frame
-                // starts while they run, so these hold from the last frame's end on;
-                // cw and ch need none: the division shifts all 17 bits in)
+                // idle or ready: the division starts from zero (no frame starts while it
+                // runs, so these hold from the last frame's end on; cw and ch need none:
+                // the division shifts all 17 bits in)
                 rem_x <= 17'd0;
                 rem_y <= 17'd0;
                 div_i <= 5'd0;
-                acc_i <= 4'd1;
-                acc_x <= 18'd0;
-                acc_y <= 18'd0;
             end
         endcase
 
@@ -425,20 +399,20 @@ module harris_grid #(
                     st      <= S_CELL1;
                 end
             end
-            S_CELL1: st <= S_CELL2;   // hit_x, hit_y are c_x's, c_y's next cycle
+            S_CELL1: if (dv_n == 2'd3) st <= S_CELL2;   // the division's four steps
             S_CELL2: begin
                 // a candidate of a later band: the bands before it go out first (the
                 // records come in raster order, so none of theirs is to come)
-                cand_x  <= cnt_x;
-                cand_y  <= cnt_y;
+                cand_x  <= dv_qx;
+                cand_y  <= dv_qy;
                 e_eof   <= 1'b0;
-                if (cnt_y > band) begin
+                if (dv_qy > band) begin
                     cell_x <= 4'd0;
                     cell_y <= band;
                     st     <= S_E_META;
                 end else begin
-                    cell_x <= cnt_x;
-                    cell_y <= cnt_y;
+                    cell_x <= dv_qx;
+                    cell_y <= dv_qy;
                     st     <= S_READ;
                 end
             end
@@ -599,7 +573,6 @@ module harris_grid #(
             eof_pop_r <= 1'b0;
             popped_r  <= 1'b0;
             geo   <= G_IDLE;
-            edge_en <= 1'b0;
             st    <= S_CLEAR;
             a_cell <= 5'd0;
             fresh <= 1'b1;
@@ -612,7 +585,7 @@ module harris_grid #(
             key_k    <= 4'd0;
         end
     end
-    wire unused = &{1'b0, cw[16], ch[16], rem_x[16], rem_y[16], w_r[127:101], w_r[99:97],
+    wire unused = &{1'b0, rem_x[16], rem_y[16], w_r[127:101], w_r[99:97],
                     w_r[63:57], w_r[47:41], w_r[31:16+YW], w_r[15:XW], w_r[95]};
 endmodule
 

@@ -97,7 +97,7 @@ fn the_tcl_and_every_boards_manifest_agree() {
         ]
     );
     // Each grid build is a plain one's board with the grid: four cores on a Z-7020 (five
-    // take 88% of its LUTs, over the 75% bar: hw/README.md), five on the larger parts.
+    // take 86% of its LUTs, over the 75% bar: hw/README.md), five on the larger parts.
     for r in rows.iter().filter(|r| r.grid) {
         let plain = rows
             .iter()
