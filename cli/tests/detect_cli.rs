@@ -496,6 +496,11 @@ fn the_grid_spreads_the_corners_the_core_keeps_the_same_and_cpu_refuses_it() {
     assert!(!plain.status.success());
     let err = String::from_utf8_lossy(&plain.stderr);
     assert!(err.contains("CAPS.GRID is 0"), "{err}");
+    // a named manifest that is not there is an error that names it, not five default cores
+    let missing = on_build("no-such-manifest.toml");
+    assert_eq!(missing.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&missing.stderr);
+    assert!(err.contains("no-such-manifest.toml"), "{err}");
 
     for (args, want) in [
         (

@@ -96,10 +96,7 @@ pub fn open(opts: &OpenOptions) -> Result<Box<dyn Backend>, BackendError> {
         // its cores and CAPS (a grid on a build without CAPS.GRID is refused as on the
         // board). Without one, five cores of the grid build.
         let manifest = match named {
-            Some(path) => Manifest::load(&path).map_err(|e| BackendError::Open {
-                backend: "fpga",
-                message: format!("manifest {}: {e}", path.display()),
-            })?,
+            Some(path) => Manifest::load(&path).map_err(open_err)?,
             None => Manifest::model(5),
         };
         let (b, _model) = FpgaBackend::model_of(&manifest, options)?;
