@@ -177,9 +177,22 @@ fn gauss(s: &mut u64) -> f64 {
     (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
 }
 
+/// Samples a side in a pixel an edge crosses: an edge's coverage to 1/1024 of the pixel.
+const EDGE_SAMPLES: usize = 32;
+
+/// The distance from `p` to the segment `a`–`b`.
+fn segment_distance(a: (f64, f64), b: (f64, f64), p: (f64, f64)) -> f64 {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let t = (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+    (a.0 + t * dx - p.0).hypot(a.1 + t * dy - p.1)
+}
+
 /// The synthetic scene of the shift measure: seeded convex quadrilaterals and triangles at
-/// several grey levels on a mid-grey ground, rendered with 4x4 supersampling at a sub-pixel
-/// offset `(sx, sy)` (the scene moves by it), `w x h` pixels.
+/// several grey levels on a mid-grey ground, at a sub-pixel offset `(sx, sy)` (the scene
+/// moves by it), `w x h` pixels. A pixel is the mean over its area: 32x32 samples where an
+/// edge crosses it, so the image moves by the shift to within 1/64 px; the first version's
+/// 4x4 samples everywhere moved an edge in steps of up to 1/4 px, and that floor (0.05 px)
+/// was in every detector's shift error.
 pub fn scene(w: u32, h: u32, (sx, sy): (f64, f64)) -> Frame {
     let mut seed = 0x5eed_0011_u64;
     let mut polys: Vec<(Vec<(f64, f64)>, f64)> = Vec::new();
@@ -203,6 +216,12 @@ pub fn scene(w: u32, h: u32, (sx, sy): (f64, f64)) -> Frame {
         };
         polys.push((pts, level));
     }
+    render(&polys, w, h, (sx, sy))
+}
+
+/// Convex counter-clockwise polygons and their grey levels, later ones on top, on a ground of
+/// 100, moved by `(sx, sy)`: each pixel the mean over its area (see [`scene`]).
+fn render(polys: &[(Vec<(f64, f64)>, f64)], w: u32, h: u32, (sx, sy): (f64, f64)) -> Frame {
     let inside = |pts: &[(f64, f64)], x: f64, y: f64| {
         // Convex, counter-clockwise: every edge has the point on its left.
         (0..pts.len()).all(|k| {
@@ -210,26 +229,41 @@ pub fn scene(w: u32, h: u32, (sx, sy): (f64, f64)) -> Frame {
             (b.0 - a.0) * (y - a.1) - (b.1 - a.1) * (x - a.0) >= 0.0
         })
     };
+    let level = |x: f64, y: f64| {
+        polys
+            .iter()
+            .rev()
+            .find(|(pts, _)| inside(pts, x, y))
+            .map_or(100.0, |p| p.1)
+    };
+    // A pixel no edge crosses is one level throughout: its centre is exact. An edge crosses
+    // a pixel only within half its diagonal (0.71 px) of the centre.
+    let crossed = |x: f64, y: f64| {
+        polys.iter().any(|(pts, _)| {
+            (0..pts.len())
+                .any(|k| segment_distance(pts[k], pts[(k + 1) % pts.len()], (x, y)) < 0.75)
+        })
+    };
     let mut px = Vec::with_capacity(w as usize * h as usize);
     for y in 0..h {
         for x in 0..w {
-            let mut acc = 0.0;
-            for j in 0..4 {
-                for i in 0..4 {
-                    let (fx, fy) = (
-                        x as f64 + (i as f64 + 0.5) / 4.0 - 0.5 - sx,
-                        y as f64 + (j as f64 + 0.5) / 4.0 - 0.5 - sy,
-                    );
-                    let mut v = 100.0;
-                    for (pts, level) in &polys {
-                        if inside(pts, fx, fy) {
-                            v = *level;
-                        }
+            let (cx, cy) = (x as f64 - sx, y as f64 - sy);
+            let v = if crossed(cx, cy) {
+                let n = EDGE_SAMPLES;
+                let mut acc = 0.0;
+                for j in 0..n {
+                    for i in 0..n {
+                        acc += level(
+                            cx + (i as f64 + 0.5) / n as f64 - 0.5,
+                            cy + (j as f64 + 0.5) / n as f64 - 0.5,
+                        );
                     }
-                    acc += v;
                 }
-            }
-            px.push((acc / 16.0).round() as u8);
+                acc / (n * n) as f64
+            } else {
+                level(cx, cy)
+            };
+            px.push(v.round() as u8);
         }
     }
     Frame {
@@ -258,6 +292,36 @@ mod tests {
                 "{}",
                 w.key()
             );
+        }
+    }
+
+    #[test]
+    fn an_edge_is_rendered_where_it_is() {
+        // A square of level 250 with one edge at x = 20.2 + shift (and one tilted by 1/8): a
+        // row's sum of coverage puts the edge where it is, to within 1/64 px and the rounding of
+        // the two pixels it crosses (4x4 samples put it up to 1/8 px off).
+        let square = |tilt: f64| {
+            let x0 = |y: f64| 20.2 + tilt * (y - 20.0);
+            vec![(x0(0.0), 0.0), (80.0, 0.0), (80.0, 40.0), (x0(40.0), 40.0)]
+        };
+        for tilt in [0.0, 0.125] {
+            for shift in [0.0, 0.1, 0.33, 0.6, 0.9] {
+                let f = render(&[(square(tilt), 250.0)], 60, 40, (shift, 0.0));
+                for y in 5..35 {
+                    let row = &f.pixels[y * 60..y * 60 + 60];
+                    // Columns 10..50 from 100 to 250: the edge is where the coverage ends.
+                    let covered: f64 = row[10..50]
+                        .iter()
+                        .map(|&v| (v as f64 - 100.0) / 150.0)
+                        .sum();
+                    let got = 49.5 - covered;
+                    let want = 20.2 + tilt * (y as f64 - 20.0) + shift;
+                    assert!(
+                        (got - want).abs() <= 1.0 / 64.0 + 2.0 * 0.5 / 150.0,
+                        "tilt {tilt} shift {shift} row {y}: {got} against {want}"
+                    );
+                }
+            }
         }
     }
 
