@@ -30,14 +30,16 @@ pub struct TuneArgs {
     #[arg(long, default_value_t = spec::DEFAULT_MAX_CORNERS)]
     pub max_corners: u32,
     /// The core's per-cell grid, `CxR` (up to 16x16): the strongest corners of each cell,
-    /// with a threshold per cell that adapts from frame to frame (the sim backend only so far).
+    /// with a threshold per cell that adapts from frame to frame (sim, rtl, and fpga on a
+    /// grid build; the cpu backend refuses it).
     #[arg(long, value_name = "CxR")]
     pub cells: Option<String>,
     /// Corners kept per cell with --cells, 1..=8 (default 4).
     #[arg(long, value_name = "K")]
     pub per_cell: Option<u32>,
     /// The sub-pixel estimator: the RTL's 3x3 fit of the score peak, or Förstner's estimate
-    /// of where the edges meet (the sim backend only so far).
+    /// of where the edges meet (on rtl and fpga the host locates the core's fit; the cpu
+    /// backend refuses it).
     #[arg(long, value_enum, default_value = "fit")]
     pub locator: crate::LocatorArg,
     /// VO: keep at most this many corners per frame (the strongest).

@@ -101,11 +101,13 @@ struct DetectArgs {
     #[arg(long)]
     device_model: bool,
     /// The sub-pixel estimator: the RTL's 3x3 fit of the score peak, or Förstner's estimate
-    /// of where the edges meet (the sim backend only so far; rtl, fpga and cpu refuse it).
+    /// of where the edges meet (on rtl and fpga the host locates the core's fit; the cpu
+    /// backend refuses it).
     #[arg(long, value_enum, default_value = "fit")]
     locator: LocatorArg,
     /// The core's per-cell grid, `CxR` (up to 16x16): the strongest corners of each cell
-    /// (the sim backend only so far; one image is a first frame: every cell at --threshold).
+    /// (sim, rtl, and fpga on a grid build; one image is a first frame: every cell at
+    /// --threshold).
     #[arg(long, value_name = "CxR")]
     cells: Option<String>,
     /// Corners kept per cell with --cells, 1..=8 (default 4).

@@ -360,6 +360,24 @@ fn rtl_backend_prints_the_same_json_as_sim() {
         s["backend"] = "rtl".into();
         assert_eq!(r, s, "{name}");
     }
+    // Förstner: the Verilated core runs the fit and the host locates its records.
+    let img = shared_image("skimage_coins.png");
+    let path = img.to_str().unwrap();
+    let fo = ["--locator", "forstner"];
+    let sim = harrier(&[&["detect", path, "--backend", "sim"][..], &fo].concat());
+    let rtl = harrier(&[&["detect", path, "--backend", "rtl"][..], &fo].concat());
+    assert!(
+        rtl.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rtl.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    let r: serde_json::Value = serde_json::from_slice(&rtl.stdout).unwrap();
+    assert!(!s["corners"].as_array().unwrap().is_empty());
+    assert_eq!(r["corners"], s["corners"]);
+    for field in ["corners", "detected", "status"] {
+        assert_eq!(r["frame"][field], s["frame"][field], "{field}");
+    }
     // The core's per-cell grid (GRID = 1, hw/rtl/harris_grid.v): the same corners as the
     // model's grid, through the binary (the cycles may differ: the grid's FIFO fills).
     let img = shared_image("wide_sail_1241x376.png");
@@ -381,8 +399,11 @@ fn rtl_backend_prints_the_same_json_as_sim() {
     }
 }
 
+/// `--locator forstner` runs on sim; on the fpga backend (the device model here) the core
+/// runs the fit and the host locates its records: the same corners through the binary. The
+/// cpu backend (the float reference) refuses it, and so does the fpga backend with a grid.
 #[test]
-fn forstner_runs_on_sim_and_the_other_backends_refuse_it() {
+fn forstner_runs_on_sim_and_fpga_and_the_cpu_backend_refuses_it() {
     let img = shared_image("skimage_camera.png");
     let img = img.to_str().unwrap();
     let out = harrier(&["detect", img, "--locator", "forstner"]);
@@ -393,22 +414,36 @@ fn forstner_runs_on_sim_and_the_other_backends_refuse_it() {
     );
     let fit = harrier(&["detect", img]);
     assert_ne!(out.stdout, fit.stdout);
-    for backend in ["cpu", "fpga"] {
-        let out = harrier(&[
-            "detect",
-            img,
-            "--backend",
-            backend,
-            "--device-model",
-            "--locator",
-            "forstner",
-        ]);
-        assert_eq!(out.status.code(), Some(1), "{backend}");
+    let fpga = harrier(&[
+        "detect",
+        img,
+        "--backend",
+        "fpga",
+        "--device-model",
+        "--locator",
+        "forstner",
+    ]);
+    assert!(
+        fpga.status.success(),
+        "{}",
+        String::from_utf8_lossy(&fpga.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let f: serde_json::Value = serde_json::from_slice(&fpga.stdout).unwrap();
+    assert!(s["corners"].as_array().unwrap().len() > 20);
+    assert_eq!(f["corners"], s["corners"]);
+    for field in ["corners", "detected", "status"] {
+        assert_eq!(f["frame"][field], s["frame"][field], "{field}");
+    }
+    let refused = [
+        &["--backend", "cpu"][..],
+        &["--backend", "fpga", "--device-model", "--cells", "8x6"][..],
+    ];
+    for args in refused {
+        let out = harrier(&[&["detect", img, "--locator", "forstner"][..], args].concat());
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
         let line = one_error_line(&out);
-        assert!(
-            line.contains("locator = forstner") && line.contains("only"),
-            "{backend}: {line}"
-        );
+        assert!(line.contains("locator = forstner"), "{args:?}: {line}");
     }
     let out = harrier(&["detect", img, "--locator", "paraboloid"]);
     assert_eq!(out.status.code(), Some(2));

@@ -153,12 +153,12 @@ pub struct PipelineConfig {
     pub k: f64,
     /// Hardware corner cap.
     pub max_corners: u32,
-    /// The per-cell grid's cells, `CxR` (hw/SPEC.md §5b; the sim backend only so far).
+    /// The per-cell grid's cells, `CxR` (hw/SPEC.md §5b; sim, rtl, and fpga on a grid build).
     pub cells: Option<String>,
     /// Corners kept per cell (default 4; needs `cells`).
     pub per_cell: Option<u32>,
-    /// The sub-pixel locator, `fit` (default) or `forstner` (hw/SPEC.md §5a; the sim backend
-    /// only so far).
+    /// The sub-pixel locator, `fit` (default) or `forstner` (hw/SPEC.md §5a; on rtl and fpga
+    /// the host locates the core's fit).
     pub locator: Option<String>,
 }
 

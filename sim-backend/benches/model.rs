@@ -1,11 +1,12 @@
 //! The model on the paper's frame size: `cargo bench -p harrier-sim --bench model`.
 //! `model (bit-exact)` is `model::run_frame` (the fast path at the CPU's best level, what
 //! every user of the model runs); the other lines are its builds for each SIMD level, the
-//! clear implementation it is tested against, and the float reference.
+//! clear implementation it is tested against, the float reference, and the Förstner locator
+//! in the model and on the host (`locator::relocate`, the rtl and fpga backends' step).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use harrier_sim::fast::Level;
-use harrier_sim::{model, reference, Config};
+use harrier_sim::{locator, model, reference, Config, Locator};
 
 fn frame() -> (u32, u32, Vec<u8>) {
     let path = concat!(
@@ -39,6 +40,17 @@ fn bench(c: &mut Criterion) {
     g.bench_function("float reference", |b| {
         b.iter(|| reference::detect(&pixels, w as usize, h as usize, cfg.threshold as f64, 0.04))
     });
+    // Förstner in the model, and on the host over the fit's records (what the rtl and fpga
+    // backends add to the core's frame).
+    let fo = cfg.with_locator(Locator::Forstner);
+    g.bench_function("model with locator = forstner", |b| {
+        b.iter(|| model::run_frame(&pixels, &fo, 0))
+    });
+    let fit = model::run_frame(&pixels, &cfg, 0);
+    g.bench_function(
+        format!("host locator over the fit's {} records", fit.corners.len()),
+        |b| b.iter(|| locator::relocate(&pixels, w as usize, &fit, fo.max_corners)),
+    );
     g.finish();
 }
 

@@ -27,10 +27,10 @@
 //!   paraboloid fit's kind of factored convolution (ten column passes, fourteen row passes:
 //!   [`crate::model::locator_sums`]) at one pixel per clock.
 //! - The blend: a window fixed on the NMS pixel moves by a whole pixel when that pixel does,
-//!   and the estimate jumps with it (measured on the bench's shift scene: 0.107 px against
-//!   the fit's 0.060). So the sums of the 3x3 pixels around the NMS pixel are blended with
+//!   and the estimate jumps with it (measured on the bench's shift scene: 0.090 px against
+//!   the fit's 0.051). So the sums of the 3x3 pixels around the NMS pixel are blended with
 //!   the quadratic B-spline taps of the fit's sub-pixel peak, a window that moves smoothly
-//!   with the corner (0.056 px): with the fit's offset `o` (1/256 px) rounded to 1/16 px,
+//!   with the corner (0.038 px): with the fit's offset `o` (1/256 px) rounded to 1/16 px,
 //!   `d = sign(o)·⌊(|o| + 8)/16⌋` (−8..=8; 1/256 measured the same), the taps of the pixels
 //!   at −1, 0, +1 are `(8 − d)², 384 − 2d², (8 + d)²` (sum 512, 9 bits), the blended sum is
 //!   `Σ_ij Bx(i)·By(j)·S(x + i, y + j)` with each anchor's `r` taken about the NMS pixel
@@ -67,7 +67,7 @@ pub enum Locator {
     #[default]
     Fit,
     /// Förstner's estimator where the edges meet, with the X-corner dedupe (this module).
-    /// Software model only so far: the RTL does not have it.
+    /// Not in the RTL: the rtl and fpga backends locate on the host ([`relocate`]).
     Forstner,
 }
 
@@ -308,6 +308,64 @@ pub fn locate(
 ) -> ((u16, u16, i16, i16), (i32, i32)) {
     let off = offset(sums).unwrap_or((fit.0 as i32, fit.1 as i32));
     (split(x, y, off), off)
+}
+
+/// Förstner over the fit's records of a frame: what the model gives with `locator = forstner`
+/// and MAX_CORNERS `cap`, for a core that has the fit only (the RTL: the host locates,
+/// hw/SPEC.md §5a). `frame` is the `width`-wide frame the core read; `fit` its records, end
+/// record and DETECTED with `locator = fit`, the same registers otherwise and MAX_CORNERS at
+/// least `cap`. The corners are the model's as long as the fit's list was not cut (its
+/// OVERFLOW clear); a cut list's candidates past the cut are counted in DETECTED as they came,
+/// without the dedupe. `None` if a record lies outside the frame's scored region (only a
+/// faulty core writes one).
+pub fn relocate(
+    frame: &[u8],
+    width: usize,
+    fit: &crate::model::FrameOutput,
+    cap: u32,
+) -> Option<crate::model::FrameOutput> {
+    use crate::record::flags::OVERFLOW;
+    use crate::spec::CORNER_MARGIN;
+    let height = frame.len() / width.max(1);
+    let mut dedupe = Dedupe::default();
+    let (mut corners, mut kept) = (Vec::new(), 0u32);
+    for c in &fit.corners {
+        let (x, y) = (c.x as usize, c.y as usize);
+        if x < CORNER_MARGIN
+            || y < CORNER_MARGIN
+            || x + CORNER_MARGIN >= width
+            || y + CORNER_MARGIN >= height
+        {
+            return None;
+        }
+        let fit_off = (c.dx, c.dy);
+        let sums = sums_blended_at(frame, width, y * width + x, fit_off);
+        let ((rx, ry, dx, dy), off) = locate(x, y, &sums, fit_off);
+        if dedupe.keep(x, y, off) {
+            kept += 1;
+            if corners.len() < cap as usize {
+                corners.push(crate::CornerRecord {
+                    x: rx,
+                    y: ry,
+                    dx,
+                    dy,
+                    score: c.score,
+                });
+            }
+        }
+    }
+    let detected = kept + fit.detected.saturating_sub(fit.corners.len() as u32);
+    let mut end = fit.end;
+    end.corners = corners.len() as u32;
+    end.status &= !OVERFLOW;
+    if detected > end.corners {
+        end.status |= OVERFLOW;
+    }
+    Some(crate::model::FrameOutput {
+        corners,
+        end,
+        detected,
+    })
 }
 
 /// The X-corner dedupe over one frame's corners in raster order of their NMS pixels.

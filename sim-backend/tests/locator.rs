@@ -6,7 +6,7 @@
 
 use harrier_sim::fast::Level;
 use harrier_sim::polygons::{self, VertexErrors};
-use harrier_sim::{model, spec, Config, Locator};
+use harrier_sim::{locator, model, spec, Config, Locator};
 
 mod frames;
 use frames::{frame, worst_case_frames};
@@ -105,6 +105,95 @@ fn forstner_fast_path_is_the_oracle_on_adversarial_and_random_frames() {
     let mut long = p.clone();
     long.extend_from_slice(&p[..1000]);
     check("long", &long, &cfg);
+}
+
+/// The fit's records of `stream` located on the host ([`locator::relocate`]) against the model
+/// with `cfg` (Förstner), byte for byte: the rtl and fpga backends' path. Returns whether the
+/// case had corners.
+fn check_relocated(name: &str, stream: &[u8], cfg: &Config) -> bool {
+    let want = model::run_stream(stream, cfg, 3);
+    // The frame as the core read it: a short stream padded with zeros, a long one cut.
+    let mut frame = stream.to_vec();
+    frame.resize(cfg.pixels(), 0);
+    let fit_cfg = cfg
+        .with_locator(Locator::Fit)
+        .with_max_corners(cfg.max_corners.max(spec::DEFAULT_MAX_CORNERS));
+    let fit = model::run_stream(stream, &fit_cfg, 3);
+    assert!(!fit.end.overflow(), "{name}: the fit's list was cut");
+    let got = locator::relocate(&frame, cfg.width as usize, &fit, cfg.max_corners)
+        .expect("records inside the scored region");
+    assert_eq!(got.bytes(), want.bytes(), "{name} {cfg:?}");
+    assert_eq!(got, want, "{name} {cfg:?}");
+    !want.corners.is_empty()
+}
+
+#[test]
+fn the_fits_records_located_on_the_host_are_the_model_byte_for_byte() {
+    let mut with_corners = 0;
+    for (i, (name, w, h, p)) in photos().iter().enumerate() {
+        if cfg!(target_arch = "arm") && i % 4 != 0 {
+            continue;
+        }
+        let cfgs = forstner(*w, *h);
+        with_corners += check_relocated(name, p, &cfgs[0]) as usize;
+        // The caps: the dedupe comes before MAX_CORNERS.
+        check_relocated(name, p, &cfgs[3]);
+        check_relocated(name, p, &cfgs[0].with_max_corners(50));
+    }
+    assert!(with_corners >= 5, "{with_corners} photos with corners");
+    for (name, w, h, p) in worst_case_frames() {
+        for cfg in forstner(w as u32, h as u32) {
+            // THRESHOLD 0 on a random or checker frame has more candidates than any cap.
+            if model::run_stream(
+                &p,
+                &cfg.with_locator(Locator::Fit).with_max_corners(8192),
+                3,
+            )
+            .end
+            .overflow()
+            {
+                continue;
+            }
+            check_relocated(&name, &p, &cfg);
+        }
+    }
+    let p = polygons::scene(9, 2, 2).pixels;
+    let cfg = Config::new(140, 140).with_locator(Locator::Forstner);
+    assert!(check_relocated("polygons", &p, &cfg));
+    check_relocated("short", &p[..p.len() / 2], &cfg);
+    let chk = frame(
+        96,
+        80,
+        |x, y| if (x / 8 + y / 8) % 2 == 0 { 30 } else { 220 },
+    );
+    assert!(check_relocated(
+        "checkerboard",
+        &chk,
+        &Config::new(96, 80).with_locator(Locator::Forstner)
+    ));
+}
+
+#[test]
+fn a_record_outside_the_scored_region_is_refused_not_read_past_the_frame() {
+    let p = polygons::scene(9, 2, 2).pixels;
+    let cfg = Config::new(140, 140);
+    let mut fit = model::run_stream(&p, &cfg, 0);
+    assert!(locator::relocate(&p, 140, &fit, 8192).is_some());
+    for (x, y) in [(139, 70), (70, 0), (5, 70), (70, 134)] {
+        let mut bad = fit.clone();
+        bad.corners[0].x = x;
+        bad.corners[0].y = y;
+        assert!(
+            locator::relocate(&p, 140, &bad, 8192).is_none(),
+            "({x}, {y})"
+        );
+    }
+    fit.corners[0].x = 133;
+    fit.corners[0].y = 6;
+    assert!(
+        locator::relocate(&p, 140, &fit, 8192).is_some(),
+        "the last corner pixel"
+    );
 }
 
 #[test]

@@ -308,7 +308,7 @@ fn the_grid_on_the_command_line_adapts_per_core_and_is_reproducible_on_one() {
 }
 
 #[test]
-fn run_takes_the_locator_as_detect_does_and_the_rtl_core_refuses_it() {
+fn run_takes_the_locator_as_detect_does_on_sim_and_fpga() {
     let dir = tempfile::tempdir().unwrap();
     let img = data().join("images/scipy_ascent.png");
     let out = dir.path().join("f.jsonl");
@@ -348,11 +348,20 @@ fn run_takes_the_locator_as_detect_does_and_the_rtl_core_refuses_it() {
     )
     .unwrap();
     assert_ne!(got[0]["corners"], fit["corners"]);
-    // The fpga backend (the RTL core behind the driver) refuses it before the first frame.
+    // The fpga backend (the RTL core behind the driver, two frames in flight): the core
+    // runs the fit and the host locates its records, the same corners; with a grid it
+    // refuses before the first frame.
     let st = run(&["--backend", "fpga", "--device-model"]);
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    assert_eq!(lines(&out)[0]["corners"], want["corners"]);
+    let st = run(&["--backend", "fpga", "--device-model", "--cells", "8x6"]);
     assert_eq!(st.status.code(), Some(1));
     let e = String::from_utf8_lossy(&st.stderr);
-    assert!(e.contains("locator = forstner"), "{e}");
+    assert!(e.contains("locator = forstner with cells"), "{e}");
 }
 
 #[test]

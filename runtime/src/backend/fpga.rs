@@ -9,6 +9,7 @@ use std::time::Duration;
 use harrier_driver::{Board, CoreOptions, DeviceModel, DriverError, LentRange, Manifest};
 use harrier_sim::Config;
 
+use super::host_locator::{self, Plan};
 use super::{detection_from_records, Backend, BackendError, Core, CoreError, OpenOptions};
 use crate::detection::Detection;
 use crate::dma_frame::{CaptureBuffer, DmaFrame};
@@ -145,12 +146,14 @@ pub struct FpgaCore {
     flights: std::collections::VecDeque<InFlight>,
 }
 
-/// A submitted frame: its size (its detection's width and height) and, for a frame read
-/// where a camera captured it, the range lent to MM2S until its report.
+/// A submitted frame: its size (its detection's width and height), for a frame read where
+/// a camera captured it the range lent to MM2S until its report, and for `locator =
+/// forstner` the plan and a copy of the pixels the host locates the records in.
 #[derive(Debug)]
 struct InFlight {
     size: (u32, u32),
     lent: Option<(Arc<CaptureBuffer>, LentRange)>,
+    located: Option<(Plan, Vec<u8>)>,
 }
 
 impl InFlight {
@@ -232,13 +235,19 @@ impl FpgaCore {
     }
 
     /// Lends a captured frame and submits it from where it is.
-    fn submit_from(&mut self, frame: &DmaFrame) -> Result<(), CoreError> {
+    fn submit_from(&mut self, frame: &DmaFrame, plan: &Plan) -> Result<(), CoreError> {
+        // The host locates in a copy: the range goes back to the camera at the report.
+        let located = match plan.host_cap {
+            Some(_) => Some((*plan, self.pixels_of(frame)?)),
+            None => None,
+        };
         let lent = frame.lend().map_err(|e| self.err(e))?;
         match self.core.submit_from(&lent) {
             Ok(_) => {
                 self.flights.push_back(InFlight {
                     size: (frame.width(), frame.height()),
                     lent: Some((frame.buffer().clone(), lent)),
+                    located,
                 });
                 Ok(())
             }
@@ -249,14 +258,30 @@ impl FpgaCore {
         }
     }
 
-    fn detection(&self, frame: &Frame, rep: &harrier_driver::FrameReport) -> Detection {
-        detection_from_records(
-            "fpga",
-            frame.width,
-            frame.height,
-            &rep.records,
-            rep.counters.detected,
-        )
+    fn pixels_of(&self, frame: &DmaFrame) -> Result<Vec<u8>, CoreError> {
+        frame
+            .to_frame()
+            .map(|f| f.pixels)
+            .map_err(|e| CoreError::Device {
+                core: self.id,
+                message: format!("reading the frame to locate its corners: {e}"),
+            })
+    }
+
+    /// The detection of a report, its records located on the host first if the plan says.
+    fn detection(
+        &self,
+        (width, height): (u32, u32),
+        rep: harrier_driver::FrameReport,
+        located: Option<(&Plan, &[u8])>,
+    ) -> Result<Detection, CoreError> {
+        let (records, detected) = match located {
+            Some((plan, px)) => plan.finish(self.id, px, rep.records, rep.counters.detected)?,
+            None => (rep.records, rep.counters.detected),
+        };
+        Ok(detection_from_records(
+            "fpga", width, height, &records, detected,
+        ))
     }
 }
 
@@ -271,6 +296,9 @@ impl Core for FpgaCore {
         cfg: &Config,
         _frame_number: u32,
     ) -> Result<Detection, CoreError> {
+        // Förstner: the core runs the fit, the host locates its records.
+        let plan = host_locator::plan(self.id, cfg)?;
+        let cfg = &plan.core;
         self.admit(frame, cfg)?;
         if self.core.config() != Some(cfg) {
             self.core.configure(cfg).map_err(|e| self.err(e))?;
@@ -280,7 +308,8 @@ impl Core for FpgaCore {
             .core
             .run_frame_report(&frame.pixels)
             .map_err(|e| self.err(e))?;
-        Ok(self.detection(frame, &rep))
+        let located = plan.host_cap.map(|_| (&plan, frame.pixels.as_slice()));
+        self.detection((frame.width, frame.height), rep, located)
     }
 
     fn depth(&self) -> usize {
@@ -288,12 +317,17 @@ impl Core for FpgaCore {
     }
 
     fn depth_for(&self, cfg: &Config) -> usize {
-        self.core.depth_for(cfg)
+        match host_locator::plan(self.id, cfg) {
+            Ok(plan) => self.core.depth_for(&plan.core),
+            Err(_) => self.core.depth_for(cfg),
+        }
     }
 
     /// The frame is copied into its half of the input buffer and cleaned; its MM2S starts
     /// now or at the IOC of the frame ahead.
     fn submit(&mut self, frame: &Frame, cfg: &Config, _frame_number: u32) -> Result<(), CoreError> {
+        let plan = host_locator::plan(self.id, cfg)?;
+        let cfg = &plan.core;
         self.admit(frame, cfg)?;
         if self.core.config() != Some(cfg) {
             self.core.configure(cfg).map_err(|e| self.err(e))?;
@@ -302,6 +336,8 @@ impl Core for FpgaCore {
         self.flights.push_back(InFlight {
             size: (frame.width, frame.height),
             lent: None,
+            // Förstner: the host keeps a copy of the pixels until the records come back.
+            located: plan.host_cap.map(|_| (plan, frame.pixels.clone())),
         });
         Ok(())
     }
@@ -317,14 +353,15 @@ impl Core for FpgaCore {
         cfg: &Config,
         _frame_number: u32,
     ) -> Result<Detection, CoreError> {
-        self.admit_dma(frame, cfg)?;
+        let plan = host_locator::plan(self.id, cfg)?;
+        self.admit_dma(frame, &plan.core)?;
         if self.core.in_flight() > 0 {
             return Err(CoreError::Device {
                 core: self.id,
                 message: "detect with frames in flight".into(),
             });
         }
-        self.submit_from(frame)?;
+        self.submit_from(frame, &plan)?;
         self.complete()
     }
 
@@ -334,28 +371,27 @@ impl Core for FpgaCore {
         cfg: &Config,
         _frame_number: u32,
     ) -> Result<(), CoreError> {
-        self.admit_dma(frame, cfg)?;
-        self.submit_from(frame)
+        let plan = host_locator::plan(self.id, cfg)?;
+        self.admit_dma(frame, &plan.core)?;
+        self.submit_from(frame, &plan)
     }
 
     fn complete(&mut self) -> Result<Detection, CoreError> {
-        let Some(flight) = self.flights.pop_front() else {
+        let Some(mut flight) = self.flights.pop_front() else {
             return Err(CoreError::Device {
                 core: self.id,
                 message: "complete with no frame submitted".into(),
             });
         };
-        let (width, height) = flight.size;
         let rep = self.core.complete();
+        let (size, located) = (flight.size, flight.located.take());
         flight.land();
         let rep = rep.map_err(|e| self.err(e))?;
-        Ok(detection_from_records(
-            "fpga",
-            width,
-            height,
-            &rep.records,
-            rep.counters.detected,
-        ))
+        self.detection(
+            size,
+            rep,
+            located.as_ref().map(|(p, px)| (p, px.as_slice())),
+        )
     }
 
     fn reset(&mut self) -> Result<(), CoreError> {
@@ -371,6 +407,7 @@ impl Core for FpgaCore {
     }
 
     fn check(&mut self, cfg: &Config) -> Result<(), CoreError> {
+        let cfg = &host_locator::plan(self.id, cfg)?.core;
         cfg.validate_for_rtl().map_err(|e| CoreError::BadFrame {
             core: self.id,
             message: e.to_string(),

@@ -23,6 +23,7 @@ use crate::dma_frame::DmaFrame;
 use crate::frame::Frame;
 
 pub mod fpga;
+mod host_locator;
 #[cfg(feature = "rtl")]
 pub mod rtl;
 

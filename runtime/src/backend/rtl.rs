@@ -6,7 +6,7 @@
 use harrier_sim::record::FrameRecords;
 use harrier_sim::Config;
 
-use super::{detection_from_records, Backend, BackendError, Core, CoreError};
+use super::{detection_from_records, host_locator, Backend, BackendError, Core, CoreError};
 use crate::detection::Detection;
 use crate::frame::Frame;
 
@@ -40,26 +40,25 @@ impl Core for RtlCore {
         self.id
     }
     fn detect(&mut self, frame: &Frame, cfg: &Config, n: u32) -> Result<Detection, CoreError> {
-        if let Err(e @ harrier_sim::ConfigError::ModelOnly { .. }) = cfg.validate_for_rtl() {
-            return Err(CoreError::BadFrame {
+        // Förstner: the core runs the fit, the host locates its records.
+        let plan = host_locator::plan(self.id, cfg)?;
+        let out = harrier_rtl::run_frame(&frame.pixels, &plan.core, n).map_err(|e| {
+            CoreError::Device {
                 core: self.id,
                 message: e.to_string(),
-            });
-        }
-        let out = harrier_rtl::run_frame(&frame.pixels, cfg, n).map_err(|e| CoreError::Device {
-            core: self.id,
-            message: e.to_string(),
+            }
         })?;
         let records = FrameRecords {
             corners: out.corners,
             end: out.end,
         };
+        let (records, detected) = plan.finish(self.id, &frame.pixels, records, out.detected)?;
         Ok(detection_from_records(
             "rtl",
             frame.width,
             frame.height,
             &records,
-            out.detected,
+            detected,
         ))
     }
 }

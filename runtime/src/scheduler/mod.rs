@@ -199,7 +199,7 @@ pub struct Settings {
     /// The per-cell grid (hw/SPEC.md §5b), or none.
     #[serde(skip)]
     pub grid: Option<harrier_sim::Grid>,
-    /// The sub-pixel locator (hw/SPEC.md §5a; the sim backend only so far).
+    /// The sub-pixel locator (hw/SPEC.md §5a; on the rtl and fpga backends the host locates).
     #[serde(skip)]
     pub locator: harrier_sim::Locator,
 }

@@ -1,6 +1,7 @@
 //! The scheduler: order, bounded queues, the slow-consumer policies, accounting, failing
 //! and hanging cores.
 
+use harrier_sim::Locator;
 use std::collections::HashSet;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -689,6 +690,7 @@ fn run_captured(
     backend: &dyn Backend,
     model: &harrier_driver::DeviceModel,
     frames: u64,
+    locator: harrier_sim::Locator,
 ) -> (Vec<FrameResult>, std::ops::Range<u64>, usize) {
     use harrier_driver::{DmaBuffer, Platform};
     use harrier_runtime::dma_frame::{CaptureBuffer, DmaFrame};
@@ -702,8 +704,9 @@ fn run_captured(
     for s in 0..SLOTS {
         free_tx.send(s).unwrap();
     }
-    let (submit, results, handle) =
-        Scheduler::start(backend, SchedulerConfig::with_cores(1)).unwrap();
+    let mut cfg = SchedulerConfig::with_cores(1);
+    cfg.settings.locator = locator;
+    let (submit, results, handle) = Scheduler::start(backend, cfg).unwrap();
     let camera = {
         let model = model.clone();
         let free_rx = free_rx.clone();
@@ -733,12 +736,14 @@ fn run_captured(
     (out, phys..phys + (SLOTS * STRIDE) as u64, returned)
 }
 
-fn check_against_sim(out: &[FrameResult]) {
+fn check_against_sim(out: &[FrameResult], locator: harrier_sim::Locator) {
     let sw = SoftwareBackend::sim();
     let mut sim = sw.open(1).unwrap().remove(0);
     for r in out {
         let frame = square(96, 64, r.seq as u32 % 4);
-        let cfg = Config::new(96, 64).with_threshold(r.threshold);
+        let cfg = Config::new(96, 64)
+            .with_threshold(r.threshold)
+            .with_locator(locator);
         let want = sim.detect(&frame, &cfg, 0).unwrap();
         assert!(!want.corners.is_empty());
         assert_eq!(r.corners(), &want.corners[..], "frame {}", r.seq);
@@ -751,9 +756,9 @@ fn check_against_sim(out: &[FrameResult]) {
 #[test]
 fn captured_frames_are_read_by_the_fpga_core_where_the_camera_put_them() {
     let (fpga, model) = one_fpga_core_with_tail(Duration::from_millis(20));
-    let (out, ring, returned) = run_captured(&fpga, &model, 10);
+    let (out, ring, returned) = run_captured(&fpga, &model, 10, Locator::Fit);
     check_accounting(&out, 1, 10);
-    check_against_sim(&out);
+    check_against_sim(&out, Locator::Fit);
     // The copy path writes each frame into the core's input buffer: it stays all zero.
     use harrier_driver::Platform;
     let input = model.open_buffer("harrier-in0").unwrap();
@@ -786,8 +791,25 @@ fn captured_frames_are_read_by_the_fpga_core_where_the_camera_put_them() {
 fn captured_frames_are_copied_for_a_software_core() {
     let model = harrier_driver::DeviceModel::new(&harrier_driver::Manifest::model(1));
     let sim = SoftwareBackend::sim();
-    let (out, _, returned) = run_captured(&sim, &model, 6);
+    let (out, _, returned) = run_captured(&sim, &model, 6, Locator::Fit);
     check_accounting(&out, 1, 6);
-    check_against_sim(&out);
+    check_against_sim(&out, Locator::Fit);
     assert_eq!(returned, 3);
+}
+
+/// With `locator = forstner` an fpga core runs the fit where the camera put the frame and
+/// the host locates its records in a copy taken at submission: the model's corners, two
+/// frames in flight, every slot back with the camera.
+#[test]
+fn captured_frames_are_located_on_the_host_for_forstner() {
+    let (fpga, model) = one_fpga_core_with_tail(Duration::from_millis(20));
+    let (out, _, returned) = run_captured(&fpga, &model, 8, Locator::Forstner);
+    check_accounting(&out, 1, 8);
+    check_against_sim(&out, Locator::Forstner);
+    let fit = Config::new(96, 64);
+    let mut sim = SoftwareBackend::sim().open(1).unwrap().remove(0);
+    let f = sim.detect(&square(96, 64, 1), &fit, 0).unwrap();
+    assert_ne!(out[1].corners(), &f.corners[..], "the fit's corners");
+    assert_eq!(returned, 3);
+    assert!(model.violations().is_empty(), "{:?}", model.violations());
 }
