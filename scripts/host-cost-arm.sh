@@ -34,7 +34,9 @@ gcc -O2 -shared -fPIC -fvisibility=hidden -Wall -Wextra -Werror \
 # Not position-independent, so that the symbols' addresses are the run's.
 cargo rustc --quiet --release --target "$target" -p harrier-driver --example host_cost \
     -- -C relocation-model=static -C strip=none
+cargo build --quiet --release --target "$target" -p harrier-sim --example relocate_cost
 bin="${CARGO_TARGET_DIR:-target}/$target/release/examples/host_cost"
+relocate="${CARGO_TARGET_DIR:-target}/$target/release/examples/relocate_cost"
 sym() { arm-linux-gnueabihf-nm "$bin" | awk -v s="$1" '$3 == s { print "0x" $1 }'; }
 enter="$(sym harrier_model_enter)"
 leave="$(sym harrier_model_leave)"
@@ -86,6 +88,12 @@ for mode in serial pingpong inplace capture; do
     run "$mode" 3
     run "$mode" "$n"
 done
+# The host's Förstner step (locator = forstner on the rtl and fpga backends): the fit's
+# records of the frame located 1 and 3 times, the difference halved.
+for reps in 1 3; do
+    qemu-arm -L /usr/arm-linux-gnueabihf -plugin "$work/libinsncount.so,out=$work/count-relocate-$reps.txt" \
+        "$relocate" "$work/frame.raw" "$w" "$h" "$reps" > "$work/relocate-$reps.json"
+done
 command="scripts/host-cost-arm.sh"
 [ "$smoke" = 1 ] && command="$command --smoke"
 python3 - "$work" "$n" "$w" "$h" "$smoke" "$out" "$command" <<'PY'
@@ -112,6 +120,13 @@ for mode in ["serial", "pingpong", "inplace", "capture"]:
     assert b["entries"] > a["entries"] > 0, (mode, a, b)
     assert 0 < res[mode]["outside_model_instructions_per_frame"] < res[mode]["user_instructions_per_frame"], res[mode]
 lines = -(-w * h // 32)
+r1, r3 = counts("relocate", 1), counts("relocate", 3)
+relocated = json.loads(open(f"{work}/relocate-3.json").read())
+relocate = {"user_instructions_per_frame": (r3["total"] - r1["total"]) // 2,
+            "records_per_frame": relocated["records"]}
+# (the smoke run's 64x48 corner of the frame has no corners: only the count is checked)
+assert (smoke or relocated["records"] > 0) and relocate["user_instructions_per_frame"] > 0, relocate
+print(f"host-cost-arm: {w}x{h} the host's Förstner step: {relocate}")
 for mode, r in res.items():
     print(f"host-cost-arm: {w}x{h} {mode}: {r}")
 pp, ip, se, cp = res["pingpong"], res["inplace"], res["serial"], res["capture"]
@@ -146,6 +161,7 @@ doc = {
     "pingpong_copy": dict(pp, mode="pingpong: Core::submit + Core::complete, the frame copied in, two in flight"),
     "s2mm_bytes_per_frame": cp["s2mm_bytes_per_frame"],
     "corners_per_frame": cp["corners_per_frame"],
+    "host_locator": dict(relocate, what="locator = forstner on the rtl and fpga backends: harrier_sim::locator::relocate over the fit's records (sim-backend/examples/relocate_cost.rs), on top of the above; (run locating 3 times - run locating once) / 2"),
     "counted": f"(run of {n} frames - run of 3) / {n - 3}, qemu-arm 7.2 with scripts/qemu-plugin/insncount.c; "
                "outside the model: without the instructions between harrier_model_enter and harrier_model_leave",
     "goal": {"outside_model_instructions_per_frame_max": 50000,

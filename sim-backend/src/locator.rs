@@ -184,13 +184,17 @@ fn window_sums(
                 continue;
             }
             let (gx, gy) = sobel3(p, w, (row + u) as usize);
-            let (pxx, pxy, pyy) = ((gx * gx) as i64, (gx * gy) as i64, (gy * gy) as i64);
-            let (ku, kv) = (u as i64 * k, v as i64 * k);
-            s.a += k * pxx;
-            s.b += k * pxy;
-            s.c += k * pyy;
-            s.r1 += ku * pxx + kv * pxy;
-            s.r2 += ku * pxy + kv * pyy;
+            // Every factor fits 32 bits (|k| < 2^25, |u·k| < 2^28, products <= 1020²), so
+            // each product is one 32x32 -> 64-bit multiply-accumulate (an A9's SMLAL).
+            let k = i32::try_from(k).expect("a window weight fits 32 bits");
+            let wide = |a: i32, b: i32| a as i64 * b as i64;
+            let (pxx, pxy, pyy) = (gx * gx, gx * gy, gy * gy);
+            let (ku, kv) = (u as i32 * k, v as i32 * k);
+            s.a += wide(k, pxx);
+            s.b += wide(k, pxy);
+            s.c += wide(k, pyy);
+            s.r1 += wide(ku, pxx) + wide(kv, pxy);
+            s.r2 += wide(ku, pxy) + wide(kv, pyy);
         }
     }
     s
