@@ -8,6 +8,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use harrier_driver::fpga::{FpgaPaths, OverlayPlan, RealFs};
 use harrier_driver::os::{LinuxPlatform, PlPaths};
 use harrier_driver::{first_board, selftest, Board, Manifest};
+use harrier_runtime::backend::fpga;
 
 /// Where the driver looks on a Zynq (the roots are options so that a fake tree can stand in).
 #[derive(clap::Args, Debug)]
@@ -205,10 +206,7 @@ pub fn selftest(args: &SelftestArgs) -> Result<()> {
     if args.board {
         return board_check(args);
     }
-    let named = args
-        .manifest
-        .clone()
-        .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from));
+    let named = fpga::named_manifest(args.manifest.as_deref());
     let mut board = if args.device_model {
         // the build a named manifest lists (its cores and CAPS), else five cores
         match named {
@@ -220,8 +218,7 @@ pub fn selftest(args: &SelftestArgs) -> Result<()> {
             None => Board::open_model(5)?.0,
         }
     } else {
-        let path = named
-            .unwrap_or_else(|| PathBuf::from(harrier_runtime::backend::fpga::DEFAULT_MANIFEST));
+        let path = fpga::manifest_path(args.manifest.as_deref());
         // The driver's message names its cause: said once, with the way to run without a board.
         let hint =
             "(no board? `harrier selftest --device-model` runs on the driver's device model)";
@@ -242,11 +239,7 @@ pub fn selftest(args: &SelftestArgs) -> Result<()> {
 
 /// `harrier selftest --board`: the five steps, the report saved, exit 1 on a failed step.
 fn board_check(args: &SelftestArgs) -> Result<()> {
-    let path = args
-        .manifest
-        .clone()
-        .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from))
-        .unwrap_or_else(|| PathBuf::from(harrier_runtime::backend::fpga::DEFAULT_MANIFEST));
+    let path = fpga::manifest_path(args.manifest.as_deref());
     let text =
         harrier_runtime::config::read_bounded(&path, harrier_runtime::config::MAX_CONFIG_FILE)
             .map_err(anyhow::Error::from)

@@ -69,6 +69,16 @@ pub struct Register {
 }
 
 impl Register {
+    /// Its value after reset in a build with the per-cell grid (`grid`) or without: CAPS
+    /// differs by CAPS.GRID, every other register is the same.
+    pub fn reset_in(&self, grid: bool) -> u32 {
+        if grid && self.offset == offset::CAPS {
+            self.reset | CAPS_GRID
+        } else {
+            self.reset
+        }
+    }
+
     /// Bits that a write can change (RW fields).
     pub fn write_mask(&self) -> u32 {
         self.fields

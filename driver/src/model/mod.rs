@@ -254,9 +254,8 @@ impl DeviceModel {
     pub fn new(manifest: &Manifest) -> DeviceModel {
         // each core the build its manifest lists: CAPS as listed (CAPS.GRID says whether
         // the GRID register is there)
-        let caps: Vec<Option<u32>> = manifest.cores.iter().map(|e| e.caps).collect();
         Self::with_cores(manifest, |i| {
-            Box::new(match caps[i] {
+            Box::new(match manifest.cores[i].caps {
                 Some(c) => SimCore::with_caps(SimEngine, c),
                 None => SimCore::default(),
             })

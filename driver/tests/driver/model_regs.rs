@@ -18,12 +18,7 @@ fn core_registers_follow_the_register_map() {
     for reg in regs::REGISTERS {
         let off = reg.offset as usize;
         // (the model's manifest is a grid build: CAPS.GRID set, the rest as the map says)
-        let reset = if reg.offset == offset::CAPS {
-            reg.reset | regs::CAPS_GRID
-        } else {
-            reg.reset
-        };
-        assert_eq!(r.read32(off), reset, "{} reset", reg.name);
+        assert_eq!(r.read32(off), reg.reset_in(true), "{} reset", reg.name);
     }
     for reg in regs::REGISTERS {
         let off = reg.offset as usize;

@@ -544,14 +544,9 @@ fn registers_read_back_and_read_only_ones_ignore_writes() {
     let mut c = RtlCore::new().unwrap();
     // reset values, from the one register map (this build has the grid: CAPS.GRID set)
     for r in harrier_sim::regs::REGISTERS {
-        let reset = if r.offset == offsets::CAPS {
-            r.reset | regs::CAPS_GRID
-        } else {
-            r.reset
-        };
         assert_eq!(
             c.read_reg(r.offset).unwrap(),
-            reset,
+            r.reset_in(true),
             "{} after reset",
             r.name
         );

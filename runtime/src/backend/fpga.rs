@@ -18,6 +18,19 @@ use crate::frame::Frame;
 /// Where the manifest is looked for when none is given (or `$HARRIER_MANIFEST`).
 pub const DEFAULT_MANIFEST: &str = "/etc/harrier/manifest.toml";
 
+/// The manifest a user named: `given` (an option, `pipeline.manifest`), else
+/// `$HARRIER_MANIFEST`, else none.
+pub fn named_manifest(given: Option<&Path>) -> Option<PathBuf> {
+    given
+        .map(Path::to_path_buf)
+        .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from))
+}
+
+/// The manifest of the board: [`named_manifest`], else [`DEFAULT_MANIFEST`].
+pub fn manifest_path(given: Option<&Path>) -> PathBuf {
+    named_manifest(given).unwrap_or_else(|| PathBuf::from(DEFAULT_MANIFEST))
+}
+
 /// The cores of a board, handed out once.
 #[derive(Debug)]
 pub struct FpgaBackend {
@@ -84,10 +97,7 @@ fn open_err(e: DriverError) -> BackendError {
 
 /// Opens the fpga backend as the options say.
 pub fn open(opts: &OpenOptions) -> Result<Box<dyn Backend>, BackendError> {
-    let named = opts
-        .manifest
-        .clone()
-        .or_else(|| std::env::var_os("HARRIER_MANIFEST").map(PathBuf::from));
+    let named = named_manifest(opts.manifest.as_deref());
     if opts.device_model {
         let options = CoreOptions {
             timeout: Duration::from_millis(250),
@@ -103,7 +113,7 @@ pub fn open(opts: &OpenOptions) -> Result<Box<dyn Backend>, BackendError> {
         let (b, _model) = FpgaBackend::model_of(&manifest, options)?;
         return Ok(Box::new(b));
     }
-    let path = named.unwrap_or_else(|| PathBuf::from(DEFAULT_MANIFEST));
+    let path = manifest_path(opts.manifest.as_deref());
     Ok(Box::new(FpgaBackend::linux(&path)?))
 }
 
