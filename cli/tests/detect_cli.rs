@@ -361,42 +361,41 @@ fn rtl_backend_prints_the_same_json_as_sim() {
         assert_eq!(r, s, "{name}");
     }
     // Förstner: the Verilated core runs the fit and the host locates its records.
-    let img = shared_image("skimage_coins.png");
-    let path = img.to_str().unwrap();
-    let fo = ["--locator", "forstner"];
-    let sim = harrier(&[&["detect", path, "--backend", "sim"][..], &fo].concat());
-    let rtl = harrier(&[&["detect", path, "--backend", "rtl"][..], &fo].concat());
-    assert!(
-        rtl.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rtl.stderr)
+    let n = same_corners_as_sim(
+        "skimage_coins.png",
+        &["--backend", "rtl"],
+        &["--locator", "forstner"],
     );
-    let s: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
-    let r: serde_json::Value = serde_json::from_slice(&rtl.stdout).unwrap();
-    assert!(!s["corners"].as_array().unwrap().is_empty());
-    assert_eq!(r["corners"], s["corners"]);
-    for field in ["corners", "detected", "status"] {
-        assert_eq!(r["frame"][field], s["frame"][field], "{field}");
-    }
+    assert!(n > 0);
     // The core's per-cell grid (GRID = 1, hw/rtl/harris_grid.v): the same corners as the
     // model's grid, through the binary (the cycles may differ: the grid's FIFO fills).
-    let img = shared_image("wide_sail_1241x376.png");
-    let path = img.to_str().unwrap();
     let grid = ["--cells", "8x6", "--per-cell", "4"];
-    let sim = harrier(&[&["detect", path, "--backend", "sim"][..], &grid].concat());
-    let rtl = harrier(&[&["detect", path, "--backend", "rtl"][..], &grid].concat());
+    let n = same_corners_as_sim("wide_sail_1241x376.png", &["--backend", "rtl"], &grid);
+    assert!(n > 150);
+}
+
+/// `harrier detect IMAGE` with `args` on a backend (`backend`) and on sim: the backend ran,
+/// and its corners, corner count, DETECTED and status are the sim's. Returns the corners.
+fn same_corners_as_sim(image: &str, backend: &[&str], args: &[&str]) -> usize {
+    let img = shared_image(image);
+    let path = img.to_str().unwrap();
+    let sim = harrier(&[&["detect", path, "--backend", "sim"][..], args].concat());
+    let got = harrier(&[&["detect", path][..], backend, args].concat());
     assert!(
-        rtl.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rtl.stderr)
+        got.status.success(),
+        "{backend:?} {args:?}: {}",
+        String::from_utf8_lossy(&got.stderr)
     );
     let s: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
-    let r: serde_json::Value = serde_json::from_slice(&rtl.stdout).unwrap();
-    assert_eq!(r["corners"], s["corners"]);
-    assert!(r["corners"].as_array().unwrap().len() > 150);
+    let g: serde_json::Value = serde_json::from_slice(&got.stdout).unwrap();
+    assert_eq!(g["corners"], s["corners"], "{backend:?} {args:?}");
     for field in ["corners", "detected", "status"] {
-        assert_eq!(r["frame"][field], s["frame"][field], "{field}");
+        assert_eq!(
+            g["frame"][field], s["frame"][field],
+            "{backend:?} {args:?}: {field}"
+        );
     }
+    s["corners"].as_array().unwrap().len()
 }
 
 /// `--locator forstner` runs on sim; on the fpga backend (the device model here) the core
@@ -414,27 +413,9 @@ fn forstner_runs_on_sim_and_fpga_and_the_cpu_backend_refuses_it() {
     );
     let fit = harrier(&["detect", img]);
     assert_ne!(out.stdout, fit.stdout);
-    let fpga = harrier(&[
-        "detect",
-        img,
-        "--backend",
-        "fpga",
-        "--device-model",
-        "--locator",
-        "forstner",
-    ]);
-    assert!(
-        fpga.status.success(),
-        "{}",
-        String::from_utf8_lossy(&fpga.stderr)
-    );
-    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let f: serde_json::Value = serde_json::from_slice(&fpga.stdout).unwrap();
-    assert!(s["corners"].as_array().unwrap().len() > 20);
-    assert_eq!(f["corners"], s["corners"]);
-    for field in ["corners", "detected", "status"] {
-        assert_eq!(f["frame"][field], s["frame"][field], "{field}");
-    }
+    let fo = ["--locator", "forstner"];
+    let fpga = ["--backend", "fpga", "--device-model"];
+    assert!(same_corners_as_sim("skimage_camera.png", &fpga, &fo) > 20);
     let refused = [
         &["--backend", "cpu"][..],
         &["--backend", "fpga", "--device-model", "--cells", "8x6"][..],
