@@ -166,7 +166,12 @@ pub fn sums_at(p: &[u8], w: usize, i: usize) -> Sums {
     window_sums(p, w, i, RADIUS as isize, weight)
 }
 
-/// The sums at pixel `i` over the `(2r + 1)²` window of `kernel(u, v)`, tap by tap.
+/// The widest window [`window_sums`] takes: the blended kernel's 11 taps a side.
+const MAX_TAPS: usize = 2 * RADIUS + 3;
+
+/// The sums at pixel `i` over the `(2r + 1)²` window of `kernel(u, v)`, row by row: each
+/// row's gradients and weights in 32-bit tables, then five dot products a row (`kv` terms
+/// from the row's sums times `v`). Integer sums in another order: the same values exactly.
 #[inline]
 fn window_sums(
     p: &[u8],
@@ -175,27 +180,40 @@ fn window_sums(
     r: isize,
     kernel: impl Fn(isize, isize) -> i64,
 ) -> Sums {
+    let n = (2 * r + 1) as usize;
+    assert!(n <= MAX_TAPS, "a {n}-tap window");
+    // Every factor fits 32 bits (|k| < 2^25, |u·k| < 2^28, products <= 1020²), so each
+    // product is one 32x32 -> 64-bit multiply-accumulate (an A9's SMLAL, NEON's VMLAL).
+    let dot =
+        |a: &[i32], b: &[i32]| -> i64 { a.iter().zip(b).map(|(&x, &y)| x as i64 * y as i64).sum() };
     let mut s = Sums::default();
     for v in -r..=r {
-        let row = i as isize + v * w as isize;
-        for u in -r..=r {
-            let k = kernel(u, v);
-            if k == 0 {
-                continue;
-            }
-            let (gx, gy) = sobel3(p, w, (row + u) as usize);
-            // Every factor fits 32 bits (|k| < 2^25, |u·k| < 2^28, products <= 1020²), so
-            // each product is one 32x32 -> 64-bit multiply-accumulate (an A9's SMLAL).
-            let k = i32::try_from(k).expect("a window weight fits 32 bits");
-            let wide = |a: i32, b: i32| a as i64 * b as i64;
-            let (pxx, pxy, pyy) = (gx * gx, gx * gy, gy * gy);
-            let (ku, kv) = (u as i32 * k, v as i32 * k);
-            s.a += wide(k, pxx);
-            s.b += wide(k, pxy);
-            s.c += wide(k, pyy);
-            s.r1 += wide(ku, pxx) + wide(kv, pxy);
-            s.r2 += wide(ku, pxy) + wide(kv, pyy);
+        let centre = (i as isize + v * w as isize - r) as usize; // the row's first tap
+                                                                 // The three pixel rows of the row's Sobels, n + 2 wide.
+        let row = |d: isize| &p[(centre as isize + d * w as isize - 1) as usize..][..n + 2];
+        let (up, mid, down) = (row(-1), row(0), row(1));
+        let (mut k, mut ku) = ([0i32; MAX_TAPS], [0i32; MAX_TAPS]);
+        let (mut pxx, mut pxy, mut pyy) = ([0i32; MAX_TAPS], [0i32; MAX_TAPS], [0i32; MAX_TAPS]);
+        for j in 0..n {
+            let u = j as isize - r;
+            let kj = i32::try_from(kernel(u, v)).expect("a window weight fits 32 bits");
+            let at = |q: &[u8], o: usize| q[j + o] as i32;
+            let gx = (at(up, 2) - at(up, 0))
+                + 2 * (at(mid, 2) - at(mid, 0))
+                + (at(down, 2) - at(down, 0));
+            let gy = (at(down, 0) - at(up, 0))
+                + 2 * (at(down, 1) - at(up, 1))
+                + (at(down, 2) - at(up, 2));
+            (k[j], ku[j]) = (kj, u as i32 * kj);
+            (pxx[j], pxy[j], pyy[j]) = (gx * gx, gx * gy, gy * gy);
         }
+        let (k, ku) = (&k[..n], &ku[..n]);
+        let (b, c) = (dot(k, &pxy[..n]), dot(k, &pyy[..n]));
+        s.a += dot(k, &pxx[..n]);
+        s.b += b;
+        s.c += c;
+        s.r1 += dot(ku, &pxx[..n]) + v as i64 * b;
+        s.r2 += dot(ku, &pxy[..n]) + v as i64 * c;
     }
     s
 }
@@ -239,11 +257,12 @@ pub fn blend(nb: &[Sums; 9], fit: (i16, i16)) -> Sums {
 #[inline]
 pub fn sums_blended_at(p: &[u8], w: usize, i: usize, fit: (i16, i16)) -> Sums {
     const N: usize = 2 * RADIUS + 3;
-    let conv = |t: &[i64; 2 * RADIUS + 1], b: [i64; 3]| -> [i64; N] {
-        let mut o = [0i64; N];
+    // |p ⊛ B| <= 7·512 and |q ⊛ B| <= 5·512: the kernel's products fit 32 bits.
+    let conv = |t: &[i64; 2 * RADIUS + 1], b: [i64; 3]| -> [i32; N] {
+        let mut o = [0i32; N];
         for (k, &tk) in t.iter().enumerate() {
             for (m, &bm) in b.iter().enumerate() {
-                o[k + m] += tk * bm;
+                o[k + m] += (tk * bm) as i32;
             }
         }
         o
@@ -258,7 +277,7 @@ pub fn sums_blended_at(p: &[u8], w: usize, i: usize, fit: (i16, i16)) -> Sums {
     let r = RADIUS as isize + 1;
     let at = |u: isize| (u + r) as usize;
     window_sums(p, w, i, r, |u, v| {
-        px[at(u)] * py[at(v)] - qx[at(u)] * qy[at(v)]
+        (px[at(u)] * py[at(v)] - qx[at(u)] * qy[at(v)]) as i64
     })
 }
 
