@@ -188,8 +188,8 @@ fn window_sums(
         |a: &[i32], b: &[i32]| -> i64 { a.iter().zip(b).map(|(&x, &y)| x as i64 * y as i64).sum() };
     let mut s = Sums::default();
     for v in -r..=r {
-        let centre = (i as isize + v * w as isize - r) as usize; // the row's first tap
-                                                                 // The three pixel rows of the row's Sobels, n + 2 wide.
+        // The row's first tap, and the three pixel rows of its Sobels, n + 2 wide.
+        let centre = (i as isize + v * w as isize - r) as usize;
         let row = |d: isize| &p[(centre as isize + d * w as isize - 1) as usize..][..n + 2];
         let (up, mid, down) = (row(-1), row(0), row(1));
         let (mut k, mut ku) = ([0i32; MAX_TAPS], [0i32; MAX_TAPS]);
