@@ -50,7 +50,7 @@ pub enum ConfigError {
         max: u32,
     },
     /// A setting the software model has and the RTL does not (yet).
-    #[error("locator = {locator} is in the software model only so far (the sim backend); the RTL core has the fit only")]
+    #[error("locator = {locator} is in the software model only, not in the RTL core (it has the fit only; the runtime's rtl and fpga backends locate its corners on the host)")]
     ModelOnly {
         /// The locator asked for.
         locator: Locator,

@@ -129,6 +129,7 @@ fn forstner_located_on_the_host_is_the_models_on_the_hardware_backends() {
         .collect();
     frames.push(Frame::new(96, 80, px).unwrap());
     frames.push(square(64, 48, 1));
+    let fit = run_all(&SoftwareBackend::sim(), frames.clone(), Settings::default());
     for max_corners in [spec::DEFAULT_MAX_CORNERS, 30] {
         let s = Settings {
             locator: Locator::Forstner,
@@ -136,7 +137,13 @@ fn forstner_located_on_the_host_is_the_models_on_the_hardware_backends() {
             ..Settings::default()
         };
         let want = run_all(&SoftwareBackend::sim(), frames.clone(), s);
-        let fit = run_all(&SoftwareBackend::sim(), frames.clone(), Settings::default());
+        // The cases test what they say: the checkerboard has fewer corners than the fit's
+        // (the dedupe), and at cap 30 the photos overflow after it.
+        if max_corners == 30 {
+            assert!(want[..2].iter().all(|r| r.detection().unwrap().overflow));
+        } else {
+            assert!(want[2].corners().len() < fit[2].corners().len());
+        }
         for b in backends().iter().filter(|b| b.name() != "sim") {
             let got = run_all(b.as_ref(), frames.clone(), s);
             for ((w, g), f) in want.iter().zip(&got).zip(&fit) {
@@ -158,22 +165,6 @@ fn forstner_located_on_the_host_is_the_models_on_the_hardware_backends() {
             }
         }
     }
-    // The cases test what they say: the checkerboard has fewer corners than the fit's (the
-    // dedupe), and at cap 30 the photos overflow after it.
-    let fo = |max_corners| Settings {
-        locator: Locator::Forstner,
-        max_corners,
-        ..Settings::default()
-    };
-    let all = run_all(
-        &SoftwareBackend::sim(),
-        frames.clone(),
-        fo(spec::DEFAULT_MAX_CORNERS),
-    );
-    let fit = run_all(&SoftwareBackend::sim(), frames.clone(), Settings::default());
-    assert!(all[2].corners().len() < fit[2].corners().len());
-    let capped = run_all(&SoftwareBackend::sim(), frames, fo(30));
-    assert!(capped[..2].iter().all(|r| r.detection().unwrap().overflow));
     let s = Settings {
         locator: Locator::Forstner,
         grid: Some(harrier_sim::Grid::parse("8x6", 4).unwrap()),
