@@ -188,7 +188,14 @@ fn a_core_that_overflows_its_corner_cap_is_caught_by_the_received_length() {
 
 #[test]
 fn a_spurious_interrupt_is_counted_and_the_frame_is_correct() {
-    let (mut core, m) = one_core(fast(), &cfg());
+    // The spurious event fires as the driver enables the line; the driver counts it when
+    // nothing has moved by its next look. MM2S is held back 200 ms, so a thread descheduled
+    // on a loaded machine still finds nothing moved (at the default 200 us, a CI run once
+    // found MM2S done and rightly counted no spurious event).
+    let mut opts = fast();
+    opts.timeout = Duration::from_secs(10);
+    let (mut core, m) = one_core(opts, &cfg());
+    m.set_latency(0, Duration::from_millis(200));
     let px = squares(W, H, 1);
     m.inject(0, Fault::SpuriousInterrupt);
     let got = core.run_frame(&px).unwrap();
