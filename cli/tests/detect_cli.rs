@@ -372,6 +372,10 @@ fn rtl_backend_prints_the_same_json_as_sim() {
     let grid = ["--cells", "8x6", "--per-cell", "4"];
     let n = same_corners_as_sim("wide_sail_1241x376.png", &["--backend", "rtl"], &grid);
     assert!(n > 150);
+    // Both: the core's grid keeps the fit's corners and the host locates what it kept.
+    let both = [&grid[..], &["--locator", "forstner"]].concat();
+    let n = same_corners_as_sim("wide_sail_1241x376.png", &["--backend", "rtl"], &both);
+    assert!(n > 150);
 }
 
 /// `harrier detect IMAGE` with `args` on a backend (`backend`) and on sim: the backend ran,
@@ -400,7 +404,7 @@ fn same_corners_as_sim(image: &str, backend: &[&str], args: &[&str]) -> usize {
 
 /// `--locator forstner` runs on sim; on the fpga backend (the device model here) the core
 /// runs the fit and the host locates its records: the same corners through the binary. The
-/// cpu backend (the float reference) refuses it, and so does the fpga backend with a grid.
+/// same holds with the core's grid. The cpu backend (the float reference) refuses it.
 #[test]
 fn forstner_runs_on_sim_and_fpga_and_the_cpu_backend_refuses_it() {
     let img = shared_image("skimage_camera.png");
@@ -416,16 +420,12 @@ fn forstner_runs_on_sim_and_fpga_and_the_cpu_backend_refuses_it() {
     let fo = ["--locator", "forstner"];
     let fpga = ["--backend", "fpga", "--device-model"];
     assert!(same_corners_as_sim("skimage_camera.png", &fpga, &fo) > 20);
-    let refused = [
-        &["--backend", "cpu"][..],
-        &["--backend", "fpga", "--device-model", "--cells", "8x6"][..],
-    ];
-    for args in refused {
-        let out = harrier(&[&["detect", img, "--locator", "forstner"][..], args].concat());
-        assert_eq!(out.status.code(), Some(1), "{args:?}");
-        let line = one_error_line(&out);
-        assert!(line.contains("locator = forstner"), "{args:?}: {line}");
-    }
+    let cells = ["--locator", "forstner", "--cells", "8x6"];
+    assert!(same_corners_as_sim("skimage_camera.png", &fpga, &cells) > 20);
+    let out = harrier(&["detect", img, "--locator", "forstner", "--backend", "cpu"]);
+    assert_eq!(out.status.code(), Some(1));
+    let line = one_error_line(&out);
+    assert!(line.contains("locator = forstner"), "{line}");
     let out = harrier(&["detect", img, "--locator", "paraboloid"]);
     assert_eq!(out.status.code(), Some(2));
 }

@@ -6,15 +6,19 @@
 //! its strongest `per_cell` corners as the frame streams:
 //!
 //! - **Gate.** A local maximum of the score (§5's NMS) is a candidate of the cell that holds
-//!   its NMS pixel when its score is strictly above that cell's threshold. Candidates go
-//!   on to the locator and, for Förstner's, the X-corner dedupe, as without the grid.
-//! - **Keep.** A candidate belongs to the cell that holds its record's pixel `(x, y)`. The
+//!   its NMS pixel when its score is strictly above that cell's threshold.
+//! - **Keep.** A candidate belongs to the cell that holds its fit record's pixel `(x, y)`. The
 //!   cell's `per_cell` slots fill in order; when they are full, a candidate whose score is
 //!   strictly above the lowest kept score replaces it (the lowest slot index among equal
 //!   scores), so of equal scores the earliest in raster order stays.
 //! - **Out.** Records leave band by band (a band is a row of cells), cell by cell from the
 //!   left, each cell's slots in slot order; `MAX_CORNERS` still caps the stream, and
 //!   DETECTED counts the candidates.
+//! - **Förstner.** With `locator = forstner` the cells keep the fit's records as above; the
+//!   locator then moves each kept corner, the X-corner dedupe drops the kept ones that are
+//!   one corner (the later in raster order of their NMS pixels, and DETECTED less them),
+//!   and `MAX_CORNERS` caps what is left. So a core with the fit only and its host give the
+//!   same records ([`crate::locator::relocate_cells`]).
 //! - **Adapt.** After the frame each cell's threshold moves for the next frame:
 //!   fewer than `per_cell` candidates lowers it by a quarter (`t − ⌊t/4⌋`, not below
 //!   `⌊THRESHOLD/64⌋`); more than `4·per_cell` raises it by an eighth (`t + max(⌊t/8⌋, 1)`,

@@ -347,12 +347,36 @@ pub fn relocate(
     fit: &crate::model::FrameOutput,
     cap: u32,
 ) -> Option<crate::model::FrameOutput> {
-    use crate::record::flags::OVERFLOW;
+    relocated(frame, width, fit, cap, false)
+}
+
+/// [`relocate`] for a frame run with a grid (hw/SPEC.md §5b): `fit` is what the cells kept,
+/// band by band. The cells keep the fit's records (by its pixel and score); the locator
+/// then moves each and the dedupe drops the kept ones that are one corner, and MAX_CORNERS
+/// caps what is left: the model's grid with `locator = forstner`, byte for byte, when the
+/// core ran MAX_CORNERS at least `cols·rows·per_cell` (every kept record out).
+pub fn relocate_cells(
+    frame: &[u8],
+    width: usize,
+    fit: &crate::model::FrameOutput,
+    cap: u32,
+) -> Option<crate::model::FrameOutput> {
+    relocated(frame, width, fit, cap, true)
+}
+
+/// The fit's records `fit` located from the `width`-wide `frame`, in their order, with the
+/// ones the dedupe drops (compared in raster order of their NMS pixels) removed: the
+/// located records and how many were dropped. `None` if a record lies outside the frame's
+/// scored region.
+pub fn locate_records(
+    frame: &[u8],
+    width: usize,
+    fit: &[crate::CornerRecord],
+) -> Option<(Vec<crate::CornerRecord>, usize)> {
     use crate::spec::CORNER_MARGIN;
     let height = frame.len() / width.max(1);
-    let mut dedupe = Dedupe::default();
-    let (mut corners, mut kept) = (Vec::new(), 0u32);
-    for c in &fit.corners {
+    let mut located = Vec::with_capacity(fit.len());
+    for c in fit {
         let (x, y) = (c.x as usize, c.y as usize);
         if x < CORNER_MARGIN
             || y < CORNER_MARGIN
@@ -364,24 +388,59 @@ pub fn relocate(
         let fit_off = (c.dx, c.dy);
         let sums = sums_blended_at(frame, width, y * width + x, fit_off);
         let ((rx, ry, dx, dy), off) = locate(x, y, &sums, fit_off);
-        if dedupe.keep(x, y, off) {
-            kept += 1;
-            if corners.len() < cap as usize {
-                corners.push(crate::CornerRecord {
-                    x: rx,
-                    y: ry,
-                    dx,
-                    dy,
-                    score: c.score,
-                });
-            }
-        }
+        let record = crate::CornerRecord {
+            x: rx,
+            y: ry,
+            dx,
+            dy,
+            score: c.score,
+        };
+        located.push((x, y, off, record));
     }
-    let detected = kept + fit.detected.saturating_sub(fit.corners.len() as u32);
+    // The dedupe keeps the earliest in raster order: the order a grid's records leave in
+    // is not (a stable sort leaves a raster-ordered list as it is).
+    let mut order: Vec<usize> = (0..located.len()).collect();
+    order.sort_by_key(|&i| (located[i].1, located[i].0));
+    let mut keep = vec![false; located.len()];
+    let mut dedupe = Dedupe::default();
+    for i in order {
+        let (x, y, off, _) = located[i];
+        keep[i] = dedupe.keep(x, y, off);
+    }
+    let dropped = keep.iter().filter(|&&k| !k).count();
+    let kept = located
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(l, k)| k.then_some(l.3))
+        .collect();
+    Some((kept, dropped))
+}
+
+fn relocated(
+    frame: &[u8],
+    width: usize,
+    fit: &crate::model::FrameOutput,
+    cap: u32,
+    cells: bool,
+) -> Option<crate::model::FrameOutput> {
+    use crate::record::flags::OVERFLOW;
+    let (mut corners, dropped) = locate_records(frame, width, &fit.corners)?;
+    let kept = corners.len();
+    corners.truncate(cap as usize);
+    // DETECTED: the candidates, less the ones the dedupe dropped (without a grid, the same
+    // as the located corners and the ones past a cut).
+    let detected = fit.detected.saturating_sub(dropped as u32);
     let mut end = fit.end;
     end.corners = corners.len() as u32;
+    // OVERFLOW: MAX_CORNERS cut the list (without a grid, DETECTED counts the ones cut; with
+    // one, DETECTED counts what the cells did not keep too).
+    let cut = if cells {
+        kept > corners.len() || fit.end.status & OVERFLOW != 0
+    } else {
+        detected > end.corners
+    };
     end.status &= !OVERFLOW;
-    if detected > end.corners {
+    if cut {
         end.status |= OVERFLOW;
     }
     Some(crate::model::FrameOutput {

@@ -218,8 +218,19 @@ fn run_with(
         Some(g) => {
             let (w, h, t) = (cfg.width, cfg.height, cfg.threshold);
             let gate = Gate::cells(g, w, h, state.thresholds(g, w, h, t));
-            let (candidates, found) = detect(pixels, cfg, &gate, usize::MAX);
-            let mut kept = grid::select(&candidates, g, w, h, t, state).corners;
+            // The cells keep the fit's records; Förstner's locates what they kept (the
+            // host can do that step for a core with the fit only: hw/SPEC.md §5b).
+            let fit = cfg.with_locator(Locator::Fit);
+            let (candidates, found) = detect(pixels, &fit, &gate, usize::MAX);
+            let kept = grid::select(&candidates, g, w, h, t, state).corners;
+            let (mut kept, found) = match cfg.locator {
+                Locator::Fit => (kept, found),
+                Locator::Forstner => {
+                    let (located, dropped) = locator::locate_records(pixels, w as usize, &kept)
+                        .expect("the NMS keeps corners in the scored region");
+                    (located, found - dropped)
+                }
+            };
             let capped = kept.len() > cap;
             kept.truncate(cap);
             (kept, found, capped)

@@ -6,7 +6,7 @@
 
 use harrier_sim::fast::Level;
 use harrier_sim::polygons::{self, VertexErrors};
-use harrier_sim::{locator, model, spec, Config, Locator};
+use harrier_sim::{locator, model, spec, Config, Grid, Locator};
 
 mod frames;
 use frames::{frame, worst_case_frames};
@@ -107,9 +107,9 @@ fn forstner_fast_path_is_the_oracle_on_adversarial_and_random_frames() {
     check("long", &long, &cfg);
 }
 
-/// The fit's records of `stream` located on the host ([`locator::relocate`]) against the model
-/// with `cfg` (Förstner), byte for byte: the rtl and fpga backends' path. Returns whether the
-/// case had corners.
+/// The fit's records of `stream` located on the host ([`locator::relocate`], with a grid
+/// [`locator::relocate_cells`]) against the model with `cfg` (Förstner), byte for byte: the
+/// rtl and fpga backends' path. Returns whether the case had corners.
 fn check_relocated(name: &str, stream: &[u8], cfg: &Config) -> bool {
     let want = model::run_stream(stream, cfg, 3);
     // The frame as the core read it: a short stream padded with zeros, a long one cut.
@@ -120,7 +120,11 @@ fn check_relocated(name: &str, stream: &[u8], cfg: &Config) -> bool {
         .with_max_corners(cfg.max_corners.max(spec::DEFAULT_MAX_CORNERS));
     let fit = model::run_stream(stream, &fit_cfg, 3);
     assert!(!fit.end.overflow(), "{name}: the fit's list was cut");
-    let got = locator::relocate(&frame, cfg.width as usize, &fit, cfg.max_corners)
+    let locate = match cfg.grid {
+        None => locator::relocate,
+        Some(_) => locator::relocate_cells,
+    };
+    let got = locate(&frame, cfg.width as usize, &fit, cfg.max_corners)
         .expect("records inside the scored region");
     assert_eq!(got.bytes(), want.bytes(), "{name} {cfg:?}");
     assert_eq!(got, want, "{name} {cfg:?}");
@@ -139,6 +143,13 @@ fn the_fits_records_located_on_the_host_are_the_model_byte_for_byte() {
         // The caps: the dedupe comes before MAX_CORNERS.
         check_relocated(name, p, &cfgs[3]);
         check_relocated(name, p, &cfgs[0].with_max_corners(50));
+        // The grid's kept records, located: with the cells' cap and MAX_CORNERS.
+        let grid = cfgs[0].with_grid(Some(Grid::parse("8x6", 4).unwrap()));
+        assert!(
+            check_relocated(name, p, &grid),
+            "{name}: the grid kept none"
+        );
+        check_relocated(name, p, &grid.with_max_corners(20));
     }
     assert!(with_corners >= 5, "{with_corners} photos with corners");
     for (name, w, h, p) in worst_case_frames() {
@@ -166,11 +177,70 @@ fn the_fits_records_located_on_the_host_are_the_model_byte_for_byte() {
         80,
         |x, y| if (x / 8 + y / 8) % 2 == 0 { 30 } else { 220 },
     );
+    let cfg = Config::new(96, 80).with_locator(Locator::Forstner);
+    assert!(check_relocated("checkerboard", &chk, &cfg));
     assert!(check_relocated(
-        "checkerboard",
+        "checkerboard, 4x4/8",
         &chk,
-        &Config::new(96, 80).with_locator(Locator::Forstner)
+        &cfg.with_grid(Some(Grid::parse("4x4", 8).unwrap()))
     ));
+}
+
+/// With a grid, Förstner locates what the cells kept and dedupes it in raster order of the NMS
+/// pixels, whatever order the cells give: a grid whose cells keep every candidate gives the
+/// corners (and DETECTED) Förstner gives without one, in the grid's order. A checkerboard has
+/// four candidates at each crossing, a cell of 6x5 px holds at most one crossing, and the
+/// dedupe drops three of them; the polygons' corners leave their 9x9 cells out of raster
+/// order.
+#[test]
+fn with_a_grid_that_keeps_everything_forstner_gives_the_corners_it_gives_without_one() {
+    let chk = frame(
+        96,
+        80,
+        |x, y| if (x / 8 + y / 8) % 2 == 0 { 30 } else { 220 },
+    );
+    let p = polygons::scene(9, 2, 2).pixels;
+    let mut reordered = false;
+    for (name, px, w, h) in [("checkerboard", &chk, 96, 80), ("polygons", &p, 140, 140)] {
+        let cfg = Config::new(w, h).with_locator(Locator::Forstner);
+        let plain = model::run_stream(px, &cfg, 0);
+        let fit = model::run_stream(px, &cfg.with_locator(Locator::Fit), 0);
+        let g = Grid::parse("16x16", 8).unwrap();
+        let fit_cells =
+            model::run_stream(px, &cfg.with_locator(Locator::Fit).with_grid(Some(g)), 0);
+        assert_eq!(
+            fit_cells.corners.len(),
+            fit.corners.len(),
+            "{name}: the cells keep every fit corner"
+        );
+        let cells = model::run_stream(px, &cfg.with_grid(Some(g)), 0);
+        if name == "checkerboard" {
+            assert!(
+                plain.corners.len() < fit.corners.len(),
+                "the dedupe drops some ({} of {})",
+                plain.corners.len(),
+                fit.corners.len()
+            );
+        }
+        let sorted = |v: &[harrier_sim::CornerRecord]| {
+            let mut v = v.to_vec();
+            v.sort_by_key(|c| (c.y, c.x, c.dy, c.dx, c.score));
+            v
+        };
+        assert_eq!(sorted(&cells.corners), sorted(&plain.corners), "{name}");
+        assert_eq!(cells.detected, plain.detected, "{name}");
+        assert!(!cells.end.overflow(), "{name}");
+        reordered |= cells.corners != plain.corners;
+    }
+    assert!(reordered, "a case whose grid order is not raster order");
+    // Whatever the order: the checkerboard's fit records reversed keep the same corners.
+    let fit = model::run_stream(&chk, &Config::new(96, 80), 0).corners;
+    let (fwd, dropped) = locator::locate_records(&chk, 96, &fit).unwrap();
+    let rev: Vec<_> = fit.iter().rev().copied().collect();
+    let (back, dropped_back) = locator::locate_records(&chk, 96, &rev).unwrap();
+    assert!(dropped > 0);
+    assert_eq!(dropped_back, dropped);
+    assert_eq!(back.iter().rev().copied().collect::<Vec<_>>(), fwd);
 }
 
 #[test]

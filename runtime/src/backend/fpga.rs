@@ -307,7 +307,7 @@ impl Core for FpgaCore {
         _frame_number: u32,
     ) -> Result<Detection, CoreError> {
         // Förstner: the core runs the fit, the host locates its records.
-        let plan = host_locator::plan(self.id, cfg)?;
+        let plan = host_locator::plan(cfg);
         let cfg = &plan.core;
         self.admit(frame, cfg)?;
         if self.core.config() != Some(cfg) {
@@ -327,16 +327,13 @@ impl Core for FpgaCore {
     }
 
     fn depth_for(&self, cfg: &Config) -> usize {
-        match host_locator::plan(self.id, cfg) {
-            Ok(plan) => self.core.depth_for(&plan.core),
-            Err(_) => self.core.depth_for(cfg),
-        }
+        self.core.depth_for(&host_locator::plan(cfg).core)
     }
 
     /// The frame is copied into its half of the input buffer and cleaned; its MM2S starts
     /// now or at the IOC of the frame ahead.
     fn submit(&mut self, frame: &Frame, cfg: &Config, _frame_number: u32) -> Result<(), CoreError> {
-        let plan = host_locator::plan(self.id, cfg)?;
+        let plan = host_locator::plan(cfg);
         let cfg = &plan.core;
         self.admit(frame, cfg)?;
         if self.core.config() != Some(cfg) {
@@ -363,7 +360,7 @@ impl Core for FpgaCore {
         cfg: &Config,
         _frame_number: u32,
     ) -> Result<Detection, CoreError> {
-        let plan = host_locator::plan(self.id, cfg)?;
+        let plan = host_locator::plan(cfg);
         self.admit_dma(frame, &plan.core)?;
         if self.core.in_flight() > 0 {
             return Err(CoreError::Device {
@@ -381,7 +378,7 @@ impl Core for FpgaCore {
         cfg: &Config,
         _frame_number: u32,
     ) -> Result<(), CoreError> {
-        let plan = host_locator::plan(self.id, cfg)?;
+        let plan = host_locator::plan(cfg);
         self.admit_dma(frame, &plan.core)?;
         self.submit_from(frame, &plan)
     }
@@ -417,7 +414,7 @@ impl Core for FpgaCore {
     }
 
     fn check(&mut self, cfg: &Config) -> Result<(), CoreError> {
-        let cfg = &host_locator::plan(self.id, cfg)?.core;
+        let cfg = &host_locator::plan(cfg).core;
         cfg.validate_for_rtl().map_err(|e| CoreError::BadFrame {
             core: self.id,
             message: e.to_string(),

@@ -3,9 +3,10 @@
 //!
 //! The core runs the frame with `locator = fit` and MAX_CORNERS at least the default, so
 //! that the dedupe sees every candidate; the host then locates each record from the frame
-//! it still holds ([`harrier_sim::locator::relocate`]) and applies the asked-for cap: the
-//! model's records with `locator = forstner`, byte for byte, unless the frame had more
-//! candidates than the core's cap (its OVERFLOW then says so).
+//! it still holds ([`harrier_sim::locator::relocate`]; with a grid, the records the cells
+//! kept, [`harrier_sim::locator::relocate_cells`]) and applies the asked-for cap: the
+//! model's records with `locator = forstner`, byte for byte, unless a frame without a grid
+//! had more candidates than the core's cap (its OVERFLOW then says so).
 
 use harrier_sim::model::FrameOutput;
 use harrier_sim::record::FrameRecords;
@@ -22,32 +23,22 @@ pub(crate) struct Plan {
     pub host_cap: Option<u32>,
 }
 
-/// The plan for `cfg` on core `core`: the registers as they are for the fit; for Förstner
-/// the fit with MAX_CORNERS raised. A grid with Förstner is refused: the core's grid keeps
-/// each cell's corners by the fit's pixel, the model's by the located one.
-pub(crate) fn plan(core: usize, cfg: &Config) -> Result<Plan, CoreError> {
+/// The plan for `cfg`: the registers as they are for the fit; for Förstner the fit with
+/// MAX_CORNERS raised (with a grid, every kept record then comes out: at most
+/// 16·16·8 < 8192).
+pub(crate) fn plan(cfg: &Config) -> Plan {
     if cfg.locator == Locator::Fit {
-        return Ok(Plan {
+        return Plan {
             core: *cfg,
             host_cap: None,
-        });
+        };
     }
-    if let Some(grid) = cfg.grid {
-        return Err(CoreError::BadFrame {
-            core,
-            message: format!(
-                "locator = {} with cells = {grid}: the PL has the fit only (the host locates \
-                 its corners) and its grid keeps them by the fit's pixel; --backend sim has both",
-                cfg.locator
-            ),
-        });
-    }
-    Ok(Plan {
+    Plan {
         core: cfg
             .with_locator(Locator::Fit)
             .with_max_corners(cfg.max_corners.max(spec::DEFAULT_MAX_CORNERS)),
         host_cap: Some(cfg.max_corners),
-    })
+    }
 }
 
 impl Plan {
@@ -68,15 +59,18 @@ impl Plan {
             end: records.end,
             detected,
         };
-        let out =
-            locator::relocate(frame, self.core.width as usize, &fit, cap).ok_or_else(|| {
-                CoreError::Device {
-                    core,
-                    message: "a corner record outside the frame's scored region: the host cannot \
+        let locate = match self.core.grid {
+            None => locator::relocate,
+            Some(_) => locator::relocate_cells,
+        };
+        let out = locate(frame, self.core.width as usize, &fit, cap).ok_or_else(|| {
+            CoreError::Device {
+                core,
+                message: "a corner record outside the frame's scored region: the host cannot \
                           locate it"
-                        .into(),
-                }
-            })?;
+                    .into(),
+            }
+        })?;
         Ok((
             FrameRecords {
                 corners: out.corners,

@@ -41,7 +41,7 @@ impl Core for RtlCore {
     }
     fn detect(&mut self, frame: &Frame, cfg: &Config, n: u32) -> Result<Detection, CoreError> {
         // Förstner: the core runs the fit, the host locates its records.
-        let plan = host_locator::plan(self.id, cfg)?;
+        let plan = host_locator::plan(cfg);
         let out = harrier_rtl::run_frame(&frame.pixels, &plan.core, n).map_err(|e| {
             CoreError::Device {
                 core: self.id,

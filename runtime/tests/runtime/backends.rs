@@ -108,7 +108,8 @@ fn fpga_over_the_device_model_is_bit_exact_with_sim_on_real_images() {
 /// `locator = forstner` on the cores with the fit only (the fpga backend over the device
 /// model, two frames in flight, and the Verilated RTL): the core runs the fit and the host
 /// locates its records, giving the model's corners, DETECTED and status exactly; the cap
-/// comes after the dedupe as in the model; the cpu backend refuses; a grid with it is refused.
+/// comes after the dedupe as in the model; with a grid the host locates what the cells kept;
+/// the cpu backend refuses.
 #[test]
 fn forstner_located_on_the_host_is_the_models_on_the_hardware_backends() {
     use harrier_sim::Locator;
@@ -130,19 +131,39 @@ fn forstner_located_on_the_host_is_the_models_on_the_hardware_backends() {
     frames.push(Frame::new(96, 80, px).unwrap());
     frames.push(square(64, 48, 1));
     let fit = run_all(&SoftwareBackend::sim(), frames.clone(), Settings::default());
-    for max_corners in [spec::DEFAULT_MAX_CORNERS, 30] {
+    let grid = Some(harrier_sim::Grid::parse("8x6", 4).unwrap());
+    for (max_corners, grid) in [
+        (spec::DEFAULT_MAX_CORNERS, None),
+        (30, None),
+        (spec::DEFAULT_MAX_CORNERS, grid),
+        (20, grid),
+    ] {
         let s = Settings {
             locator: Locator::Forstner,
             max_corners,
+            grid,
             ..Settings::default()
         };
         let want = run_all(&SoftwareBackend::sim(), frames.clone(), s);
         // The cases test what they say: the checkerboard has fewer corners than the fit's
-        // (the dedupe), and at cap 30 the photos overflow after it.
-        if max_corners == 30 {
+        // (the dedupe; with the grid, fewer than the fit's cells keep), and at caps 30 and
+        // 20 the photos overflow after it.
+        if max_corners < spec::DEFAULT_MAX_CORNERS {
             assert!(want[..2].iter().all(|r| r.detection().unwrap().overflow));
         } else {
-            assert!(want[2].corners().len() < fit[2].corners().len());
+            let fit_kept = match grid {
+                None => fit[2].corners().len(),
+                Some(_) => {
+                    let s = Settings {
+                        grid,
+                        ..Settings::default()
+                    };
+                    run_all(&SoftwareBackend::sim(), frames[2..3].to_vec(), s)[0]
+                        .corners()
+                        .len()
+                }
+            };
+            assert!(want[2].corners().len() < fit_kept, "{grid:?}");
         }
         for b in backends().iter().filter(|b| b.name() != "sim") {
             let got = run_all(b.as_ref(), frames.clone(), s);
@@ -155,7 +176,11 @@ fn forstner_located_on_the_host_is_the_models_on_the_hardware_backends() {
                     continue;
                 }
                 let (w, g) = (w.detection().unwrap(), g.detection().unwrap());
-                let what = format!("{} frame {} cap {max_corners}", b.name(), w.width);
+                let what = format!(
+                    "{} frame {} cap {max_corners} grid {grid:?}",
+                    b.name(),
+                    w.width
+                );
                 assert!(!w.corners.is_empty(), "{what}");
                 assert_ne!(w.corners, f.corners(), "{what}: the fit's corners");
                 assert_eq!(g.corners, w.corners, "{what}");
@@ -165,20 +190,6 @@ fn forstner_located_on_the_host_is_the_models_on_the_hardware_backends() {
             }
         }
     }
-    let s = Settings {
-        locator: Locator::Forstner,
-        grid: Some(harrier_sim::Grid::parse("8x6", 4).unwrap()),
-        ..Settings::default()
-    };
-    // Refused before the first frame, as a setting.
-    let (fpga, _m) = FpgaBackend::model(1, CoreOptions::default()).unwrap();
-    let mut cfg = SchedulerConfig::with_cores(1);
-    cfg.settings = s;
-    let Err(e) = Scheduler::start(&fpga, cfg) else {
-        panic!("a grid with forstner was not refused")
-    };
-    let e = e.to_string();
-    assert!(e.contains("locator = forstner with cells"), "{e}");
 }
 
 #[test]
