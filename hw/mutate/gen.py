@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """hw/mutate: the mutation sweep's stimulus, and its check against harrier-sim.
 
-  gen.py script --rtl hw/rtl --expect EXPECT --images data/images --out DIR
+  gen.py script --rtl hw/rtl --expect EXPECT --images data/images --out DIR [--grid]
       writes DIR/script.txt (harness.cpp's commands) and DIR/frames/*.bin, and DIR/checks.json
-      (the frames whose records harrier-sim predicts: legal in both the model and this build)
+      (the frames whose records harrier-sim predicts: legal in both the model and this build);
+      --grid (run.sh --grid: the GRID = 1 build at 64x48) adds the grid's frames (grid_frames)
   gen.py check --expect EXPECT --out DIR --log golden.log
       the unmutated core's log: every checked frame's records equal model::run_stream's bytes
       (the end-of-frame record's cycles field too when the frame ran without stalls and
@@ -25,6 +26,8 @@ import subprocess
 import sys
 
 MAX_W, MAX_H, MIN_SIZE = 32, 16, 2
+# run.sh --grid builds the core at 64x48, for the grid's frames
+GRID_MAX_W, GRID_MAX_H = 64, 48
 
 
 def register_map(path):
@@ -207,6 +210,8 @@ def script(a):
 
     def cfg(w, h, thr=R["REG_THRESHOLD_RESET"], k=R["REG_K_RESET"], mc=R["REG_MAX_CORNERS_RESET"], ctrl=EN | IRQ_EN):
         wr("WIDTH", w); wr("HEIGHT", h); wr("THRESHOLD", thr); wr("K", k); wr("MAX_CORNERS", mc)
+        if a.grid:  # the register tests write every address: GRID too in the GRID = 1 build
+            wr("GRID", 0)
         wr("CONTROL", ctrl)
         return dict(w=w, h=h, thr=thr, k=k, mc=mc)
 
@@ -219,7 +224,7 @@ def script(a):
         L("irq")
 
     def frame(pix, c, stall=(0, 0), at=None, check=True, name=None, seed=None, then=None, before=None, read=None,
-              write=None):
+              write=None, setreg=None):
         nframe[0] += 1
         fname = f"f{nframe[0]:03d}.bin"
         open(os.path.join(a.out, "frames", fname), "wb").write(bytes(pix))
@@ -233,8 +238,9 @@ def script(a):
         L(f"frame frames/{fname}" + (f" at {at[0]} {reg['CONTROL']:x} {at[1]:x}" if at else "")
           + (f" read {read[0]} {reg[read[1]]:x}" if read else "")
           + (f" at {write[0]} {reg[write[1]]:x} {write[2]:x}" if write else "")
+          + (f" set {setreg[0]} {reg[setreg[1]]:x} {setreg[2]:x}" if setreg else "")
           + (f" then frames/{fname2}" if then is not None else ""))
-        ok = check and at is None and write is None and model_legal(c["w"], c["h"], c["k"]) and \
+        ok = check and at is None and write is None and setreg is None and model_legal(c["w"], c["h"], c["k"]) and \
             build_legal(c["w"], c["h"], c["k"]) == model_legal(c["w"], c["h"], c["k"])
         if ok:
             checks.append(dict(frame=idx, file=fname, stalls=list(stall), name=name,
@@ -509,6 +515,8 @@ def script(a):
     # the second sweep's search find (gen.py candidates --family hunt --first 5000 --count 1500)
     name, w, h, pix, thr, k, mc, st = hunt(5034)
     frame(pix, cfg(w, h, thr=thr, k=k, mc=mc), stall=st, seed=5034, name=f"hunt(5034): {name}")
+    if a.grid:
+        grid_frames(a, R, wr, rd, cfg, frame, noise, pattern, EN, IRQ_EN, SOFT)
     open(os.path.join(a.out, "script.txt"), "w").write("\n".join(lines) + "\n")
     json.dump(checks, open(os.path.join(a.out, "checks.json"), "w"), indent=1)
     print(f"gen.py: {nframe[0]} frames, {len(checks)} checked against harrier-sim, {len(lines)} commands")
@@ -573,6 +581,190 @@ def check(a):
           f"({sum(len(frames[c['frame']]['beats']) for c in checks) // 2} records)")
 
 
+def grid_frames(a, R, wr, rd, cfg, frame, noise, pattern, EN, IRQ_EN, SOFT):
+    """The per-cell grid's frames (run.sh --grid: the GRID = 1 build at 64x48; SPEC.md §5b),
+    after the others (which run with GRID = 0 through the unit's bypass). harrier-sim's grid
+    adapts over a sequence, which `expect run` does not carry: these are compared with the
+    unmutated core only, which hw/harrier-rtl/tests/cosim.rs holds to the model over
+    sequences. The thresholds that decide a corner are set from the model's scores (`expect
+    run` at THRESHOLD 0): a threshold one below or at a corner's score, before and after each
+    adaptation step (lowered, floored, raised, capped), and each key field's bits changed
+    after an adaptation (the thresholds must start again)."""
+    K0 = R["REG_K_RESET"]
+    W, H = GRID_MAX_W, GRID_MAX_H
+
+    def greg(cols, rows, k):
+        return (cols << R["GRID_COLS_LSB"]) | (rows << R["GRID_ROWS_LSB"]) | (k << R["GRID_PER_CELL_LSB"])
+
+    def gcfg(w, h, g, thr=0, mc=R["REG_MAX_CORNERS_RESET"], ctrl=EN | IRQ_EN, k=K0):
+        c = cfg(w, h, thr=thr, k=k, mc=mc, ctrl=ctrl)
+        wr("GRID", greg(*g)); rd("GRID")
+        return c
+
+    def gframe(*args, **kw):
+        frame(*args, check=False, **kw)
+
+    def photo(j, w=W, h=H):
+        img = ("skimage_camera.png", "scipy_ascent.png", "skimage_astronaut.png", "skimage_coins.png")[j % 4]
+        return gray(a.expect, a.images, a.out, img, (40 + 37 * j) % 250, (30 + 23 * j) % 200, w, h)
+
+    def scores(pix, w, h, k=K0):
+        """The model's candidates' scores, strongest first (THRESHOLD 0, no cap)."""
+        b = expect_run(a.expect, pix, w, h, 0, k, 1 << 20, 0)
+        recs = [b[i:i + 16] for i in range(0, len(b), 16)]
+        return sorted((int.from_bytes(r[8:12], "little", signed=True) for r in recs if r[15] == 0xC1),
+                      reverse=True)
+
+    rd("CAPS")
+    blank = [90] * (W * H)
+    checker = pattern(W, H, lambda x, y: 220 if (x // 3 + y // 3) % 2 else 30)
+    binary = pattern(W, H, lambda x, y: 255 * (random.Random(x * 977 + y).random() < 0.5))
+    # shapes: one cell, a row or a column of cells, 16x16 (cells of 4x3 px), sizes that do not
+    # divide, every K
+    shapes = ((1, 1, 1), (1, 1, 8), (2, 1, 3), (4, 2, 2), (8, 4, 1), (16, 16, 8), (3, 5, 3),
+              (16, 1, 1), (1, 16, 2), (5, 3, 4), (7, 2, 8), (9, 9, 5), (11, 13, 6), (16, 15, 7))
+    for j, g in enumerate(shapes):
+        gframe(noise(W, H, 3000 + j), gcfg(W, H, g), name=f"grid {g} noise")
+        gframe(photo(j), gcfg(W, H, g, thr=50), name=f"grid {g} photo")
+    gframe(photo(5, 40, 30), gcfg(40, 30, (6, 7, 3)), name="grid 40x30")
+    gframe(photo(6, 17, 17), gcfg(17, 17, (16, 16, 1)), name="grid 17x17, cells of 2x2")
+    gframe(checker, gcfg(W, H, (4, 2, 4)), name="grid checker: equal scores, the earliest stays")
+    gframe(checker, gcfg(W, H, (8, 8, 1)), name="grid checker, one a cell")
+    # adaptation in bulk: blank frames lower every cell to the floor (THRESHOLD/64); textured
+    # ones raise the busy cells towards 4·THRESHOLD, one step a frame
+    for j in range(17):
+        gframe(blank, gcfg(W, H, (4, 3, 2), thr=640), name=f"grid blank {j}: lowered")
+    for j in range(3):
+        gframe(photo(j), gcfg(W, H, (4, 3, 2), thr=640), name=f"grid photo {j} after the floor")
+    for j in range(14):
+        gframe(noise(W, H, 3100 + j % 3), gcfg(W, H, (3, 2, 1), thr=8), name=f"grid noise {j}: raised")
+    gframe(photo(7), gcfg(W, H, (3, 2, 1), thr=8), name="grid photo after the raises")
+
+    # exact thresholds: one cell keeping one corner, the strongest of F (score s); the frame
+    # before F adapts the cell (the same key: it starts no new sequence)
+    for jF in range(8, 60):  # a textured crop
+        F = photo(jF)
+        sF = scores(F, W, H)
+        if len(sF) >= 4 and sF[0] > 1000:
+            break
+    else:
+        sys.exit("gen.py: no textured crop for the grid's threshold frames")
+    s = sF[0]
+    one = (1, 1, 1)
+
+    def seq(name, thr, before, n_before=1):
+        for _ in range(n_before):
+            gframe(before, gcfg(W, H, one, thr=thr), name=f"{name}: adapting")
+        gframe(F, gcfg(W, H, one, thr=thr), name=name)
+        gframe(blank, gcfg(W, H, (2, 2, 2), thr=thr), name=f"{name}: a new key")
+
+    for t in (s - 1, s):                                    # the gate: score > T
+        seq(f"gate at {t}, s {s}", t, F, 0)
+    lowered = [t for t in range(s, 2 * s) if t - t // 4 in (s - 1, s)]
+    for t in lowered[:2]:                                  # T - T/4, once
+        seq(f"lowered from {t}, s {s}", t, blank)
+    floored = [t for t in range(64 * (s - 1), 64 * (s + 1))][::63][:3]
+    for t in floored:                                      # THRESHOLD/64, after 17 lowerings
+        seq(f"floored from {t}, s {s}", t, blank, 17)
+    nb = scores(binary, W, H)
+    raised = [t for t in range(s // 2, s) if t + max(t // 8, 1) in (s - 1, s)]
+    for t in raised[:2]:                                   # T + T/8, once (binary noise: > 4)
+        assert sum(v > t for v in nb) > 4, "gen.py: the binary noise has too few corners"
+        seq(f"raised from {t}, s {s}", t, binary)
+    for t in ((s - 1) // 4, s // 4):                       # 4·THRESHOLD, after 13 raisings
+        if sum(v > t for v in nb) > 4:
+            seq(f"capped at 4x{t}, s {s}", t, binary, 13)
+    for t in (1, 2, 7, 9):                                 # max(T/8, 1): small thresholds
+        seq(f"raised by one from {t}", t, binary, 3)
+    # the same sequences at a width below 64 (WIDTH's bit 6 clear) and with 8..15 columns,
+    # rows and K 5 (the key compares' other bits): a kept key must not start again
+    for w, g in ((48, one), (W, (10, 1, 1)), (W, (1, 12, 1)), (W, (9, 9, 5))):
+        sW = scores(photo(jF, w, H), w, H)[0]
+        t = next(t for t in range(sW, 2 * sW) if t - t // 4 == sW - 1)  # lowered, sW passes
+        for pix, name in ((blank[:w * H], "blank"), (photo(jF, w, H), "photo")):
+            gframe(pix, gcfg(w, H, g, thr=t), name=f"kept key {w}x{H} {g}: {name}")
+        gframe(blank, gcfg(W, H, (2, 2, 2), thr=t), name="a new key")
+
+    # each key field's bits: adapted (lowered once), then one bit changed; the thresholds must
+    # start again at THRESHOLD (T0 = s' + 1: restarted, nothing passes; kept, s' passes)
+    def key_change(name, old, new):
+        (w0, h0, g0, t0), (w1, h1, g1, t1) = old, new
+        pix1 = photo(jF, w1, h1)
+        gframe(photo(jF, w0, h0), gcfg(w0, h0, g0, thr=t0), name=f"{name}: before")
+        gframe(pix1, gcfg(w1, h1, g1, thr=t1), name=f"{name}: after")
+
+    def top(w, h):
+        return scores(photo(jF, w, h), w, h)[0] + 1
+
+    w0, h0 = 48, 40
+    for b in range(6):
+        w1 = w0 ^ (1 << b)
+        if 16 <= w1 <= W:
+            t = top(w1, h0)
+            key_change(f"width {w0} -> {w1}", (w0, h0, one, t), (w1, h0, one, t))
+    for b in range(6):
+        h1 = h0 ^ (1 << b)
+        if 16 <= h1 <= H:
+            t = top(w0, h1)
+            key_change(f"height {h0} -> {h1}", (w0, h0, one, t), (w0, h1, one, t))
+    t = top(w0, h0)
+    for g0, g1 in (((5, 6, 5), (4, 6, 5)), ((5, 6, 5), (7, 6, 5)), ((5, 6, 5), (1, 6, 5)),
+                   ((5, 6, 5), (13, 6, 5)), ((5, 6, 5), (5, 7, 5)), ((5, 6, 5), (5, 4, 5)),
+                   ((5, 6, 5), (5, 2, 5)), ((5, 6, 5), (5, 14, 5)), ((5, 6, 5), (5, 6, 4)),
+                   ((5, 6, 5), (5, 6, 7)), ((5, 6, 5), (5, 6, 1)), ((16, 16, 8), (16, 16, 7))):
+        key_change(f"grid {g0} -> {g1}", (w0, h0, g0, t), (w0, h0, g1, t))
+    # THRESHOLD's bits: T0 a multiple of 2^m above s'; its zero bits set one at a time
+    m = max(1, (t // 8).bit_length() - 1)
+    t0 = ((t >> m) + 1) << m
+    for b in [b for b in range(32) if not t0 >> b & 1][:20]:
+        key_change(f"THRESHOLD {t0} -> {t0 | 1 << b}", (w0, h0, one, t0), (w0, h0, one, t0 | 1 << b))
+
+    # MAX_CORNERS below the kept count, and 0
+    for mc in (0, 1, 3, 5, 17):
+        gframe(noise(W, H, 3300 + mc), gcfg(W, H, (4, 3, 2), mc=mc), name=f"grid, MAX_CORNERS {mc}")
+    # bad grids are BAD_CONFIG (COLS 17, ROWS 0 or 17, PER_CELL 0 or 9), then a good frame
+    for g in ((17, 1, 1), (1, 0, 1), (1, 17, 1), (2, 2, 0), (2, 2, 9), (31, 31, 15), (0, 3, 3)):
+        gframe(noise(W, H, 3400), gcfg(W, H, g), name=f"bad grid {g}")
+        gframe(noise(W, H, 3401), gcfg(W, H, (4, 3, 2)), name=f"after bad grid {g}")
+    # short and long frames, output and input stalls, back to back, a grid frame then none
+    gframe(noise(W, H, 3500)[:1500], gcfg(W, H, (4, 3, 2)), name="grid short frame")
+    gframe(noise(W, H, 3501) + noise(8, 8, 3502), gcfg(W, H, (4, 3, 2)), name="grid long frame")
+    for j, st in enumerate(((30, 30), (0, 90), (75, 0), (50, 99))):  # (the harness waits 8 cycles a beat)
+        gframe(noise(W, H, 3600 + j), gcfg(W, H, (8, 6, 2)), stall=st, name=f"grid under stalls {st}")
+    gframe(noise(W, H, 3700), gcfg(W, H, (4, 3, 2)), then=noise(W, H, 3701), name="grid back to back")
+    gframe(noise(W, H, 3702), gcfg(W, H, (4, 3, 2)), stall=(0, 95), then=noise(W, H, 3703),
+           name="grid back to back, output stalled")
+    gframe(noise(W, H, 3704), gcfg(W, H, (0, 0, 0)), name="no grid after a grid frame")
+    # a frame without the grid, its records still in the FIFO (output stalled) when a grid
+    # frame starts behind it: they pass through first (`lead`); and the other way round
+    for st in ((0, 95), (0, 99)):
+        gframe(noise(W, H, 3710), gcfg(W, H, (0, 0, 0)), stall=st, name=f"no grid, stalled {st}")
+        gframe(noise(W, H, 3711), gcfg(W, H, (4, 3, 2)), stall=st, name=f"grid behind it {st}")
+        gframe(noise(W, H, 3712), gcfg(W, H, (0, 0, 0)), stall=st, name=f"no grid behind a grid frame {st}")
+    # back to back, GRID written at the first transfer's last beat (each latches its own at its
+    # first pixel), the output stalled: the first's records are still in the FIFO when the
+    # second starts (a grid frame behind one without: `lead`; and the other way round)
+    for st in ((0, 90), (0, 97), (0, 99)):
+        for g0, g1 in (((0, 0, 0), (4, 3, 2)), ((4, 3, 2), (0, 0, 0)), ((4, 3, 2), (2, 2, 1))):
+            gframe(noise(W, H, 3720), gcfg(W, H, g0), stall=st, setreg=(W * H - 300, "GRID", greg(*g1)),
+                   then=noise(W, H, 3721), name=f"back to back {g0} then {g1}, stalled {st}")
+            gframe(noise(W, H, 3722), gcfg(W, H, g1), name=f"after back to back {g0} then {g1}")
+    # registers read mid-frame, SOFT_RESET in a grid frame (the bands so far go out), GRID
+    # written mid-frame (the frame keeps the grid it latched)
+    for j, (beat, n) in enumerate(((600, "DETECTED"), (1500, "CORNERS"), (3071, "STATUS"), (2000, "CYCLES"))):
+        gframe(noise(W, H, 3800 + j), gcfg(W, H, (4, 3, 2)), read=(beat, n), name=f"grid, {n} read at {beat}")
+    for j, (at, ctrl, st) in enumerate(((900, EN | IRQ_EN | SOFT, (0, 0)), (1800, SOFT, (0, 0)),
+                                        (2500, EN | SOFT, (0, 90)), (3000, SOFT, (0, 99)))):
+        gframe(noise(W, H, 3900 + j), gcfg(W, H, (4, 3, 2)), stall=st, at=(at, ctrl),
+               name=f"grid, soft reset at {at}")
+        gframe(noise(W, H, 3910 + j), gcfg(W, H, (4, 3, 2)), name=f"after the soft reset at {at}")
+    gframe(noise(W, H, 3950), gcfg(W, H, (4, 3, 2)), write=(1000, "GRID", greg(1, 1, 8)),
+           name="GRID written mid-frame")
+    gframe(noise(W, H, 3951), gcfg(W, H, (1, 1, 8)), name="after GRID written mid-frame")
+    for n in ("STATUS", "FRAMES", "CORNERS", "DETECTED", "GRID", "CAPS"):
+        rd(n)
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("cmd", choices=["script", "check", "candidates"])
@@ -580,7 +772,11 @@ def main():
     p.add_argument("--out", required=True); p.add_argument("--log")
     p.add_argument("--family", choices=["hunt", "hunt2", "hunt3"], default="hunt")
     p.add_argument("--first", type=int, default=0); p.add_argument("--count", type=int, default=100)
+    p.add_argument("--grid", action="store_true", help="script: the grid's frames too (the GRID = 1 build)")
     a = p.parse_args()
+    if a.grid:
+        global MAX_W, MAX_H
+        MAX_W, MAX_H = GRID_MAX_W, GRID_MAX_H
     if a.cmd != "candidates" and not a.expect:
         p.error("--expect is required")
     {"script": script, "check": check, "candidates": candidates}[a.cmd](a)

@@ -9,7 +9,8 @@
 //                                   # at the first difference, both lines on stdout and exit 1
 //
 // Commands (one a line): reset N | w ADDR DATA [STRB] | r ADDR | irq | idle N
-//   | stall GAP_PCT STALL_PCT SEED | taps W H | frame FILE [at BEATS ADDR DATA | then FILE2]
+//   | stall GAP_PCT STALL_PCT SEED | taps W H
+//   | frame FILE [at BEATS ADDR DATA | read BEATS ADDR | set BEATS ADDR DATA] [then FILE2]
 //   | bready 0|1
 // `bready 1` holds BREADY high between writes too (AXI lets a master assert it before BVALID).
 // `frame` streams FILE's bytes as one transfer (TLAST on the last) and waits for the end-of-frame
@@ -185,13 +186,15 @@ int main(int argc, char** argv) {
             std::string file, at; ss >> file;
             // `at N ADDR DATA`: a write at beat N; `read N ADDR`: a read there (a register seen
             // mid-frame: BUSY, the counters before the frame's end)
+            // `set N ADDR DATA`: a write at beat N that the frame's end does not wait on (a
+            // setting for the transfer behind, `then`); the options may come together
             long at_beats = -1; uint32_t at_addr = 0, at_data = 0;
-            bool at_read = false;
+            bool at_read = false, at_set = false;
             std::string file2;
-            if (ss >> at) {
+            while (ss >> at) {
                 if (at == "then") ss >> file2;
                 else if (at == "read") { at_read = true; ss >> std::dec >> at_beats >> std::hex >> at_addr; }
-                else ss >> std::dec >> at_beats >> std::hex >> at_addr >> at_data;
+                else { at_set = at == "set"; ss >> std::dec >> at_beats >> std::hex >> at_addr >> at_data; }
             }
             std::ifstream bf(dir + file, std::ios::binary);
             if (!bf) { fprintf(stderr, "harness: cannot read %s\n", (dir + file).c_str()); return 2; }
@@ -222,9 +225,10 @@ int main(int argc, char** argv) {
                     if (at_read) out("rd %08x %x\n", r_data, r_resp); else out("wr %x\n", b_resp);
                 }
                 bool all = src_i >= src.size();
-                bool armed = at_beats < 0 ? all : started;
+                bool plain = at_beats < 0 || at_set;
+                bool armed = plain ? all : started;
                 if (armed && eof_seen_beat) eof_after = true;
-                if (eof_after && wrote && (at_beats < 0 || !keep || all)) break;
+                if (eof_after && wrote && (plain || !keep || all)) break;
                 if (cyc - c0 > limit) { out("timeout frame %zu/%zu\n", src_i, src.size()); timed_out = true; break; }
             }
             src_on = false;

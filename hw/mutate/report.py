@@ -49,7 +49,7 @@ def pick(a):
 
 def main():
     p = argparse.ArgumentParser()
-    for o in ("--static", "--survivors", "--stride", "--list", "--results", "--equivalent", "--n", "--seed", "--yosys", "--cmd", "--times", "--json", "--ci"):
+    for o in ("--static", "--survivors", "--stride", "--list", "--results", "--equivalent", "--n", "--seed", "--yosys", "--cmd", "--times", "--json", "--ci", "--build"):
         p.add_argument(o)
     p.add_argument("--pick", type=int)
     a = p.parse_args()
@@ -110,7 +110,7 @@ def main():
         command=a.cmd, yosys=a.yosys, seed=int(a.seed), listed=int(a.n), stride=int(a.stride),
         mutants_run_by_this_command=len(rows),
         date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-        build="harris_core MAX_WIDTH 32, MAX_HEIGHT 16, MIN_SIZE 2, FIFO_DEPTH 4, NMS_LOG 1, flattened",
+        build=a.build or "harris_core MAX_WIDTH 32, MAX_HEIGHT 16, MIN_SIZE 2, FIFO_DEPTH 4, NMS_LOG 1, flattened",
         totals=dict(run=run, **tot, killed_by=by,
                     score_nonequivalent=round(tot["killed"] / nonequiv, 4) if nonequiv else None),
         per_module=per_mod, times=times, mutants=muts)
