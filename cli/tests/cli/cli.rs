@@ -349,8 +349,8 @@ fn run_takes_the_locator_as_detect_does_on_sim_and_fpga() {
     .unwrap();
     assert_ne!(got[0]["corners"], fit["corners"]);
     // The fpga backend (the RTL core behind the driver, two frames in flight): the core
-    // runs the fit and the host locates its records, the same corners; with a grid it
-    // refuses before the first frame.
+    // runs the fit and the host locates its records, the same corners; with a grid too (the
+    // host locates what the core's cells kept).
     let st = run(&["--backend", "fpga", "--device-model"]);
     assert!(
         st.status.success(),
@@ -358,10 +358,17 @@ fn run_takes_the_locator_as_detect_does_on_sim_and_fpga() {
         String::from_utf8_lossy(&st.stderr)
     );
     assert_eq!(lines(&out)[0]["corners"], want["corners"]);
+    let st = run(&["--cells", "8x6"]);
+    assert!(st.status.success());
+    let cells = lines(&out)[0]["corners"].clone();
+    assert_ne!(cells, want["corners"], "the grid chose");
     let st = run(&["--backend", "fpga", "--device-model", "--cells", "8x6"]);
-    assert_eq!(st.status.code(), Some(1));
-    let e = String::from_utf8_lossy(&st.stderr);
-    assert!(e.contains("locator = forstner with cells"), "{e}");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    assert_eq!(lines(&out)[0]["corners"], cells);
 }
 
 #[test]
