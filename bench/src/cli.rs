@@ -366,18 +366,21 @@ fn print_table(r: &harness::Report, to_stdout: bool) {
         let _ = writeln!(
             out,
             "vo: {} ({} frames of {}x{}): median rotation error deg/frame, translation-direction \
-             error deg (pairs solved)",
+             error deg [its 95% interval], that over OpenCV's [interval] (pairs solved)",
             vo.sequence, vo.frames, vo.width, vo.height
         );
         for row in &vo.rows {
             let _ = writeln!(
                 out,
-                "  {:<24} {:<52} {:<8} {:>8} {:>8} ({}/{})",
+                "  {:<24} {:<52} {:<8} {:>8} {:>8} {:<15} {:>6} {:<15} ({}/{})",
                 row.detector,
                 row.selection,
                 row.front_end,
                 f(row.rotation_deg_median, 4),
                 f(row.direction_deg_median, 3),
+                super::report::interval(row.direction_deg_ci95, 3),
+                f(row.direction_ratio, 3),
+                super::report::interval(row.direction_ratio_ci95, 3),
                 row.solved,
                 row.frame_pairs
             );

@@ -359,6 +359,14 @@ fn histogram(r: &Report, path: &Path) -> Plot {
     Ok(())
 }
 
+/// A median's 95% interval as `[low, high]` (`[null]`: too few pairs to bootstrap).
+pub(crate) fn interval(v: Option<[f64; 2]>, digits: usize) -> String {
+    match v {
+        Some([lo, hi]) => format!("[{lo:.digits$}, {hi:.digits$}]"),
+        None => "[null]".into(),
+    }
+}
+
 fn fmt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".into(), |v| format!("{v:.digits$}"))
 }
@@ -500,22 +508,36 @@ pub fn write(r: &Report, first: &Frame, dir: &Path, command: &str) -> Result<()>
     )?;
     if let Some(vo) = &r.vo {
         writeln!(md, "## A VO front end on it\n")?;
+        let references = if vo.ratio_reference.is_empty() {
+            "OpenCV (not run here: null)".to_string()
+        } else {
+            let r: Vec<String> = vo
+                .ratio_reference
+                .iter()
+                .map(|(front_end, row)| format!("`{row}` for {front_end}"))
+                .collect();
+            r.join(", ")
+        };
         writeln!(
             md,
-            "The {} of {} frames of {}x{} ({}° across), textured with {}, at a model threshold of {}. KLT: the first frame's corners tracked by pyramidal Lucas-Kanade (kept when tracking back lands near the start), the pose by RANSAC on the essential matrix; re-detection: the second frame's own corners associated through the KLT predictions, the pose solved on them. Medians over the frame pairs with a pose; errors against the rendered poses. The front end's settings: {}.\n",
+            "The {} of {} frames of {}x{} ({}° across), textured with {}, at a model threshold of {}. KLT: the first frame's corners tracked by pyramidal Lucas-Kanade (kept when tracking back lands near the start), the pose by RANSAC on the essential matrix; re-detection: the second frame's own corners associated through the KLT predictions, the pose solved on them. Medians over the frame pairs with a pose, with their 95% intervals (a bootstrap over blocks of 10 consecutive pairs: null below 20 pairs); errors against the rendered poses. \"Over OpenCV's\": the median over that of {} on the pairs both solved, both resampled by the same blocks (paired). The front end's settings: {}.\n",
             vo.sequence, vo.frames, vo.width, vo.height, vo.fov_deg, vo.textures.join(", "), vo.threshold,
+            references,
             serde_json::to_string(&vo.front_end)?
         )?;
-        writeln!(md, "| detector | selection | front end | rotation deg/frame | translation direction deg | pairs solved | corners a frame | point pairs a frame pair |\n|---|---|---|---|---|---|---|---|")?;
+        writeln!(md, "| detector | selection | front end | rotation deg/frame | translation direction deg [95% interval] | over OpenCV's [95% interval] | pairs solved | corners a frame | point pairs a frame pair |\n|---|---|---|---|---|---|---|---|---|")?;
         for row in &vo.rows {
             writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} / {} | {:.0} | {:.0} |",
+                "| {} | {} | {} | {} | {} {} | {} {} | {} / {} | {:.0} | {:.0} |",
                 row.detector,
                 row.selection,
                 row.front_end,
                 fmt(row.rotation_deg_median, 4),
                 fmt(row.direction_deg_median, 3),
+                interval(row.direction_deg_ci95, 3),
+                fmt(row.direction_ratio, 3),
+                interval(row.direction_ratio_ci95, 3),
                 row.solved,
                 row.frame_pairs,
                 row.mean_corners,

@@ -30,8 +30,12 @@ pub const KEEP: usize = 300;
 pub const MIN_DISTANCE: f64 = 10.0;
 /// OpenCV's quality level (a share of the frame's largest response).
 pub const QUALITY: f64 = 0.01;
-/// The cell grids of the core's rows: `(cells, per cell)`.
-pub const GRIDS: [(&str, u32); 2] = [("8x6", 4), ("8x6", 8)];
+/// The cell grids of the core's rows: `(cells, per cell)`. The first two are the issue's
+/// 8x6 spread; the last is the shape the tuning corridor chose (`examples/vo_corridor.rs`'s
+/// sweep: of 13 shapes, 16x9/6 with the Förstner locator gave its lowest KLT direction error).
+pub const GRIDS: [(&str, u32); 3] = [("8x6", 4), ("8x6", 8), ("16x9", 6)];
+/// The grids of the Förstner rows (indices into [`GRIDS`]).
+pub const FORSTNER_GRIDS: [usize; 2] = [0, 2];
 
 /// The section.
 #[derive(Debug, Clone, Serialize)]
@@ -54,6 +58,10 @@ pub struct Vo {
     /// `min_eigen` (the KLT's flat-window gate, grey levels² a pixel), `ransac_px` (the
     /// inlier threshold), `gate_px` (re-detection's association gate), `levels`, `window`.
     pub front_end: BTreeMap<String, Option<f64>>,
+    /// Per front end, the row its `direction_ratio` is to (the OpenCV detector its goal
+    /// names: `goodFeaturesToTrack` for `klt`, `cornerSubPix` for `redetect`); empty
+    /// without OpenCV.
+    pub ratio_reference: BTreeMap<String, String>,
     /// One detector with one front end a row.
     pub rows: Vec<VoRow>,
 }
@@ -62,7 +70,7 @@ pub struct Vo {
 #[derive(Debug, Clone, Serialize)]
 pub struct VoRow {
     /// `sim` (the bit-exact model), `sim cells CxR/K`, `sim forstner` and
-    /// `sim cells 8x6/4 forstner` (the model's Förstner locator), `opencv-style`, `opencv`
+    /// `sim cells CxR/K forstner` (the model's Förstner locator), `opencv-style`, `opencv`
     /// (real).
     pub detector: String,
     /// How the detector's corners were chosen.
@@ -77,6 +85,17 @@ pub struct VoRow {
     pub rotation_deg_median: Option<f64>,
     /// Median translation-direction error, degrees (null: none solved).
     pub direction_deg_median: Option<f64>,
+    /// The medians' 95% intervals, `[low, high]`: a moving-block bootstrap over the solved
+    /// pairs (`harrier_runtime::frontend::median_interval`; null below 20 pairs).
+    pub rotation_deg_ci95: Option<[f64; 2]>,
+    /// See `rotation_deg_ci95`.
+    pub direction_deg_ci95: Option<[f64; 2]>,
+    /// The median direction error over the `ratio_reference` row's, on the pairs both
+    /// solved (`harrier_runtime::frontend::direction_ratio`; null: no reference, or fewer than
+    /// 20 common pairs).
+    pub direction_ratio: Option<f64>,
+    /// Its 95% interval, both rows resampled by the same blocks of pairs.
+    pub direction_ratio_ci95: Option<[f64; 2]>,
     /// Mean corners a frame handed to the front end.
     pub mean_corners: f64,
     /// Mean point pairs a frame pair handed to RANSAC.
@@ -135,16 +154,18 @@ pub fn run(
             got.into_iter().map(|c| strongest(c, KEEP)).collect(),
         ));
     }
-    // The Förstner locator (software model only): with the strongest and with the grid.
+    // The Förstner locator: with the strongest and with the grids.
     let forstner = base.with_locator(Locator::Forstner);
-    let grid = Grid::parse(GRIDS[0].0, GRIDS[0].1).context("the vo grid")?;
-    for (name, cfg) in [
-        ("sim forstner".to_string(), forstner),
-        (
-            format!("sim cells {}/{} forstner", GRIDS[0].0, GRIDS[0].1),
+    let mut located = vec![("sim forstner".to_string(), forstner)];
+    for i in FORSTNER_GRIDS {
+        let (cells, k) = GRIDS[i];
+        let grid = Grid::parse(cells, k).context("the vo grid")?;
+        located.push((
+            format!("sim cells {cells}/{k} forstner"),
             forstner.with_grid(Some(grid)),
-        ),
-    ] {
+        ));
+    }
+    for (name, cfg) in located {
         let selection = if cfg.grid.is_some() {
             format!("the core's grid, strongest {KEEP}")
         } else {
@@ -187,12 +208,24 @@ pub fn run(
         }
     }
     let p = Params::default();
+    let runs: Vec<[frontend::Sequence; 2]> = detectors
+        .iter()
+        .map(|(_, _, corners)| frontend::run(&camera, &images, &poses, corners, &p))
+        .collect();
+    // The ratios' references: the OpenCV detector each front end's goal names.
+    let find = |prefix: &str| {
+        detectors
+            .iter()
+            .position(|(d, sel, _)| d == "opencv" && sel.starts_with(prefix))
+    };
+    let references = [find("goodFeaturesToTrack"), find("cornerHarris")];
     let mut rows = Vec::new();
-    for (detector, selection, corners) in &detectors {
+    for ((detector, selection, corners), run) in detectors.iter().zip(&runs) {
         let mean_corners =
             corners.iter().map(Vec::len).sum::<usize>() as f64 / corners.len().max(1) as f64;
-        let [klt, redetect] = frontend::evaluate(&camera, &images, &poses, corners, &p);
-        for (front_end, s) in [("klt", klt), ("redetect", redetect)] {
+        for (m, front_end) in ["klt", "redetect"].into_iter().enumerate() {
+            let s = run[m].summary();
+            let ratio = references[m].and_then(|r| frontend::direction_ratio(&run[m], &runs[r][m]));
             rows.push(VoRow {
                 detector: detector.clone(),
                 selection: selection.clone(),
@@ -201,11 +234,23 @@ pub fn run(
                 solved: s.solved,
                 rotation_deg_median: s.rotation_deg,
                 direction_deg_median: s.direction_deg,
+                rotation_deg_ci95: s.rotation_interval.map(|(lo, hi)| [lo, hi]),
+                direction_deg_ci95: s.direction_interval.map(|(lo, hi)| [lo, hi]),
+                direction_ratio: ratio.map(|r| r.ratio),
+                direction_ratio_ci95: ratio.map(|r| [r.interval.0, r.interval.1]),
                 mean_corners,
                 mean_point_pairs: s.mean_pairs,
             });
         }
     }
+    let ratio_reference = ["klt", "redetect"]
+        .into_iter()
+        .zip(references)
+        .filter_map(|(f, r)| {
+            let (d, sel, _) = &detectors[r?];
+            Some((f.to_string(), format!("{d} {sel}")))
+        })
+        .collect();
     Ok(Vo {
         sequence: "held-out corridor (harrier_runtime::corridor::held_out_path)".into(),
         frames,
@@ -222,6 +267,7 @@ pub fn run(
             ("levels".into(), Some(p.levels as f64)),
             ("window".into(), Some((2 * p.klt.radius + 1) as f64)),
         ]),
+        ratio_reference,
         rows,
     })
 }

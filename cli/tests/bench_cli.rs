@@ -245,7 +245,7 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
     assert_eq!(vo["front_end"]["backward_px"], 0.25);
     let rows = vo["rows"].as_array().unwrap();
     let with_opencv = !v["notes"].to_string().contains("no opencv rows");
-    assert_eq!(rows.len(), if with_opencv { 20 } else { 16 }, "{vo}");
+    assert_eq!(rows.len(), if with_opencv { 24 } else { 20 }, "{vo}");
     for r in rows {
         assert_eq!(
             (r["frame_pairs"].as_u64(), r["solved"].as_u64()),
@@ -257,6 +257,28 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
             "{r}"
         );
         assert!(r["mean_corners"].as_f64().unwrap() > 20.0, "{r}");
+        // 5 pairs: too few for the medians' intervals and the paired ratios (20 and up).
+        for f in [
+            "direction_deg_ci95",
+            "rotation_deg_ci95",
+            "direction_ratio",
+            "direction_ratio_ci95",
+        ] {
+            assert!(r[f].is_null(), "{f}: {r}");
+        }
+    }
+    let references = vo["ratio_reference"].as_object().unwrap();
+    if with_opencv {
+        assert!(references["klt"]
+            .as_str()
+            .unwrap()
+            .contains("goodFeaturesToTrack"));
+        assert!(references["redetect"]
+            .as_str()
+            .unwrap()
+            .contains("cornerSubPix"));
+    } else {
+        assert!(references.is_empty());
     }
     for d in [
         "sim",
@@ -264,6 +286,8 @@ fn quick_writes_the_json_of_the_issue_and_a_report() {
         "sim cells 8x6/8",
         "sim forstner",
         "sim cells 8x6/4 forstner",
+        "sim cells 16x9/6",
+        "sim cells 16x9/6 forstner",
         "opencv-style",
     ] {
         assert!(rows.iter().any(|r| r["detector"] == d), "{d}");

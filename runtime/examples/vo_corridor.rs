@@ -5,8 +5,12 @@
 //! frame pairs, against the known poses.
 //!
 //! ```text
-//! cargo run -p harrier-runtime --release --example vo_corridor [FRAMES] [WxH]
+//! cargo run -p harrier-runtime --release --example vo_corridor [FRAMES] [WxH] [CxR/K ...]
 //! ```
+//!
+//! Grids given after the size (`16x9/2`) replace the harrier rows with the strongest 300 and
+//! the core's grid of each shape, with the fit and with the Förstner locator: the sweep a
+//! grid's shape is chosen by.
 
 use harrier_runtime::corridor::{self, forward_path, Camera, Scene};
 use harrier_runtime::frame::Frame;
@@ -43,45 +47,45 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = forward_path(frames, 0.1, 6.0);
     let images: Vec<Frame> = path.iter().map(|p| scene.render(p)).collect();
     let base = Config::new(w, h).with_threshold(2000);
-    let (g4, g8) = (Some(Grid::parse("8x6", 4)?), Some(Grid::parse("8x6", 8)?));
-    let cfg4 = base.with_grid(g4);
+    let sweep = args
+        .map(|a| {
+            let (cells, k) = a.split_once('/').ok_or("grid: CxR/K")?;
+            Ok(Grid::parse(cells, k.parse()?)?)
+        })
+        .collect::<Result<Vec<Grid>, Box<dyn std::error::Error>>>()?;
+    let grids = if sweep.is_empty() {
+        vec![Grid::parse("8x6", 4)?, Grid::parse("8x6", 8)?]
+    } else {
+        sweep
+    };
+    let forstner = base.with_locator(Locator::Forstner);
+    let mut detectors: Vec<(String, PerFrame)> = vec![
+        (
+            "harrier top-300".into(),
+            top(model_corners(&images, &base), 300),
+        ),
+        (
+            "harrier top-300 forstner".into(),
+            top(model_corners(&images, &forstner), 300),
+        ),
+    ];
+    for g in grids {
+        let name = format!("harrier {}x{}/{}", g.cols, g.rows, g.per_cell);
+        for (cfg, suffix) in [(base, ""), (forstner, " forstner")] {
+            let corners = top(model_corners(&images, &cfg.with_grid(Some(g))), 300);
+            detectors.push((format!("{name}{suffix}"), corners));
+        }
+    }
     let ocv = opencv_style_corners(&images, 0.01);
-    let detectors: Vec<(&str, PerFrame)> = vec![
-        ("harrier top-300", top(model_corners(&images, &base), 300)),
-        ("harrier 8x6/4", top(model_corners(&images, &cfg4), 300)),
+    detectors.extend([
+        ("opencv-style top-300".into(), top(ocv.clone(), 300)),
         (
-            "harrier 8x6/8",
-            top(model_corners(&images, &base.with_grid(g8)), 300),
-        ),
-        (
-            "harrier 8x6/4 forstner",
-            top(
-                model_corners(&images, &cfg4.with_locator(Locator::Forstner)),
-                300,
-            ),
-        ),
-        (
-            "harrier 8x6/8 forstner",
-            top(
-                model_corners(&images, &base.with_grid(g8).with_locator(Locator::Forstner)),
-                300,
-            ),
-        ),
-        (
-            "harrier top-300 forstner",
-            top(
-                model_corners(&images, &base.with_locator(Locator::Forstner)),
-                300,
-            ),
-        ),
-        ("opencv-style top-300", top(ocv.clone(), 300)),
-        (
-            "opencv-style min-distance 10",
+            "opencv-style min-distance 10".into(),
             ocv.into_iter()
                 .map(|c| min_distance(c, 300, 10.0))
                 .collect(),
         ),
-    ];
+    ]);
     let p = Params::default();
     println!(
         "{} frames of {w}x{h} ({} pairs): medians of the rotation error (deg/frame) and the \

@@ -155,24 +155,60 @@ pub struct Summary {
     pub rotation_deg: Option<f64>,
     /// Median translation-direction error, degrees.
     pub direction_deg: Option<f64>,
+    /// The 95% intervals of the two medians ([`median_interval`]; `None`: fewer than
+    /// [`INTERVAL_MIN`] pairs solved): how far a median of this many pairs can move.
+    pub rotation_interval: Option<(f64, f64)>,
+    /// See `rotation_interval`.
+    pub direction_interval: Option<(f64, f64)>,
     /// Mean point pairs a frame pair given to RANSAC.
     pub mean_pairs: f64,
 }
 
+/// One front end over a sequence: every frame pair's estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sequence {
+    /// Frame pairs.
+    pub pairs: usize,
+    /// The pairs with a pose: `(i, step)` for frames `i` and `i + 1`, in order.
+    pub steps: Vec<(usize, Step)>,
+    /// Point pairs given to RANSAC, all pairs together.
+    pub given: usize,
+}
+
+impl Sequence {
+    /// The medians over the pairs and their intervals.
+    pub fn summary(&self) -> Summary {
+        let rot: Vec<f64> = self.steps.iter().map(|s| s.1.rotation_deg).collect();
+        let dir: Vec<f64> = self.steps.iter().map(|s| s.1.direction_deg).collect();
+        Summary {
+            pairs: self.pairs,
+            solved: self.steps.len(),
+            rotation_deg: median(&rot),
+            direction_deg: median(&dir),
+            rotation_interval: median_interval(&rot),
+            direction_interval: median_interval(&dir),
+            mean_pairs: self.given as f64 / self.pairs.max(1) as f64,
+        }
+    }
+}
+
 /// Both front ends over `frames` (filmed by `camera` from `poses`), each frame's corners in
-/// `corners`: `[KLT, re-detection]`. Each frame's pyramid is built once. Panics unless the
-/// three lists are as long as each other.
-pub fn evaluate(
+/// `corners`: `[KLT, re-detection]`, each pair's estimate. Each frame's pyramid is built
+/// once. Panics unless the three lists are as long as each other.
+pub fn run(
     camera: &Camera,
     frames: &[Frame],
     poses: &[Pose],
     corners: &[Vec<(f64, f64)>],
     p: &Params,
-) -> [Summary; 2] {
+) -> [Sequence; 2] {
     assert!(frames.len() == poses.len() && frames.len() == corners.len());
-    let n = frames.len().saturating_sub(1);
-    let mut steps: [Vec<Step>; 2] = [Vec::new(), Vec::new()];
-    let mut given = [0usize; 2];
+    let pairs = frames.len().saturating_sub(1);
+    let mut out: [Sequence; 2] = std::array::from_fn(|_| Sequence {
+        pairs,
+        steps: Vec::new(),
+        given: 0,
+    });
     let mut prev: Option<Pyramid> = None;
     for i in 0..frames.len() {
         let next = Pyramid::new(&frames[i], p.levels);
@@ -180,24 +216,26 @@ pub fn evaluate(
             // The KLT runs once a pair: re-detection associates its tracks.
             let klt = tracks(pa, &next, &corners[i - 1], p);
             let redetect = associate(&klt, &corners[i], p);
-            for (m, pp) in [klt, redetect].iter().enumerate() {
-                given[m] += pp.len();
-                steps[m].extend(solve(camera, pp, &poses[i - 1], &poses[i], p));
+            for (seq, pp) in out.iter_mut().zip([klt, redetect]) {
+                seq.given += pp.len();
+                let step = solve(camera, &pp, &poses[i - 1], &poses[i], p);
+                seq.steps.extend(step.map(|s| (i - 1, s)));
             }
         }
         prev = Some(next);
     }
-    std::array::from_fn(|m| {
-        let rot: Vec<f64> = steps[m].iter().map(|s| s.rotation_deg).collect();
-        let dir: Vec<f64> = steps[m].iter().map(|s| s.direction_deg).collect();
-        Summary {
-            pairs: n,
-            solved: steps[m].len(),
-            rotation_deg: median(&rot),
-            direction_deg: median(&dir),
-            mean_pairs: given[m] as f64 / n.max(1) as f64,
-        }
-    })
+    out
+}
+
+/// [`run`]'s medians: `[KLT, re-detection]`.
+pub fn evaluate(
+    camera: &Camera,
+    frames: &[Frame],
+    poses: &[Pose],
+    corners: &[Vec<(f64, f64)>],
+    p: &Params,
+) -> [Summary; 2] {
+    run(camera, frames, poses, corners, p).map(|s| s.summary())
 }
 
 /// The bit-exact model's corners on each of `images` as `(x, y, score)` (`cfg` sized to
@@ -253,6 +291,106 @@ pub fn min_distance(mut v: Vec<(f64, f64, f64)>, n: usize, d: f64) -> Vec<(f64, 
         }
     }
     kept
+}
+
+/// Frame pairs a block of [`median_interval`]'s bootstrap: neighbouring pairs see the same
+/// walls, so their errors are not independent, and resampling them one by one would make
+/// the interval too narrow.
+pub const INTERVAL_BLOCK: usize = 10;
+/// Fewest values [`median_interval`] gives an interval for (two blocks).
+pub const INTERVAL_MIN: usize = 2 * INTERVAL_BLOCK;
+/// Resamples a [`median_interval`].
+pub const INTERVAL_RESAMPLES: usize = 2000;
+
+/// The 95% interval of the median of the series `v` by a moving-block bootstrap
+/// ([`block_bootstrap`]). `None` below [`INTERVAL_MIN`] values.
+pub fn median_interval(v: &[f64]) -> Option<(f64, f64)> {
+    let mut pick = Vec::with_capacity(v.len());
+    block_bootstrap(v.len(), |idx| {
+        pick.clear();
+        pick.extend(idx.iter().map(|&i| v[i]));
+        median(&pick)
+    })
+}
+
+/// A front end's error relative to another's on the same frame pairs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ratio {
+    /// Frame pairs both solved (the ratio is over these).
+    pub pairs: usize,
+    /// The median translation-direction error of one over the other's.
+    pub ratio: f64,
+    /// Its 95% interval ([`block_bootstrap`], the same resampled pairs for both).
+    pub interval: (f64, f64),
+}
+
+/// `a`'s median translation-direction error over `b`'s, on the frame pairs both solved, with
+/// its interval: both resampled by the same blocks of pairs, so a hard stretch of the
+/// sequence counts against both (paired; much tighter than the medians' own intervals).
+/// `None` below [`INTERVAL_MIN`] common pairs or when `b`'s median is 0.
+pub fn direction_ratio(a: &Sequence, b: &Sequence) -> Option<Ratio> {
+    let common: Vec<(f64, f64)> = a
+        .steps
+        .iter()
+        .filter_map(|(i, sa)| {
+            let sb = b.steps.iter().find(|(j, _)| j == i)?;
+            Some((sa.direction_deg, sb.1.direction_deg))
+        })
+        .collect();
+    let (mut pa, mut pb) = (Vec::new(), Vec::new());
+    let mut ratio = |idx: &[usize]| {
+        pa.clear();
+        pb.clear();
+        pa.extend(idx.iter().map(|&i| common[i].0));
+        pb.extend(idx.iter().map(|&i| common[i].1));
+        let (ma, mb) = (median(&pa)?, median(&pb)?);
+        (mb > 0.0).then(|| ma / mb)
+    };
+    let all: Vec<usize> = (0..common.len()).collect();
+    let r = ratio(&all)?;
+    let interval = block_bootstrap(common.len(), ratio)?;
+    Some(Ratio {
+        pairs: common.len(),
+        ratio: r,
+        interval,
+    })
+}
+
+/// The 95% interval of a statistic of a series of `n` by a moving-block bootstrap: `stat`
+/// of [`INTERVAL_RESAMPLES`] resamples, each `n` indices made of runs of [`INTERVAL_BLOCK`]
+/// consecutive ones started at random (a fixed seed: the same input gives the same
+/// interval), their 2.5th and 97.5th percentiles. `None` below [`INTERVAL_MIN`], or when
+/// `stat` gives `None` for a resample.
+pub fn block_bootstrap(
+    n: usize,
+    mut stat: impl FnMut(&[usize]) -> Option<f64>,
+) -> Option<(f64, f64)> {
+    if n < INTERVAL_MIN {
+        return None;
+    }
+    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = move || {
+        // xorshift64*
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        state.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    };
+    let starts = (n - INTERVAL_BLOCK + 1) as u64;
+    let mut idx = Vec::with_capacity(n + INTERVAL_BLOCK);
+    let mut values = Vec::with_capacity(INTERVAL_RESAMPLES);
+    for _ in 0..INTERVAL_RESAMPLES {
+        idx.clear();
+        while idx.len() < n {
+            let s = (next() % starts) as usize;
+            idx.extend(s..s + INTERVAL_BLOCK);
+        }
+        idx.truncate(n);
+        values.push(stat(&idx)?);
+    }
+    values.sort_by(f64::total_cmp);
+    let r = INTERVAL_RESAMPLES;
+    Some((values[r * 25 / 1000], values[r * 975 / 1000 - 1]))
 }
 
 /// The median of `v` (`None` when empty).
@@ -331,5 +469,73 @@ mod tests {
             vec![(1.0, 0.0), (20.0, 0.0)]
         );
         assert_eq!(min_distance(v, 1, 5.0), vec![(1.0, 0.0)]);
+    }
+
+    /// The interval: none below two blocks, a point for a constant series, and on i.i.d.
+    /// uniform series of 199 (the bench's pairs) it holds the true median 0.5 in at least 34
+    /// of 40 draws (95% nominal; the blocks cost some coverage on independent data).
+    #[test]
+    fn the_median_interval_holds_the_median() {
+        assert_eq!(median_interval(&[1.0; INTERVAL_MIN - 1]), None);
+        assert_eq!(median_interval(&[0.25; 50]), Some((0.25, 0.25)));
+        let mut state = 12345u64;
+        let mut uniform = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut held = 0;
+        for _ in 0..40 {
+            let v: Vec<f64> = (0..199).map(|_| uniform()).collect();
+            let (lo, hi) = median_interval(&v).unwrap();
+            let m = median(&v).unwrap();
+            assert!(lo <= m && m <= hi && lo < hi, "{lo} {m} {hi}");
+            held += usize::from(lo <= 0.5 && 0.5 <= hi);
+        }
+        assert!(held >= 34, "{held} of 40");
+    }
+
+    /// The paired ratio: a series against itself scaled by 2 is exactly 2 with a point
+    /// interval; against an independent copy its interval is far tighter than its median's
+    /// own when the pairs share a hard stretch; pairs only one solved are left out.
+    #[test]
+    fn the_direction_ratio_is_paired() {
+        let step = |d: f64| Step {
+            pairs: 8,
+            inliers: 8,
+            rotation_deg: 0.0,
+            direction_deg: d,
+        };
+        let seq = |v: &[f64]| Sequence {
+            pairs: v.len(),
+            steps: v.iter().enumerate().map(|(i, &d)| (i, step(d))).collect(),
+            given: 0,
+        };
+        // A hard stretch (pairs 60..100) both detectors find hard.
+        let hard = |i: usize| if (60..100).contains(&i) { 5.0 } else { 1.0 };
+        let a: Vec<f64> = (0..200)
+            .map(|i| hard(i) * (1.0 + (i % 7) as f64 / 10.0))
+            .collect();
+        let b: Vec<f64> = (0..200)
+            .map(|i| hard(i) * (1.0 + (i % 5) as f64 / 10.0))
+            .collect();
+        let twice: Vec<f64> = a.iter().map(|x| 2.0 * x).collect();
+        let r = direction_ratio(&seq(&twice), &seq(&a)).unwrap();
+        assert_eq!((r.pairs, r.ratio, r.interval), (200, 2.0, (2.0, 2.0)));
+        let r = direction_ratio(&seq(&a), &seq(&b)).unwrap();
+        let (lo, hi) = r.interval;
+        assert!(lo <= r.ratio && r.ratio <= hi, "{r:?}");
+        let own = median_interval(&a).unwrap();
+        let m = median(&a).unwrap();
+        assert!(
+            (hi - lo) < (own.1 - own.0) / m,
+            "paired {lo}..{hi}, own {own:?}"
+        );
+        // Pair 3 solved by one only: left out.
+        let mut gappy = seq(&a);
+        gappy.steps.retain(|(i, _)| *i != 3);
+        assert_eq!(direction_ratio(&gappy, &seq(&b)).unwrap().pairs, 199);
+        assert_eq!(direction_ratio(&seq(&a[..19]), &seq(&b[..19])), None);
     }
 }
