@@ -515,8 +515,106 @@ def script(a):
     # the second sweep's search find (gen.py candidates --family hunt --first 5000 --count 1500)
     name, w, h, pix, thr, k, mc, st = hunt(5034)
     frame(pix, cfg(w, h, thr=thr, k=k, mc=mc), stall=st, seed=5034, name=f"hunt(5034): {name}")
+    # (appended for the sweep of hw/build/mutants-issue20.json, after every earlier observation,
+    # so that each earlier kill stands; its survivors) the search's finds (candidates 0..599 of
+    # each family, each survivor run against them): hunt(365) (the fit's shift from byte 2 of
+    # f0; the NMS row memory written with its enable inverted), hunt2(565) (lane A's rounding
+    # constant's bit 5), hunt3(38) (byte 2's bit length)
+    for fam_, i in (("hunt", 365), ("hunt2", 565), ("hunt3", 38)):
+        name, w, h, pix, thr, k, mc, st = {"hunt": hunt, "hunt2": hunt2, "hunt3": hunt3}[fam_](i)
+        frame(pix, cfg(w, h, thr=thr, k=k, mc=mc), stall=st, seed=i, name=f"{fam_}({i}): {name}")
+    # SOFT_RESET written with ENABLE while idle, the last write before the frame: one pulse (no
+    # frame to abort), so the frame that follows runs whole
+    frame(noise(32, 16, 2000), cfg(32, 16, thr=0, ctrl=EN | IRQ_EN | SOFT), name="SOFT_RESET with ENABLE while idle")
+    # the fin slot reaching the record packer while the FIFO has no room: bars whose last corner
+    # (23, 9) = (W - 9, H - 7) is pushed two slots before the fin, onto one record (99%
+    # backpressure): ce waits for room with r_fin pending
+    frame(pattern(32, 16, lambda x, y: 255 * (x >= 6 and x % 4 == 3 and 6 <= y <= 9)), cfg(32, 16, thr=0),
+          stall=(0, 99), seed=1, name="bars, the fin waits for room")
+    # a one-cycle hardware reset at a transfer's last beat under 97% backpressure (harness.cpp
+    # `frame F reset BEATS N`: the command ends there, no end-of-frame record; not checked
+    # against the model): a record's second beat may wait in the serializer, and must not go
+    # out after the reset; then the registers are read as after() reads them
+    for j in range(6):
+        cfg(32, 16, thr=0)
+        fn = f"rst{j}.bin"
+        open(os.path.join(a.out, "frames", fn), "wb").write(bytes(noise(32, 16, 2100 + j)))
+        L(f"stall 0 97 {2100 + j}")
+        L("taps 32 16")
+        rd("FRAMES")
+        L(f"frame frames/{fn} reset 512 1")
+        after()
+    # corners for the fit's survivors, found by a search that ran an emulation of the fit
+    # (bit-exact with harrier-sim's records) against each mutant: noisy checkers of 1..8-pixel
+    # squares (chk) and a hill-climbed binary image (scores up to 7.7e6 at k 0) with a few pixels
+    # changed (climbed), four-level quadrants (quad): rounding ties and sign flips of the sums,
+    # dx < 0 with dy < 0, den = 0, den's, qa's and |num|'s low bits, the rounding constant at
+    # s = 8, the divider's subtrahends at stages 4 and 6
+    def chk(i):
+        r = random.Random(i * 7 + 2)
+        per = r.choice((1, 2, 3, 4, 5, 6, 7, 8))
+        ox, oy = r.randrange(per), r.randrange(per)
+        lv = (r.randrange(0, 80), r.randrange(170, 256))
+        pix = [lv[((x + ox) // per + (y + oy) // per) & 1] for y in range(16) for x in range(32)]
+        for _ in range(r.randrange(0, 60)):
+            j = r.randrange(512)
+            pix[j] = max(0, min(255, pix[j] + r.randrange(-80, 81)))
+        return pix, r.choice((0, 0, 1, 100, 2621, 16383))
+    climb = ["..###.#####..##.#.#########.##..", "....####..#.##.#...##..#.#.##..#",
+             "#...##..#.###...##...#..#..####.", "#.#.#................#.###...##.",
+             ".#.#.#...#...........#####..####", "..####...#...........#...######.",
+             ".#...#...#...........#.#######.#", "#..###.........###...#...#.#.#..",
+             "#.....#.##....#####....###.#...#", ".#..#.#.##....######..##..#.###.",
+             ".##.#..##......#####.#..#...#.##", "#.....###.......####.#.##.#..###",
+             ".#.#.###.............###....#...", "#..#.....#.............##..#.#.#",
+             "##.##...#.....####....##.###.#.#", "####..#..#.###...##.#..##.#..#.."]
+
+    def climbed(i):
+        r = random.Random(i)
+        q = [255 * (ch == "#") for row in climb for ch in row]
+        for _ in range(r.randrange(0, 40)):
+            j = r.randrange(512)
+            q[j] = r.choice((0, 255, 255 - q[j], r.randrange(256)))
+        return q, r.choice((0, 0, 1, 100, 2621))
+    def quad(i):  # four levels, a few pixels changed, k mostly high (|num| and den's extremes)
+        r = random.Random(i * 7 + 2)
+        lvq = [r.randrange(256) for _ in range(4)]
+        px, py = r.randrange(8, 24), r.randrange(6, 10)
+        pix = [lvq[(x >= px) + 2 * (y >= py)] for y in range(16) for x in range(32)]
+        for _ in range(r.randrange(0, 30)):
+            j = r.randrange(512)
+            pix[j] = r.randrange(256)
+        return pix, r.choice((16383, 12000, 8000, 2621, 0))
+    for gen_, i in ((chk, 11), (chk, 581), (chk, 892), (chk, 1372), (climbed, 1149), (quad, 1740),
+                    (quad, 3451), (quad, 4462), (chk, 3545), (quad, 13036)):
+        pix, k = gen_(i)
+        frame(pix, cfg(32, 16, thr=0, k=k), name=f"{gen_.__name__}({i})")
+    # the record FIFO full (4 words): the bars' records under 99% backpressure, then two 1-byte
+    # transfers right behind (`then`) made BAD by K written to 16384 at the first's beat 100
+    # (each latches K at its first byte): their end-of-frame records are pushed with no room
+    # needed, onto the bars' (compared with the unmutated core only)
+    open(os.path.join(a.out, "frames", "full_a.bin"), "wb").write(bytes(pattern(32, 16, bars)))
+    open(os.path.join(a.out, "frames", "full_b.bin"), "wb").write(bytes([5]))
+    open(os.path.join(a.out, "frames", "full_c.bin"), "wb").write(bytes([6]))
+    for j in range(3):
+        cfg(32, 16, thr=0)
+        L(f"stall 0 99 {j + 1}")
+        L("taps 32 16")
+        rd("FRAMES")
+        L(f"frame frames/full_a.bin set 100 {reg['K']:x} 4000 then frames/full_b.bin then frames/full_c.bin")
+        after()
+    # SIZE_ERRORS past 255 (its bit 8) since the last reset (the hardware resets above): 270
+    # transfers of one byte (each a SHORT frame), then the counters read
+    cfg(32, 16, thr=0)
+    open(os.path.join(a.out, "frames", "one.bin"), "wb").write(bytes([9]))
+    L("stall 0 0 1")
+    L("taps 32 16")
+    for j in range(270):
+        L("frame frames/one.bin")
+    for n in ("SIZE_ERRORS", "FRAMES", "STATUS"):
+        rd(n)
     if a.grid:
-        grid_frames(a, R, wr, rd, cfg, frame, noise, pattern, EN, IRQ_EN, SOFT)
+        grid_frames(a, R, wr, rd, cfg, frame, noise, pattern, EN, IRQ_EN, SOFT, L=L)
     open(os.path.join(a.out, "script.txt"), "w").write("\n".join(lines) + "\n")
     json.dump(checks, open(os.path.join(a.out, "checks.json"), "w"), indent=1)
     print(f"gen.py: {nframe[0]} frames, {len(checks)} checked against harrier-sim, {len(lines)} commands")
@@ -581,7 +679,7 @@ def check(a):
           f"({sum(len(frames[c['frame']]['beats']) for c in checks) // 2} records)")
 
 
-def grid_frames(a, R, wr, rd, cfg, frame, noise, pattern, EN, IRQ_EN, SOFT):
+def grid_frames(a, R, wr, rd, cfg, frame, noise, pattern, EN, IRQ_EN, SOFT, L=None):
     """The per-cell grid's frames (run.sh --grid: the GRID = 1 build at 64x48; SPEC.md §5b),
     after the others (which run with GRID = 0 through the unit's bypass). harrier-sim's grid
     adapts over a sequence, which `expect run` does not carry: these are compared with the
@@ -761,6 +859,105 @@ def grid_frames(a, R, wr, rd, cfg, frame, noise, pattern, EN, IRQ_EN, SOFT):
     gframe(noise(W, H, 3950), gcfg(W, H, (4, 3, 2)), write=(1000, "GRID", greg(1, 1, 8)),
            name="GRID written mid-frame")
     gframe(noise(W, H, 3951), gcfg(W, H, (1, 1, 8)), name="after GRID written mid-frame")
+    for n in ("STATUS", "FRAMES", "CORNERS", "DETECTED", "GRID", "CAPS"):
+        rd(n)
+
+    # (appended after the grid sweep of hw/build/mutants-grid.json, so that its kills stand: its
+    # survivors) the model's candidates with their pixels, strongest first
+    def cands(pix, w, h):
+        b = expect_run(a.expect, pix, w, h, 0, K0, 1 << 20, 0)
+        recs = [b[i:i + 16] for i in range(0, len(b), 16)]
+        return sorted(((int.from_bytes(r[8:12], "little", signed=True), int.from_bytes(r[0:2], "little"),
+                        int.from_bytes(r[2:4], "little")) for r in recs if r[15] == 0xC1), reverse=True)
+
+    # a kept threshold with bit 19 set (the cell's, not THRESHOLD): T1 = 752,000 (bit 15 clear)
+    # after one lowering, then the binary noise, one of whose candidates lies in (T1, T1 + 2^15]
+    t1 = 752000
+    assert t1 >> 19 & 1 and not t1 >> 15 & 1 and any(t1 < v <= t1 + (1 << 15) for v in nb)
+    t0 = next(t for t in range(t1, 2 * t1) if t - t // 4 == t1)
+    gframe(blank, gcfg(W, H, one, thr=t0), name=f"lowered to {t1}")
+    gframe(binary, gcfg(W, H, one, thr=t0), name=f"kept at {t1}: binary noise")
+    # equal odd scores (a checker of 4-pixel squares: every candidate 723,865): the earliest
+    # stays, the cell's lowest kept score is odd
+    tie = pattern(W, H, lambda x, y: 220 if (x // 4 + y // 4) % 2 else 30)
+    st4 = scores(tie, W, H)
+    assert st4[0] % 2 and st4.count(st4[0]) > 4
+    for g in ((1, 1, 1), (2, 2, 2), (4, 3, 8)):
+        gframe(tie, gcfg(W, H, g), name=f"grid checker of equal odd scores {g}")
+    # fewer rows after more: a frame of 2 rows of cells, then a blank one (no candidate) of 4
+    # rows, then F with the 4 rows' key: every row's threshold lowered from T (none passes), the
+    # 2-row frame's (raised from 8) in none
+    tb = 4 * sF[0] // 3 + 8
+    assert tb - tb // 4 > sF[0]
+    gframe(F, gcfg(W, H, (1, 2, 1), thr=8), name="2 rows of cells")
+    gframe(blank, gcfg(W, H, (1, 4, 1), thr=tb), name="4 rows of cells, blank")
+    gframe(F, gcfg(W, H, (1, 4, 1), thr=tb), name="4 rows of cells, kept key")
+    # max(T/8, 1) below 8: raised from 7 twice (9), then a checker whose scores are all 8
+    chk8 = pattern(W, H, lambda x, y: 111 if (x // 4 + y // 4) % 2 else 100)
+    assert scores(chk8, W, H)[0] == 8
+    for j in range(2):
+        gframe(binary, gcfg(W, H, one, thr=7), name=f"raised from 7, {j}")
+    gframe(chk8, gcfg(W, H, one, thr=7), name="raised to 9: a checker of scores 8")
+    # SOFT_RESET after an adaptation (the same key): the next frame starts at THRESHOLD again
+    # (T = s + s/8 for F's strongest candidate in the third row of cells: lowered, s passes)
+    s2 = next(v for v, x, y in cands(F, W, H) if y >= 32)
+    ts = s2 + s2 // 8
+    assert ts - ts // 4 < s2 < ts
+    gframe(blank, gcfg(W, H, (4, 3, 2), thr=ts), name=f"lowered from {ts}")
+    gframe(noise(W, H, 3960), gcfg(W, H, (4, 3, 2), thr=ts), at=(1500, EN | IRQ_EN | SOFT),
+           name=f"soft reset at 1500 after a lowering from {ts}")
+    gframe(F, gcfg(W, H, (4, 3, 2), thr=ts), name=f"after it: {ts} again")
+    # columns 8..15 under output stalls (a record waits in S_E_OUT)
+    for g, st in (((16, 4, 4), (0, 90)), ((12, 6, 3), (0, 80))):
+        gframe(noise(W, H, 3970 + g[0]), gcfg(W, H, g), stall=st, name=f"grid {g} under stalls {st}")
+
+    # the commands frame() has no form for (harness.cpp): three or more transfers back to back
+    # (`then` again), more than one `set`, a hardware reset mid-frame (`reset BEATS N`: the
+    # command ends there); the registers read after it as after() reads them
+    nch = [0]
+
+    def gchain(parts, c, stall, seed, sets=(), reset=None, at=None):
+        nch[0] += 1
+        files = [f"g{nch[0]:02d}_{j}.bin" for j in range(len(parts))]
+        for fn, pix in zip(files, parts):
+            open(os.path.join(a.out, "frames", fn), "wb").write(bytes(pix))
+        L(f"stall {stall[0]} {stall[1]} {seed}")
+        L(f"taps {c['w'] & 0xFFFF} {c['h'] & 0xFFFF}")
+        rd("FRAMES")
+        L(f"frame frames/{files[0]}" + (f" at {at[0]} {R['REG_CONTROL']:x} {at[1]:x}" if at else "")
+          + "".join(f" set {b} {R['REG_' + n]:x} {v:x}" for b, n, v in sets)
+          + (f" reset {reset[0]} {reset[1]}" + (f" delay {reset[2]}" if len(reset) > 2 else "") if reset else "")
+          + "".join(f" then frames/{f}" for f in files[1:]))
+        for n in ("STATUS", "FRAMES", "CORNERS", "DETECTED", "CYCLES", "SIZE_ERRORS"):
+            rd(n)
+        L("irq")
+        wr("STATUS", 1 << R["STATUS_DONE_LSB"])
+        rd("STATUS")
+        L("irq")
+
+    # four end-of-frame records of earlier frames in the FIFO when a grid frame starts (`lead`
+    # 4; its count down and the bypass's hold): a 64x48 frame without the grid whose records
+    # keep the output (99% stalled) busy, then three BAD frames (K 16384, written at its beat
+    # 100 with GRID; their records are pushed at once, FIFO room or not) of 1, 1 and 60 bytes,
+    # K written back at the third's beat 10, then the grid frame; then a grid frame behind
+    gchain([noise(W, H, 3720), [5], [6], noise(60, 1, 7), noise(W, H, 3721)], gcfg(W, H, (0, 0, 0)), (0, 99), 1,
+           sets=((100, "K", 16384), (100, "GRID", greg(1, 1, 1)), (W * H + 2 + 10, "K", K0)))
+    gframe(noise(W, H, 3722), gcfg(W, H, (1, 1, 1)), name="a grid frame behind four lead records")
+    # a hardware reset in a grid frame (the band's columns hold records), then a grid frame: the
+    # reset's clear empties every column
+    for j, beat in enumerate((1000, 1500, 2200)):
+        gchain([noise(W, H, 3980 + j)], gcfg(W, H, (4, 3, 2)), (0, 0), 1, reset=(beat, 4))
+        gframe(noise(W, H, 3990 + j), gcfg(W, H, (4, 3, 2)), name=f"after a hardware reset at beat {beat}")
+    # a one-cycle hardware reset in the cycle an ABORTED grid frame's end-of-frame record is
+    # taken (SOFT_RESET without ENABLE at beat 1500, the reset 10 cycles after it, found by a
+    # scan): the thresholds' key must not be loaded (the reset restarts them); then a 16x16 frame
+    # at THRESHOLD 0 with the reset's latched settings (16x16, THRESHOLD 0) and this grid, whose
+    # one candidate (15,773) passes THRESHOLD 0 and not the adapted cell (lowered from ts)
+    gframe(blank, gcfg(W, H, (4, 3, 2), thr=ts), name=f"lowered from {ts}, for the reset")
+    gchain([noise(W, H, 3960)], gcfg(W, H, (4, 3, 2), thr=ts), (0, 0), 1, at=(1500, SOFT), reset=(1500, 1, 10))
+    chk16 = pattern(16, 16, lambda x, y: 150 if (x // 4 + y // 4) % 2 else 77)
+    assert 0 < scores(chk16, 16, 16)[0] < ts - ts // 4
+    gframe(chk16, gcfg(16, 16, (4, 3, 2)), name="16x16 after a 1-cycle reset")
     for n in ("STATUS", "FRAMES", "CORNERS", "DETECTED", "GRID", "CAPS"):
         rd(n)
 

@@ -10,12 +10,18 @@
 //
 // Commands (one a line): reset N | w ADDR DATA [STRB] | r ADDR | irq | idle N
 //   | stall GAP_PCT STALL_PCT SEED | taps W H
-//   | frame FILE [at BEATS ADDR DATA | read BEATS ADDR | set BEATS ADDR DATA] [then FILE2]
+//   | frame FILE [at BEATS ADDR DATA | read BEATS ADDR | set BEATS ADDR DATA] [set ...]...
+//         [reset BEATS N [delay D]] [then FILE2]...
 //   | bready 0|1
 // `bready 1` holds BREADY high between writes too (AXI lets a master assert it before BVALID).
 // `frame` streams FILE's bytes as one transfer (TLAST on the last) and waits for the end-of-frame
 // record (a beat with TLAST) after its last byte; `at` writes ADDR once BEATS bytes are taken;
-// `then` streams FILE2 right behind FILE (its own TLAST; back to back, as a DMA queue does).
+// `then` streams FILE2 right behind FILE (its own TLAST; back to back, as a DMA queue does);
+// it may come again (three or more transfers), and so may `set` (after the first option, each
+// further `set` is written in turn once the one before it is done and BEATS bytes are taken).
+// `reset BEATS N`: once BEATS bytes are taken (and the writes are done), the input stops and
+// rst is held for N cycles: the command ends there (no end-of-frame record); `delay D` puts it
+// D cycles later (the input going on meanwhile).
 // The stage outputs (Ix, Iy; Sxx, Syy, Sxy; the score: the wires the co-simulation taps, made
 // ports by run.sh's `expose`) are sampled in every enabled cycle, by their tag's window centre,
 // inside the region where SPEC.md defines them for a W x H frame (`taps W H`; Ix, Iy: 3 from the
@@ -25,6 +31,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -60,7 +67,8 @@ static uint32_t rnd() { lcg = lcg * 1103515245u + 12345u; return (lcg >> 16) & 0
 
 // stream source
 static std::vector<uint8_t> src;
-static size_t src_i = 0, src_mid = 0;  // src_mid: the end of the first of two transfers
+static size_t src_i = 0;
+static std::vector<size_t> src_mids;  // the ends of the transfers before the last
 static bool src_on = false;
 // AXI-Lite master: one operation at a time
 enum { A_IDLE, A_W, A_B, A_AR, A_R };
@@ -103,7 +111,8 @@ static void tick() {
     bool in_v = src_on && src_i < src.size() && !(gap_pct && (rnd() % 100) < gap_pct);
     t->s_axis_tvalid = in_v;
     t->s_axis_tdata = in_v ? src[src_i] : 0;
-    t->s_axis_tlast = in_v && (src_i + 1 == src.size() || src_i + 1 == src_mid);
+    t->s_axis_tlast = in_v && (src_i + 1 == src.size()
+                               || std::find(src_mids.begin(), src_mids.end(), src_i + 1) != src_mids.end());
     bool rdy = !(stall_pct && (rnd() % 100) < stall_pct);
     t->m_axis_tready = rdy;
     t->s_axil_awvalid = ax == A_W && !aw_done;
@@ -190,20 +199,28 @@ int main(int argc, char** argv) {
             // setting for the transfer behind, `then`); the options may come together
             long at_beats = -1; uint32_t at_addr = 0, at_data = 0;
             bool at_read = false, at_set = false;
-            std::string file2;
+            std::vector<std::string> files2;
+            struct More { long beats; uint32_t addr, data; };
+            std::vector<More> more;   // the second and later `set`s, in turn
+            long rst_beats = -1, rst_n = 0, rst_delay = 0;
             while (ss >> at) {
-                if (at == "then") ss >> file2;
+                if (at == "then") { std::string f2; ss >> f2; files2.push_back(f2); }
+                else if (at == "set" && at_beats >= 0) {
+                    More m; ss >> std::dec >> m.beats >> std::hex >> m.addr >> m.data; more.push_back(m);
+                }
+                else if (at == "reset") ss >> std::dec >> rst_beats >> rst_n;
+                else if (at == "delay") ss >> std::dec >> rst_delay;
                 else if (at == "read") { at_read = true; ss >> std::dec >> at_beats >> std::hex >> at_addr; }
                 else { at_set = at == "set"; ss >> std::dec >> at_beats >> std::hex >> at_addr >> at_data; }
             }
             std::ifstream bf(dir + file, std::ios::binary);
             if (!bf) { fprintf(stderr, "harness: cannot read %s\n", (dir + file).c_str()); return 2; }
             src.assign(std::istreambuf_iterator<char>(bf), std::istreambuf_iterator<char>());
-            src_mid = 0;
-            if (!file2.empty()) {
+            src_mids.clear();
+            for (const std::string& file2 : files2) {
                 std::ifstream bf2(dir + file2, std::ios::binary);
                 if (!bf2) { fprintf(stderr, "harness: cannot read %s\n", (dir + file2).c_str()); return 2; }
-                src_mid = src.size();
+                src_mids.push_back(src.size());
                 src.insert(src.end(), std::istreambuf_iterator<char>(bf2), std::istreambuf_iterator<char>());
             }
             sum_d = sum_s = sum_r = Sum();
@@ -213,22 +230,32 @@ int main(int argc, char** argv) {
             // write, and (if the write keeps ENABLE, so the core drops to TLAST) every byte taken
             bool started = false, wrote = at_beats < 0, eof_after = false;
             bool keep = at_beats >= 0 && !at_read && (at_data & 1);
+            size_t mi = 0; bool m_on = false;
             while (true) {
+                if (rst_beats >= 0 && (long)src_i >= rst_beats && wrote && !m_on && ax == A_IDLE && rst_delay-- <= 0) {
+                    src_on = false;
+                    t->rst = 1; for (long i = 0; i < rst_n; i++) tick(); t->rst = 0;
+                    out("reset after %zu\n", src_i);
+                    break;
+                }
                 if (!started && at_beats >= 0 && (long)src_i >= at_beats && ax == A_IDLE) {
                     if (at_read) { ax = A_AR; a_addr = at_addr; } else start_w(at_addr, at_data, 0xf);
                     started = true;
                 }
+                bool m_go = wrote && !m_on && mi < more.size() && (long)src_i >= more[mi].beats && ax == A_IDLE;
+                if (m_go) { start_w(more[mi].addr, more[mi].data, 0xf); m_on = true; }
                 eof_seen_beat = false;
                 tick();
                 if (started && !wrote && ax == A_IDLE) {
                     wrote = true;
                     if (at_read) out("rd %08x %x\n", r_data, r_resp); else out("wr %x\n", b_resp);
                 }
+                if (m_on && ax == A_IDLE) { m_on = false; mi++; out("wr %x\n", b_resp); }
                 bool all = src_i >= src.size();
                 bool plain = at_beats < 0 || at_set;
                 bool armed = plain ? all : started;
                 if (armed && eof_seen_beat) eof_after = true;
-                if (eof_after && wrote && (plain || !keep || all)) break;
+                if (eof_after && wrote && mi == more.size() && (plain || !keep || all)) break;
                 if (cyc - c0 > limit) { out("timeout frame %zu/%zu\n", src_i, src.size()); timed_out = true; break; }
             }
             src_on = false;
