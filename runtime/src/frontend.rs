@@ -326,7 +326,8 @@ pub struct Ratio {
 
 /// `a`'s median translation-direction error over `b`'s, on the frame pairs both solved, with
 /// its interval: both resampled by the same blocks of pairs, so a hard stretch of the
-/// sequence counts against both (paired; much tighter than the medians' own intervals).
+/// sequence counts against both (paired: tighter than two independent medians' intervals
+/// would make it, though on the bench's corridors about as wide as one median's own).
 /// `None` below [`INTERVAL_MIN`] common pairs or when `b`'s median is 0.
 pub fn direction_ratio(a: &Sequence, b: &Sequence) -> Option<Ratio> {
     let common: Vec<(f64, f64)> = a
