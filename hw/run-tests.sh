@@ -72,7 +72,7 @@ SYNTH_JSON="$work/harris_core.json" "$here/synth/synth.sh" harris_core "$work/sy
 # gated under the pessimistic model (hw/synth/xc7_sta.py): every path <= 5.4 ns (timing.sh's
 # default, 90% of 6.0; today's worst path 5.38 ns, hw/README.md lists the paths)
 "$here/synth/timing.sh" "$work/harris_core.json"
-# and the build with the per-cell grid (harris_grid), under the same gate (5.38 ns today)
+# and the build with the per-cell grid (harris_grid), under the same gate (5.35 ns today)
 SYNTH_JSON="$work/harris_core_grid.json" "$here/synth/synth.sh" harris_core "$work/synth_harris_core_grid.log" GRID=1
 "$here/synth/timing.sh" "$work/harris_core_grid.json"
 

@@ -526,6 +526,35 @@ impl RtlCore {
         Ok(())
     }
 
+    /// Streams one transfer (TLAST on its last beat, no gaps, the output always taken) for
+    /// exactly `cycles` cycles, then holds the reset input high for `reset` cycles, wherever
+    /// the frame is: for tests that reset the core in a chosen cycle (a run with
+    /// [`Stall::NONE`] from the same state passes through the same cycles). The registers
+    /// are at their reset values after it.
+    pub fn stream_then_reset(&mut self, stream: &[u8], cycles: u64, reset: u32) {
+        let mut i = 0;
+        self.inp.m_tready = 1;
+        for _ in 0..cycles {
+            self.inp.s_tvalid = u32::from(i < stream.len());
+            self.inp.s_tdata = stream.get(i).map_or(0, |&b| b as u32);
+            self.inp.s_tlast = u32::from(i + 1 == stream.len());
+            let before = self.out;
+            self.tick();
+            if self.inp.s_tvalid != 0 && before.s_tready != 0 {
+                i += 1;
+            }
+        }
+        self.inp = HcIn {
+            rst: 1,
+            ..HcIn::default()
+        };
+        for _ in 0..reset {
+            self.tick();
+        }
+        self.inp.rst = 0;
+        self.tick();
+    }
+
     /// Streams one transfer (TLAST on its last beat) and returns the output bytes up to
     /// and including the end-of-frame record. The core must be configured.
     pub fn run_stream(&mut self, stream: &[u8], stall: &Stall) -> Result<StreamRun, RtlError> {

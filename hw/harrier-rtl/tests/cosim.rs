@@ -917,6 +917,47 @@ fn soft_reset_in_a_grid_frame_sends_the_bands_out_so_far() {
     assert!(cut >= 5 && whole >= 30, "cut {cut}, whole {whole}");
 }
 
+/// A reset of one cycle in any cycle around a grid frame's end (its end-of-frame record
+/// taken, the frame's settings stored as the thresholds' key): the next grid frame's
+/// thresholds start at THRESHOLD, even one with the settings a reset leaves in the frame
+/// controller (16x16, THRESHOLD 0, the grid the frame before had).
+#[test]
+fn a_one_cycle_reset_at_a_grid_frames_end_starts_the_thresholds_again() {
+    // the first frame's cells adapt from a threshold no corner reaches (to 3/4 of it): with
+    // those, the second frame would have no corner
+    let first_cfg = Config::new(32, 32)
+        .with_threshold(1 << 30)
+        .with_grid(grid("8x6", 4));
+    let first = noise(32, 32, 11);
+    let second_cfg = Config::new(16, 16)
+        .with_threshold(0)
+        .with_grid(grid("8x6", 4));
+    // (a 16x16 frame's corners can only be at 6..=9: a square's corner there)
+    let second: Vec<u8> = (0..256)
+        .map(|i| if i % 16 >= 8 && i / 16 >= 8 { 255 } else { 0 })
+        .collect();
+    let mut state = harrier_sim::GridState::default();
+    let want = model::run_stream_adaptive(&mut state, &second, &second_cfg, 0);
+    assert!(!want.corners.is_empty());
+    // (one Verilated core at a time: the first is dropped before the next is made)
+    let end = {
+        let mut core = RtlCore::new().unwrap();
+        core.configure(&first_cfg).unwrap();
+        core.run_stream(&first, &Stall::NONE).unwrap().sim_cycles
+    };
+    for at in end - 40..end + 4 {
+        let mut core = RtlCore::new().unwrap();
+        core.configure(&first_cfg).unwrap();
+        core.stream_then_reset(&first, at, 1);
+        let got = core.run_frame(&second, &second_cfg, &Stall::NONE).unwrap();
+        assert_eq!(
+            got.corners, want.corners,
+            "reset in cycle {at} (the end at {end})"
+        );
+        assert_eq!(got.detected, want.detected, "reset in cycle {at}");
+    }
+}
+
 #[test]
 fn the_grid_on_a_full_street_frame_and_frames_of_other_sizes_between() {
     // The case: 8x6 cells, 4 a cell, on a 1241x376 frame, then other sizes (each
