@@ -520,7 +520,7 @@ pub fn write(r: &Report, first: &Frame, dir: &Path, command: &str) -> Result<()>
         };
         writeln!(
             md,
-            "The {} of {} frames of {}x{} ({}° across), textured with {}, at a model threshold of {}. KLT: the first frame's corners tracked by pyramidal Lucas-Kanade (kept when tracking back lands near the start), the pose by RANSAC on the essential matrix; re-detection: the second frame's own corners associated through the KLT predictions, the pose solved on them. Medians over the frame pairs with a pose, with their 95% intervals (a bootstrap over blocks of 10 consecutive pairs: null below 20 pairs); errors against the rendered poses. \"Over OpenCV's\": the median over that of {} on the pairs both solved, both resampled by the same blocks (paired). The front end's settings: {}.\n",
+            "The {} of {} frames of {}x{} ({}° across), textured with {}, at a model threshold of {}. KLT: the first frame's corners tracked by pyramidal Lucas-Kanade (kept when tracking back lands near the start), the pose by RANSAC on the essential matrix; re-detection: the second frame's own corners associated through the KLT predictions, the pose solved on them. Medians over the frame pairs with a pose, with their 95% intervals (a bootstrap over blocks of 10 consecutive pairs: null below 20 pairs); errors against the rendered poses. \"Over OpenCV's\": the median over that of {}, on the pairs both solved and resampled by the same blocks (paired). The front end's settings: {}.\n",
             vo.sequence, vo.frames, vo.width, vo.height, vo.fov_deg, vo.textures.join(", "), vo.threshold,
             references,
             serde_json::to_string(&vo.front_end)?
