@@ -15,7 +15,8 @@ mkdir -p "$work"
 core_srcs=(pipe_delay pipe_shift line_buffer axis_skid axil_slave harris_regs harris_deriv
            harris_products harris_smooth harris_score harris_nms harris_qdiv harris_fit
            harris_frame harris_recpack harris_recfifo harris_grid harris_serial harris_core)
-area_srcs=(add_tree max_tree and_tree conv_factored conv_naive nms_slide nms_factored nms_naive)
+area_srcs=(add_tree max_tree and_tree conv_factored conv_naive nms_slide nms_factored nms_naive
+           csd_sum forstner_sums)
 srcs=()
 for m in "${core_srcs[@]}"; do srcs+=("$rtl/$m.v"); done
 for m in "${area_srcs[@]}"; do srcs+=("$study/$m.v"); done
@@ -80,7 +81,7 @@ step "SymbiYosys: bus and stream properties (hw/formal)"; "$here/formal/run.sh" 
 step "cocotb + cocotbext-axi on Icarus against harrier-sim (hw/cocotb)"; "$here/cocotb/run.sh"
 step "mutation sample: Yosys mutate on harris_core, every mutant killed (hw/mutate, hw/README.md)"
 "$here/mutate/run.sh" --ci
-step "area: low-rank conv_factored against harrier-sim, quick synthesis of hw/study (hw/AREA.md)"; "$here/synth/area-ci.sh"
+step "area: low-rank conv_factored and forstner_sums against harrier-sim, quick synthesis of hw/study (hw/AREA.md)"; "$here/synth/area-ci.sh"
 
 step "cargo test -p harrier-rtl --features rtl (bit-exact co-simulation)"
 cd "$root"
