@@ -615,6 +615,57 @@ def script(a):
         rd(n)
     if a.grid:
         grid_frames(a, R, wr, rd, cfg, frame, noise, pattern, EN, IRQ_EN, SOFT, L=L)
+    # (appended after the sweep of hw/build/mutants-issue20.json, after every earlier observation,
+    # so that each earlier kill stands; its survivors) a corner whose x offset sits at a rounding
+    # edge of the quotient, with dx dy >= 2^31 (den's bit 17 matters), found by a search that
+    # emulated the scores and the fit over 110,000 frames (four levels, a few pixels changed)
+    def quad2(i):
+        r = random.Random(77000 + i)
+        lvq = [r.randrange(256) for _ in range(4)]
+        px, py = r.randrange(8, 24), r.randrange(6, 10)
+        pix = [lvq[(x >= px) + 2 * (y >= py)] for y in range(16) for x in range(32)]
+        for _ in range(r.randrange(0, 30)):
+            v, y, x = r.randrange(256), r.randrange(16), r.randrange(32)
+            pix[y * 32 + x] = v
+        return pix, r.choice((0, 0, 1, 100, 2621, 8000, 16383))
+    pix, k = quad2(206974)
+    frame(pix, cfg(32, 16, thr=0, k=k), name="quad2(206974)")
+    checks[-1]["first"] = True  # (the full_a chains' last end-of-frame records come out first)
+    # a corner of score 4,418,827 >= 2^22 (the fit's shift s = 9) with Dx < 0 (its centre column
+    # weaker than its sides: no maximum, zero offsets), from a simulated annealing of a 15x15
+    # binary patch on an emulation of the scores, centred at (15, 8) in a dark frame, k 0
+    sa = ["#...###..#####.", "..###..#..#.#..", "##...........##", "##.#.#.#..####.", "#....#.#.#..#.#",
+          "##...#####...#.", "#....#####..#..", "#....#####.....", "..#...###....##", "..##.........##",
+          "..#.#.....##.##", "...#.....#.#..#", "..###..........", ".###..#..#.##.#", ".#......####.#."]
+    frame(pattern(32, 16, lambda x, y: 255 * (8 <= x <= 22 and 1 <= y <= 15 and sa[y - 1][x - 8] == "#")),
+          cfg(32, 16, thr=0, k=0), name="annealed patch, Dx < 0 at s = 9")
+    # the record FIFO full (as the full_a chains)
+    # with a corner record at its head whose x offset is negative (the FIFO word's bit 40,
+    # off_x[8], set): bars with a dimmer column left of each, 99% backpressure, the two BAD
+    # 1-byte transfers behind; while the FIFO is full nothing may write its head word. The first
+    # transfer's records are checked against harrier-sim (the BAD ones with the core only)
+    bars_l = lambda x, y: 255 * (x >= 6 and x % 4 == 2 and 6 <= y <= 9) or 64 * (x >= 6 and x % 4 == 1 and 6 <= y <= 9)
+    open(os.path.join(a.out, "frames", "full_d.bin"), "wb").write(bytes(pattern(32, 16, bars_l)))
+    c = cfg(32, 16, thr=0)
+    L("stall 0 99 1")
+    L("taps 32 16")
+    rd("FRAMES")
+    idx = len([x for x in lines if x.startswith("frame ")])
+    L(f"frame frames/full_d.bin set 100 {reg['K']:x} 4000 then frames/full_b.bin then frames/full_c.bin")
+    checks.append(dict(frame=idx, file="full_d.bin", stalls=[0, 99], name="bars, dim left columns, FIFO full",
+                       then=None, first=True, **c))
+    after()
+    # a slow master (harness.cpp `bdelay`): BREADY
+    # 1 and 2 cycles after the write's handshakes, BVALID must stay up until it; a one-cycle
+    # hardware reset in the cycle after a read is accepted (`rreset`): the reset cancels the read,
+    # no RVALID after it; then every register read
+    for d in (1, 2):
+        L(f"bdelay {d}")
+        wr("THRESHOLD", 0x44 + d); rd("THRESHOLD")
+    L("bdelay 0")
+    L(f"rreset {reg['THRESHOLD']:x} 1")
+    for n in sorted(reg, key=lambda n: reg[n]):
+        rd(n)
     open(os.path.join(a.out, "script.txt"), "w").write("\n".join(lines) + "\n")
     json.dump(checks, open(os.path.join(a.out, "checks.json"), "w"), indent=1)
     print(f"gen.py: {nframe[0]} frames, {len(checks)} checked against harrier-sim, {len(lines)} commands")
@@ -661,11 +712,18 @@ def check(a):
     for c in checks:
         fr = frames[c["frame"]]
         pix = open(os.path.join(a.out, "frames", c["file"]), "rb").read()
-        want = bytearray(expect_run(a.expect, pix, c["w"], c["h"], c["thr"], c["k"], c["mc"], fr["frames_before"]))
+        fb = fr["frames_before"]
+        beats = fr["beats"]
+        if c.get("first"):  # earlier transfers' end-of-frame records still in flight come out first
+            while len(beats) >= 2 and beats[1] >> 56 == 0xEF and beats[0] & 0xFFFFFFFF == fb:
+                beats, fb = beats[2:], fb + 1
+        want = bytearray(expect_run(a.expect, pix, c["w"], c["h"], c["thr"], c["k"], c["mc"], fb))
         if c.get("then"):  # the second transfer: the next frame number, the same registers
             pix2 = open(os.path.join(a.out, "frames", c["then"]), "rb").read()
             want += expect_run(a.expect, pix2, c["w"], c["h"], c["thr"], c["k"], c["mc"], fr["frames_before"] + 1)
-        got = bytearray(b"".join(v.to_bytes(8, "little") for v in fr["beats"]))
+        got = bytearray(b"".join(v.to_bytes(8, "little") for v in beats))
+        if c.get("first"):  # transfers behind it (BAD, compared with the core only): the first's records
+            got = got[:len(want)]
         # cycles (SPEC.md §6): the model's is the ideal count; exact only without stalls, and
         # not for a long transfer (its flush runs while the extra beats are dropped)
         if (c["stalls"] != [0, 0] or len(pix) > c["w"] * c["h"]) and len(got) >= 16 and len(want) >= 16:

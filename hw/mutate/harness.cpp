@@ -12,8 +12,12 @@
 //   | stall GAP_PCT STALL_PCT SEED | taps W H
 //   | frame FILE [at BEATS ADDR DATA | read BEATS ADDR | set BEATS ADDR DATA] [set ...]...
 //         [reset BEATS N [delay D]] [then FILE2]...
-//   | bready 0|1
+//   | bready 0|1 | bdelay N | rreset ADDR N
 // `bready 1` holds BREADY high between writes too (AXI lets a master assert it before BVALID).
+// `bdelay N`: BREADY raised only N cycles after the write's handshakes (a slow master; BVALID
+// must wait for it). `rreset ADDR N`: a read of ADDR with rst held for N cycles from the cycle
+// its ARREADY is seen (the reset edge takes the accepted read's strobe), then RREADY held for
+// 20 cycles: any RVALID then is logged (a reset must cancel the read).
 // `frame` streams FILE's bytes as one transfer (TLAST on the last) and waits for the end-of-frame
 // record (a beat with TLAST) after its last byte; `at` writes ADDR once BEATS bytes are taken;
 // `then` streams FILE2 right behind FILE (its own TLAST; back to back, as a DMA queue does);
@@ -74,6 +78,7 @@ static bool src_on = false;
 enum { A_IDLE, A_W, A_B, A_AR, A_R };
 static int ax = A_IDLE;
 static bool aw_done, w_done, bready_hold = false;
+static uint32_t b_delay = 0, b_wait = 0;
 static uint32_t a_addr, a_data, a_strb, r_data, r_resp, b_resp;
 static bool eof_seen_beat = false;
 static bool timed_out = false;
@@ -120,7 +125,7 @@ static void tick() {
     t->s_axil_wvalid = ax == A_W && !w_done;
     t->s_axil_wdata = a_data;
     t->s_axil_wstrb = a_strb;
-    t->s_axil_bready = ax == A_B || bready_hold;
+    t->s_axil_bready = (ax == A_B && b_wait >= b_delay) || bready_hold;
     t->s_axil_arvalid = ax == A_AR;
     t->s_axil_araddr = a_addr;
     t->s_axil_rready = ax == A_R;
@@ -142,8 +147,9 @@ static void tick() {
         out("b %016llx %02x %u\n", (unsigned long long)od, ok, ol);
         if (ol) eof_seen_beat = true;
     }
-    if (ax == A_W) { aw_done |= aw_hs; w_done |= w_hs; if (aw_done && w_done) ax = A_B; }
+    if (ax == A_W) { aw_done |= aw_hs; w_done |= w_hs; if (aw_done && w_done) { ax = A_B; b_wait = 0; } }
     else if (ax == A_B && b_hs) { b_resp = br; ax = A_IDLE; }
+    else if (ax == A_B) b_wait++;
     else if (ax == A_AR && ar_hs) ax = A_R;
     else if (ax == A_R && r_hs) { r_data = rd; r_resp = rr; ax = A_IDLE; }
 }
@@ -183,6 +189,17 @@ int main(int argc, char** argv) {
         else if (op == "stall") { ss >> gap_pct >> stall_pct >> lcg; }
         else if (op == "taps") { ss >> tap_w >> tap_h; }
         else if (op == "bready") { int v = 0; ss >> v; bready_hold = v != 0; }
+        else if (op == "bdelay") { ss >> b_delay; }
+        else if (op == "rreset") {
+            uint32_t a; int n = 1; ss >> std::hex >> a >> std::dec >> n; ax = A_AR; a_addr = a;
+            uint64_t c0 = cyc;
+            while (!t->s_axil_arready && cyc - c0 < 100) tick();
+            t->rst = 1; for (int i = 0; i < n; i++) tick(); t->rst = 0;
+            ax = A_R;   // RREADY high: a read the reset did not cancel would complete
+            for (int i = 0; i < 20 && ax == A_R; i++) tick();
+            if (ax == A_IDLE) out("rd %08x %x after the reset\n", r_data, r_resp); else out("no read after the reset\n");
+            ax = A_IDLE;
+        }
         else if (op == "irq") { out("irq %u\n", (unsigned)t->irq); }
         else if (op == "w") {
             uint32_t a, d, s = 0xf; ss >> std::hex >> a >> d; if (!(ss >> s)) s = 0xf;

@@ -12,7 +12,9 @@
 #      full record FIFO, a reset after a size write, BREADY held high, a search's finds, two
 #      transfers back to back; then the second sweep's: BAD sizes bit by bit, STATUS writes that
 #      keep DONE, registers read mid-frame, 32x15 frames, K written mid-frame, SIZE_ERRORS past
-#      16, a search find): every record beat, register read
+#      16, a search find; then issue 20's: two searched corners (a rounding edge of den, Dx < 0 at
+#      s = 9), the record FIFO full with a negative x offset at its head, BREADY late, a reset
+#      after a read's accept): every record beat, register read
 #      and irq, and per frame a checksum of each stage output (Ix/Iy, S, score: the co-simulation's
 #      taps, in their regions) must equal the unmutated core's, whose records gen.py checks against
 #      harrier-sim (model::run_stream) first;
