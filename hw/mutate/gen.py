@@ -1019,6 +1019,104 @@ def grid_frames(a, R, wr, rd, cfg, frame, noise, pattern, EN, IRQ_EN, SOFT, L=No
     for n in ("STATUS", "FRAMES", "CORNERS", "DETECTED", "GRID", "CAPS"):
         rd(n)
 
+    # (appended after the redrawn grid sweep of hw/build/mutants-grid.json, on the RTL with
+    # keys_now cleared by a reset: its survivors)
+    # a kept key whose fields have the bits a held key's mutant flips on (COLS 2: bit 1; K 8:
+    # bit 3; HEIGHT 44: bit 2), the frames behind it 0..3 idle cycles later (either parity of
+    # the cycles since the key was loaded); T0 lowered once passes the photo's strongest
+    pk = photo(jF, W, 44)
+    sk = scores(pk, W, 44)[0]
+    tk = next(t for t in range(sk, 2 * sk) if t - t // 4 == sk - 1)
+    gframe(blank[:W * 44], gcfg(W, 44, (2, 1, 8), thr=tk), name=f"kept key 64x44 (2, 1, 8) from {tk}")
+    for j in range(4):
+        L(f"idle {j}")
+        gframe(pk, gcfg(W, 44, (2, 1, 8), thr=tk), name=f"kept key 64x44 (2, 1, 8), {j} idle")
+    gframe(blank, gcfg(W, H, (2, 2, 2), thr=tk), name="a new key")
+    # a band's first candidate behind bands sent out (next_cand: cell_y = cand_y): 8 rows of
+    # 6 px, one column, K 1; the frame before raises row 4 (y 24..29: binary noise) and lowers
+    # row 0 (no candidate: y < 6); then a square whose top-left corner is band 4's first
+    # candidate, its score s4 = T: it fails row 4's T + T/8 and passes row 0's 0.5625 T
+    sq = pattern(W, H, lambda x, y: 130 if 30 <= x < 44 and 25 <= y < 40 else 40)
+    c4 = sorted((y, x, v) for v, x, y in cands(sq, W, H) if 24 <= y < 30)
+    t4 = c4[0][2]
+    nz = pattern(W, H, lambda x, y: 255 * (random.Random(x * 977 + y).random() < 0.5) if 22 <= y < 32 else 90)
+    assert sum(v > t4 for v, x, y in cands(nz, W, H) if 24 <= y < 30) > 4, "gen.py: too few row-4 corners"
+    gframe(nz, gcfg(W, H, (1, 8, 1), thr=t4), name=f"row 4 raised from {t4}")
+    gframe(sq, gcfg(W, H, (1, 8, 1), thr=t4), name=f"band 4's first candidate {c4[0]}")
+    gframe(blank, gcfg(W, H, (2, 2, 2), thr=t4), name="a new key")
+    # strong corners (a 0/255 checker of 8-pixel squares): scores >= 2^21, kept and sent
+    big = pattern(W, H, lambda x, y: 255 if (x // 8 + y // 8) % 2 else 0)
+    sb = scores(big, W, H)
+    assert any(v >> 21 & 1 for v in sb[:8])
+    gframe(big, gcfg(W, H, (4, 3, 2)), name="grid checker of 8-pixel squares")
+    # thresholds with bit 25 set: THRESHOLD 48,000,000 lowered once (36,000,000: bit 25 set,
+    # its next lowering's 27,000,000 clear), then the 8-pixel checker, the same key: no score
+    # passes (every score < 2^25; the checker's > 36,000,000 - 2^25)
+    t25 = 48000000
+    assert (t25 - t25 // 4) >> 25 & 1 and sb[0] > (t25 - t25 // 4) - (1 << 25)
+    gframe(blank, gcfg(W, H, (2, 2, 2), thr=t25), name=f"lowered from {t25}")
+    gframe(big, gcfg(W, H, (2, 2, 2), thr=t25), name=f"the checker at {t25 - t25 // 4}")
+    gframe(big, gcfg(W, H, (2, 2, 2), thr=t25), name=f"the checker at {t25 - t25 // 4} lowered")
+    gframe(blank, gcfg(W, H, (3, 3, 2), thr=t25), name="a new key")
+    # the cap 4·THRESHOLD at bits the ceiling's mutants flip (THRESHOLD's bit 1 set, bits 4, 8,
+    # 13 clear), a candidate of F at 4T + 1 or 4T + 2; and a lowering to a candidate's score
+    # with bit 5 set (it does not pass; 32 below it, it would)
+    aF = [v for v, x, y in cands(F, W, H)]
+    tc = [t for v in aF for t in ((v - 1) // 4, (v - 2) // 4)
+          if 4 * t < v <= 4 * t + 2 and t >> 1 & 1 and not (t >> 4 & 1 or t >> 8 & 1 or t >> 13 & 1)
+          and sum(u > 4 * t for u in nb) > 4]
+    for t in tc[:1]:
+        seq(f"capped at 4x{t} (bits 1, 4, 8, 13)", t, binary, 13)
+    v5 = [v for v in aF if v >> 5 & 1]
+    for v in v5[:1]:
+        t = next(t for t in range(v, 2 * v + 2) if t - t // 4 == v)
+        seq(f"lowered from {t} to {v} (bit 5)", t, blank)
+    # one slot (K 1), the scan's minimum of equal odd scores with bit 2 clear: weak corners
+    # first (a low-contrast checker above row 16), then a 4-pixel checker's first row of
+    # corners, equal scores (the strongest: the first of them replaces the weak one and stays)
+    def k1(cs, f=lambda v: v):
+        kept, mn = None, None
+        for y, x, v in sorted((y, x, v) for v, x, y in cs):
+            if kept is None or v > mn:
+                kept, mn = (x, y), (v if kept is None else f(v))
+        return kept
+    for hi in range(216, 240):
+        tw = pattern(W, H, lambda x, y: (hi if (x // 4 + y // 4) % 2 else 30) if y >= 16
+                     else (111 if (x // 4 + y // 4) % 2 else 100))
+        ct = cands(tw, W, H)
+        if k1(ct) != k1(ct, lambda v: v ^ 1 if not v & 4 else v):
+            gframe(tw, gcfg(W, H, one), name=f"one slot: weak corners above row 16, then equal odd scores ({hi})")
+            break
+    # a grid frame, then (back to back) a BAD frame of one byte (K 16384, written at the first's
+    # beat W·H - 300): its end-of-frame record is pushed as soon as it starts, just after the
+    # grid unit's clear ends
+    gframe(noise(W, H, 4000), gcfg(W, H, (4, 3, 2)), setreg=(W * H - 300, "K", 16384), then=[5],
+           name="a grid frame, then a BAD frame of one byte")
+    gframe(noise(W, H, 4001), gcfg(W, H, (4, 3, 2)), name="after the BAD frame")
+    # a grid frame started within the clear after a hardware reset (WIDTH, HEIGHT, GRID and
+    # CONTROL written right behind it; THRESHOLD at its reset value): it waits for the clear,
+    # then keeps one of its many candidates (K 1)
+    for j, n in enumerate((1, 2, 4)):
+        fn = f"gr{j}.bin"
+        open(os.path.join(a.out, "frames", fn), "wb").write(bytes(noise(W, H, 4100 + j)))
+        L("stall 0 0 1")
+        L(f"taps {W} {H}")
+        L(f"reset {n}")
+        wr("WIDTH", W)
+        wr("HEIGHT", H)
+        wr("GRID", greg(1, 1, 1))
+        wr("CONTROL", EN | IRQ_EN)
+        L(f"frame frames/{fn}")
+        for r in ("STATUS", "FRAMES", "CORNERS", "DETECTED", "CYCLES", "SIZE_ERRORS"):
+            rd(r)
+        L("irq")
+        wr("STATUS", 1 << R["STATUS_DONE_LSB"])
+        rd("STATUS")
+        L("irq")
+        gframe(chk16, gcfg(16, 16, (2, 2, 1)), name=f"after a grid frame in the clear after a reset of {n}")
+    for n in ("STATUS", "FRAMES", "CORNERS", "DETECTED", "GRID", "CAPS"):
+        rd(n)
+
 
 def main():
     p = argparse.ArgumentParser()
