@@ -495,7 +495,7 @@ module harris_grid #(
                 fix_detected <= detected;
                 fix_overflow <= overflow || w_r[96];
                 // every cell adapted and its slots emptied (an aborted frame's are
-                // cleared, and the thresholds start again; a reset now stores no key)
+                // cleared, and the thresholds start again; a reset stores no key)
                 a_cell       <= aborted ? 5'd0 : 5'd16;
                 keys_now     <= !(aborted || rst);
                 st           <= S_CLEAR;
